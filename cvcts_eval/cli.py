@@ -1,0 +1,126 @@
+"""The ``cvcts-eval`` command. Thin: parse, call one function per subcommand, map errors.
+
+Every :class:`~cvcts_eval.errors.CvctsError` becomes ``error: FILE: KEY: reason`` on stderr and
+exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+
+from .errors import CvctsError
+
+__all__ = ["main", "build_parser"]
+
+
+def _add_set(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a scene setting, validated like the file "
+                        "(e.g. --set cvcts.cascade_resolution=256; objects.0.color=[1,0,0]); repeatable")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="cvcts-eval",
+        description="Cascaded Voxel Cone-Traced Shadows testbed: render, time and check scenes.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("info", help="show the OpenGL renderer, version, limits and extensions",
+                       description="Create the GL context and report what the driver offers.")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(func=_cmd_info)
+
+    scene = sub.add_parser("scene", help="scene file tools",
+                           description="Scene file tools.")
+    scene_sub = scene.add_subparsers(dest="scene_command", metavar="SUBCOMMAND", required=True)
+    p = scene_sub.add_parser("check", help="validate a scene file and summarize it",
+                             description="Validate a scene file (loading its meshes) and summarize "
+                                         "its geometry, cascades and memory. Needs no GL.")
+    p.add_argument("file", metavar="FILE", help="scene file (.toml)")
+    _add_set(p)
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(func=_cmd_scene_check)
+
+    p = sub.add_parser("render", help="render a scene with CVCTS and write its buffers and timings",
+                       description="Render a scene with CVCTS: G-buffer, voxel cascades, cone-traced "
+                                   "shadows, per-pass GPU timings. Outputs are written whole or not "
+                                   "at all.")
+    p.add_argument("file", metavar="SCENE", help="scene file (.toml)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created; replaced "
+                   "files are swapped in only when all outputs are ready)")
+    _add_set(p)
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=_cmd_render)
+    return parser
+
+
+def _cmd_info(args) -> int:
+    from .gl.context import gl_info
+
+    info = gl_info()
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    print(f"renderer              {info['renderer']}")
+    print(f"vendor                {info['vendor']}")
+    print(f"version               {info['version']}")
+    print(f"GL_MAX_3D_TEXTURE_SIZE {info['max_3d_texture_size']}")
+    print(f"software renderer     {'yes (timings are meaningless)' if info['software_renderer'] else 'no'}")
+    for name, present in info["extensions"].items():
+        print(f"  {'+' if present else '-'} {name}")
+    return 0
+
+
+def _cmd_scene_check(args) -> int:
+    from .summary import scene_summary
+    from .scene import load_scene
+
+    summary = scene_summary(load_scene(args.file, args.overrides))
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(f"scene      {summary['name']}  ({summary['file']})")
+    print(f"geometry   {summary['triangles']:,} triangles, {summary['vertices']:,} vertices, "
+          f"{len(summary['objects'])} objects")
+    lo, hi = summary["bounds"]
+    print("bounds     [" + ", ".join(f"{c:.4g}" for c in lo) + "] .. ["
+          + ", ".join(f"{c:.4g}" for c in hi) + "]")
+    print(f"render     {summary['render']['width']}x{summary['render']['height']}")
+    print("cascade       side   res   voxel        centre                       memory")
+    for c in summary["cascades"]:
+        centre = ", ".join(f"{v:.6g}" for v in c["center"])
+        print(f"  {c['label']:<10} {c['size']:6g} {c['resolution']:5d}  {c['voxel_size']:<11.6g} "
+              f"[{centre}]{'':4} {c['memory_bytes'] / (1 << 20):g} MB")
+    print(f"memory     {summary['memory_bytes_total'] / (1 << 20):g} MB in total (theoretical, "
+          "as the thesis counts)")
+    return 0
+
+
+def _cmd_render(args) -> int:
+    from .render import render_to_folder
+    from .scene import load_scene
+
+    scene = load_scene(args.file, args.overrides)
+    record = render_to_folder(scene, args.out, progress=not args.quiet)
+    if not args.quiet:
+        print(f"wrote {args.out}: {', '.join(record['outputs'])}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except CvctsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130

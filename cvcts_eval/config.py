@@ -1,0 +1,609 @@
+"""Scene files (TOML) into frozen dataclasses, with every check of user input.
+
+The contract (``scenes/dragon_plane.toml`` is the worked example)::
+
+    name = "dragon_plane"
+    [camera]   position, target, fov_y_deg, near, far, up (y is up by default)
+    [light]    type = "directional" (direction: from the scene TOWARD the light) | "point" (position)
+    [render]   width, height
+    [[objects]] mesh = "relative/path.ply" | primitive = "plane" | "box" | "sphere", transforms, color
+    [cvcts]    cascade_count, cascade_size, cascade_resolution, ...
+    [timing]   frames, warmup, repeats
+
+Unknown keys, wrong types and bad values raise :class:`~cvcts_eval.errors.ConfigError` naming the
+file (or ``--set`` for a command-line override), the dotted key and the reason. Nothing is
+silently repaired: the only transformation on load is normalizing the light direction, which the
+contract asks for.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigError
+
+__all__ = [
+    "CameraConfig",
+    "LightConfig",
+    "RenderConfig",
+    "ObjectConfig",
+    "CvctsConfig",
+    "TimingConfig",
+    "SceneConfig",
+    "load_scene_config",
+    "parse_scene_config",
+    "parse_override",
+    "apply_overrides",
+    "MAX_CASCADE_COUNT",
+    "VOXELIZATION_VARIANTS",
+    "VOXEL_FORMATS",
+]
+
+Vec3 = tuple[float, float, float]
+
+MAX_CASCADE_COUNT = 8
+PRIMITIVES = ("plane", "box", "sphere")
+LIGHT_TYPES = ("directional", "point")
+#: Voxelization variants (thesis 3.1): plain rasterization, MSAA sample coverage (the thesis's
+#: choice), conservative coverage by geometry-shader triangle dilation, and NVIDIA's hardware
+#: conservative rasterization (GL_NV_conservative_raster) where the driver has it.
+VOXELIZATION_VARIANTS = ("raster", "msaa", "conservative", "conservative_nv")
+#: Bytes per voxel of each supported 3D texture format.
+VOXEL_FORMATS = {"r8": 1}
+
+
+# --------------------------------------------------------------------------------------------
+# dataclasses
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    position: Vec3
+    target: Vec3
+    fov_y_deg: float = 60.0
+    near: float = 0.1
+    far: float = 1000.0
+    up: Vec3 = (0.0, 1.0, 0.0)
+
+
+@dataclass(frozen=True)
+class LightConfig:
+    type: str = "directional"
+    #: Unit vector from the scene toward the light (directional lights only).
+    direction: Vec3 | None = None
+    #: World position (point lights only).
+    position: Vec3 | None = None
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    width: int = 720
+    height: int = 720
+
+
+@dataclass(frozen=True)
+class ObjectConfig:
+    #: Absolute path of the mesh file (resolved against the scene file's folder), or None.
+    mesh: Path | None = None
+    primitive: str | None = None
+    subdivide: int = 0
+    fit_size: float | None = None
+    scale: Vec3 = (1.0, 1.0, 1.0)
+    rotate_deg: Vec3 = (0.0, 0.0, 0.0)
+    place_on_ground: bool = False
+    translate: Vec3 = (0.0, 0.0, 0.0)
+    color: Vec3 = (0.8, 0.8, 0.8)
+    #: plane: (sx, sz); box: extents (x, y, z); sphere: radius and icosphere subdivisions.
+    size: tuple[float, float] = (1.0, 1.0)
+    extents: Vec3 = (1.0, 1.0, 1.0)
+    radius: float = 1.0
+    sphere_subdivisions: int = 3
+
+    @property
+    def label(self) -> str:
+        return self.mesh.name if self.mesh is not None else str(self.primitive)
+
+
+@dataclass(frozen=True)
+class CvctsConfig:
+    """CVCTS settings; the defaults are the thesis's main setting (Table 4.2)."""
+
+    cascade_count: int = 3
+    #: Side of Cascade_1 in world units; Cascade_i has side cascade_size * 2^(i-1).
+    cascade_size: float = 32.0
+    #: Voxels per side, the same for every cascade.
+    cascade_resolution: int = 512
+    #: Full apex angle of the shadow cone. The step and the penumbra grow with it.
+    cone_aperture_deg: float = 3.0
+    #: Longest shadow ray in world units; None ("auto") = the side of the largest cascade.
+    max_distance: float | None = None
+    #: Step = step_factor * max(cone diameter, voxel size of the sampled cascade).
+    step_factor: float = 0.5
+    #: Offset of the ray origin along the surface normal, in voxels of the cascade holding it.
+    start_bias_voxels: float = 2.0
+    #: Villegas's k: occlusion += (1 - occlusion) * sample * gain.
+    occlusion_gain: float = 1.0
+    #: "raster", "msaa" (the thesis's choice), "conservative" or "conservative_nv".
+    voxelization: str = "msaa"
+    #: Samples per pixel of the "msaa" variant.
+    msaa_samples: int = 4
+    #: 3D texture format of the cascades.
+    voxel_format: str = "r8"
+    #: Snap cascade centres to their voxel grid (thesis 3.1). Off only to show why it matters.
+    snap: bool = True
+    #: "compute" or "fragment" implementation of the cone-tracing pass.
+    cone_trace_shader: str = "compute"
+    #: Refuse settings whose cascade textures would exceed this many MB (checked before allocation).
+    memory_budget_mb: float = 4096.0
+
+    @property
+    def bytes_per_voxel(self) -> int:
+        return VOXEL_FORMATS[self.voxel_format]
+
+    def resolved_max_distance(self) -> float:
+        if self.max_distance is not None:
+            return self.max_distance
+        return self.cascade_size * 2.0 ** (self.cascade_count - 1)
+
+
+@dataclass(frozen=True)
+class TimingConfig:
+    """Frame protocol. ``render`` defaults to a short run; the thesis used 110/10/3."""
+
+    frames: int = 5
+    warmup: int = 1
+    repeats: int = 1
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    name: str
+    source: Path
+    camera: CameraConfig
+    light: LightConfig
+    render: RenderConfig = field(default_factory=RenderConfig)
+    objects: tuple[ObjectConfig, ...] = ()
+    cvcts: CvctsConfig = field(default_factory=CvctsConfig)
+    timing: TimingConfig = field(default_factory=TimingConfig)
+    #: The overrides applied on top of the file, as given (for the record).
+    overrides: tuple[str, ...] = ()
+
+
+# --------------------------------------------------------------------------------------------
+# a small validating reader
+
+
+class _Reader:
+    """Reads typed values out of one TOML table, remembering which keys it consumed."""
+
+    def __init__(self, source: Path, prefix: str, table: Mapping[str, Any], overridden: set[str]):
+        self.source = source
+        self.prefix = prefix
+        self.table = table
+        self.overridden = overridden
+        self.used: set[str] = set()
+
+    def key(self, name: str) -> str:
+        return f"{self.prefix}{name}"
+
+    def fail(self, name: str, reason: str) -> ConfigError:
+        key = self.key(name) if name else self.prefix.rstrip(".") or "-"
+        origin = "--set" if key in self.overridden else self.source
+        return ConfigError(origin, key, reason)
+
+    def has(self, name: str) -> bool:
+        return name in self.table
+
+    def raw(self, name: str, default: Any = ..., *, required: bool = False) -> Any:
+        self.used.add(name)
+        if name in self.table:
+            return self.table[name]
+        if required:
+            raise self.fail(name, "missing (required)")
+        return default
+
+    def number(self, name, default=..., *, required=False, positive=False, minimum=None,
+               maximum=None, exclusive_minimum=None) -> float:
+        value = self.raw(name, default, required=required)
+        if value is ...:
+            raise self.fail(name, "missing (required)")
+        if value is None:
+            return None
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(name, f"expected a number, got {_describe(value)}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.fail(name, f"must be finite, got {value}")
+        if positive and not value > 0:
+            raise self.fail(name, f"must be > 0, got {value:g}")
+        if exclusive_minimum is not None and not value > exclusive_minimum:
+            raise self.fail(name, f"must be > {exclusive_minimum:g}, got {value:g}")
+        if minimum is not None and value < minimum:
+            raise self.fail(name, f"must be >= {minimum:g}, got {value:g}")
+        if maximum is not None and value > maximum:
+            raise self.fail(name, f"must be <= {maximum:g}, got {value:g}")
+        return value
+
+    def integer(self, name, default=..., *, minimum=None, maximum=None, power_of_two=False) -> int:
+        value = self.raw(name, default, required=default is ...)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(name, f"expected an integer, got {_describe(value)}")
+        if minimum is not None and value < minimum:
+            raise self.fail(name, f"must be >= {minimum}, got {value}")
+        if maximum is not None and value > maximum:
+            raise self.fail(name, f"must be <= {maximum}, got {value}")
+        if power_of_two and (value <= 0 or value & (value - 1)):
+            raise self.fail(name, f"must be a power of two, got {value}")
+        return value
+
+    def boolean(self, name, default) -> bool:
+        value = self.raw(name, default)
+        if not isinstance(value, bool):
+            raise self.fail(name, f"expected true or false, got {_describe(value)}")
+        return value
+
+    def string(self, name, default=..., *, choices: Sequence[str] | None = None) -> str:
+        value = self.raw(name, default, required=default is ...)
+        if value is None:
+            return None
+        if not isinstance(value, str):
+            raise self.fail(name, f"expected a string, got {_describe(value)}")
+        if choices is not None and value not in choices:
+            raise self.fail(name, f"must be one of {', '.join(map(repr, choices))}, got {value!r}")
+        return value
+
+    def vector(self, name, length, default=..., *, positive=False) -> tuple[float, ...]:
+        if name not in self.table and default is not ...:
+            self.used.add(name)
+            return default
+        value = self.raw(name, default, required=default is ...)
+        if not isinstance(value, list) or len(value) != length:
+            raise self.fail(name, f"expected a list of {length} numbers, got {_describe(value)}")
+        out = []
+        for i, item in enumerate(value):
+            if isinstance(item, bool) or not isinstance(item, (int, float)):
+                raise self.fail(name, f"element {i}: expected a number, got {_describe(item)}")
+            item = float(item)
+            if not math.isfinite(item):
+                raise self.fail(name, f"element {i}: must be finite, got {item}")
+            if positive and not item > 0:
+                raise self.fail(name, f"element {i}: must be > 0, got {item:g}")
+            out.append(item)
+        return tuple(out)
+
+    def finish(self) -> None:
+        unknown = sorted(set(self.table) - self.used)
+        if unknown:
+            raise self.fail(unknown[0], "unknown key" + _did_you_mean(unknown[0], self.used))
+
+
+def _describe(value: Any) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, str):
+        return f"the string {value!r}"
+    if isinstance(value, (int, float)):
+        return f"the number {value!r}"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "a table"
+    return type(value).__name__
+
+
+def _did_you_mean(name: str, known: Iterable[str]) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(name, sorted(known), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _section(root: _Reader, name: str, *, required: bool = False) -> _Reader:
+    table = root.raw(name, {}, required=required)
+    if not isinstance(table, dict):
+        raise root.fail(name, f"expected a table [{name}], got {_describe(table)}")
+    return _Reader(root.source, f"{name}.", table, root.overridden)
+
+
+# --------------------------------------------------------------------------------------------
+# sections
+
+
+def _camera(r: _Reader) -> CameraConfig:
+    position = r.vector("position", 3)
+    target = r.vector("target", 3)
+    up = r.vector("up", 3, (0.0, 1.0, 0.0))
+    fov = r.number("fov_y_deg", 60.0, exclusive_minimum=0.0)
+    if fov >= 180.0:
+        raise r.fail("fov_y_deg", f"must be < 180, got {fov:g}")
+    near = r.number("near", 0.1, positive=True)
+    far = r.number("far", 1000.0, positive=True)
+    if not far > near:
+        raise r.fail("far", f"must be greater than near ({near:g}), got {far:g}")
+    forward = [t - p for t, p in zip(target, position)]
+    if _norm(forward) == 0.0:
+        raise r.fail("target", "equals camera.position: the view direction is undefined")
+    if _norm(up) == 0.0:
+        raise r.fail("up", "has zero length")
+    if _norm(_cross(forward, up)) <= 1e-12 * _norm(forward) * _norm(up):
+        raise r.fail("up", "is parallel to the view direction (target - position)")
+    r.finish()
+    return CameraConfig(position, target, fov, near, far, up)
+
+
+def _light(r: _Reader) -> LightConfig:
+    kind = r.string("type", "directional", choices=LIGHT_TYPES)
+    if kind == "directional":
+        direction = r.vector("direction", 3)
+        length = _norm(direction)
+        if length == 0.0:
+            raise r.fail("direction", "has zero length")
+        if r.has("position"):
+            raise r.fail("position", "only point lights have a position (light.type is 'directional')")
+        r.finish()
+        return LightConfig(kind, tuple(c / length for c in direction), None)
+    position = r.vector("position", 3)
+    if r.has("direction"):
+        raise r.fail("direction", "only directional lights have a direction (light.type is 'point')")
+    r.finish()
+    return LightConfig(kind, None, position)
+
+
+def _render(r: _Reader) -> RenderConfig:
+    width = r.integer("width", 720, minimum=1, maximum=16384)
+    height = r.integer("height", 720, minimum=1, maximum=16384)
+    r.finish()
+    return RenderConfig(width, height)
+
+
+def _object(r: _Reader, folder: Path) -> ObjectConfig:
+    has_mesh, has_primitive = r.has("mesh"), r.has("primitive")
+    if has_mesh == has_primitive:
+        raise r.fail("", "needs exactly one of 'mesh' or 'primitive'")
+    kw: dict[str, Any] = {}
+    if has_mesh:
+        rel = r.string("mesh")
+        if not rel:
+            raise r.fail("mesh", "is empty")
+        kw["mesh"] = (folder / rel).resolve()
+        kw["subdivide"] = r.integer("subdivide", 0, minimum=0, maximum=4)
+    else:
+        primitive = r.string("primitive", choices=PRIMITIVES)
+        kw["primitive"] = primitive
+        if primitive == "plane":
+            kw["size"] = r.vector("size", 2, (1.0, 1.0), positive=True)
+        elif primitive == "box":
+            kw["extents"] = r.vector("extents", 3, (1.0, 1.0, 1.0), positive=True)
+        else:
+            kw["radius"] = r.number("radius", 1.0, positive=True)
+            kw["sphere_subdivisions"] = r.integer("subdivisions", 3, minimum=0, maximum=6)
+    if r.has("fit_size") and r.has("scale"):
+        raise r.fail("scale", "give either 'fit_size' or 'scale', not both")
+    kw["fit_size"] = r.number("fit_size", None, positive=True)
+    scale = r.raw("scale", 1.0)
+    if isinstance(scale, (int, float)) and not isinstance(scale, bool):
+        kw["scale"] = (r.number("scale", 1.0, positive=True),) * 3
+    else:
+        kw["scale"] = r.vector("scale", 3, positive=True)
+    kw["rotate_deg"] = r.vector("rotate_deg", 3, (0.0, 0.0, 0.0))
+    kw["place_on_ground"] = r.boolean("place_on_ground", False)
+    kw["translate"] = r.vector("translate", 3, (0.0, 0.0, 0.0))
+    color = r.vector("color", 3, (0.8, 0.8, 0.8))
+    if any(not 0.0 <= c <= 1.0 for c in color):
+        raise r.fail("color", f"components must lie in [0, 1], got {list(color)}")
+    kw["color"] = color
+    r.finish()
+    return ObjectConfig(**kw)
+
+
+def _cvcts(r: _Reader) -> CvctsConfig:
+    count = r.integer("cascade_count", 3, minimum=1, maximum=MAX_CASCADE_COUNT)
+    size = r.number("cascade_size", 32.0, positive=True)
+    resolution = r.integer("cascade_resolution", 512, minimum=4, power_of_two=True)
+    aperture = r.number("cone_aperture_deg", 3.0, exclusive_minimum=0.0, maximum=90.0)
+    max_distance = r.raw("max_distance", "auto")
+    if max_distance == "auto":
+        max_distance = None
+    else:
+        max_distance = r.number("max_distance", positive=True)
+    step = r.number("step_factor", 0.5, exclusive_minimum=0.0, maximum=4.0)
+    bias = r.number("start_bias_voxels", 2.0, minimum=0.0, maximum=64.0)
+    gain = r.number("occlusion_gain", 1.0, exclusive_minimum=0.0, maximum=128.0)
+    variant = r.string("voxelization", "msaa", choices=VOXELIZATION_VARIANTS)
+    samples = r.integer("msaa_samples", 4, minimum=2, maximum=32, power_of_two=True)
+    fmt = r.string("voxel_format", "r8", choices=tuple(VOXEL_FORMATS))
+    snap = r.boolean("snap", True)
+    shader = r.string("cone_trace_shader", "compute", choices=("compute", "fragment"))
+    budget = r.number("memory_budget_mb", 4096.0, positive=True)
+    total_mb = count * resolution**3 * VOXEL_FORMATS[fmt] / 2**20
+    if total_mb > budget:
+        raise r.fail("cascade_resolution", f"{count} cascades of {resolution}^3 {fmt} need "
+                     f"{total_mb:g} MB, over cvcts.memory_budget_mb = {budget:g}")
+    r.finish()
+    return CvctsConfig(count, size, resolution, aperture, max_distance, step, bias, gain, variant,
+                       samples, fmt, snap, shader, budget)
+
+
+def _timing(r: _Reader) -> TimingConfig:
+    frames = r.integer("frames", 5, minimum=1, maximum=100_000)
+    warmup = r.integer("warmup", 1, minimum=0, maximum=100_000)
+    repeats = r.integer("repeats", 1, minimum=1, maximum=1000)
+    r.finish()
+    return TimingConfig(frames, warmup, repeats)
+
+
+# --------------------------------------------------------------------------------------------
+# entry points
+
+
+def parse_scene_config(data: Mapping[str, Any], source: Path, *, overridden: Iterable[str] = (),
+                       overrides: Sequence[str] = ()) -> SceneConfig:
+    """Validate a parsed TOML document into a :class:`SceneConfig`.
+
+    Parameters
+    ----------
+    data : mapping
+        The TOML document (as ``tomllib`` returns it), overrides already applied.
+    source : Path
+        The scene file; relative mesh paths are resolved against its folder.
+    overridden : iterable of str
+        Dotted keys that came from ``--set``: errors in them name ``--set`` as their source.
+    """
+    source = Path(source)
+    root = _Reader(source, "", data, set(overridden))
+    name = root.string("name")
+    if not name.strip():
+        raise root.fail("name", "is empty")
+    camera = _camera(_section(root, "camera", required=True))
+    light = _light(_section(root, "light", required=True))
+    render = _render(_section(root, "render"))
+    objects_raw = root.raw("objects", required=True)
+    if not isinstance(objects_raw, list) or not objects_raw:
+        raise root.fail("objects", "expected at least one [[objects]] table")
+    objects = []
+    for i, table in enumerate(objects_raw):
+        reader = _Reader(source, f"objects[{i}].", table if isinstance(table, dict) else {},
+                         root.overridden)
+        if not isinstance(table, dict):
+            raise reader.fail("", f"expected a table, got {_describe(table)}")
+        objects.append(_object(reader, source.parent))
+    cvcts = _cvcts(_section(root, "cvcts"))
+    timing = _timing(_section(root, "timing"))
+    root.finish()
+    return SceneConfig(name, source, camera, light, render, tuple(objects), cvcts, timing,
+                       tuple(overrides))
+
+
+def parse_override(text: str) -> tuple[list[str | int], Any]:
+    """Parse ``section.key=value`` (``objects.0.color=[1,0,0]`` for an object).
+
+    The value is read as a TOML value; a bare word that is not valid TOML (``point``) is taken
+    as a string, so ``--set light.type=point`` works without shell quoting.
+    """
+    if "=" not in text:
+        raise ConfigError("--set", text, "expected section.key=value")
+    path_text, value_text = text.split("=", 1)
+    parts = [p.strip() for p in path_text.strip().split(".")]
+    if len(parts) < 2 or any(not p for p in parts):
+        raise ConfigError("--set", path_text.strip() or "-", "expected section.key=value")
+    path: list[str | int] = [int(p) if p.isdigit() else p for p in parts]
+    try:
+        value = tomllib.loads(f"v = {value_text}")["v"]
+    except tomllib.TOMLDecodeError:
+        if not value_text.strip() or any(c in value_text for c in "[]{}\"'=,"):
+            raise ConfigError("--set", path_text.strip(),
+                              f"cannot parse value {value_text!r} as TOML") from None
+        value = value_text.strip()
+    return path, value
+
+
+def _dotted(path: Sequence[str | int]) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else p)
+    return out
+
+
+def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> tuple[dict[str, Any], set[str]]:
+    """Return a copy of ``data`` with each ``section.key=value`` set, and the dotted keys set."""
+    import copy
+
+    data = copy.deepcopy(data)
+    keys = set()
+    for text in overrides:
+        path, value = parse_override(text)
+        node: Any = data
+        for depth, part in enumerate(path[:-1]):
+            where = _dotted(path[: depth + 1])
+            if isinstance(part, int):
+                if not isinstance(node, list) or part >= len(node):
+                    raise ConfigError("--set", where, "no such object")
+                node = node[part]
+            else:
+                if not isinstance(node, dict):
+                    raise ConfigError("--set", where, "is not a table")
+                node = node.setdefault(part, {})
+        last = path[-1]
+        if isinstance(last, int) or not isinstance(node, dict):
+            raise ConfigError("--set", _dotted(path), "cannot set a whole object or list element")
+        node[last] = value
+        keys.add(_dotted(path))
+    return data, keys
+
+
+def load_scene_config(path: str | Path, overrides: Sequence[str] = ()) -> SceneConfig:
+    """Read and validate a scene file, with ``section.key=value`` overrides applied on top."""
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise ConfigError(path, "-", "no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(path, "-", "is a directory, expected a .toml scene file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(path, "-", f"cannot read: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(path, "-", f"invalid TOML: {exc}") from None
+    data, keys = apply_overrides(data, overrides)
+    return parse_scene_config(data, path, overridden=keys, overrides=overrides)
+
+
+def with_cvcts(scene: SceneConfig, **changes: Any) -> SceneConfig:
+    """A copy of ``scene`` with some ``[cvcts]`` settings replaced (no re-validation: internal use)."""
+    return replace(scene, cvcts=replace(scene.cvcts, **changes))
+
+
+def as_dict(obj: Any) -> Any:
+    """Dataclasses, tuples and paths to plain JSON-ready values (for records and summaries)."""
+    if hasattr(obj, "__dataclass_fields__"):
+        return {f.name: as_dict(getattr(obj, f.name)) for f in fields(obj)}
+    if isinstance(obj, (list, tuple)):
+        return [as_dict(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def _norm(v: Sequence[float]) -> float:
+    return math.sqrt(sum(c * c for c in v))
+
+
+def _cross(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def check_against_gl(config: SceneConfig, limits: Mapping[str, Any]) -> None:
+    """Check settings against what the GL driver offers, before anything is allocated.
+
+    ``limits`` holds ``max_3d_texture_size``, ``max_samples`` and ``extensions`` (a mapping of
+    extension name to bool), as :func:`cvcts_eval.gl.context.gl_info` returns them.
+    """
+    cv = config.cvcts
+    src = config.source
+    key = "cvcts."
+    overridden = {o.split("=", 1)[0].strip() for o in config.overrides}
+    origin = lambda k: "--set" if key + k in overridden else src  # noqa: E731
+    if cv.cascade_resolution > int(limits["max_3d_texture_size"]):
+        raise ConfigError(origin("cascade_resolution"), key + "cascade_resolution",
+                          f"{cv.cascade_resolution} exceeds this driver's GL_MAX_3D_TEXTURE_SIZE "
+                          f"{limits['max_3d_texture_size']} ({limits.get('renderer', '?')})")
+    if cv.voxelization == "msaa" and cv.msaa_samples > int(limits["max_samples"]):
+        raise ConfigError(origin("msaa_samples"), key + "msaa_samples",
+                          f"{cv.msaa_samples} exceeds this driver's GL_MAX_SAMPLES "
+                          f"{limits['max_samples']}")
+    if cv.voxelization == "conservative_nv" and not limits["extensions"].get(
+            "GL_NV_conservative_raster"):
+        raise ConfigError(origin("voxelization"), key + "voxelization",
+                          "'conservative_nv' needs GL_NV_conservative_raster, which "
+                          f"{limits.get('renderer', 'this driver')} lacks; use 'conservative'")
+    for axis, size in (("width", config.render.width), ("height", config.render.height)):
+        if size > int(limits["max_texture_size"]):
+            raise ConfigError(origin(axis), f"render.{axis}", f"{size} exceeds this driver's "
+                              f"GL_MAX_TEXTURE_SIZE {limits['max_texture_size']}")

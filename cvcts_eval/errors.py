@@ -1,0 +1,59 @@
+"""One error family for everything a user can get wrong.
+
+Every error names where the problem is (a file, or ``--set`` for a command-line override), which
+key, and why, so the CLI can print ``error: FILE: KEY: reason`` on one line and exit with status 2.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = [
+    "CvctsError",
+    "ConfigError",
+    "MeshError",
+    "GLUnavailableError",
+    "GLResourceError",
+    "ArrayValidationError",
+]
+
+
+class CvctsError(Exception):
+    """Base of every error cvcts_eval raises on bad input or a missing capability.
+
+    Parameters
+    ----------
+    source : str or Path
+        The file (or ``"--set"``, ``"<gl>"``, ...) the problem comes from.
+    key : str
+        The dotted key inside it (``"cvcts.cascade_resolution"``, ``"objects[0].mesh"``), or
+        ``"-"`` when the problem concerns the whole source.
+    reason : str
+        What is wrong, in one line.
+    """
+
+    def __init__(self, source: str | Path, key: str, reason: str):
+        self.source = str(source)
+        self.key = key
+        self.reason = " ".join(str(reason).split())  # one line, always
+        super().__init__(f"{self.source}: {self.key}: {self.reason}")
+
+
+class ConfigError(CvctsError):
+    """A scene file or override is malformed, has an unknown key, a wrong type or a bad value."""
+
+
+class MeshError(ConfigError):
+    """A mesh file is missing, unreadable, truncated, empty or holds invalid geometry."""
+
+
+class GLUnavailableError(CvctsError):
+    """No OpenGL 4.5 core context could be created (missing libEGL, driver, or GL version)."""
+
+
+class GLResourceError(CvctsError):
+    """The GL driver refused an allocation or reported an error after a GL call."""
+
+
+class ArrayValidationError(CvctsError):
+    """An array handed to Embree or GL has the wrong shape, dtype, layout or non-finite values."""

@@ -1,0 +1,143 @@
+"""Cone-traced shadows and shading (thesis 3.3, 3.4). Shaders: ``shaders/cone_trace_comp.glsl``,
+``shaders/cone_trace_frag.glsl`` and their shared ``shaders/include/cone_trace.glsl``.
+
+Reads: the G-buffer textures, the cascade textures and the frame's cascades, the light. Writes:
+``shadow`` (R32F: 0 lit .. 1 shadowed, -1 where no geometry), ``image`` (RGBA8, shaded),
+``samples`` (RGBA32F: samples taken in cascades 1-3 and in all), ``ray`` (RG32F: distance
+travelled, cascade of the first sample).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .context import check_error
+from .program import load_compute, load_program
+
+__all__ = ["ConeTraceSettings", "ConeTracePass", "BACKGROUND"]
+
+BACKGROUND = (0.55, 0.68, 0.85)
+_MAX_CASCADES = 8
+_GBUFFER_UNITS = {"gbuffer_position": 0, "gbuffer_normal": 1, "gbuffer_albedo": 2}
+_CASCADE_UNIT0 = 3
+
+
+@dataclass(frozen=True)
+class ConeTraceSettings:
+    width: int
+    height: int
+    cone_aperture_deg: float = 3.0
+    max_distance: float = 128.0
+    step_factor: float = 0.5
+    start_bias_voxels: float = 2.0
+    occlusion_gain: float = 1.0
+    shader: str = "compute"
+
+
+class ConeTracePass:
+    reads = ("position", "normal", "albedo", "cascade textures", "cascades", "light")
+    writes = ("shadow", "image", "samples", "ray")
+
+    def __init__(self, ctx, settings: ConeTraceSettings):
+        import moderngl
+
+        self.ctx, self.settings = ctx, settings
+        size = (settings.width, settings.height)
+        self.shadow = ctx.texture(size, 1, dtype="f4")
+        self.image = ctx.texture(size, 4, dtype="f1")
+        self.samples = ctx.texture(size, 4, dtype="f4")
+        self.ray = ctx.texture(size, 2, dtype="f4")
+        self.outputs = {"shadow": self.shadow, "image": self.image, "samples": self.samples,
+                        "ray": self.ray}
+        for tex in self.outputs.values():
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        if settings.shader == "compute":
+            self.program = load_compute(ctx, "cone_trace_comp.glsl")
+            self.fbo = None
+            self.vao = None
+        else:
+            self.program = load_program(ctx, "cone_trace_frag.glsl")
+            self.fbo = ctx.framebuffer(list(self.outputs.values()))
+            self.vao = ctx.vertex_array(self.program, [])
+        check_error(ctx, "cone-tracing allocation")
+        p = self.program
+        _set(p, "cone_tan_half", math.tan(math.radians(settings.cone_aperture_deg) / 2.0))
+        _set(p, "max_distance", settings.max_distance)
+        _set(p, "step_factor", settings.step_factor)
+        _set(p, "start_bias", settings.start_bias_voxels)
+        _set(p, "occlusion_gain", settings.occlusion_gain)
+        _set(p, "background", BACKGROUND)
+        for name, unit in _GBUFFER_UNITS.items():
+            _set(p, name, unit)
+        for i in range(_MAX_CASCADES):
+            _set(p, f"cascade{i}", _CASCADE_UNIT0 + i)
+
+    def run(self, gbuffer_textures, cascade_textures, cascades, origin, light) -> None:
+        import moderngl
+
+        ctx, p = self.ctx, self.program
+        origin = np.asarray(origin, dtype=np.float64)
+        count = len(cascades)
+        mins = np.zeros((_MAX_CASCADES, 3), np.float32)
+        sizes = np.ones(_MAX_CASCADES, np.float32)
+        voxels = np.ones(_MAX_CASCADES, np.float32)
+        for c in cascades:
+            mins[c.index] = c.box_min - origin  # float64, then float32
+            sizes[c.index], voxels[c.index] = c.size, c.voxel_size
+        _set(p, "cascade_count", count)
+        p["cascade_min"].write(mins.tobytes())
+        p["cascade_size"].write(sizes.tobytes())
+        p["cascade_voxel"].write(voxels.tobytes())
+        if light.type == "point":
+            _set(p, "light_is_point", 1)
+            _set(p, "light_vector", tuple(np.float32(np.asarray(light.position) - origin).tolist()))
+        else:
+            _set(p, "light_is_point", 0)
+            _set(p, "light_vector", tuple(float(c) for c in light.direction))
+        for name, unit in _GBUFFER_UNITS.items():
+            gbuffer_textures[name.removeprefix("gbuffer_")].use(unit)
+        for i in range(_MAX_CASCADES):  # unused units get cascade 0: never sampled
+            cascade_textures[min(i, count - 1)].use(_CASCADE_UNIT0 + i)
+        if self.fbo is None:
+            for unit, tex in enumerate(self.outputs.values()):
+                tex.bind_to_image(unit, read=False, write=True)
+            w, h = self.settings.width, self.settings.height
+            p.run((w + 7) // 8, (h + 7) // 8, 1)
+            ctx.memory_barrier(moderngl.TEXTURE_FETCH_BARRIER_BIT
+                               | moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT
+                               | moderngl.TEXTURE_UPDATE_BARRIER_BIT)
+        else:
+            self.fbo.use()
+            ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
+            self.vao.render(moderngl.TRIANGLES, vertices=3)
+
+    def read(self) -> dict[str, np.ndarray]:
+        """Read back once; row 0 is the top of the image."""
+        w, h = self.settings.width, self.settings.height
+        shadow = np.frombuffer(self.shadow.read(), np.float32).reshape(h, w)[::-1]
+        image = np.frombuffer(self.image.read(), np.uint8).reshape(h, w, 4)[::-1]
+        samples = np.frombuffer(self.samples.read(), np.float32).reshape(h, w, 4)[::-1]
+        ray = np.frombuffer(self.ray.read(), np.float32).reshape(h, w, 2)[::-1]
+        covered = shadow >= 0
+        return {
+            "shadow": np.ascontiguousarray(np.where(covered, shadow, np.nan).astype(np.float32)),
+            "image": np.ascontiguousarray(image[..., :3]),
+            "samples": np.ascontiguousarray(samples),
+            "ray_distance": np.ascontiguousarray(np.where(covered, ray[..., 0], np.nan)),
+            "cascade_index": np.ascontiguousarray(np.where(covered, ray[..., 1], -1)
+                                                  .round().astype(np.int8)),
+        }
+
+    def release(self):
+        for obj in (self.program, self.fbo, self.vao, *self.outputs.values()):
+            if obj is not None:
+                obj.release()
+
+
+def _set(program, name, value):
+    """Set a uniform the program uses; the GLSL compiler drops unused ones, which is fine."""
+    if name in program:
+        program[name].value = value

@@ -1,0 +1,95 @@
+"""The one place that creates the OpenGL context: standalone moderngl, EGL, OpenGL 4.5 core.
+
+Works on Mesa llvmpipe (CPU, CI) and on NVIDIA's EGL driver. moderngl does not raise on a bad
+allocation (it sets ``ctx.error``), so :func:`check_error` is called after every allocation.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+
+from ..errors import GLResourceError, GLUnavailableError
+
+__all__ = ["get_context", "check_error", "gl_info", "is_software_renderer", "REQUIRED_VERSION"]
+
+REQUIRED_VERSION = 450
+#: Extensions that change what the passes can do.
+EXTENSIONS_OF_INTEREST = (
+    "GL_NV_conservative_raster",
+    "GL_NV_conservative_raster_dilate",
+    "GL_INTEL_conservative_rasterization",
+    "GL_ARB_clear_texture",
+    "GL_ARB_shader_image_load_store",
+    "GL_ARB_compute_shader",
+    "GL_ARB_timer_query",
+)
+
+_CONTEXT = None
+
+_INSTALL_HINT = ("install Mesa's EGL and drivers (Debian/Ubuntu: apt-get install -y libegl1 "
+                 "libegl-mesa0 libgl1-mesa-dri libgles2) or an NVIDIA driver with EGL")
+
+
+def get_context():
+    """The process's GL context, created on first use.
+
+    Raises
+    ------
+    GLUnavailableError
+        If moderngl, libEGL or a driver is missing, or the driver offers less than OpenGL 4.5.
+    """
+    global _CONTEXT
+    if _CONTEXT is not None:
+        return _CONTEXT
+    try:
+        import moderngl
+    except ImportError as exc:  # pragma: no cover - a dependency of the package
+        raise GLUnavailableError("<gl>", "moderngl", f"cannot import moderngl: {exc}") from None
+    try:
+        ctx = moderngl.create_context(standalone=True, backend="egl")
+    except Exception as exc:
+        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        what = "libEGL" if re.search(r"egl", message, re.I) else "an EGL driver"
+        raise GLUnavailableError("<gl>", "context", f"cannot create an OpenGL context through EGL "
+                                 f"({message}); {what} is missing: {_INSTALL_HINT}") from None
+    if ctx.version_code < REQUIRED_VERSION:
+        version = ctx.info.get("GL_VERSION", "?")
+        ctx.release()
+        raise GLUnavailableError("<gl>", "context", f"OpenGL {REQUIRED_VERSION // 100}."
+                                 f"{REQUIRED_VERSION % 100 // 10} core is required, the driver "
+                                 f"offers {version}: {_INSTALL_HINT}")
+    _CONTEXT = ctx
+    return ctx
+
+
+def check_error(ctx, what: str) -> None:
+    """Raise :class:`GLResourceError` if the GL error flag is set (``what`` names the call)."""
+    error = ctx.error
+    if error != "GL_NO_ERROR":
+        raise GLResourceError("<gl>", what, f"{error} (renderer {ctx.info.get('GL_RENDERER')})")
+
+
+def is_software_renderer(renderer: str) -> bool:
+    """True for CPU rasterizers, whose timer queries are meaningless."""
+    return bool(re.search(r"llvmpipe|softpipe|swrast|software|lavapipe", renderer, re.I))
+
+
+def gl_info(ctx=None) -> dict:
+    """What the driver is and offers: renderer, version, limits and the extensions that matter."""
+    ctx = ctx or get_context()
+    info = ctx.info
+    extensions = set(ctx.extensions)
+    renderer = info.get("GL_RENDERER", "")
+    return {
+        "renderer": renderer,
+        "vendor": info.get("GL_VENDOR", ""),
+        "version": info.get("GL_VERSION", ""),
+        "version_code": ctx.version_code,
+        "max_3d_texture_size": int(info["GL_MAX_3D_TEXTURE_SIZE"]),
+        "max_texture_size": int(info["GL_MAX_TEXTURE_SIZE"]),
+        "max_samples": int(ctx.max_samples),
+        "software_renderer": is_software_renderer(renderer),
+        "extensions": {name: name in extensions for name in EXTENSIONS_OF_INTEREST},
+        "egl_vendor_file": os.environ.get("__EGL_VENDOR_LIBRARY_FILENAMES"),
+    }

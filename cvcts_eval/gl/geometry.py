@@ -1,0 +1,96 @@
+"""Scene geometry on the GPU: float32 vertex data relative to the render origin.
+
+The origin is subtracted in float64 on the CPU (precision is designed: float32 world coordinates
+far from the origin change the voxelization), and every array is validated before GL sees it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ArrayValidationError
+from .context import check_error
+
+__all__ = ["SceneBuffers", "validated_float32"]
+
+
+def validated_float32(name: str, array, shape_tail: tuple[int, ...]) -> np.ndarray:
+    """``array`` as a C-contiguous float32 array of shape (n, *shape_tail), all finite."""
+    a = np.asarray(array)
+    if a.ndim != 1 + len(shape_tail) or a.shape[1:] != shape_tail:
+        raise ArrayValidationError("<gl>", name, f"expected shape (n, {', '.join(map(str, shape_tail))}), "
+                                                 f"got {a.shape}")
+    a = np.ascontiguousarray(a, dtype=np.float32)
+    if not np.isfinite(a).all():
+        raise ArrayValidationError("<gl>", name, f"{int((~np.isfinite(a)).sum())} non-finite values "
+                                                 "(after conversion to float32)")
+    return a
+
+
+@dataclass
+class ObjectRange:
+    label: str
+    first: int        # first index in the index buffer
+    count: int        # number of indices
+    bounds: np.ndarray  # (2, 3) float64 world-space box
+
+
+class SceneBuffers:
+    """Vertex and index buffers of a whole scene, positions relative to ``origin``.
+
+    Attributes
+    ----------
+    origin : (3,) float64
+        The render origin; every GPU-side position is relative to it.
+    vbo : moderngl.Buffer
+        Interleaved position (3f), normal (3f), colour (3f).
+    ibo : moderngl.Buffer
+        uint32 triangle indices.
+    objects : list of ObjectRange
+        Per-object index ranges, for per-object draws and culling.
+    """
+
+    def __init__(self, ctx, scene, origin=None):
+        self.ctx = ctx
+        self.origin = np.asarray(scene.render_origin if origin is None else origin, dtype=np.float64)
+        positions = validated_float32("vertices", scene.vertices - self.origin, (3,))
+        normals = validated_float32("normals", np.concatenate([o.normals for o in scene.objects]), (3,))
+        colors = validated_float32("colors", np.concatenate(
+            [np.broadcast_to(o.color, o.vertices.shape) for o in scene.objects]), (3,))
+        faces = np.ascontiguousarray(scene.faces, dtype=np.uint32)
+        if faces.size and int(faces.max()) >= len(positions):
+            raise ArrayValidationError("<gl>", "faces", "index out of range")
+        self.vertex_count = len(positions)
+        self.index_count = faces.size
+        self.vbo = ctx.buffer(np.hstack([positions, normals, colors]).astype(np.float32).tobytes())
+        self.ibo = ctx.buffer(faces.tobytes())
+        check_error(ctx, "scene buffers")
+        self.objects = []
+        first = 0
+        for obj in scene.objects:
+            count = obj.faces.size
+            self.objects.append(ObjectRange(obj.label, first, count,
+                                            np.stack([obj.vertices.min(0), obj.vertices.max(0)])))
+            first += count
+
+    def vertex_array(self, program, *, with_normal=True, with_color=True):
+        """A VAO binding what ``program`` reads (attributes it lacks are skipped)."""
+        layout = [("in_position", "3f"), ("in_normal", "3f"), ("in_color", "3f")]
+        members = set(program)
+        fmt, names = [], []
+        for name, kind in layout:
+            keep = name in members and (name != "in_normal" or with_normal) and (
+                name != "in_color" or with_color)
+            fmt.append(kind if keep else "12x")
+            if keep:
+                names.append(name)
+        vao = self.ctx.vertex_array(program, [(self.vbo, " ".join(fmt), *names)], self.ibo,
+                                    index_element_size=4)
+        check_error(self.ctx, "vertex array")
+        return vao
+
+    def release(self):
+        self.vbo.release()
+        self.ibo.release()

@@ -1,0 +1,59 @@
+"""GPU timer queries around each pass, per frame, with implausible results rejected.
+
+A GL_TIME_ELAPSED query measures the GPU time between its begin and end. Results that cannot be
+real (0, 2^32 ns or more — llvmpipe's first query returned exactly 2^32 — or over 10 s) are
+recorded as ``None`` and left out of every mean, never averaged.
+"""
+
+from __future__ import annotations
+
+import time
+from contextlib import contextmanager
+
+__all__ = ["PassTimer", "plausible_ns", "PASSES"]
+
+#: The thesis's per-pass figures (section 4), in the order the passes run.
+PASSES = ("voxelization", "deferred_rendering", "cone_tracing")
+_MAX_PLAUSIBLE_NS = 10_000_000_000
+
+
+def plausible_ns(ns) -> bool:
+    return ns is not None and 0 < ns < min(2**32 - 1, _MAX_PLAUSIBLE_NS)
+
+
+class PassTimer:
+    """One timer query per pass, reused every frame."""
+
+    def __init__(self, ctx, passes=PASSES):
+        self.ctx = ctx
+        self.queries = {name: ctx.query(time=True) for name in passes}
+
+    @contextmanager
+    def measure(self, name: str):
+        with self.queries[name]:
+            yield
+
+    def frame(self, run_passes) -> dict:
+        """Run one frame (``run_passes(timer)``), finish the GPU, return its five figures in ms.
+
+        ``total_draw_cpu_ms`` is the wall time of the whole frame with the GPU finished;
+        ``total_draw_gpu_ms`` the sum of the pass times (None if any pass time was rejected).
+        """
+        start = time.perf_counter()
+        run_passes(self)
+        self.ctx.finish()
+        cpu_ms = (time.perf_counter() - start) * 1e3
+        record = {}
+        for name, query in self.queries.items():
+            ns = query.elapsed
+            record[f"{name}_ms"] = ns / 1e6 if plausible_ns(ns) else None
+        parts = [record[f"{n}_ms"] for n in self.queries]
+        record["total_draw_gpu_ms"] = None if None in parts else sum(parts)
+        record["total_draw_cpu_ms"] = cpu_ms
+        return record
+
+    def release(self):
+        for q in self.queries.values():
+            release = getattr(q, "release", None)
+            if release is not None:
+                release()

@@ -1,0 +1,116 @@
+"""Voxelization of every cascade (thesis 3.1, 3.4). Shaders: ``shaders/voxelize.glsl``.
+
+Reads: the scene buffers and the frame's cascades (from :mod:`cvcts_eval.cascades`). Writes: one
+3D occupancy texture per cascade (GL_R8: 0 empty, 1 occupied), cleared every frame with
+glClearTexImage as the thesis does, then filled with image stores. The orthographic projection of
+the cascade box and the choice of the dominant axis happen in the geometry shader; the cascade's
+box minimum relative to the render origin is computed in float64 on the CPU.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import VOXELIZATION_VARIANTS
+from .context import check_error
+from .program import load_program
+from .raw import GL_CONSERVATIVE_RASTERIZATION_NV, clear_texture, set_capability
+
+__all__ = ["VoxelizeSettings", "VoxelizePass"]
+
+_GL_R8 = 0x8229
+
+
+@dataclass(frozen=True)
+class VoxelizeSettings:
+    resolution: int
+    cascade_count: int
+    variant: str = "msaa"
+    msaa_samples: int = 4
+    voxel_format: str = "r8"
+    #: Draw only the objects whose bounds touch the cascade box (thesis future work: "skip
+    #: models outside a cascade"); the geometry shader also drops triangles outside it.
+    cull_objects: bool = True
+
+
+class VoxelizePass:
+    reads = ("scene buffers", "cascades")
+    writes = ("cascade textures",)
+
+    def __init__(self, ctx, buffers, settings: VoxelizeSettings):
+        import moderngl
+
+        if settings.variant not in VOXELIZATION_VARIANTS:
+            raise ValueError(f"unknown voxelization variant {settings.variant!r}")
+        self.ctx, self.buffers, self.settings = ctx, buffers, settings
+        r = settings.resolution
+        variant_id = VOXELIZATION_VARIANTS.index(settings.variant)
+        self.program = load_program(ctx, "voxelize.glsl", {"VARIANT": variant_id})
+        self.vao = buffers.vertex_array(self.program, with_normal=False, with_color=False)
+        self.textures = []
+        for _ in range(settings.cascade_count):
+            tex = ctx.texture3d((r, r, r), 1, dtype="f1")
+            check_error(ctx, f"3D texture {r}^3 R8")
+            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)  # hardware trilinear for cone tracing
+            tex.repeat_x = tex.repeat_y = tex.repeat_z = False
+            self.textures.append(tex)
+        samples = settings.msaa_samples if settings.variant == "msaa" else 0
+        self.fbo = ctx.empty_framebuffer((r, r), samples=samples)
+        check_error(ctx, "voxelization framebuffer")
+        self.program["resolution"].value = r
+        self.culled = [0] * settings.cascade_count
+
+    def run(self, cascades, origin) -> None:
+        """Clear and voxelize every cascade of this frame."""
+        import moderngl
+
+        ctx = self.ctx
+        origin = np.asarray(origin, dtype=np.float64)
+        self.fbo.use()
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        nv = self.settings.variant == "conservative_nv"
+        if nv:
+            set_capability(GL_CONSERVATIVE_RASTERIZATION_NV, True)
+        try:
+            for cascade, tex in zip(cascades, self.textures):
+                clear_texture(tex)
+                ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT
+                                   | moderngl.TEXTURE_UPDATE_BARRIER_BIT)
+                tex.bind_to_image(0, read=False, write=True, format=_GL_R8)
+                offset = cascade.box_min - origin  # float64, then float32
+                self.program["grid_offset"].value = tuple(np.float32(offset).tolist())
+                self.program["grid_scale"].value = 1.0 / cascade.voxel_size
+                self.program["voxels"].value = 0
+                self._draw(cascade)
+        finally:
+            if nv:
+                set_capability(GL_CONSERVATIVE_RASTERIZATION_NV, False)
+        ctx.memory_barrier(moderngl.TEXTURE_FETCH_BARRIER_BIT
+                           | moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
+
+    def _draw(self, cascade) -> None:
+        import moderngl
+
+        if not self.settings.cull_objects:
+            self.vao.render(moderngl.TRIANGLES)
+            return
+        lo, hi = cascade.box_min, cascade.box_max
+        culled = 0
+        for obj in self.buffers.objects:
+            if np.any(obj.bounds[0] > hi) or np.any(obj.bounds[1] < lo):
+                culled += 1
+                continue
+            self.vao.render(moderngl.TRIANGLES, vertices=obj.count, first=obj.first)
+        self.culled[cascade.index] = culled
+
+    def read(self, index: int) -> np.ndarray:
+        """(R, R, R) bool occupancy of one cascade, indexed [x, y, z] (a GPU-to-CPU copy)."""
+        r = self.settings.resolution
+        data = np.frombuffer(self.textures[index].read(), dtype=np.uint8).reshape(r, r, r)
+        return np.ascontiguousarray(data.transpose(2, 1, 0) > 0)
+
+    def release(self):
+        for obj in (self.vao, self.fbo, self.program, *self.textures):
+            obj.release()

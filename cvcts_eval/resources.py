@@ -1,0 +1,36 @@
+"""Where the project's data files are at run time, in a checkout and in an installed wheel."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from .errors import CvctsError
+
+__all__ = ["shader_dir", "project_root"]
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def project_root() -> Path | None:
+    """The checkout's root (the folder holding pyproject.toml and shaders/), or None if installed."""
+    root = _PACKAGE.parent
+    return root if (root / "pyproject.toml").is_file() and (root / "shaders").is_dir() else None
+
+
+def shader_dir() -> Path:
+    """The folder of GLSL sources.
+
+    Looked up in order: ``$CVCTS_SHADER_DIR``; the checkout's top-level ``shaders/``; the copy a
+    wheel carries inside the package (``cvcts_eval/shaders/``, see pyproject.toml).
+    """
+    override = os.environ.get("CVCTS_SHADER_DIR")
+    candidates = [Path(override)] if override else []
+    root = project_root()
+    if root is not None:
+        candidates.append(root / "shaders")
+    candidates.append(_PACKAGE / "shaders")
+    for folder in candidates:
+        if folder.is_dir():
+            return folder
+    raise CvctsError(candidates[0], "-", "shader folder not found (broken install?)")

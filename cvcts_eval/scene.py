@@ -1,0 +1,307 @@
+"""Scene geometry: meshes and primitives, loaded and placed in float64, validated.
+
+Every vertex stays float64 here. Conversion to float32 happens only in the GL and Embree layers,
+after subtracting an origin near the geometry (see :func:`Scene.render_origin`).
+
+trimesh is the loader, but it is not trusted to report damage: it silently drops faces whose
+vertices are NaN when processing, loads some truncated PLY files as zero faces and raises
+``ValueError`` for a missing file. So PLY headers are read here first (declared counts and, for
+binary files, the minimum byte size they imply) and every loaded array is checked.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .config import ObjectConfig, SceneConfig, load_scene_config
+from .errors import MeshError
+
+__all__ = ["SceneObject", "Scene", "load_scene", "build_scene", "rotation_matrix_deg",
+           "read_ply_header", "load_mesh_file"]
+
+MESH_SUFFIXES = (".ply", ".obj", ".stl", ".off", ".glb", ".gltf")
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """One placed object.
+
+    Attributes
+    ----------
+    label : str
+    vertices : (n, 3) float64, world space
+    faces : (m, 3) int32, counter-clockwise seen from outside
+    normals : (n, 3) float64, unit vertex normals (flat objects carry unshared vertices)
+    color : (3,) float
+    """
+
+    label: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    normals: np.ndarray
+    color: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A validated scene: its configuration and its placed geometry."""
+
+    config: SceneConfig
+    objects: tuple[SceneObject, ...]
+
+    @functools.cached_property
+    def vertices(self) -> np.ndarray:
+        """(n, 3) float64 world-space vertices of all objects."""
+        return _frozen(np.concatenate([o.vertices for o in self.objects]))
+
+    @functools.cached_property
+    def faces(self) -> np.ndarray:
+        """(m, 3) int32 faces of all objects, indexing :attr:`vertices`."""
+        offsets = np.cumsum([0] + [len(o.vertices) for o in self.objects[:-1]])
+        return _frozen(np.concatenate([o.faces + off for o, off in zip(self.objects, offsets)])
+                       .astype(np.int32))
+
+    @property
+    def triangle_count(self) -> int:
+        return int(sum(len(o.faces) for o in self.objects))
+
+    @property
+    def vertex_count(self) -> int:
+        return int(sum(len(o.vertices) for o in self.objects))
+
+    @functools.cached_property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) float64: the min and max corner of all geometry."""
+        v = self.vertices
+        return _frozen(np.stack([v.min(axis=0), v.max(axis=0)]))
+
+    @functools.cached_property
+    def render_origin(self) -> np.ndarray:
+        """(3,) float64 origin subtracted (in float64) before anything becomes float32.
+
+        The centre of the geometry's bounding box, rounded to a multiple of a power of two near
+        1/1024 of the scene's extent, so that translating the whole scene by a round amount
+        translates the origin by exactly the same amount.
+        """
+        lo, hi = self.bounds
+        extent = float(np.max(hi - lo)) or 1.0
+        quantum = 2.0 ** math.floor(math.log2(extent / 1024.0))
+        return _frozen(np.round((lo + hi) * 0.5 / quantum) * quantum)
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.flags.writeable = False
+    return a
+
+
+# --------------------------------------------------------------------------------------------
+# mesh files
+
+_PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2,
+              "int16": 2, "uint16": 2, "int": 4, "uint": 4, "int32": 4, "uint32": 4,
+              "float": 4, "float32": 4, "double": 8, "float64": 8}
+
+
+def read_ply_header(path: Path, data: bytes) -> dict:
+    """Parse a PLY header: format, elements with counts and properties, header byte length.
+
+    Raises :class:`MeshError` for anything that is not a well-formed PLY header.
+    """
+    if not data.startswith(b"ply"):
+        raise MeshError(path, "-", "not a PLY file (no 'ply' magic)")
+    end = data.find(b"end_header")
+    if end < 0:
+        raise MeshError(path, "-", "truncated PLY header (no end_header)")
+    header_end = data.find(b"\n", end) + 1 or len(data)
+    lines = data[:end].decode("ascii", errors="replace").splitlines()
+    fmt, elements = None, []
+    for line in lines[1:]:
+        words = line.split()
+        if not words or words[0] in ("comment", "obj_info"):
+            continue
+        if words[0] == "format" and len(words) >= 2:
+            fmt = words[1]
+        elif words[0] == "element" and len(words) == 3 and re.fullmatch(r"\d+", words[2]):
+            elements.append({"name": words[1], "count": int(words[2]), "properties": []})
+        elif words[0] == "property" and elements:
+            elements[-1]["properties"].append(words[1:])
+        else:
+            raise MeshError(path, "-", f"malformed PLY header line {line!r}")
+    if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
+        raise MeshError(path, "-", f"unknown PLY format {fmt!r}")
+    return {"format": fmt, "elements": elements, "header_bytes": header_end}
+
+
+def _check_ply_size(path: Path, data: bytes, header: dict) -> tuple[int, int]:
+    """Check that the body can hold what the header declares; return (vertices, faces) declared."""
+    counts = {e["name"]: e["count"] for e in header["elements"]}
+    nv, nf = counts.get("vertex", 0), counts.get("face", 0)
+    body = len(data) - header["header_bytes"]
+    if header["format"] == "ascii":
+        rows = sum(1 for line in data[header["header_bytes"]:].splitlines() if line.strip())
+        need = sum(e["count"] for e in header["elements"])
+        if rows < need:
+            raise MeshError(path, "-", f"truncated PLY: header declares {need} data rows, the file "
+                                       f"has {rows}")
+        return nv, nf
+    need = 0
+    for e in header["elements"]:
+        row = 0
+        for prop in e["properties"]:
+            if prop[0] == "list":  # a list row holds at least its count and, for faces, 3 items
+                if len(prop) < 4 or prop[1] not in _PLY_SIZES or prop[2] not in _PLY_SIZES:
+                    raise MeshError(path, "-", f"malformed PLY list property {' '.join(prop)!r}")
+                row += _PLY_SIZES[prop[1]] + (3 if e["name"] == "face" else 0) * _PLY_SIZES[prop[2]]
+            elif prop[0] in _PLY_SIZES:
+                row += _PLY_SIZES[prop[0]]
+            else:
+                raise MeshError(path, "-", f"unknown PLY property type {prop[0]!r}")
+        need += row * e["count"]
+    if body < need:
+        raise MeshError(path, "-", f"truncated PLY: header declares {nv} vertices and {nf} faces "
+                                   f"({need} bytes at least), the body has {body} bytes")
+    return nv, nf
+
+
+def load_mesh_file(path: Path, key: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
+    """Load a triangle mesh as ``(vertices (n, 3) float64, faces (m, 3) int64)``, validated."""
+    import trimesh
+
+    path = Path(path)
+    if path.suffix.lower() not in MESH_SUFFIXES:
+        raise MeshError(path, key, f"unsupported mesh format {path.suffix!r} "
+                                   f"(supported: {', '.join(MESH_SUFFIXES)})")
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise MeshError(path, key, "mesh file not found") from None
+    except OSError as exc:
+        raise MeshError(path, key, f"cannot read mesh file: {exc.strerror or exc}") from None
+    declared = None
+    if path.suffix.lower() == ".ply":
+        declared = _check_ply_size(path, data, read_ply_header(path, data))
+    try:
+        import io
+
+        mesh = trimesh.load(io.BytesIO(data), file_type=path.suffix.lower()[1:], force="mesh",
+                            process=False)
+    except Exception as exc:  # trimesh raises many types for damaged files
+        raise MeshError(path, key, f"cannot parse mesh: {type(exc).__name__}: {exc}") from None
+    vertices = np.asarray(getattr(mesh, "vertices", np.empty((0, 3))), dtype=np.float64)
+    faces = np.asarray(getattr(mesh, "faces", np.empty((0, 3))), dtype=np.int64)
+    if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
+        raise MeshError(path, key, "mesh has no triangles")
+    if declared is not None and len(faces) < declared[1]:
+        raise MeshError(path, key, f"header declares {declared[1]} faces but only {len(faces)} "
+                                   "loaded (truncated or dropped faces)")
+    if declared is not None and len(vertices) != declared[0]:
+        raise MeshError(path, key, f"header declares {declared[0]} vertices but {len(vertices)} "
+                                   "loaded")
+    bad = ~np.isfinite(vertices).all(axis=1)
+    if bad.any():
+        raise MeshError(path, key, f"{int(bad.sum())} vertices are not finite (first: vertex "
+                                   f"{int(np.argmax(bad))})")
+    out = (faces < 0) | (faces >= len(vertices))
+    if out.any():
+        row = int(np.argmax(out.any(axis=1)))
+        raise MeshError(path, key, f"face {row} indexes vertex {int(faces[out][0])}, outside "
+                                   f"0..{len(vertices) - 1}")
+    return vertices, faces
+
+
+# --------------------------------------------------------------------------------------------
+# placing objects
+
+
+def rotation_matrix_deg(angles_deg) -> np.ndarray:
+    """R = Rz @ Ry @ Rx for rotations about world X, then Y, then Z (degrees)."""
+    ax, ay, az = np.radians(np.asarray(angles_deg, dtype=np.float64))
+    cx, sx, cy, sy, cz, sz = np.cos(ax), np.sin(ax), np.cos(ay), np.sin(ay), np.cos(az), np.sin(az)
+    rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def _primitive(obj: ObjectConfig) -> tuple[np.ndarray, np.ndarray, bool]:
+    """(vertices, faces, smooth) of a primitive in its own frame."""
+    import trimesh
+
+    if obj.primitive == "plane":
+        hx, hz = obj.size[0] / 2.0, obj.size[1] / 2.0
+        v = np.array([[-hx, 0, -hz], [hx, 0, -hz], [hx, 0, hz], [-hx, 0, hz]], dtype=np.float64)
+        return v, np.array([[0, 2, 1], [0, 3, 2]], dtype=np.int64), False
+    if obj.primitive == "box":
+        box = trimesh.creation.box(extents=obj.extents)
+        return np.asarray(box.vertices, np.float64), np.asarray(box.faces, np.int64), False
+    sphere = trimesh.creation.icosphere(subdivisions=obj.sphere_subdivisions, radius=obj.radius)
+    return np.asarray(sphere.vertices, np.float64), np.asarray(sphere.faces, np.int64), True
+
+
+def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals; vertices on degenerate fans get their face's normal."""
+    tri = vertices[faces]
+    face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # length = 2 * area
+    normals = np.zeros_like(vertices)
+    for corner in range(3):
+        np.add.at(normals, faces[:, corner], face_n)
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    fallback = np.array([0.0, 1.0, 0.0])
+    return np.where(length > 0, normals / np.where(length > 0, length, 1.0), fallback)
+
+
+def _unshare(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Give every face its own three vertices (for flat shading through vertex normals)."""
+    return vertices[faces].reshape(-1, 3), np.arange(faces.size, dtype=np.int64).reshape(-1, 3)
+
+
+def place_object(obj: ObjectConfig, source: Path, index: int) -> SceneObject:
+    key = f"objects[{index}].mesh"
+    if obj.mesh is not None:
+        vertices, faces = load_mesh_file(obj.mesh, key)
+        smooth = True
+        if obj.subdivide:
+            import trimesh
+
+            vertices, faces = trimesh.remesh.subdivide_loop(vertices, faces,
+                                                            iterations=obj.subdivide)
+    else:
+        vertices, faces, smooth = _primitive(obj)
+    vertices = np.asarray(vertices, dtype=np.float64)
+    if obj.fit_size is not None:
+        lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+        longest = float(np.max(hi - lo))
+        if longest == 0.0:
+            raise MeshError(obj.mesh or source, f"objects[{index}].fit_size",
+                            "the mesh has zero extent: nothing to fit")
+        vertices = (vertices - (lo + hi) / 2.0) * (obj.fit_size / longest)
+    else:
+        vertices = vertices * np.asarray(obj.scale)
+    vertices = vertices @ rotation_matrix_deg(obj.rotate_deg).T
+    if obj.place_on_ground:
+        lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+        vertices = vertices - np.array([(lo[0] + hi[0]) / 2.0, lo[1], (lo[2] + hi[2]) / 2.0])
+    vertices = vertices + np.asarray(obj.translate)
+    if not smooth:
+        vertices, faces = _unshare(vertices, faces)
+    normals = _vertex_normals(vertices, faces)
+    return SceneObject(obj.label, _frozen(vertices), _frozen(faces.astype(np.int32)),
+                       _frozen(normals), obj.color)
+
+
+def build_scene(config: SceneConfig) -> Scene:
+    """Load and place every object of a validated configuration."""
+    objects = tuple(place_object(o, config.source, i) for i, o in enumerate(config.objects))
+    return Scene(config, objects)
+
+
+def load_scene(path: str | Path, overrides=()) -> Scene:
+    """Read, validate and build a scene file (``overrides``: ``section.key=value`` strings)."""
+    return build_scene(load_scene_config(path, overrides))

@@ -1,0 +1,103 @@
+// Cone-traced shadows through voxel cascades (thesis 3.3, 3.4; after Villegas et al. 2016).
+//
+// From a surface point, offset along its normal by START_BIAS voxels (of the coarsest cascade
+// sampled so far), march toward the light. The step grows with the cone's diameter (its aperture), never below one
+// voxel of the cascade being sampled, times STEP_FACTOR. Each sample reads the lowest cascade
+// whose box contains it, with hardware trilinear filtering, and accumulates occlusion as Villegas
+// does, occlusion += (1 - occlusion) * a * gain. The march stops at occlusion 1, at the maximum
+// distance, at a point light, or when the sample leaves every cascade.
+
+#define MAX_CASCADES 8
+
+uniform int cascade_count;
+uniform vec3 cascade_min[MAX_CASCADES];     // box minimum relative to the render origin
+uniform float cascade_size[MAX_CASCADES];   // side, world units
+uniform float cascade_voxel[MAX_CASCADES];  // voxel size, world units
+uniform sampler3D cascade0;
+uniform sampler3D cascade1;
+uniform sampler3D cascade2;
+uniform sampler3D cascade3;
+uniform sampler3D cascade4;
+uniform sampler3D cascade5;
+uniform sampler3D cascade6;
+uniform sampler3D cascade7;
+
+uniform int light_is_point;
+uniform vec3 light_vector;       // directional: unit vector toward the light; point: position
+uniform float cone_tan_half;     // tan(aperture / 2)
+uniform float max_distance;
+uniform float step_factor;
+uniform float start_bias;        // in voxels of the cascade holding the surface point
+uniform float occlusion_gain;
+
+// The lowest cascade whose box contains p (closed box), or -1.
+int select_cascade(vec3 p) {
+    for (int i = 0; i < cascade_count; ++i) {
+        vec3 t = (p - cascade_min[i]) / cascade_size[i];
+        if (all(greaterThanEqual(t, vec3(0.0))) && all(lessThanEqual(t, vec3(1.0)))) return i;
+    }
+    return -1;
+}
+
+// Non-uniform sampler indexing is not allowed in GLSL 4.5: branch on the index instead.
+float sample_cascade(int i, vec3 p) {
+    vec3 uvw = (p - cascade_min[i]) / cascade_size[i];
+    switch (i) {
+        case 0: return textureLod(cascade0, uvw, 0.0).r;
+        case 1: return textureLod(cascade1, uvw, 0.0).r;
+        case 2: return textureLod(cascade2, uvw, 0.0).r;
+        case 3: return textureLod(cascade3, uvw, 0.0).r;
+        case 4: return textureLod(cascade4, uvw, 0.0).r;
+        case 5: return textureLod(cascade5, uvw, 0.0).r;
+        case 6: return textureLod(cascade6, uvw, 0.0).r;
+        default: return textureLod(cascade7, uvw, 0.0).r;
+    }
+}
+
+struct ConeResult {
+    float occlusion;      // 0 lit .. 1 shadowed
+    vec4 samples;         // samples taken in cascades 1, 2, 3, and in all cascades
+    float distance;       // ray distance travelled before stopping
+    int first_cascade;    // the cascade of the first sample, -1 if none
+};
+
+ConeResult trace_shadow_cone(vec3 position, vec3 normal) {
+    ConeResult r = ConeResult(0.0, vec4(0.0), 0.0, -1);
+    int level = select_cascade(position);
+    if (level < 0) return r;   // outside every cascade: no voxels to occlude it
+    vec3 to_light = light_is_point != 0 ? light_vector - position : light_vector;
+    float limit = light_is_point != 0 ? min(max_distance, length(to_light)) : max_distance;
+    vec3 dir = normalize(to_light);
+    float dist = 0.0;
+    while (r.occlusion < 1.0 && dist <= limit) {
+        // The normal offset is START_BIAS voxels of the coarsest cascade sampled so far: a ray
+        // that leaves a fine cascade near the surface would otherwise read the surface's own
+        // (coarser) voxels in the next one.
+        vec3 p = position + normal * (start_bias * cascade_voxel[level]) + dir * dist;
+        int c = select_cascade(p);
+        while (c > level) {
+            level = c;
+            p = position + normal * (start_bias * cascade_voxel[level]) + dir * dist;
+            c = select_cascade(p);
+        }
+        if (c < 0) break;
+        if (r.first_cascade < 0) r.first_cascade = c;
+        float a = sample_cascade(c, p);
+        r.occlusion += (1.0 - r.occlusion) * a * occlusion_gain;
+        if (c < 3) r.samples[c] += 1.0;
+        r.samples.w += 1.0;
+        float diameter = max(cascade_voxel[c], 2.0 * cone_tan_half * dist);
+        dist += diameter * step_factor;
+    }
+    r.occlusion = clamp(r.occlusion, 0.0, 1.0);
+    r.distance = min(dist, limit);
+    return r;
+}
+
+// Simple diffuse shading, thesis style: ambient plus shadowed Lambert, then display gamma.
+vec3 shade(vec3 albedo, vec3 position, vec3 normal, float occlusion) {
+    vec3 to_light = light_is_point != 0 ? normalize(light_vector - position) : light_vector;
+    float lambert = max(dot(normal, to_light), 0.0);
+    vec3 linear = albedo * (0.18 + 0.82 * lambert * (1.0 - occlusion));
+    return pow(clamp(linear, 0.0, 1.0), vec3(1.0 / 2.2));
+}

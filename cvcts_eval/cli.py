@@ -57,6 +57,22 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set(p)
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser("bench", help="time CVCTS settings by the thesis's protocol",
+                       description="Render each combination of the sweeps by the thesis's protocol "
+                                   "(110 frames, first 10 dropped, 3 repeats) and append run records "
+                                   "to DIR/runs.jsonl and a table to DIR/summary.csv. Timings from "
+                                   "software renderers are recorded but marked meaningless.")
+    p.add_argument("file", metavar="SCENE", help="scene file (.toml)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    _add_set(p)
+    p.add_argument("--sweep", dest="sweeps", action="append", default=[],
+                   metavar="SECTION.KEY=V1,V2,...",
+                   help="values to try for one setting; several --sweep give their product")
+    p.add_argument("--scene-protocol", action="store_true",
+                   help="use the scene's [timing] section instead of the thesis's protocol")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=_cmd_bench)
     return parser
 
 
@@ -110,6 +126,16 @@ def _cmd_render(args) -> int:
     record = render_to_folder(scene, args.out, progress=not args.quiet)
     if not args.quiet:
         print(f"wrote {args.out}: {', '.join(record['outputs'])}")
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    from .bench import format_table, run_bench
+
+    records = run_bench(args.file, args.out, overrides=args.overrides, sweeps=args.sweeps,
+                        thesis_protocol=not args.scene_protocol, progress=not args.quiet)
+    print(f"renderer: {records[0]['renderer']}" if records else "no settings")
+    print(format_table(records))
     return 0
 
 

@@ -216,7 +216,7 @@ class _Reader:
             return None
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(name, f"expected a number, got {_describe(value)}")
-        value = float(value)
+        value = _as_float(value)
         if not math.isfinite(value):
             raise self.fail(name, f"must be finite, got {value}")
         if positive and not value > 0:
@@ -268,7 +268,7 @@ class _Reader:
         for i, item in enumerate(value):
             if isinstance(item, bool) or not isinstance(item, (int, float)):
                 raise self.fail(name, f"element {i}: expected a number, got {_describe(item)}")
-            item = float(item)
+            item = _as_float(item)
             if not math.isfinite(item):
                 raise self.fail(name, f"element {i}: must be finite, got {item}")
             if positive and not item > 0:
@@ -280,6 +280,14 @@ class _Reader:
         unknown = sorted(set(self.table) - self.used)
         if unknown:
             raise self.fail(unknown[0], "unknown key" + _did_you_mean(unknown[0], self.used))
+
+
+def _as_float(value: int | float) -> float:
+    """float(value), with integers too large for a float mapped to +-inf (so they fail as non-finite)."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
 
 
 def _describe(value: Any) -> str:
@@ -370,6 +378,8 @@ def _object(r: _Reader, folder: Path) -> ObjectConfig:
         rel = r.string("mesh")
         if not rel:
             raise r.fail("mesh", "is empty")
+        if "\0" in rel:
+            raise r.fail("mesh", "contains a NUL character")
         kw["mesh"] = (folder / rel).resolve()
         kw["subdivide"] = r.integer("subdivide", 0, minimum=0, maximum=4)
     else:
@@ -404,7 +414,7 @@ def _object(r: _Reader, folder: Path) -> ObjectConfig:
 def _cvcts(r: _Reader) -> CvctsConfig:
     count = r.integer("cascade_count", 3, minimum=1, maximum=MAX_CASCADE_COUNT)
     size = r.number("cascade_size", 32.0, positive=True)
-    resolution = r.integer("cascade_resolution", 512, minimum=4, power_of_two=True)
+    resolution = r.integer("cascade_resolution", 512, minimum=4, maximum=65536, power_of_two=True)
     aperture = r.number("cone_aperture_deg", 3.0, exclusive_minimum=0.0, maximum=90.0)
     max_distance = r.raw("max_distance", "auto")
     if max_distance == "auto":
@@ -422,8 +432,12 @@ def _cvcts(r: _Reader) -> CvctsConfig:
     budget = r.number("memory_budget_mb", 4096.0, positive=True)
     total_mb = count * resolution**3 * VOXEL_FORMATS[fmt] / 2**20
     if total_mb > budget:
-        raise r.fail("cascade_resolution", f"{count} cascades of {resolution}^3 {fmt} need "
-                     f"{total_mb:g} MB, over cvcts.memory_budget_mb = {budget:g}")
+        reason = (f"{count} cascades of {resolution}^3 {fmt} need {total_mb:g} MB, over "
+                  f"cvcts.memory_budget_mb = {budget:g}")
+        # Name --set when any setting the total depends on came from the command line.
+        if any(r.key(k) in r.overridden for k in ("cascade_count", "voxel_format", "memory_budget_mb")):
+            raise ConfigError("--set", r.key("cascade_resolution"), reason)
+        raise r.fail("cascade_resolution", reason)
     r.finish()
     return CvctsConfig(count, size, resolution, aperture, max_distance, step, bias, gain, variant,
                        samples, fmt, snap, shader, budget)
@@ -491,7 +505,7 @@ def parse_override(text: str) -> tuple[list[str | int], Any]:
     parts = [p.strip() for p in path_text.strip().split(".")]
     if len(parts) < 2 or any(not p for p in parts):
         raise ConfigError("--set", path_text.strip() or "-", "expected section.key=value")
-    path: list[str | int] = [int(p) if p.isdigit() else p for p in parts]
+    path: list[str | int] = [int(p) if p.isdecimal() else p for p in parts]
     try:
         value = tomllib.loads(f"v = {value_text}")["v"]
     except tomllib.TOMLDecodeError:
@@ -527,6 +541,8 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> tuple[dic
             else:
                 if not isinstance(node, dict):
                     raise ConfigError("--set", where, "is not a table")
+                if part not in node:  # a table that only --set names: its errors name --set
+                    keys.add(where)
                 node = node.setdefault(part, {})
         last = path[-1]
         if isinstance(last, int) or not isinstance(node, dict):
@@ -572,7 +588,7 @@ def as_dict(obj: Any) -> Any:
 
 
 def _norm(v: Sequence[float]) -> float:
-    return math.sqrt(sum(c * c for c in v))
+    return math.hypot(*v)  # no overflow to inf (or underflow to 0) for huge (tiny) components
 
 
 def _cross(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:

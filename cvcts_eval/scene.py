@@ -186,7 +186,10 @@ def load_mesh_file(path: Path, key: str = "mesh") -> tuple[np.ndarray, np.ndarra
         raise MeshError(path, key, f"cannot read mesh file: {exc.strerror or exc}") from None
     declared = None
     if path.suffix.lower() == ".ply":
-        declared = _check_ply_size(path, data, read_ply_header(path, data))
+        try:
+            declared = _check_ply_size(path, data, read_ply_header(path, data))
+        except MeshError as exc:  # name the scene key, not "-"
+            raise MeshError(path, key, exc.reason) from None
     try:
         import io
 

@@ -11,7 +11,7 @@ import re
 
 from ..errors import GLResourceError, GLUnavailableError
 
-__all__ = ["get_context", "check_error", "gl_info", "is_software_renderer", "REQUIRED_VERSION"]
+__all__ = ["get_context", "check_error", "park", "gl_info", "is_software_renderer", "REQUIRED_VERSION"]
 
 REQUIRED_VERSION = 450
 #: Extensions that change what the passes can do.
@@ -59,8 +59,18 @@ def get_context():
         raise GLUnavailableError("<gl>", "context", f"OpenGL {REQUIRED_VERSION // 100}."
                                  f"{REQUIRED_VERSION % 100 // 10} core is required, the driver "
                                  f"offers {version}: {_INSTALL_HINT}")
+    # A 1x1 framebuffer to bind while others are released: moderngl re-binds the last bound
+    # framebuffer after creating one, and binding a deleted name is GL_INVALID_OPERATION.
+    ctx.extra = {"parking_fbo": ctx.simple_framebuffer((1, 1))}
     _CONTEXT = ctx
     return ctx
+
+
+def park(ctx) -> None:
+    """Bind the context's parking framebuffer (call before releasing framebuffers)."""
+    parking = (getattr(ctx, "extra", None) or {}).get("parking_fbo")
+    if parking is not None:
+        parking.use()
 
 
 def check_error(ctx, what: str) -> None:

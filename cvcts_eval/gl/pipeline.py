@@ -11,7 +11,7 @@ import numpy as np
 from ..cascades import build_cascades
 from ..config import check_against_gl
 from .cone_trace import ConeTracePass, ConeTraceSettings
-from .context import check_error, get_context, gl_info
+from .context import check_error, get_context, gl_info, park
 from .raw import available_video_memory_kib
 from .gbuffer import GBufferPass, GBufferSettings
 from .geometry import SceneBuffers
@@ -29,15 +29,21 @@ class CvctsRenderer:
     scene : cvcts_eval.scene.Scene
     ctx : moderngl.Context, optional
         Defaults to the process's context (:func:`cvcts_eval.gl.context.get_context`).
+    cull_objects : bool
+        Skip objects whose bounds miss a cascade's box when voxelizing it.
+    origin : (3,) float, optional
+        The render origin, subtracted in float64 before anything becomes float32. Defaults to
+        the scene's (:attr:`Scene.render_origin`); ``(0, 0, 0)`` sends world coordinates to the
+        GPU, which tests use to show what the subtraction prevents.
     """
 
-    def __init__(self, scene, ctx=None, *, cull_objects: bool = True):
+    def __init__(self, scene, ctx=None, *, cull_objects: bool = True, origin=None):
         self.ctx = ctx or get_context()
         self.scene = scene
         cfg, cv = scene.config, scene.config.cvcts
         self.info = gl_info(self.ctx)
         check_against_gl(cfg, self.info)   # before anything is allocated
-        self.origin = scene.render_origin
+        self.origin = np.asarray(scene.render_origin if origin is None else origin, np.float64)
         self.buffers = SceneBuffers(self.ctx, scene, self.origin)
         w, h = cfg.render.width, cfg.render.height
         free_before = available_video_memory_kib(self.ctx)
@@ -109,5 +115,6 @@ class CvctsRenderer:
                 "driver_reported_bytes": self.measured_cascade_bytes}
 
     def release(self):
+        park(self.ctx)
         for part in (self.voxelize, self.gbuffer, self.cone_trace, self.timer, self.buffers):
             part.release()

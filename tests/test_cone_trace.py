@@ -1,0 +1,140 @@
+"""Cone-traced shadows (thesis 3.3, 3.4): shadow extent, cascade selection, both shader versions."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from _scenes import scene
+
+from cvcts_eval.gl.pipeline import CvctsRenderer
+
+HALF = 1.0          # the box is 2 x 0.5 x 2, its bottom 2 units above the plane
+GAP = 2.0
+APERTURE_DEG = 3.0
+
+
+def render(ctx, sc):
+    renderer = CvctsRenderer(sc, ctx)
+    try:
+        renderer.frame()
+        return renderer.read_outputs(), renderer.cascades
+    finally:
+        renderer.release()
+
+
+def floating_box(light=(0.0, 1.0, 0.0), **cvcts):
+    return scene(
+        camera={"position": [0.0, 9.0, 4.0], "target": [0.0, 0.0, 0.0], "fov_y_deg": 45.0},
+        light={"type": "directional", "direction": list(light)},
+        render={"width": 160, "height": 160},
+        objects=[{"primitive": "plane", "size": [30.0, 30.0]},
+                 {"primitive": "box", "extents": [2 * HALF, 0.5, 2 * HALF],
+                  "translate": [0.0, GAP + 0.25, 0.0]}],
+        cvcts={"cascade_count": 2, "cascade_size": 16.0, "cascade_resolution": 128,
+               "cone_aperture_deg": APERTURE_DEG, "voxelization": "conservative", **cvcts})
+
+
+def footprint_errors(out, cascades, x_range=(-HALF, HALF), z_range=(-HALF, HALF), reach=GAP):
+    """Shadowed ground pixels outside, and lit ground pixels inside, the expected footprint.
+
+    The tolerance is the voxel size at the footprint plus the penumbra the cone's aperture
+    implies at ``reach``, the distance from the ground to the occluder along the ray.
+    """
+    pos, shadow = out["position"].astype(np.float64), out["shadow"]
+    ground = np.abs(pos[..., 1]) < 1e-3
+    voxel = max(c.voxel_size for c in cascades if c.contains(np.zeros(3)))  # at the footprint
+    tol = voxel + reach * math.tan(math.radians(APERTURE_DEG) / 2.0)
+    x, z = pos[..., 0], pos[..., 2]
+    # signed distance outside the rectangle (Chebyshev): > 0 outside, < 0 inside
+    d = np.maximum(np.maximum(x_range[0] - x, x - x_range[1]),
+                   np.maximum(z_range[0] - z, z - z_range[1]))
+    shadowed = shadow > 0.5
+    wrong_dark = ground & shadowed & (d > tol)
+    wrong_lit = ground & ~shadowed & (d < -tol)
+    return int(wrong_dark.sum()), int(wrong_lit.sum()), int((ground & (d < -tol)).sum())
+
+
+@pytest.mark.parametrize("shader", ["compute", "fragment"])
+def test_box_shadow_matches_its_footprint(ctx, shader):
+    out, cascades = render(ctx, floating_box(cone_trace_shader=shader))
+    dark, lit, inside = footprint_errors(out, cascades)
+    assert inside > 200, "the footprint must cover many pixels for the test to mean anything"
+    assert (dark, lit) == (0, 0)
+
+
+def test_footprint_check_fails_for_a_tilted_light():
+    """The discriminating twin: with the sun 30 degrees off vertical the shadow moves by more
+    than a unit, and the same footprint check must report it."""
+    from cvcts_eval.gl.context import get_context
+
+    ctx = get_context()
+    tilt = math.radians(30.0)
+    out, cascades = render(ctx, floating_box(light=(math.sin(tilt), math.cos(tilt), 0.0)))
+    dark, lit, _ = footprint_errors(out, cascades)
+    assert dark > 50 and lit > 50
+    # ... and the shadow is where the geometry says: the union of the box's bottom face (height
+    # GAP) and top face (GAP + 0.5) projected along the light onto the ground, moved by the
+    # normal offset of the ray origins (2 voxels of the ground's cascade, raised vertically,
+    # shift where an oblique ray meets the box by bias * tan(tilt))
+    shift_bottom, shift_top = GAP * math.tan(tilt), (GAP + 0.5) * math.tan(tilt)
+    ground_cascade = next(c for c in cascades if c.contains(np.zeros(3)))
+    bias_shift = 2.0 * ground_cascade.voxel_size * math.tan(tilt)
+    dark, lit, inside = footprint_errors(
+        out, cascades, x_range=(-HALF - shift_top + bias_shift, HALF - shift_bottom + bias_shift),
+        reach=(GAP + 0.5) / math.cos(tilt))
+    assert inside > 200 and (dark, lit) == (0, 0)
+
+
+def test_compute_and_fragment_versions_agree(ctx):
+    a, _ = render(ctx, floating_box(cone_trace_shader="compute"))
+    b, _ = render(ctx, floating_box(cone_trace_shader="fragment"))
+    geometry = ~np.isnan(a["shadow"])
+    np.testing.assert_array_equal(geometry, ~np.isnan(b["shadow"]))
+    np.testing.assert_allclose(a["shadow"][geometry], b["shadow"][geometry], atol=1e-5)
+    np.testing.assert_array_equal(a["cascade_index"], b["cascade_index"])
+    np.testing.assert_allclose(a["samples"], b["samples"])
+
+
+def test_cascade_index_is_i_only_outside_cascade_i_minus_1(ctx):
+    sc = scene(camera={"position": [0.0, 3.0, 0.0], "target": [20.0, 0.0, 20.0],
+                       "fov_y_deg": 90.0},
+               render={"width": 128, "height": 128},
+               objects=[{"primitive": "plane", "size": [120.0, 120.0]}],
+               cvcts={"cascade_count": 3, "cascade_size": 8.0, "cascade_resolution": 32,
+                      "start_bias_voxels": 2.0})
+    out, cascades = render(ctx, sc)
+    index = out["cascade_index"].astype(int)
+    pos = out["position"].astype(np.float64)
+    normal = out["normal"].astype(np.float64)
+    seen = set(np.unique(index[index >= 0]).tolist())
+    assert seen == {0, 1, 2}
+    for i in seen:
+        pixels = index == i
+        # the first sample is the surface point raised by the bias of the cascade it falls in
+        first = pos[pixels] + normal[pixels] * 2.0 * cascades[i].voxel_size
+        assert cascades[i].contains(first).all()
+        if i > 0:
+            assert not cascades[i - 1].contains(first).any()
+    # pixels beyond the last cascade have no sample at all
+    far = ~np.isnan(pos[..., 0]) & (index == -1)
+    if far.any():
+        assert not cascades[-1].contains(pos[far]).any()
+
+
+def test_point_light_shadow_and_lit_ground(ctx):
+    sc = scene(camera={"position": [0.0, 9.0, 4.0], "target": [0.0, 0.0, 0.0]},
+               light={"type": "point", "position": [0.0, 6.0, 0.0]},
+               render={"width": 96, "height": 96},
+               objects=[{"primitive": "plane", "size": [30.0, 30.0]},
+                        {"primitive": "box", "extents": [1.0, 0.5, 1.0], "translate": [0.0, 3.0, 0.0]}],
+               cvcts={"cascade_count": 2, "cascade_size": 16.0, "cascade_resolution": 64})
+    out, _ = render(ctx, sc)
+    pos, shadow = out["position"].astype(np.float64), out["shadow"]
+    ground = np.abs(pos[..., 1]) < 1e-3
+    r = np.maximum(np.abs(pos[..., 0]), np.abs(pos[..., 2]))
+    # a point light 3 units above a box of half-width 0.5 at height 2.75..3.25: the shadow on
+    # the ground spans about 0.5 * 6 / 2.75 = 1.09 units (half-width)
+    assert np.all(shadow[ground & (r < 0.8)] > 0.5)
+    assert np.all(shadow[ground & (r > 1.5)] < 0.5)

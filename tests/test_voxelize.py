@@ -1,0 +1,166 @@
+"""Voxelization on the GPU (thesis 3.1, 3.4) against the exact CPU reference, and its stability."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _scenes import dragon_triangles, scene, triangle_scene
+
+from cvcts_eval.gl.pipeline import CvctsRenderer
+from cvcts_eval.voxel_reference import voxelize_center_sample, voxelize_conservative
+
+R = 32
+SIZE = 4.0          # cascade side: voxel = 1/8
+VOXEL = SIZE / R
+
+
+def voxelize_gpu(ctx, triangles, variant, *, camera=(0.0, 0.0, 10.0), resolution=R, size=SIZE,
+                 **extra):
+    """GPU voxels of cascade 0 and the CPU reference triangles in grid coordinates."""
+    sc = triangle_scene(triangles, camera={"position": list(camera), "target": [0.0, 0.0, 0.0]},
+                        cvcts={"cascade_size": size, "cascade_resolution": resolution,
+                               "voxelization": variant, **extra})
+    renderer = CvctsRenderer(sc, ctx)
+    try:
+        renderer.frame()
+        voxels = renderer.voxels(0)
+        box_min = renderer.cascades[0].box_min
+        voxel = renderer.cascades[0].voxel_size
+    finally:
+        renderer.release()
+    grid = (np.asarray(triangles, np.float64).reshape(-1, 3, 3) - box_min) / voxel
+    return voxels, grid
+
+
+def box_triangles(lo, hi):
+    import trimesh
+
+    box = trimesh.creation.box(bounds=[lo, hi])
+    return np.asarray(box.vertices)[np.asarray(box.faces)]
+
+
+# The camera sits at (0, 0, 10): cascade centre (0, 0, 10) at voxel 1/8, box [-2, 2] x [-2, 2] x
+# [8, 12]. Test geometry lives around z = 10, off the voxel grid by fractions (no exact ties).
+Z = 10.0
+
+
+@pytest.mark.parametrize("triangles", [
+    pytest.param(box_triangles([-0.61, -0.43, Z - 0.27], [0.72, 0.38, Z + 0.55]), id="box"),
+    pytest.param([[[-1.03, -0.71, Z - 0.2], [1.21, -0.33, Z + 0.4], [0.1, 1.37, Z - 0.9]]],
+                 id="triangle"),
+    pytest.param([[[-1.51, 0.013, Z + 0.031], [1.47, 0.021, Z + 0.04], [1.49, 0.029, Z + 0.04]]],
+                 id="sliver"),
+    pytest.param(dragon_triangles(3.0, offset=(0.03, 0.01, Z)), id="dragon"),
+])
+def test_conservative_equals_exact_overlap(ctx, triangles):
+    gpu, grid = voxelize_gpu(ctx, triangles, "conservative")
+    expected = voxelize_conservative(grid, R)
+    assert expected.any()
+    diff = np.argwhere(gpu != expected)
+    assert len(diff) == 0, f"{len(diff)} voxels differ, e.g. {diff[:5].tolist()}"
+
+
+def test_plain_raster_is_inside_the_exact_overlap_and_loses_slivers(ctx):
+    dragon = dragon_triangles(3.0, offset=(0.03, 0.01, Z))
+    gpu, grid = voxelize_gpu(ctx, dragon, "raster")
+    exact = voxelize_conservative(grid, R)
+    centre = voxelize_center_sample(grid, R)
+    # Documented: plain rasterization marks a subset of the exact overlap, ...
+    assert not np.any(gpu & ~exact)
+    assert gpu.sum() < exact.sum()
+    # ... the voxel of each covered pixel centre; only the rasterizer's tie and sub-pixel
+    # rounding rules make it differ from the CPU centre-sample model, on a few voxels.
+    assert np.sum(gpu != centre) <= 0.01 * centre.sum()
+    # A sliver thinner than a voxel that covers no pixel centre marks nothing at all.
+    sliver = [[[-1.51, 0.013, Z + 0.031], [1.47, 0.021, Z + 0.04], [1.49, 0.029, Z + 0.04]]]
+    gpu, grid = voxelize_gpu(ctx, sliver, "raster")
+    assert voxelize_conservative(grid, R).sum() >= 20
+    assert gpu.sum() <= 2
+
+
+def test_msaa_lies_between_raster_and_exact(ctx):
+    dragon = dragon_triangles(3.0, offset=(0.03, 0.01, Z))
+    msaa, grid = voxelize_gpu(ctx, dragon, "msaa", msaa_samples=4)
+    raster, _ = voxelize_gpu(ctx, dragon, "raster")
+    exact = voxelize_conservative(grid, R)
+    # Documented: MSAA marks the voxel under the centroid of the covered samples, so it covers
+    # more pixels than plain rasterization but never a voxel the triangle does not touch.
+    assert np.sum(msaa & ~exact) <= 0.002 * exact.sum()
+    assert msaa.sum() > raster.sum()
+
+
+@pytest.mark.parametrize("variant", ["raster", "conservative"])
+def test_moving_the_camera_inside_one_voxel_cell_changes_nothing(ctx, variant):
+    dragon = dragon_triangles(3.0, offset=(0.0, 0.0, Z))
+    cams = [(0.01, 0.02, Z), (0.06, -0.055, Z + 0.031)]  # the same 1/8 cell of every axis
+    with_snap = [voxelize_gpu(ctx, dragon, variant, camera=c)[0] for c in cams]
+    assert np.array_equal(with_snap[0], with_snap[1])
+    # The discriminating twin: the same move with snapping off changes the voxelization.
+    without = [voxelize_gpu(ctx, dragon, variant, camera=c, snap=False)[0] for c in cams]
+    assert not np.array_equal(without[0], without[1])
+
+
+@pytest.mark.parametrize("k", [(1, 0, 0), (3, -2, 1)])
+def test_moving_the_camera_by_k_voxels_shifts_the_content_by_k(ctx, k):
+    # dyadic vertices and camera: every float32 subtraction on the GPU is exact
+    dragon = dragon_triangles(3.0, quantum=2.0**-12, offset=(0.0, 0.0, Z))
+    k = np.array(k)
+    cam0 = np.array([0.0, 0.0, Z])
+
+    def shifted_equal(cam1, snap=True):
+        a = voxelize_gpu(ctx, dragon, "conservative", camera=tuple(cam0), snap=snap)[0]
+        b = voxelize_gpu(ctx, dragon, "conservative", camera=tuple(cam1), snap=snap)[0]
+        # world voxel w sits at a[w - c0] and b[w - c1]: compare on the overlap
+        sa = tuple(slice(max(0, d), R + min(0, d)) for d in k)
+        sb = tuple(slice(max(0, -d), R + min(0, -d)) for d in k)
+        return np.array_equal(a[sa], b[sb]) and a[sa].any()
+
+    assert shifted_equal(cam0 + k * VOXEL)
+    # twin: a move of k voxels and a fraction, snapping off: no longer a whole-voxel shift
+    assert not shifted_equal(cam0 + (k + 0.37) * VOXEL, snap=False)
+    # with snapping on, the fraction is absorbed (the centre still moves by exactly k)
+    assert shifted_equal(cam0 + (k + 0.37) * VOXEL)
+
+
+def test_translating_scene_and_camera_by_1e5_changes_no_voxel(ctx):
+    t = np.array([1e5, -1e5, 1e5])
+    base = dragon_triangles(6.0, offset=(0.013, 0.007, 0.0))
+
+    def voxels(offset, origin=None):
+        sc = triangle_scene(base + offset, camera={"position": list(offset + [0.3, 1.1, 4.0]),
+                                                   "target": list(offset)},
+                            cvcts={"cascade_count": 2, "cascade_size": 8.0,
+                                   "cascade_resolution": 64, "voxelization": "conservative"})
+        renderer = CvctsRenderer(sc, ctx, origin=origin)
+        try:
+            renderer.frame()
+            return [renderer.voxels(i) for i in range(2)]
+        finally:
+            renderer.release()
+
+    near, far = voxels(np.zeros(3)), voxels(t)
+    for a, b in zip(near, far):
+        assert a.any() and np.array_equal(a, b)
+    # twin: send float32 world coordinates (no origin subtracted on the CPU) and voxels change
+    raw = voxels(t, origin=np.zeros(3))
+    changed = sum(int(np.sum(a != b)) for a, b in zip(near, raw))
+    assert changed > 0
+
+
+def test_objects_outside_a_cascade_are_skipped_but_change_nothing(ctx):
+    sc = scene(objects=[{"primitive": "box", "extents": [1.0, 1.0, 1.0]},
+                        {"primitive": "sphere", "radius": 1.0, "translate": [40.0, 0.0, 0.0]}],
+               cvcts={"cascade_count": 2, "cascade_size": 16.0, "cascade_resolution": 32,
+                      "voxelization": "conservative"},
+               camera={"position": [0.0, 3.0, 5.0]})
+    results = {}
+    for cull in (True, False):
+        renderer = CvctsRenderer(sc, ctx, cull_objects=cull)
+        try:
+            renderer.frame()
+            results[cull] = ([renderer.voxels(i) for i in range(2)], list(renderer.voxelize.culled))
+        finally:
+            renderer.release()
+    assert results[True][1] == [1, 1]   # the far sphere lies outside both cascades
+    for a, b in zip(results[True][0], results[False][0]):
+        assert np.array_equal(a, b)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .config import as_dict
 from .errors import ConfigError
-from .render import FIGURES, _git_revision, run_protocol
+from .render import _git_revision, run_protocol
 
 __all__ = ["parse_sweep", "sweep_settings", "run_bench", "THESIS_PROTOCOL"]
 
@@ -43,12 +43,18 @@ def sweep_settings(sweeps: Sequence[str]) -> list[list[str]]:
 
 
 def run_bench(scene_path, out, *, overrides: Sequence[str] = (), sweeps: Sequence[str] = (),
-              thesis_protocol: bool = True, progress: bool = True) -> list[dict]:
-    """Render every combination of ``sweeps`` and write ``runs.jsonl`` and ``summary.csv``."""
+              thesis_protocol: bool = True, progress: bool = True,
+              method: str = "cvcts") -> list[dict]:
+    """Render every combination of ``sweeps`` with ``method`` ("cvcts" or "csm") and write
+    ``runs.jsonl`` and ``summary.csv``."""
     from tqdm import tqdm
 
-    from .gl.pipeline import CvctsRenderer
     from .scene import load_scene
+
+    if method == "csm":
+        from .gl.csm import CsmRenderer as Renderer
+    else:
+        from .gl.pipeline import CvctsRenderer as Renderer
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -59,13 +65,13 @@ def run_bench(scene_path, out, *, overrides: Sequence[str] = (), sweeps: Sequenc
     revision = _git_revision()
     with open(out / "runs.jsonl", "a") as log:
         for combo, scene in zip(tqdm(combos, desc="settings", disable=not progress), scenes):
-            renderer = CvctsRenderer(scene)
+            renderer = Renderer(scene)
             try:
                 timings = run_protocol(renderer, scene.config.timing)
                 memory = renderer.memory()
             finally:
                 renderer.release()
-            record = {"scene": scene.config.name, "method": "cvcts", "sweep": combo,
+            record = {"scene": scene.config.name, "method": method, "sweep": combo,
                       "renderer": renderer.info["renderer"],
                       "timings_meaningful": not renderer.info["software_renderer"],
                       "git_revision": revision, "triangles": scene.triangle_count,
@@ -76,13 +82,15 @@ def run_bench(scene_path, out, *, overrides: Sequence[str] = (), sweeps: Sequenc
             log.flush()
             records.append(record)
     keys = sorted({k.split("=", 1)[0] for combo in combos for k in combo})
+    figures = figure_names(records)
     with open(out / "summary.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
-        writer.writerow(["renderer", *keys, *FIGURES, "memory_mb"])
+        writer.writerow(["renderer", "method", *keys, *figures, "memory_mb"])
         for r in records:
             values = dict(item.split("=", 1) for item in r["sweep"])
-            writer.writerow([r["renderer"], *[values.get(k, "") for k in keys],
-                             *[_fmt(r[f]) for f in FIGURES], r["memory"]["total_mb_theoretical"]])
+            writer.writerow([r["renderer"], r["method"], *[values.get(k, "") for k in keys],
+                             *[_fmt(r.get(f)) for f in figures],
+                             r["memory"]["total_mb_theoretical"]])
     return records
 
 
@@ -90,13 +98,23 @@ def _fmt(value):
     return "" if value is None else f"{value:.4f}"
 
 
+def figure_names(records: list[dict]) -> list[str]:
+    """The per-frame figures (``*_ms``) of the records, totals first, in a stable order."""
+    names = ["total_draw_gpu_ms"]
+    for r in records:
+        names += [k for k in r if k.endswith("_ms") and k not in names and k != "total_draw_cpu_ms"]
+    return names + ["total_draw_cpu_ms"]
+
+
 def format_table(records: list[dict]) -> str:
     """A short fixed-width table of the per-pass means (ms)."""
-    head = f"{'setting':<48} {'total':>8} {'voxel':>8} {'defer':>8} {'cone':>8} {'cpu':>8}"
+    figures = figure_names(records)
+    short = [f.removesuffix("_ms").replace("total_draw_", "")[:9] for f in figures]
+    head = f"{'setting':<44} " + " ".join(f"{s:>9}" for s in short)
     lines = [head, "-" * len(head)]
     for r in records:
         name = " ".join(s.split(".", 1)[-1] for s in r["sweep"]) or "(defaults)"
-        vals = [r[f] for f in FIGURES]
-        lines.append(f"{name[:48]:<48} " + " ".join(f"{v:8.3f}" if v is not None else f"{'-':>8}"
+        vals = [r.get(f) for f in figures]
+        lines.append(f"{name[:44]:<44} " + " ".join(f"{v:9.3f}" if v is not None else f"{'-':>9}"
                                                    for v in vals))
     return "\n".join(lines)

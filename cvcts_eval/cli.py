@@ -69,6 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sweep", dest="sweeps", action="append", default=[],
                    metavar="SECTION.KEY=V1,V2,...",
                    help="values to try for one setting; several --sweep give their product")
+    p.add_argument("--method", choices=("cvcts", "csm"), default="cvcts",
+                   help="the shadow technique to time (default: cvcts)")
     p.add_argument("--scene-protocol", action="store_true",
                    help="use the scene's [timing] section instead of the thesis's protocol")
     p.add_argument("--quiet", action="store_true", help="no progress output")
@@ -133,7 +135,8 @@ def _cmd_bench(args) -> int:
     from .bench import format_table, run_bench
 
     records = run_bench(args.file, args.out, overrides=args.overrides, sweeps=args.sweeps,
-                        thesis_protocol=not args.scene_protocol, progress=not args.quiet)
+                        thesis_protocol=not args.scene_protocol, progress=not args.quiet,
+                        method=args.method)
     print(f"renderer: {records[0]['renderer']}" if records else "no settings")
     print(format_table(records))
     return 0

@@ -33,6 +33,7 @@ __all__ = [
     "RenderConfig",
     "ObjectConfig",
     "CvctsConfig",
+    "CsmConfig",
     "TimingConfig",
     "SceneConfig",
     "load_scene_config",
@@ -151,6 +152,33 @@ class CvctsConfig:
         return self.cascade_size * 2.0 ** (self.cascade_count - 1)
 
 
+#: Shadow-map filters of the CSM baseline.
+CSM_FILTERS = ("none", "pcf3", "pcf5", "poisson")
+
+
+@dataclass(frozen=True)
+class CsmConfig:
+    """The cascaded-shadow-map baseline (directional lights only)."""
+
+    cascade_count: int = 4
+    #: Practical split scheme: lambda * logarithmic + (1 - lambda) * uniform.
+    split_lambda: float = 0.75
+    #: Depth texels per side of each cascade's shadow map (power of two, 512 to 4096).
+    resolution: int = 2048
+    #: Shadow distance from the camera; None ("auto") = CVCTS's maximum ray distance.
+    max_distance: float | None = None
+    #: Stable cascades: bounding spheres and texel-snapped origins (no shimmering).
+    stable: bool = True
+    #: Receiver depth bias: constant + slope-scaled, in shadow-map texels (world size).
+    depth_bias_texels: float = 1.0
+    slope_bias_texels: float = 1.0
+    #: Receiver moved along its normal by this many texels, times (1 - N.L).
+    normal_offset_texels: float = 1.5
+    filter: str = "pcf3"
+    #: Fraction of each cascade's depth range blended into the next one (0: no blend band).
+    blend_band: float = 0.0
+
+
 @dataclass(frozen=True)
 class TimingConfig:
     """Frame protocol. ``render`` defaults to a short run; the thesis used 110/10/3."""
@@ -170,6 +198,7 @@ class SceneConfig:
     objects: tuple[ObjectConfig, ...] = ()
     cvcts: CvctsConfig = field(default_factory=CvctsConfig)
     timing: TimingConfig = field(default_factory=TimingConfig)
+    csm: CsmConfig = field(default_factory=CsmConfig)
     #: The overrides applied on top of the file, as given (for the record).
     overrides: tuple[str, ...] = ()
 
@@ -443,6 +472,23 @@ def _cvcts(r: _Reader) -> CvctsConfig:
                        samples, fmt, snap, shader, budget)
 
 
+def _csm(r: _Reader) -> CsmConfig:
+    count = r.integer("cascade_count", 4, minimum=1, maximum=MAX_CASCADE_COUNT)
+    lam = r.number("split_lambda", 0.75, minimum=0.0, maximum=1.0)
+    resolution = r.integer("resolution", 2048, minimum=512, maximum=4096, power_of_two=True)
+    max_distance = r.raw("max_distance", "auto")
+    max_distance = None if max_distance == "auto" else r.number("max_distance", positive=True)
+    stable = r.boolean("stable", True)
+    depth_bias = r.number("depth_bias_texels", 1.0, minimum=0.0, maximum=1000.0)
+    slope_bias = r.number("slope_bias_texels", 1.0, minimum=0.0, maximum=1000.0)
+    normal_offset = r.number("normal_offset_texels", 1.5, minimum=0.0, maximum=1000.0)
+    filt = r.string("filter", "pcf3", choices=CSM_FILTERS)
+    blend = r.number("blend_band", 0.0, minimum=0.0, maximum=0.5)
+    r.finish()
+    return CsmConfig(count, lam, resolution, max_distance, stable, depth_bias, slope_bias,
+                     normal_offset, filt, blend)
+
+
 def _timing(r: _Reader) -> TimingConfig:
     frames = r.integer("frames", 5, minimum=1, maximum=100_000)
     warmup = r.integer("warmup", 1, minimum=0, maximum=100_000)
@@ -488,8 +534,9 @@ def parse_scene_config(data: Mapping[str, Any], source: Path, *, overridden: Ite
         objects.append(_object(reader, source.parent))
     cvcts = _cvcts(_section(root, "cvcts"))
     timing = _timing(_section(root, "timing"))
+    csm = _csm(_section(root, "csm"))
     root.finish()
-    return SceneConfig(name, source, camera, light, render, tuple(objects), cvcts, timing,
+    return SceneConfig(name, source, camera, light, render, tuple(objects), cvcts, timing, csm,
                        tuple(overrides))
 
 

@@ -58,9 +58,10 @@ def run_protocol(renderer, timing, *, progress: bool = False) -> dict:
             repeats.append(frames)
     finally:
         bar.close()
-    repeat_means = [{k: _mean([f[k] for f in frames]) for k in FIGURES} for frames in repeats]
-    means = {k: _mean([m[k] for m in repeat_means]) for k in FIGURES}
-    rejected = sum(f[k] is None for frames in repeats for f in frames for k in FIGURES)
+    figures = list(repeats[0][0]) if repeats and repeats[0] else list(FIGURES)
+    repeat_means = [{k: _mean([f[k] for f in frames]) for k in figures} for frames in repeats]
+    means = {k: _mean([m[k] for m in repeat_means]) for k in figures}
+    rejected = sum(f[k] is None for frames in repeats for f in frames for k in figures)
     return {"protocol": as_dict(timing), "frames": repeats, "repeat_means": repeat_means,
             "means": means, "rejected_results": rejected}
 

@@ -26,7 +26,7 @@ void main() {
     vec3 normal = texelFetch(gbuffer_normal, pixel, 0).xyz;
     ConeResult r = trace_shadow_cone(position.xyz, normal);
     imageStore(out_shadow, pixel, vec4(r.occlusion));
-    imageStore(out_image, pixel, vec4(shade(texelFetch(gbuffer_albedo, pixel, 0).rgb, position.xyz, normal, r.occlusion), 1.0));
+    imageStore(out_image, pixel, vec4(shade_point(texelFetch(gbuffer_albedo, pixel, 0).rgb, position.xyz, normal, r.occlusion), 1.0));
     imageStore(out_samples, pixel, r.samples);
     imageStore(out_ray, pixel, vec4(r.distance, float(r.first_cascade), 0.0, 0.0));
 }

@@ -31,7 +31,7 @@ void main() {
     vec3 normal = texelFetch(gbuffer_normal, pixel, 0).xyz;
     ConeResult r = trace_shadow_cone(position.xyz, normal);
     out_shadow = r.occlusion;
-    out_image = vec4(shade(texelFetch(gbuffer_albedo, pixel, 0).rgb, position.xyz, normal, r.occlusion), 1.0);
+    out_image = vec4(shade_point(texelFetch(gbuffer_albedo, pixel, 0).rgb, position.xyz, normal, r.occlusion), 1.0);
     out_samples = r.samples;
     out_ray = vec2(r.distance, float(r.first_cascade));
 }

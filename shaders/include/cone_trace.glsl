@@ -8,6 +8,8 @@
 // distance, at a point light, or when the sample leaves every cascade.
 
 #define MAX_CASCADES 8
+#include "shading.glsl"
+
 
 uniform int cascade_count;
 uniform vec3 cascade_min[MAX_CASCADES];     // box minimum relative to the render origin
@@ -94,10 +96,8 @@ ConeResult trace_shadow_cone(vec3 position, vec3 normal) {
     return r;
 }
 
-// Simple diffuse shading, thesis style: ambient plus shadowed Lambert, then display gamma.
-vec3 shade(vec3 albedo, vec3 position, vec3 normal, float occlusion) {
+// The shaded colour of a surface point with this pass's light.
+vec3 shade_point(vec3 albedo, vec3 position, vec3 normal, float occlusion) {
     vec3 to_light = light_is_point != 0 ? normalize(light_vector - position) : light_vector;
-    float lambert = max(dot(normal, to_light), 0.0);
-    vec3 linear = albedo * (0.18 + 0.82 * lambert * (1.0 - occlusion));
-    return pow(clamp(linear, 0.0, 1.0), vec3(1.0 / 2.2));
+    return shade(albedo, normal, to_light, occlusion);
 }

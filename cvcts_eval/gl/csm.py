@@ -1,0 +1,217 @@
+"""The cascaded-shadow-map baseline: depth pass per cascade, then a shading pass.
+
+Shaders: ``shaders/csm_depth.glsl``, ``shaders/csm_shade_comp.glsl``. Cascade fitting (practical
+splits, stable bounding spheres, texel snapping) is float64 CPU math in :mod:`cvcts_eval.csm_math`.
+The renderer owns its own G-buffer pass, the same code as CVCTS's, so its per-frame timings are
+comparable figure for figure: ``shadow_map_ms``, ``deferred_rendering_ms``, ``shading_ms`` and
+their sum ``total_draw_gpu_ms``, plus ``total_draw_cpu_ms``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import CSM_FILTERS
+from ..csm_math import fit_cascades
+from ..errors import ConfigError
+from .cone_trace import BACKGROUND
+from .context import check_error, get_context, gl_info, park
+from .gbuffer import GBufferPass, GBufferSettings
+from .geometry import SceneBuffers
+from .program import load_compute, load_program
+from .timing import PassTimer
+
+__all__ = ["CsmRenderer", "CSM_PASSES", "csm_applies"]
+
+CSM_PASSES = ("shadow_map", "deferred_rendering", "shading")
+_MAX = 8
+_GBUFFER_UNITS = {"gbuffer_position": 0, "gbuffer_normal": 1, "gbuffer_albedo": 2}
+_MAP_UNIT0 = 3
+
+
+def csm_applies(scene) -> tuple[bool, str]:
+    """Whether the baseline applies to the scene's light, and why not."""
+    if scene.config.light.type != "directional":
+        return False, ("cascaded shadow maps cover directional lights only; this scene has a "
+                       f"{scene.config.light.type} light")
+    return True, ""
+
+
+@dataclass(frozen=True)
+class CsmSettings:
+    cascade_count: int
+    resolution: int
+    split_lambda: float
+    max_distance: float
+    stable: bool
+    depth_bias_texels: float
+    slope_bias_texels: float
+    normal_offset_texels: float
+    filter: str
+    blend_band: float
+
+
+class CsmRenderer:
+    """Renders one scene with cascaded shadow maps (directional light)."""
+
+    def __init__(self, scene, ctx=None, origin=None):
+        ok, why = csm_applies(scene)
+        if not ok:
+            raise ConfigError(scene.config.source, "light.type", why)
+        self.ctx = ctx or get_context()
+        self.scene = scene
+        cfg, c = scene.config, scene.config.csm
+        self.info = gl_info(self.ctx)
+        if c.resolution > self.info["max_texture_size"]:
+            raise ConfigError(cfg.source, "csm.resolution", f"{c.resolution} exceeds "
+                              f"GL_MAX_TEXTURE_SIZE {self.info['max_texture_size']}")
+        self.settings = CsmSettings(
+            c.cascade_count, c.resolution, c.split_lambda,
+            c.max_distance if c.max_distance is not None else cfg.cvcts.resolved_max_distance(),
+            c.stable, c.depth_bias_texels, c.slope_bias_texels, c.normal_offset_texels, c.filter,
+            c.blend_band)
+        self.origin = np.asarray(scene.render_origin if origin is None else origin, np.float64)
+        self.buffers = SceneBuffers(self.ctx, scene, self.origin)
+        w, h = cfg.render.width, cfg.render.height
+        self.gbuffer = GBufferPass(self.ctx, self.buffers, GBufferSettings(w, h))
+        self.depth_program = load_program(self.ctx, "csm_depth.glsl")
+        self.depth_vao = self.buffers.vertex_array(self.depth_program, with_normal=False,
+                                                   with_color=False)
+        self.maps = [self.ctx.depth_texture((c.resolution, c.resolution))
+                     for _ in range(c.cascade_count)]
+        check_error(self.ctx, f"{c.cascade_count} depth textures {c.resolution}^2")
+        for m in self.maps:
+            m.compare_func = ""   # read depths, compare in the shader
+            m.repeat_x = m.repeat_y = False
+        self.fbos = [self.ctx.framebuffer(depth_attachment=m) for m in self.maps]
+        self.shade = load_compute(self.ctx, "csm_shade_comp.glsl",
+                                  {"FILTER": CSM_FILTERS.index(c.filter)})
+        size = (w, h)
+        self.out_shadow = self.ctx.texture(size, 1, dtype="f4")
+        self.out_image = self.ctx.texture(size, 4, dtype="f1")
+        self.out_cascade = self.ctx.texture(size, 1, dtype="f4")
+        self.timer = PassTimer(self.ctx, CSM_PASSES)
+        check_error(self.ctx, "CSM allocation")
+        s = self.shade
+        s["resolution"].value = c.resolution
+        for name, value in (("depth_bias_texels", c.depth_bias_texels),
+                            ("slope_bias_texels", c.slope_bias_texels),
+                            ("normal_offset_texels", c.normal_offset_texels),
+                            ("blend_band", c.blend_band), ("background", BACKGROUND)):
+            if name in s:
+                s[name].value = value
+        for name, unit in _GBUFFER_UNITS.items():
+            if name in s:
+                s[name].value = unit
+        for i in range(_MAX):
+            if f"csm_map{i}" in s:
+                s[f"csm_map{i}"].value = _MAP_UNIT0 + i
+        self.cascades = None
+
+    def fit(self):
+        cfg, st = self.scene.config, self.settings
+        return fit_cascades(cfg.camera, cfg.render.width / cfg.render.height, cfg.light.direction,
+                            self.scene.bounds, count=st.cascade_count,
+                            split_lambda=st.split_lambda, max_distance=st.max_distance,
+                            resolution=st.resolution, stable=st.stable)
+
+    def frame(self) -> dict:
+        import moderngl
+
+        cfg = self.scene.config
+        cascades = self.fit()
+        vp = GBufferPass.view_projection(cfg.camera, self.origin, cfg.render.width,
+                                         cfg.render.height)
+        matrices = [c.light_matrix(self.origin) for c in cascades]
+
+        def passes(timer):
+            ctx = self.ctx
+            with timer.measure("shadow_map"):
+                ctx.enable(moderngl.DEPTH_TEST)
+                ctx.disable(moderngl.CULL_FACE)
+                for m, fbo in zip(matrices, self.fbos):
+                    fbo.use()
+                    fbo.clear(depth=1.0)
+                    self.depth_program["light_matrix"].write(
+                        np.ascontiguousarray(m.T, np.float32).tobytes())
+                    self.depth_vao.render(moderngl.TRIANGLES)
+                ctx.disable(moderngl.DEPTH_TEST)
+            with timer.measure("deferred_rendering"):
+                self.gbuffer.run(vp)
+            with timer.measure("shading"):
+                self._shade(cascades, matrices)
+
+        record = self.timer.frame(passes)
+        check_error(self.ctx, "CSM frame")
+        self.cascades = cascades
+        return record
+
+    def _shade(self, cascades, matrices) -> None:
+        import moderngl
+
+        cfg, s = self.scene.config, self.shade
+        mats = np.zeros((_MAX, 4, 4), np.float32)
+        far = np.zeros(_MAX, np.float32)
+        near = np.zeros(_MAX, np.float32)
+        texel = np.ones(_MAX, np.float32)
+        depth_range = np.ones(_MAX, np.float32)
+        for c, m in zip(cascades, matrices):
+            mats[c.index] = m.T   # column-major for GL
+            far[c.index], near[c.index] = c.split_far, c.split_near
+            texel[c.index] = c.texel_size
+            depth_range[c.index] = c.depth_max - c.depth_min
+        s["csm_count"].value = len(cascades)
+        s["csm_matrix"].write(mats.tobytes())
+        s["csm_split_far"].write(far.tobytes())
+        if "csm_split_near" in s:
+            s["csm_split_near"].write(near.tobytes())
+        s["csm_texel"].write(texel.tobytes())
+        s["csm_depth_range"].write(depth_range.tobytes())
+        cam = np.asarray(cfg.camera.position, np.float64)
+        forward = np.asarray(cfg.camera.target, np.float64) - cam
+        forward /= np.linalg.norm(forward)
+        s["camera_position"].value = tuple(np.float32(cam - self.origin).tolist())
+        s["camera_forward"].value = tuple(float(v) for v in forward)
+        s["to_light"].value = tuple(float(v) for v in cfg.light.direction)
+        for name, unit in _GBUFFER_UNITS.items():
+            self.gbuffer.textures[name.removeprefix("gbuffer_")].use(unit)
+        for i in range(_MAX):
+            self.maps[min(i, len(self.maps) - 1)].use(_MAP_UNIT0 + i)
+        for unit, tex in enumerate((self.out_shadow, self.out_image, self.out_cascade)):
+            tex.bind_to_image(unit, read=False, write=True)
+        w, h = cfg.render.width, cfg.render.height
+        s.run((w + 7) // 8, (h + 7) // 8, 1)
+        self.ctx.memory_barrier(moderngl.ALL_BARRIER_BITS)
+
+    def read_outputs(self) -> dict[str, np.ndarray]:
+        w, h = self.scene.config.render.width, self.scene.config.render.height
+        out = self.gbuffer.read(self.origin)
+        shadow = np.frombuffer(self.out_shadow.read(), np.float32).reshape(h, w)[::-1]
+        image = np.frombuffer(self.out_image.read(), np.uint8).reshape(h, w, 4)[::-1]
+        cascade = np.frombuffer(self.out_cascade.read(), np.float32).reshape(h, w)[::-1]
+        covered = shadow >= 0
+        out.update({
+            "shadow": np.ascontiguousarray(np.where(covered, shadow, np.nan).astype(np.float32)),
+            "image": np.ascontiguousarray(image[..., :3]),
+            "cascade_index": np.ascontiguousarray(cascade.round().astype(np.int8)),
+        })
+        return out
+
+    def memory(self) -> dict:
+        st = self.settings
+        per = st.resolution ** 2 * 4   # DEPTH_COMPONENT32F
+        return {"map_bytes": per, "cascades": st.cascade_count,
+                "total_bytes_theoretical": per * st.cascade_count,
+                "total_mb_theoretical": per * st.cascade_count / 2**20,
+                "texture_format": "depth32f"}
+
+    def release(self):
+        park(self.ctx)
+        for obj in (*self.fbos, *self.maps, self.depth_vao, self.depth_program, self.shade,
+                    self.out_shadow, self.out_image, self.out_cascade):
+            obj.release()
+        self.gbuffer.release()
+        self.timer.release()
+        self.buffers.release()

@@ -1,0 +1,127 @@
+#version 450 core
+// Cascaded shadow maps, shading pass (compute, one invocation per pixel): pick the cascade by view
+// depth (practical splits), move the receiver along its normal (normal offset, in texels), compare
+// its light depth minus a constant and slope-scaled bias (in texels) with the shadow map, filtered
+// with no filter, 3x3 or 5x5 PCF, or a 16-tap Poisson disc; optionally blend into the next cascade
+// near a split.
+#ifdef COMPUTE_SHADER
+layout(local_size_x = 8, local_size_y = 8) in;
+#include "shading.glsl"
+
+#define MAX_CSM 8
+#ifndef FILTER
+#define FILTER 1
+#endif
+
+uniform int csm_count;
+uniform mat4 csm_matrix[MAX_CSM];
+uniform float csm_split_far[MAX_CSM];
+uniform float csm_split_near[MAX_CSM];
+uniform float csm_texel[MAX_CSM];        // world size of one texel
+uniform float csm_depth_range[MAX_CSM];  // world depth covered by [0, 1]
+uniform sampler2D csm_map0;
+uniform sampler2D csm_map1;
+uniform sampler2D csm_map2;
+uniform sampler2D csm_map3;
+uniform sampler2D csm_map4;
+uniform sampler2D csm_map5;
+uniform sampler2D csm_map6;
+uniform sampler2D csm_map7;
+uniform int resolution;
+uniform vec3 camera_position;            // relative to the render origin
+uniform vec3 camera_forward;
+uniform vec3 to_light;
+uniform float depth_bias_texels;
+uniform float slope_bias_texels;
+uniform float normal_offset_texels;
+uniform float blend_band;
+
+uniform sampler2D gbuffer_position;
+uniform sampler2D gbuffer_normal;
+uniform sampler2D gbuffer_albedo;
+uniform vec3 background;
+layout(r32f, binding = 0) writeonly uniform image2D out_shadow;
+layout(rgba8, binding = 1) writeonly uniform image2D out_image;
+layout(r32f, binding = 2) writeonly uniform image2D out_cascade;
+
+float map_depth(int i, ivec2 t) {
+    t = clamp(t, ivec2(0), ivec2(resolution - 1));
+    switch (i) {
+        case 0: return texelFetch(csm_map0, t, 0).r;
+        case 1: return texelFetch(csm_map1, t, 0).r;
+        case 2: return texelFetch(csm_map2, t, 0).r;
+        case 3: return texelFetch(csm_map3, t, 0).r;
+        case 4: return texelFetch(csm_map4, t, 0).r;
+        case 5: return texelFetch(csm_map5, t, 0).r;
+        case 6: return texelFetch(csm_map6, t, 0).r;
+        default: return texelFetch(csm_map7, t, 0).r;
+    }
+}
+
+const vec2 POISSON[16] = vec2[16](
+    vec2(-0.94201624, -0.39906216), vec2(0.94558609, -0.76890725), vec2(-0.09418410, -0.92938870),
+    vec2(0.34495938, 0.29387760), vec2(-0.91588581, 0.45771432), vec2(-0.81544232, -0.87912464),
+    vec2(-0.38277543, 0.27676845), vec2(0.97484398, 0.75648379), vec2(0.44323325, -0.97511554),
+    vec2(0.53742981, -0.47373420), vec2(-0.26496911, -0.41893023), vec2(0.79197514, 0.19090188),
+    vec2(-0.24188840, 0.99706507), vec2(-0.81409955, 0.91437590), vec2(0.19984126, 0.78641367),
+    vec2(0.14383161, -0.14100790));
+
+// Fraction of filter taps in shadow for a receiver at `p` in cascade i.
+float cascade_shadow(int i, vec3 p, vec3 n, float n_dot_l) {
+    float texel = csm_texel[i];
+    vec3 q = p + n * (normal_offset_texels * texel * (1.0 - n_dot_l));
+    vec4 c = csm_matrix[i] * vec4(q, 1.0);
+    vec2 uv = c.xy * 0.5 + 0.5;
+    float depth = (-c.z) * 0.5 + 0.5;                   // the same flip as the depth pass
+    float tan_theta = clamp(sqrt(max(1.0 - n_dot_l * n_dot_l, 0.0)) / max(n_dot_l, 1e-4), 0.0, 10.0);
+    float bias = (depth_bias_texels + slope_bias_texels * tan_theta) * texel / csm_depth_range[i];
+    float receiver = depth - bias;
+    vec2 st = uv * float(resolution) - 0.5;             // texel-centre coordinates
+    float shadow = 0.0;
+#if FILTER == 0
+    shadow = receiver > map_depth(i, ivec2(floor(st + 0.5))) ? 1.0 : 0.0;
+#elif FILTER == 1 || FILTER == 2
+    const int r = FILTER;                                // 3x3 or 5x5 box
+    for (int y = -r; y <= r; ++y)
+        for (int x = -r; x <= r; ++x)
+            shadow += receiver > map_depth(i, ivec2(floor(st + 0.5)) + ivec2(x, y)) ? 1.0 : 0.0;
+    shadow /= float((2 * r + 1) * (2 * r + 1));
+#else
+    for (int k = 0; k < 16; ++k)
+        shadow += receiver > map_depth(i, ivec2(floor(st + 0.5 + POISSON[k] * 1.5))) ? 1.0 : 0.0;
+    shadow /= 16.0;
+#endif
+    return shadow;
+}
+
+void main() {
+    ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
+    if (any(greaterThanEqual(pixel, textureSize(gbuffer_position, 0)))) return;
+    vec4 position = texelFetch(gbuffer_position, pixel, 0);
+    if (position.w == 0.0) {
+        imageStore(out_shadow, pixel, vec4(-1.0));
+        imageStore(out_image, pixel, vec4(background, 1.0));
+        imageStore(out_cascade, pixel, vec4(-1.0));
+        return;
+    }
+    vec3 p = position.xyz;
+    vec3 n = texelFetch(gbuffer_normal, pixel, 0).xyz;
+    float n_dot_l = dot(n, to_light);
+    float view_depth = dot(p - camera_position, camera_forward);
+    int cascade = -1;
+    for (int i = 0; i < csm_count; ++i) {
+        if (view_depth <= csm_split_far[i]) { cascade = i; break; }
+    }
+    float shadow = 0.0;                                  // beyond the shadow distance: lit
+    if (cascade >= 0) {
+        shadow = cascade_shadow(cascade, p, n, max(n_dot_l, 0.0));
+        float span = csm_split_far[cascade] - csm_split_near[cascade];
+        float t = (view_depth - (csm_split_far[cascade] - blend_band * span)) / max(blend_band * span, 1e-6);
+        if (blend_band > 0.0 && cascade + 1 < csm_count && t > 0.0)
+            shadow = mix(shadow, cascade_shadow(cascade + 1, p, n, max(n_dot_l, 0.0)), clamp(t, 0.0, 1.0));
+    }
+    imageStore(out_shadow, pixel, vec4(shadow));
+    imageStore(out_image, pixel, vec4(shade(texelFetch(gbuffer_albedo, pixel, 0).rgb, n, to_light, shadow), 1.0));
+    imageStore(out_cascade, pixel, vec4(float(cascade)));
+}
+#endif

@@ -1,0 +1,141 @@
+"""The cascaded-shadow-map baseline: split scheme, stable cascades, and the GL passes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from _scenes import scene
+from hypothesis import given
+from hypothesis import strategies as st
+
+from cvcts_eval.config import CameraConfig
+from cvcts_eval.csm_math import fit_cascades, light_basis, practical_splits
+
+
+@given(st.floats(0.01, 10), st.floats(1.5, 1e4), st.integers(1, 8), st.floats(0, 1))
+def test_practical_splits_are_increasing_and_blend_log_and_uniform(near, ratio, count, lam):
+    far = near * ratio
+    d = practical_splits(near, far, count, lam)
+    assert d[0] == near and d[-1] == far and np.all(np.diff(d) > 0)
+    log = practical_splits(near, far, count, 1.0)
+    uni = practical_splits(near, far, count, 0.0)
+    np.testing.assert_allclose(uni, np.linspace(near, far, count + 1), rtol=1e-12)
+    np.testing.assert_allclose(log, near * (far / near) ** (np.arange(count + 1) / count), rtol=1e-9)
+    np.testing.assert_allclose(d, lam * log + (1 - lam) * uni, rtol=1e-9)
+
+
+def camera(pos, target):
+    return CameraConfig(tuple(pos), tuple(target), 60.0, 0.1, 500.0, (0.0, 1.0, 0.0))
+
+
+BOUNDS = np.array([[-50.0, 0.0, -50.0], [50.0, 10.0, 50.0]])
+LIGHT = np.array([-1.0, 0.75, 0.2]) / np.linalg.norm([-1.0, 0.75, 0.2])
+
+
+def fit(cam, stable=True):
+    return fit_cascades(cam, 1.0, LIGHT, BOUNDS, count=4, split_lambda=0.75, max_distance=100.0,
+                        resolution=1024, stable=stable)
+
+
+@given(st.tuples(*[st.floats(-20, 20)] * 3), st.floats(0, 2 * math.pi))
+def test_stable_cascades_keep_their_size_when_the_camera_turns(pos, yaw):
+    target = np.array(pos) + [math.cos(yaw), -0.3, math.sin(yaw)]
+    a = fit(camera(pos, np.array(pos) + [1.0, -0.3, 0.0]))
+    b = fit(camera(pos, target))
+    for ca, cb in zip(a, b):
+        assert abs(ca.radius - cb.radius) < 1e-9 and ca.texel_size == cb.texel_size
+
+
+@given(st.tuples(*[st.floats(-20, 20)] * 3), st.tuples(*[st.floats(-0.3, 0.3)] * 3))
+def test_stable_cascade_origins_sit_on_whole_texels(pos, move):
+    cam = camera(np.array(pos) + move, np.array(pos) + move + [1.0, -0.3, 0.2])
+    basis = light_basis(LIGHT)
+    for c in fit(cam):
+        ls = basis @ c.center
+        k = ls[:2] / c.texel_size
+        np.testing.assert_allclose(k, np.round(k), atol=1e-6)
+
+
+def test_unstable_cascades_move_by_fractions_of_a_texel():
+    """The twin: without stabilization a small camera move shifts the window by sub-texel
+    amounts (the shimmering stable cascades prevent)."""
+    basis = light_basis(LIGHT)
+    a = fit(camera([0.0, 5.0, 0.0], [1.0, 4.7, 0.2]), stable=False)
+    b = fit(camera([0.013, 5.0, 0.0], [1.013, 4.7, 0.2]), stable=False)
+    frac = [(basis @ (cb.center - ca.center))[:2] / ca.texel_size for ca, cb in zip(a, b)]
+    assert any(np.any(np.abs(f - np.round(f)) > 0.01) for f in frac)
+
+
+def test_slices_lie_inside_their_cascade_window():
+    from cvcts_eval.csm_math import frustum_slice_corners
+
+    cam = camera([3.0, 6.0, 10.0], [0.0, 1.0, 0.0])
+    basis = light_basis(LIGHT)
+    for c in fit(cam):
+        corners = frustum_slice_corners(cam, 1.0, c.split_near, c.split_far)
+        rel = (corners - c.center) @ basis.T
+        assert np.all(np.abs(rel[:, :2]) <= c.radius + 1e-9)
+
+
+# -- GL ------------------------------------------------------------------------------------------
+
+def render_csm(ctx, sc):
+    from cvcts_eval.gl.csm import CsmRenderer
+
+    r = CsmRenderer(sc, ctx)
+    try:
+        r.frame()
+        return r.read_outputs(), r
+    finally:
+        r.release()
+
+
+def box_scene(**csm):
+    return scene(camera={"position": [0.0, 9.0, 4.0], "target": [0.0, 0.0, 0.0], "fov_y_deg": 45.0},
+                 light={"type": "directional", "direction": [0.0, 1.0, 0.0]},
+                 render={"width": 160, "height": 160},
+                 objects=[{"primitive": "plane", "size": [30.0, 30.0]},
+                          {"primitive": "box", "extents": [2.0, 0.5, 2.0],
+                           "translate": [0.0, 2.25, 0.0]}],
+                 csm={"resolution": 1024, "max_distance": 40.0, **csm})
+
+
+@pytest.mark.parametrize("filt", ["none", "pcf3", "pcf5", "poisson"])
+def test_csm_box_shadow_matches_its_footprint(ctx, filt):
+    out, r = render_csm(ctx, box_scene(filter=filt))
+    pos, shadow = out["position"].astype(np.float64), out["shadow"]
+    ground = np.abs(pos[..., 1]) < 1e-3
+    d = np.maximum(np.abs(pos[..., 0]), np.abs(pos[..., 2]))
+    texel = max(c.texel_size for c in r.cascades)
+    tol = 3 * texel   # a 5x5 filter reaches 2 texels, plus one for the texel grid
+    assert np.all(shadow[ground & (d < 1.0 - tol)] > 0.5)
+    assert np.all(shadow[ground & (d > 1.0 + tol)] < 0.5)
+    assert np.sum(ground & (d < 1.0 - tol)) > 200
+    # no acne: the lit plane far from the box is fully lit
+    assert np.all(shadow[ground & (d > 1.5)] == 0.0)
+
+
+def test_csm_g_buffer_equals_cvcts_g_buffer(ctx):
+    from cvcts_eval.gl.pipeline import CvctsRenderer
+
+    sc = box_scene()
+    a, _ = render_csm(ctx, sc)
+    r = CvctsRenderer(sc, ctx)
+    try:
+        r.frame()
+        b = r.read_outputs()
+    finally:
+        r.release()
+    np.testing.assert_array_equal(a["position"], b["position"])
+    np.testing.assert_array_equal(a["normal"], b["normal"])
+
+
+def test_csm_refuses_point_lights(ctx):
+    from cvcts_eval.errors import ConfigError
+    from cvcts_eval.gl.csm import CsmRenderer
+
+    sc = scene(light={"type": "point", "position": [0.0, 5.0, 0.0]})
+    with pytest.raises(ConfigError, match="directional lights only"):
+        CsmRenderer(sc, ctx)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .config import as_dict
 from .errors import ConfigError
-from .render import _git_revision, run_protocol
+from .render import _git_revision, _json_default, run_protocol
 
 __all__ = ["parse_sweep", "sweep_settings", "run_bench", "THESIS_PROTOCOL"]
 
@@ -78,7 +78,7 @@ def run_bench(scene_path, out, *, overrides: Sequence[str] = (), sweeps: Sequenc
                       **timings["means"], "rejected_results": timings["rejected_results"],
                       "repeat_means": timings["repeat_means"], "memory": memory,
                       "settings": as_dict(scene.config)}
-            log.write(json.dumps(record, default=float) + "\n")
+            log.write(json.dumps(record, default=_json_default) + "\n")
             log.flush()
             records.append(record)
     keys = sorted({k.split("=", 1)[0] for combo in combos for k in combo})

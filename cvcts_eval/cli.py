@@ -58,6 +58,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_render)
 
+    p = sub.add_parser("compare", help="score CVCTS and CSM against Embree ray-traced shadows",
+                       description="Render the scene with CVCTS and with cascaded shadow maps, trace "
+                                   "Embree shadow rays from the same G-buffer points, and write the "
+                                   "buffers, metrics.json and diff images. Outputs are written whole "
+                                   "or not at all.")
+    p.add_argument("file", metavar="SCENE", help="scene file (.toml)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    _add_set(p)
+    p.add_argument("--soft-rays", type=int, default=16, metavar="N",
+                   help="rays per pixel of the soft (cone) reference; 0 skips it (default 16)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=_cmd_compare)
+
     p = sub.add_parser("bench", help="time CVCTS settings by the thesis's protocol",
                        description="Render each combination of the sweeps by the thesis's protocol "
                                    "(110 frames, first 10 dropped, 3 repeats) and append run records "
@@ -129,6 +142,38 @@ def _cmd_render(args) -> int:
     if not args.quiet:
         print(f"wrote {args.out}: {', '.join(record['outputs'])}")
     return 0
+
+
+def _cmd_compare(args) -> int:
+    from .compare import compare_to_folder
+    from .scene import load_scene
+
+    if args.soft_rays < 0:
+        raise CvctsError("--soft-rays", "-", f"must be >= 0, got {args.soft_rays}")
+    scene = load_scene(args.file, args.overrides)
+    result = compare_to_folder(scene, args.out, soft_rays=args.soft_rays, progress=not args.quiet)
+    if not args.quiet:
+        print(format_metrics(result["metrics"]))
+        print(f"wrote {args.out}: {', '.join(result['outputs'])}")
+    return 0
+
+
+def format_metrics(metrics: dict) -> str:
+    keys = ("mismatch", "false_shadow", "false_lit", "iou", "mismatch_away_from_edges",
+            "boundary_mean_px", "boundary_p95_px", "ssim")
+    lines = [f"{'method':<8}" + "".join(f"{k[:14]:>15}" for k in keys)]
+    for method in ("cvcts", "csm"):
+        m = metrics.get(method, {})
+        if m.get("applies") is False:
+            lines.append(f"{method:<8} does not apply: {m['reason']}")
+            continue
+        lines.append(f"{method:<8}" + "".join(
+            f"{m[k]:>15.4f}" if isinstance(m.get(k), float) else f"{'-':>15}" for k in keys))
+    ref = metrics.get("reference", {})
+    if ref.get("rays_per_second"):
+        lines.append(f"embree: {ref['rays']:,} rays at {ref['rays_per_second'] / 1e6:.1f} M rays/s; "
+                     f"G-buffer agrees on {ref['gbuffer_check'].get('agree_fraction', 0):.2%}")
+    return "\n".join(lines)
 
 
 def _cmd_bench(args) -> int:

@@ -118,27 +118,34 @@ def write_outputs_atomically(out: Path, writers: dict) -> list[str]:
     return list(writers)
 
 
-def render_to_folder(scene, out, *, progress: bool = False) -> dict:
-    """Render ``scene`` by its ``[timing]`` protocol and write all outputs into ``out``."""
-    from .gl.pipeline import CvctsRenderer
-
+def check_out_folder(out) -> Path:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise CvctsError(out, "--out", "exists and is not a folder")
-    renderer = CvctsRenderer(scene)
+    return out
+
+
+def run_renderer(renderer_class, scene, *, progress: bool = False, method: str) -> tuple[dict, dict]:
+    """Run one method by the scene's ``[timing]`` protocol: ``(buffers, record)``.
+
+    The buffers are read back once, after the last frame; the record holds the renderer, the
+    per-frame figures and their means, memory and the resolved settings.
+    """
+    renderer = renderer_class(scene)
     try:
         timings = run_protocol(renderer, scene.config.timing, progress=progress)
         buffers = renderer.read_outputs()
-        cascades = [c.summary() for c in renderer.cascades]
+        cascades = [c.summary() if hasattr(c, "summary") else _csm_summary(c)
+                    for c in renderer.cascades]
         memory = renderer.memory()
-        culled = list(renderer.voxelize.culled)
+        extra = ({"objects_culled_per_cascade": list(renderer.voxelize.culled)}
+                 if hasattr(renderer, "voxelize") else {})
     finally:
         renderer.release()
     info = renderer.info
-    max_distance = scene.config.cvcts.resolved_max_distance()
     record = {
         "scene": scene.config.name,
-        "method": "cvcts",
+        "method": method,
         "renderer": info["renderer"],
         "gl_version": info["version"],
         "software_renderer": info["software_renderer"],
@@ -147,15 +154,41 @@ def render_to_folder(scene, out, *, progress: bool = False) -> dict:
         "width": scene.config.render.width,
         "height": scene.config.render.height,
         "triangles": scene.triangle_count,
-        **{k: timings["means"][k] for k in FIGURES},
+        **timings["means"],
         "timing": timings,
         "memory": memory,
         "cascades": cascades,
-        "objects_culled_per_cascade": culled,
+        **extra,
         "render_origin": [float(c) for c in renderer.origin],
         "settings": as_dict(scene.config),
     }
-    writers = {
+    return buffers, record
+
+
+def _csm_summary(c) -> dict:
+    return {"index": c.index, "split_near": c.split_near, "split_far": c.split_far,
+            "radius": c.radius, "texel_size": c.texel_size, "resolution": c.resolution,
+            "center": [float(v) for v in c.center]}
+
+
+def _json_default(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"not JSON-serializable: {type(value).__name__}")
+
+
+def _json(record) -> callable:
+    return lambda p: p.write_text(json.dumps(record, indent=2, default=_json_default) + "\n")
+
+
+def cvcts_writers(scene, buffers: dict, record: dict) -> dict:
+    """The files ``render`` writes, as name -> writer."""
+    max_distance = scene.config.cvcts.resolved_max_distance()
+    return {
         "position.npy": lambda p: np.save(p, buffers["position"]),
         "normal.npy": lambda p: np.save(p, buffers["normal"]),
         "shadow_cvcts.npy": lambda p: np.save(p, buffers["shadow"]),
@@ -163,7 +196,15 @@ def render_to_folder(scene, out, *, progress: bool = False) -> dict:
         "image_cvcts.png": lambda p: _png(p, buffers["image"]),
         "cascade_samples.png": lambda p: _png(p, samples_image(buffers["samples"])),
         "ray_distance.png": lambda p: _png(p, distance_image(buffers["ray_distance"], max_distance)),
-        "timings.json": lambda p: p.write_text(json.dumps(record, indent=2, default=float) + "\n"),
+        "timings.json": _json(record),
     }
-    record["outputs"] = write_outputs_atomically(out, writers)
+
+
+def render_to_folder(scene, out, *, progress: bool = False) -> dict:
+    """Render ``scene`` by its ``[timing]`` protocol and write all outputs into ``out``."""
+    from .gl.pipeline import CvctsRenderer
+
+    out = check_out_folder(out)
+    buffers, record = run_renderer(CvctsRenderer, scene, progress=progress, method="cvcts")
+    record["outputs"] = write_outputs_atomically(out, cvcts_writers(scene, buffers, record))
     return record

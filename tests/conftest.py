@@ -71,3 +71,13 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "ctx" in getattr(item, "fixturenames", ()) and "gl" not in item.keywords:
             item.add_marker(pytest.mark.gl)
+
+
+def pytest_addoption(parser):
+    parser.addoption("--regenerate-references", action="store_true", default=False,
+                     help="rewrite the golden figures in reference/golden/ instead of checking them")
+
+
+@pytest.fixture
+def regenerate_references(request):
+    return request.config.getoption("--regenerate-references")

@@ -1,0 +1,112 @@
+"""The regression suite's golden figures: ``reference/golden/<scene>.json``.
+
+For every scene in ``scenes/`` at a CI-sized setting, the golden file holds the error metrics of
+CVCTS and CSM against the Embree reference, the checksum of the reference mask, a tolerance per
+figure and a note of how and on what renderer it was made. ``tests/test_regression.py`` recomputes
+them: a figure that gets worse by more than its tolerance fails, and so does a missing golden file;
+``pytest --regenerate-references`` rewrites them on purpose.
+"""
+
+from __future__ import annotations
+
+import datetime
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["CI_OVERRIDES", "TOLERANCES", "figures_for", "check_against_golden", "golden_path",
+           "write_golden"]
+
+#: The CI-sized setting every golden figure is made at (small enough for llvmpipe on 2 cores).
+CI_OVERRIDES = ("render.width=160", "render.height=160", "cvcts.cascade_resolution=128",
+                "csm.resolution=1024", "timing.frames=1", "timing.warmup=0", "timing.repeats=1")
+SOFT_RAYS = 4
+
+#: figure -> (direction, absolute tolerance). "lower": an error (may not grow by more than the
+#: tolerance); "higher": a score (may not fall by more than the tolerance).
+TOLERANCES = {
+    "mismatch": ("lower", 0.002),
+    "false_shadow": ("lower", 0.002),
+    "false_lit": ("lower", 0.002),
+    "mismatch_away_from_edges": ("lower", 0.001),
+    "boundary_mean_px": ("lower", 0.25),
+    "boundary_p95_px": ("lower", 0.5),
+    "iou": ("higher", 0.005),
+    "ssim": ("higher", 0.005),
+}
+
+
+def golden_path(scene_path, root=None) -> Path:
+    root = Path(root) if root else Path(__file__).resolve().parents[1] / "reference" / "golden"
+    return root / f"{Path(scene_path).stem}.json"
+
+
+def figures_for(scene_path) -> tuple[dict, dict]:
+    """Recompute the figures of one scene at the CI setting: ``(figures, result)``."""
+    from .compare import compare_scene
+    from .scene import load_scene
+
+    scene = load_scene(scene_path, CI_OVERRIDES)
+    result = compare_scene(scene, soft_rays=SOFT_RAYS)
+    m = result["metrics"]
+    figures = {"renderer": m["renderer"],
+               "reference_mask_sha256": hashlib.sha256(
+                   np.ascontiguousarray(result["reference"], np.uint8).tobytes()).hexdigest(),
+               "reference_shadowed_pixels": int(np.count_nonzero(result["reference"])),
+               "methods": {}}
+    for method in ("cvcts", "csm"):
+        if m[method].get("applies") is False:
+            figures["methods"][method] = {"applies": False}
+            continue
+        figures["methods"][method] = {k: m[method].get(k) for k in TOLERANCES}
+    return figures, result
+
+
+def check_against_golden(figures: dict, golden: dict) -> list[str]:
+    """Every way ``figures`` is worse than ``golden`` beyond its tolerance, one line each."""
+    problems = []
+    same_renderer = figures["renderer"] == golden["renderer"]
+    if same_renderer and figures["reference_mask_sha256"] != golden["reference_mask_sha256"]:
+        problems.append("reference mask changed (checksum differs on the same renderer: "
+                        f"{figures['reference_shadowed_pixels']} shadowed pixels, golden "
+                        f"{golden['reference_shadowed_pixels']})")
+    for method, gold in golden["methods"].items():
+        new = figures["methods"].get(method)
+        if new is None:
+            problems.append(f"{method}: missing")
+            continue
+        if gold.get("applies") is False or new.get("applies") is False:
+            if gold.get("applies") != new.get("applies"):
+                problems.append(f"{method}: applies changed")
+            continue
+        for key, (direction, tol) in golden.get("tolerances", TOLERANCES).items():
+            g, v = gold.get(key), new.get(key)
+            if g is None or v is None:
+                if (g is None) != (v is None):
+                    problems.append(f"{method}.{key}: {v} (golden {g})")
+                continue
+            worse = v - g if direction == "lower" else g - v
+            if worse > tol:
+                problems.append(f"{method}.{key}: {v:.5g}, golden {g:.5g} (tolerance {tol:g})")
+    return problems
+
+
+def write_golden(scene_path, figures: dict, root=None) -> Path:
+    path = golden_path(scene_path, root)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    record = {
+        "scene": Path(scene_path).name,
+        "note": ("Regenerated with `pytest tests/test_regression.py --regenerate-references` at the "
+                 f"CI setting {list(CI_OVERRIDES)}, soft reference {SOFT_RAYS} rays/pixel, on "
+                 f"{figures['renderer']}, {datetime.date.today().isoformat()}. Figures are errors "
+                 "of each method against Embree hard shadows from the same G-buffer."),
+        "overrides": list(CI_OVERRIDES),
+        "tolerances": {k: list(v) for k, v in TOLERANCES.items()},
+        **figures,
+    }
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(record, indent=2) + "\n")
+    tmp.replace(path)
+    return path

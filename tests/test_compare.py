@@ -1,0 +1,79 @@
+"""``cvcts-eval compare``: the output contract, and errors that fall as resolution grows."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from cvcts_eval.cli import main
+from cvcts_eval.compare import compare_scene
+from cvcts_eval.scene import load_scene
+
+from _scenes import ROOT, scene
+
+BASE = ["render.width=160", "render.height=160", "timing.frames=1", "timing.warmup=0"]
+BOX = ROOT / "scenes" / "box_plane.toml"
+
+
+def test_compare_writes_every_output(ctx, tmp_path):
+    out = tmp_path / "out"
+    args = ["compare", str(ROOT / "scenes" / "dragon_plane.toml"), "--out", str(out), "--quiet",
+            "--soft-rays", "2"] + [a for s in BASE + ["cvcts.cascade_resolution=64",
+                                                      "csm.resolution=512"] for a in ("--set", s)]
+    assert main(args) == 0
+    names = {p.name for p in out.iterdir()}
+    assert names >= {"position.npy", "normal.npy", "shadow_cvcts.npy", "cascade_index.npy",
+                     "image_cvcts.png", "cascade_samples.png", "ray_distance.png", "timings.json",
+                     "shadow_csm.npy", "shadow_reference.npy", "metrics.json", "diff_cvcts.png",
+                     "diff_csm.png", "side_by_side.png", "diff_legend.png"}
+    ref = np.load(out / "shadow_reference.npy")
+    pos = np.load(out / "position.npy")
+    assert ref.dtype == np.uint8 and ref.shape == (160, 160) and set(np.unique(ref)) <= {0, 1}
+    assert not np.any(ref[np.isnan(pos[..., 0])])   # 0 where no geometry
+    metrics = json.loads((out / "metrics.json").read_text())
+    for method in ("cvcts", "csm"):
+        for key in ("mismatch", "false_shadow", "false_lit", "iou", "mismatch_away_from_edges",
+                    "boundary_mean_px", "boundary_p95_px", "evaluated_pixels", "per_cascade"):
+            assert key in metrics[method], (method, key)
+        m = metrics[method]
+        assert m["mismatch"] == pytest.approx(m["false_shadow"] + m["false_lit"])
+    assert metrics["csm"]["gbuffer_identical_to_cvcts"] is True
+    assert metrics["reference"]["gbuffer_check"]["agree_fraction"] >= 0.995
+
+
+def test_point_lights_score_cvcts_and_say_csm_does_not_apply(ctx):
+    sc = scene(light={"type": "point", "position": [0.0, 6.0, 0.0]},
+               objects=[{"primitive": "plane", "size": [30.0, 30.0]},
+                        {"primitive": "box", "extents": [1.0, 0.5, 1.0], "translate": [0.0, 3.0, 0.0]}],
+               cvcts={"cascade_count": 2, "cascade_size": 16.0, "cascade_resolution": 64})
+    result = compare_scene(sc, soft_rays=0)
+    assert result["metrics"]["csm"] == {"applies": False, "reason": result["metrics"]["csm"]["reason"]}
+    assert "directional" in result["metrics"]["csm"]["reason"]
+    assert result["metrics"]["cvcts"]["evaluated_pixels"] > 0
+
+
+def mismatches(method, key, values, fixed):
+    out = []
+    for v in values:
+        sc = load_scene(BOX, BASE + fixed + [f"{key}={v}"])
+        out.append(compare_scene(sc, soft_rays=0)["metrics"][method]["mismatch"])
+    return out
+
+
+def assert_falls(errors, noise):
+    assert all(b <= a + noise for a, b in zip(errors, errors[1:])), errors
+    assert errors[-1] < errors[0] / 3, errors
+
+
+@pytest.mark.slow
+def test_cvcts_error_falls_as_cascade_resolution_grows(ctx):
+    assert_falls(mismatches("cvcts", "cvcts.cascade_resolution", [32, 64, 128, 256],
+                            ["csm.resolution=512"]), noise=0.001)
+
+
+@pytest.mark.slow
+def test_csm_error_falls_as_its_resolution_grows(ctx):
+    assert_falls(mismatches("csm", "csm.resolution", [512, 1024, 2048, 4096],
+                            ["cvcts.cascade_resolution=32"]), noise=0.0002)

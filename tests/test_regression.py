@@ -1,0 +1,80 @@
+"""The regression suite: every scene's error figures against its golden file in reference/golden/.
+
+Run ``pytest tests/test_regression.py --regenerate-references`` to rewrite the golden files on
+purpose (and commit them with a note of why). On a failure, diff images are written to
+``reports/regression-failures/<scene>/``.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from cvcts_eval.regression import (TOLERANCES, check_against_golden, figures_for, golden_path,
+                                   write_golden)
+
+from _scenes import ROOT
+
+SCENES = sorted((ROOT / "scenes").glob("*.toml"))
+
+
+def write_failure_images(scene_path, result):
+    from cvcts_eval.images import diff_image, side_by_side
+    from cvcts_eval.metrics import evaluated_mask
+
+    folder = ROOT / "reports" / "regression-failures" / scene_path.stem
+    folder.mkdir(parents=True, exist_ok=True)
+    cv, _ = result["cvcts"]
+    evaluated = evaluated_mask(cv["shadow"], position=cv["position"], normal=cv["normal"],
+                               to_light=result["evaluated_to_light"])
+    panels = {"Embree (hard)": result["image_reference"],
+              "diff CVCTS": diff_image(cv["shadow"], result["reference"], evaluated)}
+    csm, _ = result["csm"]
+    if csm is not None:
+        panels["diff CSM"] = diff_image(csm["shadow"], result["reference"], evaluated)
+    side_by_side(panels, folder / "diff.png", title=f"regression failure: {scene_path.name}")
+    return folder
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene_path", SCENES, ids=[p.stem for p in SCENES])
+def test_errors_do_not_grow_past_their_golden_tolerance(ctx, scene_path, regenerate_references):
+    figures, result = figures_for(scene_path)
+    golden_file = golden_path(scene_path)
+    if regenerate_references:
+        write_golden(scene_path, figures)
+        return
+    assert golden_file.is_file(), (f"golden file {golden_file} is missing: run pytest "
+                                   "tests/test_regression.py --regenerate-references")
+    golden = json.loads(golden_file.read_text())
+    problems = check_against_golden(figures, golden)
+    if problems:
+        folder = write_failure_images(scene_path, result)
+        pytest.fail(f"{scene_path.name}: " + "; ".join(problems) + f" (diff images in {folder})")
+
+
+def test_the_check_fails_when_an_error_grows():
+    """The discriminating twin of the regression test, on made-up figures."""
+    golden = {"renderer": "r", "reference_mask_sha256": "a", "reference_shadowed_pixels": 10,
+              "methods": {"cvcts": {k: 0.1 for k in TOLERANCES}, "csm": {"applies": False}}}
+    same = json.loads(json.dumps(golden))
+    assert check_against_golden(same, golden) == []
+    worse = json.loads(json.dumps(golden))
+    worse["methods"]["cvcts"]["false_lit"] = 0.1 + 2 * TOLERANCES["false_lit"][1]
+    worse["methods"]["cvcts"]["iou"] = 0.1 - 2 * TOLERANCES["iou"][1]
+    problems = check_against_golden(worse, golden)
+    assert len(problems) == 2 and "false_lit" in problems[0] and "iou" in problems[1]
+    better = json.loads(json.dumps(golden))
+    better["methods"]["cvcts"]["mismatch"] = 0.0
+    assert check_against_golden(better, golden) == []
+    moved = json.loads(json.dumps(golden))
+    moved["reference_mask_sha256"] = "b"
+    assert "reference mask changed" in check_against_golden(moved, golden)[0]
+    moved["renderer"] = "another"   # on another renderer the checksum is not compared
+    assert check_against_golden(moved, golden) == []
+
+
+def test_every_scene_has_a_golden_file():
+    missing = [p.name for p in SCENES if not golden_path(p).is_file()]
+    assert not missing, f"no golden figures for {missing}: run --regenerate-references"

@@ -1,6 +1,7 @@
 # Two commands do all the set-up (see README.md):
 #   make test     create .venv if missing, install the package with its test extras, run pytest
-#   make report   the same set-up, then the main job: render the default scene into reports/
+#   make report   the same set-up, then the main job: render the default scene with CVCTS and the
+#                 shadow-map baseline, score both against Embree, write everything to reports/
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -18,7 +19,7 @@ test: $(STAMP)
 	$(PY) -m pytest $(PYTEST_ARGS)
 
 report: $(STAMP)
-	$(PY) -m cvcts_eval render $(SCENE) --out $(REPORT_DIR) $(SET)
+	$(PY) -m cvcts_eval compare $(SCENE) --out $(REPORT_DIR) $(SET)
 
 # libEGL and a driver (Mesa's llvmpipe on a machine without a GPU, or NVIDIA's EGL driver).
 system-deps:

@@ -96,12 +96,15 @@ class CsmCascade:
 
 def fit_cascades(camera, aspect: float, to_light, scene_bounds, *, count: int,
                  split_lambda: float, max_distance: float, resolution: int,
-                 stable: bool = True) -> tuple[CsmCascade, ...]:
+                 stable: bool = True, anchor=(0.0, 0.0, 0.0)) -> tuple[CsmCascade, ...]:
     """The cascades of one frame.
 
     Depth ranges cover the whole scene box along the light, so casters outside a slice still
-    cast into it (no pancaking needed).
+    cast into it (no pancaking needed). Stable cascades snap to a texel grid anchored at
+    ``anchor`` (the render origin), so that moving scene, camera and origin together moves the
+    grid with them: the snapping happens relative to the anchor, in float64.
     """
+    anchor = np.asarray(anchor, np.float64)
     basis = light_basis(to_light)
     far = min(camera.far, max_distance)
     splits = practical_splits(camera.near, far, count, split_lambda)
@@ -115,9 +118,9 @@ def fit_cascades(camera, aspect: float, to_light, scene_bounds, *, count: int,
             radius = float(np.max(np.linalg.norm(corners - center, axis=1)))
             radius = math.ceil(radius * 16.0) / 16.0
             texel = 2.0 * radius / resolution
-            ls = basis @ center
+            ls = basis @ (center - anchor)
             ls[:2] = np.round(ls[:2] / texel) * texel   # whole texels in light space
-            center = basis.T @ ls
+            center = anchor + basis.T @ ls
         else:
             ls = corners @ basis.T
             mn, mx = ls.min(0), ls.max(0)

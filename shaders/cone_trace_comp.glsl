@@ -4,10 +4,7 @@
 #ifdef COMPUTE_SHADER
 layout(local_size_x = 8, local_size_y = 8) in;
 #include "cone_trace.glsl"
-uniform sampler2D gbuffer_position;
-uniform sampler2D gbuffer_normal;
-uniform sampler2D gbuffer_albedo;
-uniform vec3 background;
+#include "gbuffer_inputs.glsl"
 layout(r32f, binding = 0) writeonly uniform image2D out_shadow;
 layout(rgba8, binding = 1) writeonly uniform image2D out_image;
 layout(rgba32f, binding = 2) writeonly uniform image2D out_samples;

@@ -12,10 +12,7 @@ void main() {
 
 #ifdef FRAGMENT_SHADER
 #include "cone_trace.glsl"
-uniform sampler2D gbuffer_position;
-uniform sampler2D gbuffer_normal;
-uniform sampler2D gbuffer_albedo;
-uniform vec3 background;
+#include "gbuffer_inputs.glsl"
 layout(location = 0) out float out_shadow;
 layout(location = 1) out vec4 out_image;
 layout(location = 2) out vec4 out_samples;

@@ -36,10 +36,7 @@ uniform float slope_bias_texels;
 uniform float normal_offset_texels;
 uniform float blend_band;
 
-uniform sampler2D gbuffer_position;
-uniform sampler2D gbuffer_normal;
-uniform sampler2D gbuffer_albedo;
-uniform vec3 background;
+#include "gbuffer_inputs.glsl"
 layout(r32f, binding = 0) writeonly uniform image2D out_shadow;
 layout(rgba8, binding = 1) writeonly uniform image2D out_image;
 layout(r32f, binding = 2) writeonly uniform image2D out_cascade;

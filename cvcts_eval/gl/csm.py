@@ -115,7 +115,7 @@ class CsmRenderer:
         return fit_cascades(cfg.camera, cfg.render.width / cfg.render.height, cfg.light.direction,
                             self.scene.bounds, count=st.cascade_count,
                             split_lambda=st.split_lambda, max_distance=st.max_distance,
-                            resolution=st.resolution, stable=st.stable)
+                            resolution=st.resolution, stable=st.stable, anchor=self.origin)
 
     def frame(self) -> dict:
         import moderngl

@@ -60,3 +60,18 @@ def dragon_triangles(fit_size=6.0, quantum=None, offset=(0.0, 0.0, 0.0)) -> np.n
     if quantum is not None:
         v = np.round(v / quantum) * quantum
     return v[f] + np.asarray(offset, dtype=np.float64)
+
+
+def render_once(sc, ctx=None, renderer_class=None, **kwargs):
+    """Render one frame of ``sc`` and read every buffer back: ``(outputs, renderer)``.
+
+    The renderer is released (its ``cascades`` and settings stay readable).
+    """
+    if renderer_class is None:
+        from cvcts_eval.gl.pipeline import CvctsRenderer as renderer_class
+    renderer = renderer_class(sc, ctx, **kwargs)
+    try:
+        renderer.frame()
+        return renderer.read_outputs(), renderer
+    finally:
+        renderer.release()

@@ -6,9 +6,8 @@ import math
 
 import numpy as np
 import pytest
-from _scenes import scene
+from _scenes import render_once, scene
 
-from cvcts_eval.gl.pipeline import CvctsRenderer
 
 HALF = 1.0          # the box is 2 x 0.5 x 2, its bottom 2 units above the plane
 GAP = 2.0
@@ -16,12 +15,8 @@ APERTURE_DEG = 3.0
 
 
 def render(ctx, sc):
-    renderer = CvctsRenderer(sc, ctx)
-    try:
-        renderer.frame()
-        return renderer.read_outputs(), renderer.cascades
-    finally:
-        renderer.release()
+    out, renderer = render_once(sc, ctx)
+    return out, renderer.cascades
 
 
 def floating_box(light=(0.0, 1.0, 0.0), **cvcts):

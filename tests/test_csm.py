@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from _scenes import scene
+from _scenes import render_once, scene
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -84,12 +84,7 @@ def test_slices_lie_inside_their_cascade_window():
 def render_csm(ctx, sc):
     from cvcts_eval.gl.csm import CsmRenderer
 
-    r = CsmRenderer(sc, ctx)
-    try:
-        r.frame()
-        return r.read_outputs(), r
-    finally:
-        r.release()
+    return render_once(sc, ctx, CsmRenderer)
 
 
 def box_scene(**csm):
@@ -118,16 +113,9 @@ def test_csm_box_shadow_matches_its_footprint(ctx, filt):
 
 
 def test_csm_g_buffer_equals_cvcts_g_buffer(ctx):
-    from cvcts_eval.gl.pipeline import CvctsRenderer
-
     sc = box_scene()
     a, _ = render_csm(ctx, sc)
-    r = CvctsRenderer(sc, ctx)
-    try:
-        r.frame()
-        b = r.read_outputs()
-    finally:
-        r.release()
+    b, _ = render_once(sc, ctx)
     np.testing.assert_array_equal(a["position"], b["position"])
     np.testing.assert_array_equal(a["normal"], b["normal"])
 

@@ -4,19 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _scenes import scene
+from _scenes import render_once, scene
 
-from cvcts_eval.gl.pipeline import CvctsRenderer
 from cvcts_eval.transforms import pixel_rays
 
 
 def render_buffers(ctx, sc):
-    renderer = CvctsRenderer(sc, ctx)
-    try:
-        renderer.frame()
-        return renderer.read_outputs()
-    finally:
-        renderer.release()
+    return render_once(sc, ctx)[0]
 
 
 @pytest.mark.parametrize("offset", [0.0, 1000.0])

@@ -461,14 +461,9 @@ def test_check_gbuffer_reports_disagreements():
 
 
 def _render_gbuffer(ctx, sc):
-    from cvcts_eval.gl.pipeline import CvctsRenderer
+    from _scenes import render_once
 
-    renderer = CvctsRenderer(sc, ctx)
-    try:
-        renderer.frame()
-        return renderer.read_outputs()
-    finally:
-        renderer.release()
+    return render_once(sc, ctx)[0]
 
 
 def _small_scene(box_at=(2.5, 0.75, -0.5)):

@@ -10,7 +10,7 @@ from cvcts_eval.gl.csm import CsmRenderer
 from cvcts_eval.gl.pipeline import CvctsRenderer
 from cvcts_eval.scene import load_scene
 
-from _scenes import ROOT
+from _scenes import ROOT, render_once
 
 SMALL = ["render.width=128", "render.height=128", "cvcts.cascade_resolution=128",
          "csm.resolution=1024"]
@@ -21,13 +21,7 @@ SHIFT = np.array([1e5, 0.0, -1e5])
 
 def buffers(renderer_class, path, origin_zero=False):
     sc = load_scene(path, SMALL)
-    origin = np.zeros(3) if origin_zero else None
-    r = renderer_class(sc, origin=origin)
-    try:
-        r.frame()
-        return r.read_outputs()
-    finally:
-        r.release()
+    return render_once(sc, None, renderer_class, origin=np.zeros(3) if origin_zero else None)[0]
 
 
 def test_the_stress_scene_is_the_default_scene_moved():

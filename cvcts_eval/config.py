@@ -659,7 +659,7 @@ def check_against_gl(config: SceneConfig, limits: Mapping[str, Any]) -> None:
                           f"{limits['max_3d_texture_size']} ({limits.get('renderer', '?')})")
     if cv.voxelization == "msaa" and cv.msaa_samples > int(limits["max_samples"]):
         raise ConfigError(origin("msaa_samples"), key + "msaa_samples",
-                          f"{cv.msaa_samples} exceeds this driver's GL_MAX_SAMPLES "
+                          f"{cv.msaa_samples} exceeds this driver's GL_MAX_FRAMEBUFFER_SAMPLES "
                           f"{limits['max_samples']}")
     if cv.voxelization == "conservative_nv" and not limits["extensions"].get(
             "GL_NV_conservative_raster"):

@@ -66,16 +66,17 @@ void main() {
     vec3 p[3] = vec3[3](to_uvw(a, axis), to_uvw(b, axis), to_uvw(c, axis));
     vec2 q[3] = vec2[3](p[0].xy, p[1].xy, p[2].xy);
 #if VARIANT == 2
-    // Dilate in 2D: push each edge out by the pixel's semi-diagonal (plus a hair, so that pixel
-    // centres exactly on the dilated edge are not lost to tie rules); the new corners are the
-    // intersections of neighbouring shifted edges.
+    // Dilate in 2D: push each edge out by the pixel's semi-diagonal, plus 1/64 pixel so that
+    // pixels touched only at a corner are not lost to the rasterizer's vertex snapping (1/256
+    // pixel) or tie rules; over-coverage costs nothing, as the fragment stage tests exactly. The
+    // new corners are the intersections of neighbouring shifted edges.
     float orient = (q[1].x - q[0].x) * (q[2].y - q[0].y) - (q[1].y - q[0].y) * (q[2].x - q[0].x);
     if (orient < 0.0) { vec2 t = q[1]; q[1] = q[2]; q[2] = t; vec3 s = p[1]; p[1] = p[2]; p[2] = s; }
     vec3 lines[3];
     for (int i = 0; i < 3; ++i) {
         vec2 e = q[(i + 1) % 3] - q[i];
         vec2 outward = normalize(vec2(e.y, -e.x));
-        float offset = (0.5 + 1e-3) * (abs(outward.x) + abs(outward.y));
+        float offset = 0.5 * (abs(outward.x) + abs(outward.y)) + 1.0 / 64.0;
         lines[i] = vec3(outward, dot(outward, q[i]) + offset);   // dot(outward, x) = w
     }
     vec2 dilated[3];

@@ -89,8 +89,9 @@ def test_out_that_is_a_file_is_an_error(tmp_path, capsys):
     assert "--out" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("ns,ok", [(None, False), (0, False), (2**32, False), (2**32 - 1, False),
-                                   (20_000_000_000, False), (1, True), (26_600_000, True)])
+@pytest.mark.parametrize("ns,ok", [(None, False), (0, False), (1, False), (2**32, False),
+                                   (2**32 - 1, False), (20_000_000_000, False), (1_000, True),
+                                   (26_600_000, True)])
 def test_implausible_timer_results_are_rejected(ns, ok):
     assert plausible_ns(ns) is ok
 

@@ -75,31 +75,38 @@ class ConeTracePass:
         for i in range(_MAX_CASCADES):
             _set(p, f"cascade{i}", _CASCADE_UNIT0 + i)
 
-    def run(self, gbuffer_textures, cascade_textures, cascades, origin, light) -> None:
-        import moderngl
-
-        ctx, p = self.ctx, self.program
+    def prepare(self, cascades, origin, light) -> dict:
+        """CPU work of a frame, done before the timed pass: the cascades' boxes relative to the
+        render origin (float64, then float32) and the light, as uniform values."""
         origin = np.asarray(origin, dtype=np.float64)
-        count = len(cascades)
         mins = np.zeros((_MAX_CASCADES, 3), np.float32)
         sizes = np.ones(_MAX_CASCADES, np.float32)
         voxels = np.ones(_MAX_CASCADES, np.float32)
         for c in cascades:
-            mins[c.index] = c.box_min - origin  # float64, then float32
+            mins[c.index] = c.box_min - origin
             sizes[c.index], voxels[c.index] = c.size, c.voxel_size
-        _set(p, "cascade_count", count)
-        p["cascade_min"].write(mins.tobytes())
-        p["cascade_size"].write(sizes.tobytes())
-        p["cascade_voxel"].write(voxels.tobytes())
         if light.type == "point":
-            _set(p, "light_is_point", 1)
-            _set(p, "light_vector", tuple(np.float32(np.asarray(light.position) - origin).tolist()))
+            vector = tuple(np.float32(np.asarray(light.position) - origin).tolist())
         else:
-            _set(p, "light_is_point", 0)
-            _set(p, "light_vector", tuple(float(c) for c in light.direction))
+            vector = tuple(float(c) for c in light.direction)
+        return {"count": len(cascades), "cascade_min": mins.tobytes(),
+                "cascade_size": sizes.tobytes(), "cascade_voxel": voxels.tobytes(),
+                "light_is_point": int(light.type == "point"), "light_vector": vector}
+
+    def run(self, gbuffer_textures, cascade_textures, plan) -> None:
+        """Trace and shade every pixel (GL calls only: see :meth:`prepare`)."""
+        import moderngl
+
+        ctx, p = self.ctx, self.program
+        count = plan["count"]
+        _set(p, "cascade_count", count)
+        for name in ("cascade_min", "cascade_size", "cascade_voxel"):
+            p[name].write(plan[name])
+        _set(p, "light_is_point", plan["light_is_point"])
+        _set(p, "light_vector", plan["light_vector"])
         for name, unit in _GBUFFER_UNITS.items():
             gbuffer_textures[name.removeprefix("gbuffer_")].use(unit)
-        for i in range(_MAX_CASCADES):  # unused units get cascade 0: never sampled
+        for i in range(_MAX_CASCADES):  # units past the last cascade repeat it: never sampled
             cascade_textures[min(i, count - 1)].use(_CASCADE_UNIT0 + i)
         if self.fbo is None:
             for unit, tex in enumerate(self.outputs.values()):

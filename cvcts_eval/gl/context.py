@@ -98,7 +98,9 @@ def gl_info(ctx=None) -> dict:
         "version_code": ctx.version_code,
         "max_3d_texture_size": int(info["GL_MAX_3D_TEXTURE_SIZE"]),
         "max_texture_size": int(info["GL_MAX_TEXTURE_SIZE"]),
-        "max_samples": int(ctx.max_samples),
+        # the MSAA voxelizer draws into a framebuffer without attachments, whose sample count is
+        # bounded by GL_MAX_FRAMEBUFFER_SAMPLES (not GL_MAX_SAMPLES)
+        "max_samples": int(info.get("GL_MAX_FRAMEBUFFER_SAMPLES", ctx.max_samples)),
         "software_renderer": is_software_renderer(renderer),
         "extensions": {name: name in extensions for name in EXTENSIONS_OF_INTEREST},
         "egl_vendor_file": os.environ.get("__EGL_VENDOR_LIBRARY_FILENAMES"),

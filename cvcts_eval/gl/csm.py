@@ -73,6 +73,16 @@ class CsmRenderer:
             c.stable, c.depth_bias_texels, c.slope_bias_texels, c.normal_offset_texels, c.filter,
             c.blend_band)
         self.origin = np.asarray(scene.render_origin if origin is None else origin, np.float64)
+        try:
+            self._allocate(cfg, c)
+        except BaseException:
+            self.release()   # a failed compile or allocation must not strand the others
+            raise
+        self.cascades = None
+        self._prepared = None
+
+    def _allocate(self, cfg, c) -> None:
+        scene = self.scene
         self.buffers = SceneBuffers(self.ctx, scene, self.origin)
         w, h = cfg.render.width, cfg.render.height
         self.gbuffer = GBufferPass(self.ctx, self.buffers, GBufferSettings(w, h))
@@ -108,7 +118,6 @@ class CsmRenderer:
         for i in range(_MAX):
             if f"csm_map{i}" in s:
                 s[f"csm_map{i}"].value = _MAP_UNIT0 + i
-        self.cascades = None
 
     def fit(self):
         cfg, st = self.scene.config, self.settings
@@ -118,13 +127,19 @@ class CsmRenderer:
                             resolution=st.resolution, stable=st.stable, anchor=self.origin)
 
     def frame(self) -> dict:
+        """Render one frame; CPU work (fitting, matrices, uniform arrays) happens first, outside
+        the timed passes, and only once while the camera stays put."""
         import moderngl
 
-        cfg = self.scene.config
-        cascades = self.fit()
-        vp = GBufferPass.view_projection(cfg.camera, self.origin, cfg.render.width,
-                                         cfg.render.height)
-        matrices = [c.light_matrix(self.origin) for c in cascades]
+        if self._prepared is None:
+            cfg = self.scene.config
+            cascades = self.fit()
+            vp = GBufferPass.prepare(GBufferPass.view_projection(
+                cfg.camera, self.origin, cfg.render.width, cfg.render.height))
+            matrices = [np.ascontiguousarray(c.light_matrix(self.origin).T, np.float32).tobytes()
+                        for c in cascades]
+            self._prepared = (cascades, vp, matrices, self._shade_uniforms(cascades))
+        cascades, vp, matrices, uniforms = self._prepared
 
         def passes(timer):
             ctx = self.ctx
@@ -134,56 +149,62 @@ class CsmRenderer:
                 for m, fbo in zip(matrices, self.fbos):
                     fbo.use()
                     fbo.clear(depth=1.0)
-                    self.depth_program["light_matrix"].write(
-                        np.ascontiguousarray(m.T, np.float32).tobytes())
+                    self.depth_program["light_matrix"].write(m)
                     self.depth_vao.render(moderngl.TRIANGLES)
                 ctx.disable(moderngl.DEPTH_TEST)
             with timer.measure("deferred_rendering"):
                 self.gbuffer.run(vp)
             with timer.measure("shading"):
-                self._shade(cascades, matrices)
+                self._shade(uniforms)
 
         record = self.timer.frame(passes)
         check_error(self.ctx, "CSM frame")
         self.cascades = cascades
         return record
 
-    def _shade(self, cascades, matrices) -> None:
-        import moderngl
-
-        cfg, s = self.scene.config, self.shade
+    def _shade_uniforms(self, cascades) -> dict:
+        cfg = self.scene.config
         mats = np.zeros((_MAX, 4, 4), np.float32)
         far = np.zeros(_MAX, np.float32)
         near = np.zeros(_MAX, np.float32)
         texel = np.ones(_MAX, np.float32)
         depth_range = np.ones(_MAX, np.float32)
-        for c, m in zip(cascades, matrices):
-            mats[c.index] = m.T   # column-major for GL
+        for c in cascades:
+            mats[c.index] = c.light_matrix(self.origin).T   # column-major for GL
             far[c.index], near[c.index] = c.split_far, c.split_near
             texel[c.index] = c.texel_size
             depth_range[c.index] = c.depth_max - c.depth_min
-        s["csm_count"].value = len(cascades)
-        s["csm_matrix"].write(mats.tobytes())
-        s["csm_split_far"].write(far.tobytes())
-        if "csm_split_near" in s:
-            s["csm_split_near"].write(near.tobytes())
-        s["csm_texel"].write(texel.tobytes())
-        s["csm_depth_range"].write(depth_range.tobytes())
         cam = np.asarray(cfg.camera.position, np.float64)
         forward = np.asarray(cfg.camera.target, np.float64) - cam
         forward /= np.linalg.norm(forward)
-        s["camera_position"].value = tuple(np.float32(cam - self.origin).tolist())
-        s["camera_forward"].value = tuple(float(v) for v in forward)
-        s["to_light"].value = tuple(float(v) for v in cfg.light.direction)
+        return {"arrays": {"csm_matrix": mats.tobytes(), "csm_split_far": far.tobytes(),
+                           "csm_split_near": near.tobytes(), "csm_texel": texel.tobytes(),
+                           "csm_depth_range": depth_range.tobytes()},
+                "values": {"csm_count": len(cascades),
+                           "camera_position": tuple(np.float32(cam - self.origin).tolist()),
+                           "camera_forward": tuple(float(v) for v in forward),
+                           "to_light": tuple(float(v) for v in cfg.light.direction)}}
+
+    def _shade(self, uniforms) -> None:
+        import moderngl
+
+        s = self.shade
+        for name, data in uniforms["arrays"].items():
+            if name in s:
+                s[name].write(data)
+        for name, value in uniforms["values"].items():
+            s[name].value = value
         for name, unit in _GBUFFER_UNITS.items():
             self.gbuffer.textures[name.removeprefix("gbuffer_")].use(unit)
         for i in range(_MAX):
             self.maps[min(i, len(self.maps) - 1)].use(_MAP_UNIT0 + i)
         for unit, tex in enumerate((self.out_shadow, self.out_image, self.out_cascade)):
             tex.bind_to_image(unit, read=False, write=True)
-        w, h = cfg.render.width, cfg.render.height
+        w, h = self.scene.config.render.width, self.scene.config.render.height
         s.run((w + 7) // 8, (h + 7) // 8, 1)
-        self.ctx.memory_barrier(moderngl.ALL_BARRIER_BITS)
+        self.ctx.memory_barrier(moderngl.TEXTURE_FETCH_BARRIER_BIT
+                                | moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT
+                                | moderngl.TEXTURE_UPDATE_BARRIER_BIT)
 
     def read_outputs(self) -> dict[str, np.ndarray]:
         w, h = self.scene.config.render.width, self.scene.config.render.height
@@ -205,13 +226,15 @@ class CsmRenderer:
         return {"map_bytes": per, "cascades": st.cascade_count,
                 "total_bytes_theoretical": per * st.cascade_count,
                 "total_mb_theoretical": per * st.cascade_count / 2**20,
-                "texture_format": "depth32f"}
+                # moderngl's depth textures are GL_DEPTH_COMPONENT24, padded to 4 bytes a texel
+                "texture_format": "depth24"}
 
     def release(self):
         park(self.ctx)
-        for obj in (*self.fbos, *self.maps, self.depth_vao, self.depth_program, self.shade,
-                    self.out_shadow, self.out_image, self.out_cascade):
-            obj.release()
-        self.gbuffer.release()
-        self.timer.release()
-        self.buffers.release()
+        parts = [*getattr(self, "fbos", ()), *getattr(self, "maps", ())]
+        parts += [getattr(self, name, None) for name in (
+            "depth_vao", "depth_program", "shade", "out_shadow", "out_image", "out_cascade",
+            "gbuffer", "timer", "buffers")]
+        for part in parts:
+            if part is not None:
+                part.release()

@@ -2,7 +2,7 @@
 
 Reads: the scene buffers and the camera. Writes: ``position`` (RGBA32F, xyz relative to the render
 origin, w = 1 where geometry), ``normal`` (RGBA32F, unit, facing the viewer), ``albedo`` (RGBA8),
-at the scene's render size, with a 32-bit float depth buffer.
+at the scene's render size, with a depth buffer (GL_DEPTH_COMPONENT24).
 """
 
 from __future__ import annotations
@@ -53,7 +53,13 @@ class GBufferPass:
                        camera.up)
         return perspective(camera.fov_y_deg, width / height, camera.near, camera.far) @ view
 
-    def run(self, view_projection: np.ndarray) -> None:
+    @staticmethod
+    def prepare(view_projection: np.ndarray) -> bytes:
+        """The camera matrix as the uniform's bytes (column-major float32), before the timed pass."""
+        return np.ascontiguousarray(view_projection.T, dtype=np.float32).tobytes()
+
+    def run(self, view_projection: bytes) -> None:
+        """Rasterize the scene into the G-buffer; ``view_projection`` from :meth:`prepare`."""
         import moderngl
 
         ctx = self.ctx
@@ -61,8 +67,7 @@ class GBufferPass:
         self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.disable(moderngl.CULL_FACE)
-        self.program["view_projection"].write(
-            np.ascontiguousarray(view_projection.T, dtype=np.float32).tobytes())
+        self.program["view_projection"].write(view_projection)
         self.vao.render(moderngl.TRIANGLES)
         ctx.disable(moderngl.DEPTH_TEST)
 

@@ -44,7 +44,17 @@ class CvctsRenderer:
         self.info = gl_info(self.ctx)
         check_against_gl(cfg, self.info)   # before anything is allocated
         self.origin = np.asarray(scene.render_origin if origin is None else origin, np.float64)
-        self.buffers = SceneBuffers(self.ctx, scene, self.origin)
+        self.buffers = self.voxelize = self.gbuffer = self.cone_trace = self.timer = None
+        try:
+            self._allocate(cfg, cv, cull_objects)
+        except BaseException:
+            self.release()   # a failed compile or allocation must not strand the others
+            raise
+        self.cascades = None
+        self._prepared = None
+
+    def _allocate(self, cfg, cv, cull_objects) -> None:
+        self.buffers = SceneBuffers(self.ctx, self.scene, self.origin)
         w, h = cfg.render.width, cfg.render.height
         free_before = available_video_memory_kib(self.ctx)
         self.voxelize = VoxelizePass(self.ctx, self.buffers, VoxelizeSettings(
@@ -60,7 +70,6 @@ class CvctsRenderer:
             cv.start_bias_voxels, cv.occlusion_gain, cv.cone_trace_shader))
         self.timer = PassTimer(self.ctx)
         check_error(self.ctx, "renderer allocation")
-        self.cascades = None
 
     def cascades_for(self, camera_position=None):
         cv = self.scene.config.cvcts
@@ -71,21 +80,28 @@ class CvctsRenderer:
     def frame(self, camera_position=None) -> dict:
         """Render one frame; return its timings (ms; None where a query result was rejected).
 
-        ``camera_position`` moves the cascades (not the view) for stability experiments.
+        ``camera_position`` moves the cascades (not the view) for stability experiments. All CPU
+        work (cascade snapping, offsets, culling, uniform arrays) happens before the timed passes,
+        so the timer queries measure GPU work, not Python.
         """
         cfg = self.scene.config
-        cascades = self.cascades_for(camera_position)
-        view_projection = GBufferPass.view_projection(cfg.camera, self.origin, cfg.render.width,
-                                                      cfg.render.height)
+        key = None if camera_position is None else tuple(map(float, camera_position))
+        if self._prepared is None or self._prepared[0] != key:
+            cascades = self.cascades_for(camera_position)
+            view_projection = GBufferPass.prepare(GBufferPass.view_projection(
+                cfg.camera, self.origin, cfg.render.width, cfg.render.height))
+            self._prepared = (key, cascades, view_projection,
+                              self.voxelize.prepare(cascades, self.origin),
+                              self.cone_trace.prepare(cascades, self.origin, cfg.light))
+        _, cascades, view_projection, voxel_plan, cone_plan = self._prepared
 
         def passes(timer):
             with timer.measure("voxelization"):
-                self.voxelize.run(cascades, self.origin)
+                self.voxelize.run(voxel_plan)
             with timer.measure("deferred_rendering"):
                 self.gbuffer.run(view_projection)
             with timer.measure("cone_tracing"):
-                self.cone_trace.run(self.gbuffer.textures, self.voxelize.textures, cascades,
-                                    self.origin, cfg.light)
+                self.cone_trace.run(self.gbuffer.textures, self.voxelize.textures, cone_plan)
 
         record = self.timer.frame(passes)
         check_error(self.ctx, "frame")
@@ -117,4 +133,5 @@ class CvctsRenderer:
     def release(self):
         park(self.ctx)
         for part in (self.voxelize, self.gbuffer, self.cone_trace, self.timer, self.buffers):
-            part.release()
+            if part is not None:
+                part.release()

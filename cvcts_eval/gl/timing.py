@@ -1,7 +1,7 @@
 """GPU timer queries around each pass, per frame, with implausible results rejected.
 
 A GL_TIME_ELAPSED query measures the GPU time between its begin and end. Results that cannot be
-real (0, 2^32 ns or more — llvmpipe's first query returned exactly 2^32 — or over 10 s) are
+real (under 1 us, 2^32 ns or more — llvmpipe's first query returned exactly 2^32 — or over 10 s) are
 recorded as ``None`` and left out of every mean, never averaged.
 """
 
@@ -15,18 +15,31 @@ __all__ = ["PassTimer", "plausible_ns", "PASSES"]
 #: The thesis's per-pass figures (section 4), in the order the passes run.
 PASSES = ("voxelization", "deferred_rendering", "cone_tracing")
 _MAX_PLAUSIBLE_NS = 10_000_000_000
+#: No pass of a frame takes less than a microsecond on any GPU (llvmpipe has returned 1 ns).
+_MIN_PLAUSIBLE_NS = 1_000
 
 
 def plausible_ns(ns) -> bool:
-    return ns is not None and 0 < ns < min(2**32 - 1, _MAX_PLAUSIBLE_NS)
+    """moderngl reads GL_QUERY_RESULT as 32 bits, so 2^32 - 1 and above cannot be real."""
+    return ns is not None and _MIN_PLAUSIBLE_NS <= ns < min(2**32 - 1, _MAX_PLAUSIBLE_NS)
+
+
+def _query_pool(ctx) -> list:
+    """Free timer queries of the context. moderngl 5.13 cannot delete a query, so released
+    timers hand theirs back here for the next renderer instead of leaking them."""
+    extra = getattr(ctx, "extra", None)
+    if extra is None:
+        ctx.extra = extra = {}
+    return extra.setdefault("free_time_queries", [])
 
 
 class PassTimer:
-    """One timer query per pass, reused every frame."""
+    """One timer query per pass, reused every frame (and by later timers of the context)."""
 
     def __init__(self, ctx, passes=PASSES):
         self.ctx = ctx
-        self.queries = {name: ctx.query(time=True) for name in passes}
+        pool = _query_pool(ctx)
+        self.queries = {name: pool.pop() if pool else ctx.query(time=True) for name in passes}
 
     @contextmanager
     def measure(self, name: str):
@@ -53,7 +66,5 @@ class PassTimer:
         return record
 
     def release(self):
-        for q in self.queries.values():
-            release = getattr(q, "release", None)
-            if release is not None:
-                release()
+        _query_pool(self.ctx).extend(self.queries.values())
+        self.queries = {}

@@ -60,50 +60,55 @@ class VoxelizePass:
         self.fbo = ctx.empty_framebuffer((r, r), samples=samples)
         check_error(ctx, "voxelization framebuffer")
         self.program["resolution"].value = r
+        self.program["voxels"].value = 0
         self.culled = [0] * settings.cascade_count
+        for tex in self.textures:   # defined content from the start (and storage committed)
+            clear_texture(tex)
 
-    def run(self, cascades, origin) -> None:
-        """Clear and voxelize every cascade of this frame."""
+    def prepare(self, cascades, origin) -> list:
+        """CPU work of a frame, done before the timed pass: per cascade its float32 grid offset
+        (box minimum minus the render origin, in float64 first), scale and the draw ranges of the
+        objects whose bounds touch its box."""
+        origin = np.asarray(origin, dtype=np.float64)
+        plan = []
+        for cascade in cascades:
+            lo, hi = cascade.box_min, cascade.box_max
+            ranges = [(o.first, o.count) for o in self.buffers.objects
+                      if not self.settings.cull_objects
+                      or not (np.any(o.bounds[0] > hi) or np.any(o.bounds[1] < lo))]
+            self.culled[cascade.index] = len(self.buffers.objects) - len(ranges)
+            offset = tuple(np.float32(cascade.box_min - origin).tolist())
+            plan.append((offset, 1.0 / cascade.voxel_size, ranges))
+        return plan
+
+    def run(self, plan) -> None:
+        """Clear every cascade texture, then voxelize each (GL calls only: see :meth:`prepare`)."""
         import moderngl
 
         ctx = self.ctx
-        origin = np.asarray(origin, dtype=np.float64)
+        # the previous frame's image stores and texture fetches end before the clears
+        ctx.memory_barrier(moderngl.TEXTURE_UPDATE_BARRIER_BIT)
+        for tex in self.textures:
+            clear_texture(tex)
         self.fbo.use()
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         nv = self.settings.variant == "conservative_nv"
         if nv:
             set_capability(GL_CONSERVATIVE_RASTERIZATION_NV, True)
         try:
-            for cascade, tex in zip(cascades, self.textures):
-                clear_texture(tex)
-                ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT
-                                   | moderngl.TEXTURE_UPDATE_BARRIER_BIT)
+            for (offset, scale, ranges), tex in zip(plan, self.textures):
                 tex.bind_to_image(0, read=False, write=True, format=_GL_R8)
-                offset = cascade.box_min - origin  # float64, then float32
-                self.program["grid_offset"].value = tuple(np.float32(offset).tolist())
-                self.program["grid_scale"].value = 1.0 / cascade.voxel_size
-                self.program["voxels"].value = 0
-                self._draw(cascade)
+                self.program["grid_offset"].value = offset
+                self.program["grid_scale"].value = scale
+                for first, count in ranges:
+                    self.vao.render(moderngl.TRIANGLES, vertices=count, first=first)
         finally:
             if nv:
                 set_capability(GL_CONSERVATIVE_RASTERIZATION_NV, False)
+        # the image stores are visible to the cone tracer's fetches and to read-backs
         ctx.memory_barrier(moderngl.TEXTURE_FETCH_BARRIER_BIT
+                           | moderngl.TEXTURE_UPDATE_BARRIER_BIT
                            | moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
-
-    def _draw(self, cascade) -> None:
-        import moderngl
-
-        if not self.settings.cull_objects:
-            self.vao.render(moderngl.TRIANGLES)
-            return
-        lo, hi = cascade.box_min, cascade.box_max
-        culled = 0
-        for obj in self.buffers.objects:
-            if np.any(obj.bounds[0] > hi) or np.any(obj.bounds[1] < lo):
-                culled += 1
-                continue
-            self.vao.render(moderngl.TRIANGLES, vertices=obj.count, first=obj.first)
-        self.culled[cascade.index] = culled
 
     def read(self, index: int) -> np.ndarray:
         """(R, R, R) bool occupancy of one cascade, indexed [x, y, z] (a GPU-to-CPU copy)."""

@@ -47,7 +47,7 @@ def get_context():
     except ImportError as exc:  # pragma: no cover - a dependency of the package
         raise GLUnavailableError("<gl>", "moderngl", f"cannot import moderngl: {exc}") from None
     try:
-        ctx = moderngl.create_context(standalone=True, backend="egl")
+        ctx = moderngl.create_context(standalone=True, backend="egl", require=REQUIRED_VERSION)
     except Exception as exc:
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         what = "libEGL" if re.search(r"egl", message, re.I) else "an EGL driver"

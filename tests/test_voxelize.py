@@ -57,7 +57,20 @@ def test_conservative_equals_exact_overlap(ctx, triangles):
     expected = voxelize_conservative(grid, R)
     assert expected.any()
     diff = np.argwhere(gpu != expected)
-    assert len(diff) == 0, f"{len(diff)} voxels differ, e.g. {diff[:5].tolist()}"
+    # The GPU's exact test runs in float32: it may only disagree where a triangle passes within
+    # float32 rounding of a voxel's boundary (seen once on NVIDIA, never on llvmpipe).
+    ties = [v for v in diff if is_near_tie(grid, v)]
+    assert len(diff) == len(ties) <= 2, f"{len(diff)} voxels differ, e.g. {diff[:5].tolist()}"
+
+
+def is_near_tie(grid, voxel, eps=1e-4) -> bool:
+    """Whether some triangle touches the voxel grown by ``eps`` but not the voxel shrunk by it."""
+    from cvcts_eval.voxel_reference import triangle_box_overlap
+
+    lo = np.asarray(voxel, np.float64)
+    grown = triangle_box_overlap(grid, lo[None] - eps, 0.5 + eps)
+    shrunk = triangle_box_overlap(grid, lo[None] + eps, 0.5 - eps)
+    return bool(np.any(np.asarray(grown) & ~np.asarray(shrunk)))
 
 
 def test_plain_raster_is_inside_the_exact_overlap_and_loses_slivers(ctx):

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .context import check_error
+from .context import check_error, park
 from .program import load_compute, load_program
 
 __all__ = ["ConeTraceSettings", "ConeTracePass", "BACKGROUND"]
@@ -139,6 +139,7 @@ class ConeTracePass:
         }
 
     def release(self):
+        park(self.ctx)   # never leave a framebuffer bound that is about to be deleted
         for obj in (self.program, self.fbo, self.vao, *self.outputs.values()):
             if obj is not None:
                 obj.release()

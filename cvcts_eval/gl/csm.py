@@ -134,8 +134,7 @@ class CsmRenderer:
         if self._prepared is None:
             cfg = self.scene.config
             cascades = self.fit()
-            vp = GBufferPass.prepare(GBufferPass.view_projection(
-                cfg.camera, self.origin, cfg.render.width, cfg.render.height))
+            vp = self.gbuffer.prepare(cfg.camera, self.origin)
             matrices = [np.ascontiguousarray(c.light_matrix(self.origin).T, np.float32).tobytes()
                         for c in cascades]
             self._prepared = (cascades, vp, matrices, self._shade_uniforms(cascades))

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..transforms import look_at, perspective
-from .context import check_error
+from .context import check_error, park
 from .program import load_program
 
 __all__ = ["GBufferSettings", "GBufferPass"]
@@ -22,6 +22,9 @@ __all__ = ["GBufferSettings", "GBufferPass"]
 class GBufferSettings:
     width: int
     height: int
+    #: Rebuild positions from the pixel ray and the triangle's plane (off: the interpolated
+    #: attribute, kept only so tests can show the difference).
+    reconstruct_positions: bool = True
 
 
 class GBufferPass:
@@ -33,7 +36,8 @@ class GBufferPass:
 
         self.ctx, self.buffers, self.settings = ctx, buffers, settings
         size = (settings.width, settings.height)
-        self.program = load_program(ctx, "gbuffer.glsl")
+        self.program = load_program(ctx, "gbuffer.glsl",
+                                    {"RECONSTRUCT": int(settings.reconstruct_positions)})
         self.vao = buffers.vertex_array(self.program)
         self.position = ctx.texture(size, 4, dtype="f4")
         self.normal = ctx.texture(size, 4, dtype="f4")
@@ -53,13 +57,24 @@ class GBufferPass:
                        camera.up)
         return perspective(camera.fov_y_deg, width / height, camera.near, camera.far) @ view
 
-    @staticmethod
-    def prepare(view_projection: np.ndarray) -> bytes:
-        """The camera matrix as the uniform's bytes (column-major float32), before the timed pass."""
-        return np.ascontiguousarray(view_projection.T, dtype=np.float32).tobytes()
+    def prepare(self, camera, origin) -> dict:
+        """The camera's uniforms relative to ``origin`` (float64, then float32), before the timed
+        pass: the view-projection matrix and the pixel-ray frame the positions are rebuilt from."""
+        import math
 
-    def run(self, view_projection: bytes) -> None:
-        """Rasterize the scene into the G-buffer; ``view_projection`` from :meth:`prepare`."""
+        w, h = self.settings.width, self.settings.height
+        origin = np.asarray(origin, dtype=np.float64)
+        vp = self.view_projection(camera, origin, w, h)
+        rotation = look_at(camera.position, camera.target, camera.up)[:3, :3]
+        basis = np.stack([rotation[0], rotation[1], -rotation[2]], axis=1)  # right, up, forward
+        t = math.tan(math.radians(camera.fov_y_deg) / 2.0)
+        return {"view_projection": np.ascontiguousarray(vp.T, np.float32).tobytes(),
+                "camera_basis": np.ascontiguousarray(basis.T, np.float32).tobytes(),
+                "camera_position": tuple(np.float32(np.asarray(camera.position) - origin).tolist()),
+                "tan_half_fov": (t * w / h, t), "viewport": (float(w), float(h))}
+
+    def run(self, plan: dict) -> None:
+        """Rasterize the scene into the G-buffer; ``plan`` from :meth:`prepare`."""
         import moderngl
 
         ctx = self.ctx
@@ -67,7 +82,13 @@ class GBufferPass:
         self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.disable(moderngl.CULL_FACE)
-        self.program["view_projection"].write(view_projection)
+        p = self.program
+        p["view_projection"].write(plan["view_projection"])
+        if "camera_basis" in p:   # absent when positions are interpolated
+            p["camera_basis"].write(plan["camera_basis"])
+        for name in ("camera_position", "tan_half_fov", "viewport"):
+            if name in p:
+                p[name].value = plan[name]
         self.vao.render(moderngl.TRIANGLES)
         ctx.disable(moderngl.DEPTH_TEST)
 
@@ -92,6 +113,7 @@ class GBufferPass:
                 "covered": covered}
 
     def release(self):
+        park(self.ctx)   # never leave a framebuffer bound that is about to be deleted
         for obj in (self.vao, self.fbo, self.position, self.normal, self.albedo, self.depth,
                     self.program):
             obj.release()

@@ -59,7 +59,7 @@ class CvctsRenderer:
         free_before = available_video_memory_kib(self.ctx)
         self.voxelize = VoxelizePass(self.ctx, self.buffers, VoxelizeSettings(
             cv.cascade_resolution, cv.cascade_count, cv.voxelization, cv.msaa_samples,
-            cv.voxel_format, cull_objects))
+            cv.voxel_format, cull_objects, cv.clear))
         self.ctx.finish()
         free_after = available_video_memory_kib(self.ctx)
         self.measured_cascade_bytes = (None if free_before is None or free_after is None
@@ -88,8 +88,7 @@ class CvctsRenderer:
         key = None if camera_position is None else tuple(map(float, camera_position))
         if self._prepared is None or self._prepared[0] != key:
             cascades = self.cascades_for(camera_position)
-            view_projection = GBufferPass.prepare(GBufferPass.view_projection(
-                cfg.camera, self.origin, cfg.render.width, cfg.render.height))
+            view_projection = self.gbuffer.prepare(cfg.camera, self.origin)
             self._prepared = (key, cascades, view_projection,
                               self.voxelize.prepare(cascades, self.origin),
                               self.cone_trace.prepare(cascades, self.origin, cfg.light))

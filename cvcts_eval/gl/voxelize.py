@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import VOXELIZATION_VARIANTS
-from .context import check_error
-from .program import load_program
+from .context import check_error, park
+from .program import load_compute, load_program
 from .raw import GL_CONSERVATIVE_RASTERIZATION_NV, clear_texture, set_capability
 
 __all__ = ["VoxelizeSettings", "VoxelizePass"]
@@ -33,6 +33,8 @@ class VoxelizeSettings:
     #: Draw only the objects whose bounds touch the cascade box (thesis future work: "skip
     #: models outside a cascade"); the geometry shader also drops triangles outside it.
     cull_objects: bool = True
+    #: "compute" (image stores) or "glclear" (glClearTexImage).
+    clear: str = "compute"
 
 
 class VoxelizePass:
@@ -61,9 +63,9 @@ class VoxelizePass:
         check_error(ctx, "voxelization framebuffer")
         self.program["resolution"].value = r
         self.program["voxels"].value = 0
+        self.clear_program = load_compute(ctx, "clear_voxels_comp.glsl")
         self.culled = [0] * settings.cascade_count
-        for tex in self.textures:   # defined content from the start (and storage committed)
-            clear_texture(tex)
+        self.clear()   # defined content from the start (and storage committed)
 
     def prepare(self, cascades, origin) -> list:
         """CPU work of a frame, done before the timed pass: per cascade its float32 grid offset
@@ -86,10 +88,7 @@ class VoxelizePass:
         import moderngl
 
         ctx = self.ctx
-        # the previous frame's image stores and texture fetches end before the clears
-        ctx.memory_barrier(moderngl.TEXTURE_UPDATE_BARRIER_BIT)
-        for tex in self.textures:
-            clear_texture(tex)
+        self.clear()
         self.fbo.use()
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         nv = self.settings.variant == "conservative_nv"
@@ -110,6 +109,25 @@ class VoxelizePass:
                            | moderngl.TEXTURE_UPDATE_BARRIER_BIT
                            | moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
 
+    def clear(self) -> None:
+        """Zero every cascade texture, by compute image stores or glClearTexImage."""
+        import moderngl
+
+        ctx = self.ctx
+        # the previous frame's image stores and texture fetches end before the clears
+        ctx.memory_barrier(moderngl.TEXTURE_UPDATE_BARRIER_BIT
+                           | moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
+        if self.settings.clear == "glclear":
+            for tex in self.textures:
+                clear_texture(tex)
+            return
+        groups = ((self.settings.resolution + 7) // 8, (self.settings.resolution + 7) // 8,
+                  (self.settings.resolution + 3) // 4)
+        for tex in self.textures:
+            tex.bind_to_image(0, read=False, write=True, format=_GL_R8)
+            self.clear_program.run(*groups)
+        ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
+
     def read(self, index: int) -> np.ndarray:
         """(R, R, R) bool occupancy of one cascade, indexed [x, y, z] (a GPU-to-CPU copy)."""
         r = self.settings.resolution
@@ -117,5 +135,6 @@ class VoxelizePass:
         return np.ascontiguousarray(data.transpose(2, 1, 0) > 0)
 
     def release(self):
-        for obj in (self.vao, self.fbo, self.program, *self.textures):
+        park(self.ctx)   # never leave a framebuffer bound that is about to be deleted
+        for obj in (self.vao, self.fbo, self.program, self.clear_program, *self.textures):
             obj.release()

@@ -141,9 +141,9 @@ class CvctsConfig:
     cone_trace_shader: str = "compute"
     #: Refuse settings whose cascade textures would exceed this many MB (checked before allocation).
     memory_budget_mb: float = 4096.0
-    #: How the cascades are cleared each frame: "compute" (image stores) or "glclear"
-    #: (glClearTexImage, the thesis's way).
-    clear: str = "compute"
+    #: How the cascades are cleared each frame: "glclear" (glClearTexImage, the thesis's way, and
+    #: the one measured on an H100) or "compute" (image stores; see shaders/clear_voxels_comp.glsl).
+    clear: str = "glclear"
 
     @property
     def bytes_per_voxel(self) -> int:
@@ -462,7 +462,7 @@ def _cvcts(r: _Reader) -> CvctsConfig:
     snap = r.boolean("snap", True)
     shader = r.string("cone_trace_shader", "compute", choices=("compute", "fragment"))
     budget = r.number("memory_budget_mb", 4096.0, positive=True)
-    clear = r.string("clear", "compute", choices=("compute", "glclear"))
+    clear = r.string("clear", "glclear", choices=("glclear", "compute"))
     total_mb = count * resolution**3 * VOXEL_FORMATS[fmt] / 2**20
     if total_mb > budget:
         reason = (f"{count} cascades of {resolution}^3 {fmt} need {total_mb:g} MB, over "

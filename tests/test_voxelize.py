@@ -177,3 +177,35 @@ def test_objects_outside_a_cascade_are_skipped_but_change_nothing(ctx):
     assert results[True][1] == [1, 1]   # the far sphere lies outside both cascades
     for a, b in zip(results[True][0], results[False][0]):
         assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("clear", ["glclear", "compute"])
+def test_cascades_are_cleared_every_frame(ctx, clear, monkeypatch):
+    """Move the cascades far between two frames of one renderer: the second frame must hold only
+    what a fresh renderer makes there. The twin skips the clear and keeps stale voxels."""
+    dragon = dragon_triangles(3.0, offset=(0.0, 0.0, Z))
+    sc = triangle_scene(dragon, camera={"position": [0.0, 0.0, Z], "target": [0.0, 0.0, 0.0]},
+                        cvcts={"cascade_size": SIZE, "cascade_resolution": R, "clear": clear,
+                               "voxelization": "conservative"})
+    away = (1.1, 0.0, Z)   # the dragon partly leaves the 4-unit box
+
+    def frames(skip_clear=False):
+        renderer = CvctsRenderer(sc, ctx)
+        try:
+            renderer.frame()
+            if skip_clear:
+                monkeypatch.setattr(renderer.voxelize, "clear", lambda: None)
+            renderer.frame(camera_position=away)
+            return renderer.voxels(0)
+        finally:
+            renderer.release()
+
+    fresh = CvctsRenderer(sc, ctx)
+    try:
+        fresh.frame(camera_position=away)
+        expected = fresh.voxels(0)
+    finally:
+        fresh.release()
+    assert np.array_equal(frames(), expected)
+    stale = frames(skip_clear=True)
+    assert np.sum(stale & ~expected) > 100

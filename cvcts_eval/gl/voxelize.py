@@ -33,8 +33,8 @@ class VoxelizeSettings:
     #: Draw only the objects whose bounds touch the cascade box (thesis future work: "skip
     #: models outside a cascade"); the geometry shader also drops triangles outside it.
     cull_objects: bool = True
-    #: "compute" (image stores) or "glclear" (glClearTexImage).
-    clear: str = "compute"
+    #: "glclear" (glClearTexImage) or "compute" (image stores).
+    clear: str = "glclear"
 
 
 class VoxelizePass:

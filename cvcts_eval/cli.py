@@ -22,6 +22,17 @@ def _add_set(p: argparse.ArgumentParser) -> None:
                         "(e.g. --set cvcts.cascade_resolution=256; objects.0.color=[1,0,0]); repeatable")
 
 
+def _scene_command(sub, name: str, help: str, description: str) -> argparse.ArgumentParser:
+    """A subcommand that takes SCENE, --out DIR, --set and --quiet."""
+    p = sub.add_parser(name, help=help, description=description)
+    p.add_argument("file", metavar="SCENE", help="scene file (.toml)")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder (created; files are swapped in only when all are ready)")
+    _add_set(p)
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    return p
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -47,38 +58,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(func=_cmd_scene_check)
 
-    p = sub.add_parser("render", help="render a scene with CVCTS and write its buffers and timings",
-                       description="Render a scene with CVCTS: G-buffer, voxel cascades, cone-traced "
-                                   "shadows, per-pass GPU timings. Outputs are written whole or not "
-                                   "at all.")
-    p.add_argument("file", metavar="SCENE", help="scene file (.toml)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created; replaced "
-                   "files are swapped in only when all outputs are ready)")
-    _add_set(p)
-    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p = _scene_command(sub, "render", "render a scene with CVCTS and write its buffers and timings",
+                       "Render a scene with CVCTS: G-buffer, voxel cascades, cone-traced shadows, "
+                       "per-pass GPU timings. Outputs are written whole or not at all.")
     p.set_defaults(func=_cmd_render)
 
-    p = sub.add_parser("compare", help="score CVCTS and CSM against Embree ray-traced shadows",
-                       description="Render the scene with CVCTS and with cascaded shadow maps, trace "
-                                   "Embree shadow rays from the same G-buffer points, and write the "
-                                   "buffers, metrics.json and diff images. Outputs are written whole "
-                                   "or not at all.")
-    p.add_argument("file", metavar="SCENE", help="scene file (.toml)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    _add_set(p)
+    p = _scene_command(sub, "compare", "score CVCTS and CSM against Embree ray-traced shadows",
+                       "Render the scene with CVCTS and with cascaded shadow maps, trace Embree "
+                       "shadow rays from the same G-buffer points, and write the buffers, "
+                       "metrics.json and diff images. Outputs are written whole or not at all.")
     p.add_argument("--soft-rays", type=int, default=16, metavar="N",
                    help="rays per pixel of the soft (cone) reference; 0 skips it (default 16)")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_compare)
 
-    p = sub.add_parser("bench", help="time CVCTS settings by the thesis's protocol",
-                       description="Render each combination of the sweeps by the thesis's protocol "
-                                   "(110 frames, first 10 dropped, 3 repeats) and append run records "
-                                   "to DIR/runs.jsonl and a table to DIR/summary.csv. Timings from "
-                                   "software renderers are recorded but marked meaningless.")
-    p.add_argument("file", metavar="SCENE", help="scene file (.toml)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    _add_set(p)
+    p = _scene_command(sub, "bench", "time CVCTS settings by the thesis's protocol",
+                       "Render each combination of the sweeps by the thesis's protocol (110 frames, "
+                       "first 10 dropped, 3 repeats) and append run records to DIR/runs.jsonl and a "
+                       "table to DIR/summary.csv. Timings from software renderers are recorded but "
+                       "marked meaningless.")
     p.add_argument("--sweep", dest="sweeps", action="append", default=[],
                    metavar="SECTION.KEY=V1,V2,...",
                    help="values to try for one setting; several --sweep give their product")
@@ -86,7 +83,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the shadow technique to time (default: cvcts)")
     p.add_argument("--scene-protocol", action="store_true",
                    help="use the scene's [timing] section instead of the thesis's protocol")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_bench)
     return parser
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -620,11 +620,6 @@ def load_scene_config(path: str | Path, overrides: Sequence[str] = ()) -> SceneC
         raise ConfigError(path, "-", f"invalid TOML: {exc}") from None
     data, keys = apply_overrides(data, overrides)
     return parse_scene_config(data, path, overridden=keys, overrides=overrides)
-
-
-def with_cvcts(scene: SceneConfig, **changes: Any) -> SceneConfig:
-    """A copy of ``scene`` with some ``[cvcts]`` settings replaced (no re-validation: internal use)."""
-    return replace(scene, cvcts=replace(scene.cvcts, **changes))
 
 
 def as_dict(obj: Any) -> Any:

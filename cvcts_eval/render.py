@@ -67,6 +67,10 @@ def run_protocol(renderer, timing, *, progress: bool = False) -> dict:
 
 
 def _git_revision() -> str | None:
+    """The checkout's short revision; ``$CVCTS_GIT_REVISION`` where the tree has no .git (a copy
+    sent to a GPU machine)."""
+    if os.environ.get("CVCTS_GIT_REVISION"):
+        return os.environ["CVCTS_GIT_REVISION"]
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                              text=True, timeout=5, cwd=Path(__file__).resolve().parent)

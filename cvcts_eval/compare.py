@@ -93,7 +93,8 @@ def compare_scene(scene, *, soft_rays: int = 16, progress: bool = False) -> dict
         "rays_per_second": embree.last_rays_per_second,
         "seconds_including_cache": hard_seconds,
         "soft_rays_per_pixel": soft_rays,
-        "gbuffer_check": {k: v for k, v in gbuffer_check.items() if k != "disagree_mask"},
+        # the scalars only: per-pixel arrays (masks, errors) stay out of the JSON
+        "gbuffer_check": {k: v for k, v in gbuffer_check.items() if np.ndim(v) == 0},
     }
     metrics["renderer"] = cv_record["renderer"]
     return {"cvcts": (cv_buffers, cv_record), "csm": (csm_buffers, csm_record),

@@ -32,6 +32,8 @@ def test_compare_writes_every_output(ctx, tmp_path):
     pos = np.load(out / "position.npy")
     assert ref.dtype == np.uint8 and ref.shape == (160, 160) and set(np.unique(ref)) <= {0, 1}
     assert not np.any(ref[np.isnan(pos[..., 0])])   # 0 where no geometry
+    # figures, not per-pixel arrays (those are the .npy files)
+    assert (out / "metrics.json").stat().st_size < 100_000
     metrics = json.loads((out / "metrics.json").read_text())
     for method in ("cvcts", "csm"):
         for key in ("mismatch", "false_shadow", "false_lit", "iou", "mismatch_away_from_edges",

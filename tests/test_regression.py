@@ -19,11 +19,11 @@ from _scenes import ROOT
 SCENES = sorted((ROOT / "scenes").glob("*.toml"))
 
 
-def write_failure_images(scene_path, result):
+def write_failure_images(scene_path, result, root=ROOT / "reports" / "regression-failures"):
     from cvcts_eval.images import diff_image, side_by_side
     from cvcts_eval.metrics import evaluated_mask
 
-    folder = ROOT / "reports" / "regression-failures" / scene_path.stem
+    folder = root / scene_path.stem
     folder.mkdir(parents=True, exist_ok=True)
     cv, _ = result["cvcts"]
     evaluated = evaluated_mask(cv["shadow"], position=cv["position"], normal=cv["normal"],
@@ -73,6 +73,21 @@ def test_the_check_fails_when_an_error_grows():
     assert "reference mask changed" in check_against_golden(moved, golden)[0]
     moved["renderer"] = "another"   # on another renderer the checksum is not compared
     assert check_against_golden(moved, golden) == []
+
+
+def test_a_failure_writes_its_diff_images(ctx, tmp_path):
+    from cvcts_eval.compare import compare_scene
+
+    from _scenes import scene
+
+    sc = scene(objects=[{"primitive": "plane", "size": [20.0, 20.0]},
+                        {"primitive": "box", "extents": [1.0, 1.0, 1.0], "translate": [0, 2, 0]}])
+    folder = write_failure_images(ROOT / "scenes" / "x.toml", compare_scene(sc, soft_rays=0),
+                                  root=tmp_path)
+    from PIL import Image
+
+    with Image.open(folder / "diff.png") as image:
+        assert image.size[0] > 3 * 64
 
 
 def test_every_scene_has_a_golden_file():

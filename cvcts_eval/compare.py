@@ -32,7 +32,7 @@ def shade_reference(albedo, normal, to_light, occlusion, background) -> np.ndarr
     linear = a * (0.18 + 0.82 * lam * (1.0 - occ))[..., None]
     rgb = np.clip(linear, 0.0, 1.0) ** (1.0 / 2.2)
     out = np.round(np.nan_to_num(rgb) * 255.0).astype(np.uint8)
-    out[np.isnan(occlusion)] = np.round(np.asarray(background) ** 1.0 * 255.0).astype(np.uint8)
+    out[np.isnan(occlusion)] = np.round(np.asarray(background) * 255.0).astype(np.uint8)
     return out
 
 
@@ -40,7 +40,7 @@ def compare_scene(scene, *, soft_rays: int = 16, progress: bool = False) -> dict
     """Run all three and score both methods; returns buffers, records and metrics."""
     from .gl.csm import CsmRenderer, csm_applies
     from .gl.pipeline import CvctsRenderer
-    from .gl.cone_trace import BACKGROUND
+    from .gl.gbuffer import BACKGROUND
     from .metrics import light_directions, shadow_metrics
     from . import raytrace
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from .cascades import total_memory_bytes
 from .errors import ConfigError
 
 __all__ = [
@@ -463,7 +464,7 @@ def _cvcts(r: _Reader) -> CvctsConfig:
     shader = r.string("cone_trace_shader", "compute", choices=("compute", "fragment"))
     budget = r.number("memory_budget_mb", 4096.0, positive=True)
     clear = r.string("clear", "glclear", choices=("glclear", "compute"))
-    total_mb = count * resolution**3 * VOXEL_FORMATS[fmt] / 2**20
+    total_mb = total_memory_bytes(count, resolution, VOXEL_FORMATS[fmt]) / 2**20
     if total_mb > budget:
         reason = (f"{count} cascades of {resolution}^3 {fmt} need {total_mb:g} MB, over "
                   f"cvcts.memory_budget_mb = {budget:g}")

@@ -79,6 +79,11 @@ class CsmCascade:
     def texel_size(self) -> float:
         return 2.0 * self.radius / self.resolution
 
+    def summary(self) -> dict:
+        return {"index": self.index, "split_near": self.split_near, "split_far": self.split_far,
+                "radius": self.radius, "texel_size": self.texel_size,
+                "resolution": self.resolution, "center": [float(v) for v in self.center]}
+
     def light_matrix(self, origin) -> np.ndarray:
         """(4, 4) world-relative-to-``origin`` to clip space: x, y in [-1, 1] over the window,
         z in [-1, 1] over [depth_min, depth_max] (z grows toward the light, so larger clip z is

@@ -139,11 +139,9 @@ def run_renderer(renderer_class, scene, *, progress: bool = False, method: str) 
     try:
         timings = run_protocol(renderer, scene.config.timing, progress=progress)
         buffers = renderer.read_outputs()
-        cascades = [c.summary() if hasattr(c, "summary") else _csm_summary(c)
-                    for c in renderer.cascades]
+        cascades = [c.summary() for c in renderer.cascades]
         memory = renderer.memory()
-        extra = ({"objects_culled_per_cascade": list(renderer.voxelize.culled)}
-                 if hasattr(renderer, "voxelize") else {})
+        extra = renderer.record_extras()
     finally:
         renderer.release()
     info = renderer.info
@@ -167,12 +165,6 @@ def run_renderer(renderer_class, scene, *, progress: bool = False, method: str) 
         "settings": as_dict(scene.config),
     }
     return buffers, record
-
-
-def _csm_summary(c) -> dict:
-    return {"index": c.index, "split_near": c.split_near, "split_far": c.split_far,
-            "radius": c.radius, "texel_size": c.texel_size, "resolution": c.resolution,
-            "center": [float(v) for v in c.center]}
 
 
 def _json_default(value):

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from .cascades import build_cascades, total_memory_bytes
-from .config import VOXEL_FORMATS, as_dict
+from .config import as_dict
 from .scene import Scene
 
 __all__ = ["scene_summary", "scene_cascades"]
@@ -13,11 +13,7 @@ def scene_cascades(scene: Scene):
     """The cascades of the scene's (static) camera."""
     c = scene.config.cvcts
     return build_cascades(scene.config.camera.position, c.cascade_size, c.cascade_count,
-                          c.cascade_resolution, bytes_per_voxel=_bytes_per_voxel(scene))
-
-
-def _bytes_per_voxel(scene: Scene) -> int:
-    return VOXEL_FORMATS[getattr(scene.config.cvcts, "voxel_format", "r8")]
+                          c.cascade_resolution, bytes_per_voxel=c.bytes_per_voxel)
 
 
 def scene_summary(scene: Scene) -> dict:
@@ -38,5 +34,5 @@ def scene_summary(scene: Scene) -> dict:
         "cvcts": as_dict(cfg.cvcts),
         "cascades": [c.summary() for c in cascades],
         "memory_bytes_total": total_memory_bytes(len(cascades), cfg.cvcts.cascade_resolution,
-                                                 _bytes_per_voxel(scene)),
+                                                 cfg.cvcts.bytes_per_voxel),
     }

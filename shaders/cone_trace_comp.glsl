@@ -11,19 +11,18 @@ layout(rgba32f, binding = 2) writeonly uniform image2D out_samples;
 layout(rg32f, binding = 3) writeonly uniform image2D out_ray;
 void main() {
     ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
-    if (any(greaterThanEqual(pixel, textureSize(gbuffer_position, 0)))) return;
-    vec4 position = texelFetch(gbuffer_position, pixel, 0);
-    if (position.w == 0.0) {
+    if (!inside_gbuffer(pixel)) return;
+    vec3 position, normal, albedo;
+    if (!fetch_surface(pixel, position, normal, albedo)) {
         imageStore(out_shadow, pixel, vec4(-1.0));
         imageStore(out_image, pixel, vec4(background, 1.0));
         imageStore(out_samples, pixel, vec4(0.0));
         imageStore(out_ray, pixel, vec4(0.0, -1.0, 0.0, 0.0));
         return;
     }
-    vec3 normal = texelFetch(gbuffer_normal, pixel, 0).xyz;
-    ConeResult r = trace_shadow_cone(position.xyz, normal);
+    ConeResult r = trace_shadow_cone(position, normal);
     imageStore(out_shadow, pixel, vec4(r.occlusion));
-    imageStore(out_image, pixel, vec4(shade_point(texelFetch(gbuffer_albedo, pixel, 0).rgb, position.xyz, normal, r.occlusion), 1.0));
+    imageStore(out_image, pixel, vec4(shade_point(albedo, position, normal, r.occlusion), 1.0));
     imageStore(out_samples, pixel, r.samples);
     imageStore(out_ray, pixel, vec4(r.distance, float(r.first_cascade), 0.0, 0.0));
 }

@@ -19,16 +19,15 @@ layout(location = 2) out vec4 out_samples;
 layout(location = 3) out vec2 out_ray;      // distance, first cascade
 void main() {
     ivec2 pixel = ivec2(gl_FragCoord.xy);
-    vec4 position = texelFetch(gbuffer_position, pixel, 0);
-    if (position.w == 0.0) {
+    vec3 position, normal, albedo;
+    if (!fetch_surface(pixel, position, normal, albedo)) {
         out_shadow = -1.0; out_image = vec4(background, 1.0); out_samples = vec4(0.0);
         out_ray = vec2(0.0, -1.0);
         return;
     }
-    vec3 normal = texelFetch(gbuffer_normal, pixel, 0).xyz;
-    ConeResult r = trace_shadow_cone(position.xyz, normal);
+    ConeResult r = trace_shadow_cone(position, normal);
     out_shadow = r.occlusion;
-    out_image = vec4(shade_point(texelFetch(gbuffer_albedo, pixel, 0).rgb, position.xyz, normal, r.occlusion), 1.0);
+    out_image = vec4(shade_point(albedo, position, normal, r.occlusion), 1.0);
     out_samples = r.samples;
     out_ray = vec2(r.distance, float(r.first_cascade));
 }

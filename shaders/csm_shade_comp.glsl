@@ -93,16 +93,14 @@ float cascade_shadow(int i, vec3 p, vec3 n, float n_dot_l) {
 
 void main() {
     ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
-    if (any(greaterThanEqual(pixel, textureSize(gbuffer_position, 0)))) return;
-    vec4 position = texelFetch(gbuffer_position, pixel, 0);
-    if (position.w == 0.0) {
+    if (!inside_gbuffer(pixel)) return;
+    vec3 p, n, albedo;
+    if (!fetch_surface(pixel, p, n, albedo)) {
         imageStore(out_shadow, pixel, vec4(-1.0));
         imageStore(out_image, pixel, vec4(background, 1.0));
         imageStore(out_cascade, pixel, vec4(-1.0));
         return;
     }
-    vec3 p = position.xyz;
-    vec3 n = texelFetch(gbuffer_normal, pixel, 0).xyz;
     float n_dot_l = dot(n, to_light);
     float view_depth = dot(p - camera_position, camera_forward);
     int cascade = -1;
@@ -118,7 +116,7 @@ void main() {
             shadow = mix(shadow, cascade_shadow(cascade + 1, p, n, max(n_dot_l, 0.0)), clamp(t, 0.0, 1.0));
     }
     imageStore(out_shadow, pixel, vec4(shadow));
-    imageStore(out_image, pixel, vec4(shade(texelFetch(gbuffer_albedo, pixel, 0).rgb, n, to_light, shadow), 1.0));
+    imageStore(out_image, pixel, vec4(shade(albedo, n, to_light, shadow), 1.0));
     imageStore(out_cascade, pixel, vec4(float(cascade)));
 }
 #endif

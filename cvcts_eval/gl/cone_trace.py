@@ -15,14 +15,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .context import check_error, park
-from .program import load_compute, load_program
+from .gbuffer import BACKGROUND, GBUFFER_UNITS
+from .program import load_compute, load_program, set_uniforms
 
-__all__ = ["ConeTraceSettings", "ConeTracePass", "BACKGROUND"]
+__all__ = ["ConeTraceSettings", "ConeTracePass"]
 
-BACKGROUND = (0.55, 0.68, 0.85)
 _MAX_CASCADES = 8
-_GBUFFER_UNITS = {"gbuffer_position": 0, "gbuffer_normal": 1, "gbuffer_albedo": 2}
-_CASCADE_UNIT0 = 3
+_CASCADE_UNIT0 = len(GBUFFER_UNITS)
 
 
 @dataclass(frozen=True)
@@ -63,17 +62,13 @@ class ConeTracePass:
             self.fbo = ctx.framebuffer(list(self.outputs.values()))
             self.vao = ctx.vertex_array(self.program, [])
         check_error(ctx, "cone-tracing allocation")
-        p = self.program
-        _set(p, "cone_tan_half", math.tan(math.radians(settings.cone_aperture_deg) / 2.0))
-        _set(p, "max_distance", settings.max_distance)
-        _set(p, "step_factor", settings.step_factor)
-        _set(p, "start_bias", settings.start_bias_voxels)
-        _set(p, "occlusion_gain", settings.occlusion_gain)
-        _set(p, "background", BACKGROUND)
-        for name, unit in _GBUFFER_UNITS.items():
-            _set(p, name, unit)
-        for i in range(_MAX_CASCADES):
-            _set(p, f"cascade{i}", _CASCADE_UNIT0 + i)
+        set_uniforms(self.program,
+                     cone_tan_half=math.tan(math.radians(settings.cone_aperture_deg) / 2.0),
+                     max_distance=settings.max_distance, step_factor=settings.step_factor,
+                     start_bias=settings.start_bias_voxels,
+                     occlusion_gain=settings.occlusion_gain, background=BACKGROUND,
+                     **GBUFFER_UNITS,
+                     **{f"cascade{i}": _CASCADE_UNIT0 + i for i in range(_MAX_CASCADES)})
 
     def prepare(self, cascades, origin, light) -> dict:
         """CPU work of a frame, done before the timed pass: the cascades' boxes relative to the
@@ -89,23 +84,18 @@ class ConeTracePass:
             vector = tuple(np.float32(np.asarray(light.position) - origin).tolist())
         else:
             vector = tuple(float(c) for c in light.direction)
-        return {"count": len(cascades), "cascade_min": mins.tobytes(),
+        return {"cascade_count": len(cascades), "cascade_min": mins.tobytes(),
                 "cascade_size": sizes.tobytes(), "cascade_voxel": voxels.tobytes(),
                 "light_is_point": int(light.type == "point"), "light_vector": vector}
 
-    def run(self, gbuffer_textures, cascade_textures, plan) -> None:
+    def run(self, gbuffer, cascade_textures, plan) -> None:
         """Trace and shade every pixel (GL calls only: see :meth:`prepare`)."""
         import moderngl
 
         ctx, p = self.ctx, self.program
-        count = plan["count"]
-        _set(p, "cascade_count", count)
-        for name in ("cascade_min", "cascade_size", "cascade_voxel"):
-            p[name].write(plan[name])
-        _set(p, "light_is_point", plan["light_is_point"])
-        _set(p, "light_vector", plan["light_vector"])
-        for name, unit in _GBUFFER_UNITS.items():
-            gbuffer_textures[name.removeprefix("gbuffer_")].use(unit)
+        count = plan["cascade_count"]
+        set_uniforms(p, **plan)
+        gbuffer.use_textures()
         for i in range(_MAX_CASCADES):  # units past the last cascade repeat it: never sampled
             cascade_textures[min(i, count - 1)].use(_CASCADE_UNIT0 + i)
         if self.fbo is None:
@@ -144,8 +134,3 @@ class ConeTracePass:
             if obj is not None:
                 obj.release()
 
-
-def _set(program, name, value):
-    """Set a uniform the program uses; the GLSL compiler drops unused ones, which is fine."""
-    if name in program:
-        program[name].value = value

@@ -16,19 +16,17 @@ import numpy as np
 from ..config import CSM_FILTERS
 from ..csm_math import fit_cascades
 from ..errors import ConfigError
-from .cone_trace import BACKGROUND
 from .context import check_error, get_context, gl_info, park
-from .gbuffer import GBufferPass, GBufferSettings
+from .gbuffer import BACKGROUND, GBUFFER_UNITS, GBufferPass, GBufferSettings
 from .geometry import SceneBuffers
-from .program import load_compute, load_program
+from .program import load_compute, load_program, set_uniforms
 from .timing import PassTimer
 
 __all__ = ["CsmRenderer", "CSM_PASSES", "csm_applies"]
 
 CSM_PASSES = ("shadow_map", "deferred_rendering", "shading")
 _MAX = 8
-_GBUFFER_UNITS = {"gbuffer_position": 0, "gbuffer_normal": 1, "gbuffer_albedo": 2}
-_MAP_UNIT0 = 3
+_MAP_UNIT0 = len(GBUFFER_UNITS)
 
 
 def csm_applies(scene) -> tuple[bool, str]:
@@ -87,8 +85,7 @@ class CsmRenderer:
         w, h = cfg.render.width, cfg.render.height
         self.gbuffer = GBufferPass(self.ctx, self.buffers, GBufferSettings(w, h))
         self.depth_program = load_program(self.ctx, "csm_depth.glsl")
-        self.depth_vao = self.buffers.vertex_array(self.depth_program, with_normal=False,
-                                                   with_color=False)
+        self.depth_vao = self.buffers.vertex_array(self.depth_program)
         self.maps = [self.ctx.depth_texture((c.resolution, c.resolution))
                      for _ in range(c.cascade_count)]
         check_error(self.ctx, f"{c.cascade_count} depth textures {c.resolution}^2")
@@ -104,20 +101,11 @@ class CsmRenderer:
         self.out_cascade = self.ctx.texture(size, 1, dtype="f4")
         self.timer = PassTimer(self.ctx, CSM_PASSES)
         check_error(self.ctx, "CSM allocation")
-        s = self.shade
-        s["resolution"].value = c.resolution
-        for name, value in (("depth_bias_texels", c.depth_bias_texels),
-                            ("slope_bias_texels", c.slope_bias_texels),
-                            ("normal_offset_texels", c.normal_offset_texels),
-                            ("blend_band", c.blend_band), ("background", BACKGROUND)):
-            if name in s:
-                s[name].value = value
-        for name, unit in _GBUFFER_UNITS.items():
-            if name in s:
-                s[name].value = unit
-        for i in range(_MAX):
-            if f"csm_map{i}" in s:
-                s[f"csm_map{i}"].value = _MAP_UNIT0 + i
+        set_uniforms(self.shade, resolution=c.resolution, depth_bias_texels=c.depth_bias_texels,
+                     slope_bias_texels=c.slope_bias_texels,
+                     normal_offset_texels=c.normal_offset_texels, blend_band=c.blend_band,
+                     background=BACKGROUND, **GBUFFER_UNITS,
+                     **{f"csm_map{i}": _MAP_UNIT0 + i for i in range(_MAX)})
 
     def fit(self):
         cfg, st = self.scene.config, self.settings
@@ -135,9 +123,9 @@ class CsmRenderer:
             cfg = self.scene.config
             cascades = self.fit()
             vp = self.gbuffer.prepare(cfg.camera, self.origin)
-            matrices = [np.ascontiguousarray(c.light_matrix(self.origin).T, np.float32).tobytes()
-                        for c in cascades]
-            self._prepared = (cascades, vp, matrices, self._shade_uniforms(cascades))
+            light = [c.light_matrix(self.origin) for c in cascades]
+            matrices = [np.ascontiguousarray(m.T, np.float32).tobytes() for m in light]
+            self._prepared = (cascades, vp, matrices, self._shade_uniforms(cascades, light))
         cascades, vp, matrices, uniforms = self._prepared
 
         def passes(timer):
@@ -161,40 +149,34 @@ class CsmRenderer:
         self.cascades = cascades
         return record
 
-    def _shade_uniforms(self, cascades) -> dict:
+    def _shade_uniforms(self, cascades, light_matrices) -> dict:
         cfg = self.scene.config
         mats = np.zeros((_MAX, 4, 4), np.float32)
         far = np.zeros(_MAX, np.float32)
         near = np.zeros(_MAX, np.float32)
         texel = np.ones(_MAX, np.float32)
         depth_range = np.ones(_MAX, np.float32)
-        for c in cascades:
-            mats[c.index] = c.light_matrix(self.origin).T   # column-major for GL
+        for c, m in zip(cascades, light_matrices):
+            mats[c.index] = m.T   # column-major for GL
             far[c.index], near[c.index] = c.split_far, c.split_near
             texel[c.index] = c.texel_size
             depth_range[c.index] = c.depth_max - c.depth_min
         cam = np.asarray(cfg.camera.position, np.float64)
         forward = np.asarray(cfg.camera.target, np.float64) - cam
         forward /= np.linalg.norm(forward)
-        return {"arrays": {"csm_matrix": mats.tobytes(), "csm_split_far": far.tobytes(),
-                           "csm_split_near": near.tobytes(), "csm_texel": texel.tobytes(),
-                           "csm_depth_range": depth_range.tobytes()},
-                "values": {"csm_count": len(cascades),
-                           "camera_position": tuple(np.float32(cam - self.origin).tolist()),
-                           "camera_forward": tuple(float(v) for v in forward),
-                           "to_light": tuple(float(v) for v in cfg.light.direction)}}
+        return {"csm_matrix": mats.tobytes(), "csm_split_far": far.tobytes(),
+                "csm_split_near": near.tobytes(), "csm_texel": texel.tobytes(),
+                "csm_depth_range": depth_range.tobytes(), "csm_count": len(cascades),
+                "camera_position": tuple(np.float32(cam - self.origin).tolist()),
+                "camera_forward": tuple(float(v) for v in forward),
+                "to_light": tuple(float(v) for v in cfg.light.direction)}
 
     def _shade(self, uniforms) -> None:
         import moderngl
 
         s = self.shade
-        for name, data in uniforms["arrays"].items():
-            if name in s:
-                s[name].write(data)
-        for name, value in uniforms["values"].items():
-            s[name].value = value
-        for name, unit in _GBUFFER_UNITS.items():
-            self.gbuffer.textures[name.removeprefix("gbuffer_")].use(unit)
+        set_uniforms(s, **uniforms)
+        self.gbuffer.use_textures()
         for i in range(_MAX):
             self.maps[min(i, len(self.maps) - 1)].use(_MAP_UNIT0 + i)
         for unit, tex in enumerate((self.out_shadow, self.out_image, self.out_cascade)):
@@ -227,6 +209,10 @@ class CsmRenderer:
                 "total_mb_theoretical": per * st.cascade_count / 2**20,
                 # moderngl's depth textures are GL_DEPTH_COMPONENT24, padded to 4 bytes a texel
                 "texture_format": "depth24"}
+
+    def record_extras(self) -> dict:
+        """What this method adds to its run record."""
+        return {}
 
     def release(self):
         park(self.ctx)

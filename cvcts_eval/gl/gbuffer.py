@@ -13,9 +13,14 @@ import numpy as np
 
 from ..transforms import look_at, perspective
 from .context import check_error, park
-from .program import load_program
+from .program import load_program, set_uniforms
 
-__all__ = ["GBufferSettings", "GBufferPass"]
+__all__ = ["GBufferSettings", "GBufferPass", "GBUFFER_UNITS", "BACKGROUND"]
+
+#: Texture units the screen-space passes read the G-buffer from (``include/gbuffer_inputs.glsl``).
+GBUFFER_UNITS = {"gbuffer_position": 0, "gbuffer_normal": 1, "gbuffer_albedo": 2}
+#: Colour of pixels without geometry, in every method's shaded image.
+BACKGROUND = (0.55, 0.68, 0.85)
 
 
 @dataclass(frozen=True)
@@ -48,6 +53,11 @@ class GBufferPass:
         self.fbo = ctx.framebuffer([self.position, self.normal, self.albedo], self.depth)
         check_error(ctx, "G-buffer allocation")
         self.textures = {"position": self.position, "normal": self.normal, "albedo": self.albedo}
+
+    def use_textures(self) -> None:
+        """Bind position, normal and albedo to :data:`GBUFFER_UNITS` for a screen-space pass."""
+        for name, unit in GBUFFER_UNITS.items():
+            self.textures[name.removeprefix("gbuffer_")].use(unit)
 
     @staticmethod
     def view_projection(camera, origin, width, height) -> np.ndarray:
@@ -82,13 +92,7 @@ class GBufferPass:
         self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.disable(moderngl.CULL_FACE)
-        p = self.program
-        p["view_projection"].write(plan["view_projection"])
-        if "camera_basis" in p:   # absent when positions are interpolated
-            p["camera_basis"].write(plan["camera_basis"])
-        for name in ("camera_position", "tan_half_fov", "viewport"):
-            if name in p:
-                p[name].value = plan[name]
+        set_uniforms(self.program, **plan)   # the ray frame is absent when interpolating
         self.vao.render(moderngl.TRIANGLES)
         ctx.disable(moderngl.DEPTH_TEST)
 

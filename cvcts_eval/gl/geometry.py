@@ -63,7 +63,6 @@ class SceneBuffers:
         if faces.size and int(faces.max()) >= len(positions):
             raise ArrayValidationError("<gl>", "faces", "index out of range")
         self.vertex_count = len(positions)
-        self.index_count = faces.size
         self.vbo = ctx.buffer(np.hstack([positions, normals, colors]).astype(np.float32).tobytes())
         self.ibo = ctx.buffer(faces.tobytes())
         check_error(ctx, "scene buffers")
@@ -75,16 +74,13 @@ class SceneBuffers:
                                             np.stack([obj.vertices.min(0), obj.vertices.max(0)])))
             first += count
 
-    def vertex_array(self, program, *, with_normal=True, with_color=True):
+    def vertex_array(self, program):
         """A VAO binding what ``program`` reads (attributes it lacks are skipped)."""
-        layout = [("in_position", "3f"), ("in_normal", "3f"), ("in_color", "3f")]
         members = set(program)
         fmt, names = [], []
-        for name, kind in layout:
-            keep = name in members and (name != "in_normal" or with_normal) and (
-                name != "in_color" or with_color)
-            fmt.append(kind if keep else "12x")
-            if keep:
+        for name in ("in_position", "in_normal", "in_color"):
+            fmt.append("3f" if name in members else "12x")
+            if name in members:
                 names.append(name)
         vao = self.ctx.vertex_array(program, [(self.vbo, " ".join(fmt), *names)], self.ibo,
                                     index_element_size=4)

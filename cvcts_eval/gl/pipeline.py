@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..cascades import build_cascades
+from ..cascades import build_cascades, cascade_memory_bytes
 from ..config import check_against_gl
 from .cone_trace import ConeTracePass, ConeTraceSettings
 from .context import check_error, get_context, gl_info, park
@@ -100,7 +100,7 @@ class CvctsRenderer:
             with timer.measure("deferred_rendering"):
                 self.gbuffer.run(view_projection)
             with timer.measure("cone_tracing"):
-                self.cone_trace.run(self.gbuffer.textures, self.voxelize.textures, cone_plan)
+                self.cone_trace.run(self.gbuffer, self.voxelize.textures, cone_plan)
 
         record = self.timer.frame(passes)
         check_error(self.ctx, "frame")
@@ -119,7 +119,7 @@ class CvctsRenderer:
 
     def memory(self) -> dict:
         cv = self.scene.config.cvcts
-        per = cv.cascade_resolution ** 3 * cv.bytes_per_voxel
+        per = cascade_memory_bytes(cv.cascade_resolution, cv.bytes_per_voxel)
         return {"cascade_bytes_theoretical": per, "cascades": cv.cascade_count,
                 "total_bytes_theoretical": per * cv.cascade_count,
                 "total_mb_theoretical": per * cv.cascade_count / 2**20,
@@ -128,6 +128,10 @@ class CvctsRenderer:
                                              for t in self.voxelize.textures),
                 # the driver's own figure (GL_NVX_gpu_memory_info, NVIDIA), None elsewhere
                 "driver_reported_bytes": self.measured_cascade_bytes}
+
+    def record_extras(self) -> dict:
+        """What this method adds to its run record."""
+        return {"objects_culled_per_cascade": list(self.voxelize.culled)}
 
     def release(self):
         park(self.ctx)

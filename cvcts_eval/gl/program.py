@@ -15,7 +15,7 @@ from ..errors import GLResourceError
 from ..resources import shader_dir
 from .context import check_error
 
-__all__ = ["preprocess", "load_program", "load_compute"]
+__all__ = ["preprocess", "load_program", "load_compute", "set_uniforms"]
 
 _INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$', re.M)
 _VERSION = re.compile(r"^\s*#version[^\n]*\n", re.M)
@@ -80,6 +80,18 @@ def load_compute(ctx, name: str, defines: dict | None = None):
         raise GLResourceError(shader_dir() / name, "compile", _first_error(exc)) from None
     check_error(ctx, f"compute shader {name}")
     return shader
+
+
+def set_uniforms(program, **values) -> None:
+    """Set the uniforms the program uses. The GLSL compiler drops unused ones (a variant that
+    never reads a uniform has none), so names it lacks are skipped; ``bytes`` values are written
+    whole (arrays and matrices)."""
+    for name, value in values.items():
+        if name in program:
+            if isinstance(value, (bytes, bytearray)):
+                program[name].write(value)
+            else:
+                program[name].value = value
 
 
 def _first_error(exc: Exception) -> str:

@@ -50,7 +50,7 @@ class VoxelizePass:
         r = settings.resolution
         variant_id = VOXELIZATION_VARIANTS.index(settings.variant)
         self.program = load_program(ctx, "voxelize.glsl", {"VARIANT": variant_id})
-        self.vao = buffers.vertex_array(self.program, with_normal=False, with_color=False)
+        self.vao = buffers.vertex_array(self.program)
         self.textures = []
         for _ in range(settings.cascade_count):
             tex = ctx.texture3d((r, r, r), 1, dtype="f1")

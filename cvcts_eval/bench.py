@@ -1,24 +1,23 @@
 """``cvcts-eval bench``: time settings by the thesis's protocol and write run records.
 
-Benchmarks are not tests: this measures and writes figures into files (``runs.jsonl``, one
-record per setting, and ``summary.csv``); reports are built from those files. Each record holds
-the scene, the method, the resolved settings, the five per-pass figures, memory, the GL renderer
-and the git revision.
+Benchmarks are not tests: this measures and writes figures into files. Each setting's
+:class:`~cvcts_eval.records.RunRecord` is appended to ``DIR/records.jsonl`` as soon as it is
+measured; ``DIR/records.csv`` and ``DIR/summary.csv`` (the thesis's figures, one row per record)
+are derived from the whole record file after every invocation, never from one invocation alone.
+``bench`` times only; ``sweep`` times and scores every point against Embree.
 """
 
 from __future__ import annotations
 
-import csv
 import itertools
 import json
 from collections.abc import Sequence
 from pathlib import Path
 
-from .config import as_dict
 from .errors import ConfigError
-from .render import _git_revision, _json_default, run_protocol
 
-__all__ = ["parse_sweep", "sweep_settings", "run_bench", "THESIS_PROTOCOL"]
+__all__ = ["parse_sweep", "sweep_settings", "run_bench", "THESIS_PROTOCOL",
+           "format_table", "write_summary"]
 
 #: Thesis section 4: 110 frames, the first 10 dropped, three repetitions.
 THESIS_PROTOCOL = ("timing.frames=100", "timing.warmup=10", "timing.repeats=3")
@@ -45,75 +44,69 @@ def sweep_settings(sweeps: Sequence[str]) -> list[list[str]]:
 def run_bench(scene_path, out, *, overrides: Sequence[str] = (), sweeps: Sequence[str] = (),
               thesis_protocol: bool = True, progress: bool = True,
               method: str = "cvcts") -> list[dict]:
-    """Render every combination of ``sweeps`` with ``method`` ("cvcts" or "csm") and write
-    ``runs.jsonl`` and ``summary.csv``."""
+    """Time every combination of ``sweeps`` with ``method`` (a registry name); append one
+    record per combination to ``DIR/records.jsonl`` and rewrite the derived tables."""
     from tqdm import tqdm
 
+    from .methods import applies, method_module
+    from .records import append_record, read_records, write_csv
+    from .render import run_methods, run_record
     from .scene import load_scene
 
-    if method == "csm":
-        from .gl.csm import CsmRenderer as Renderer
-    else:
-        from .gl.pipeline import CvctsRenderer as Renderer
-
+    method_module(method)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     base = list(THESIS_PROTOCOL if thesis_protocol else ()) + list(overrides)
     combos = sweep_settings(sweeps) or [[]]
     scenes = [load_scene(scene_path, base + combo) for combo in combos]  # validate all first
-    records = []
-    revision = _git_revision()
-    with open(out / "runs.jsonl", "a") as log:
-        for combo, scene in zip(tqdm(combos, desc="settings", disable=not progress), scenes):
-            renderer = Renderer(scene)
-            try:
-                timings = run_protocol(renderer, scene.config.timing)
-                memory = renderer.memory()
-            finally:
-                renderer.release()
-            record = {"scene": scene.config.name, "method": method, "sweep": combo,
-                      "renderer": renderer.info["renderer"],
-                      "timings_meaningful": not renderer.info["software_renderer"],
-                      "git_revision": revision, "triangles": scene.triangle_count,
-                      **timings["means"], "rejected_results": timings["rejected_results"],
-                      "repeat_means": timings["repeat_means"], "memory": memory,
-                      "settings": as_dict(scene.config)}
-            log.write(json.dumps(record, default=_json_default) + "\n")
-            log.flush()
-            records.append(record)
-    keys = sorted({k.split("=", 1)[0] for combo in combos for k in combo})
-    figures = figure_names(records)
-    with open(out / "summary.csv", "w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(["renderer", "method", *keys, *figures, "memory_mb"])
-        for r in records:
-            values = dict(item.split("=", 1) for item in r["sweep"])
-            writer.writerow([r["renderer"], r["method"], *[values.get(k, "") for k in keys],
-                             *[_fmt(r.get(f)) for f in figures],
-                             r["memory"]["total_mb_theoretical"]])
-    return records
+    for scene in scenes:
+        ok, why = applies(method, scene)
+        if not ok:
+            raise ConfigError(scene.config.source, method, f"does not apply: {why}")
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for combo, scene in zip(tqdm(combos, desc="settings", disable=not progress), scenes):
+        result = run_methods(scene, [method])
+        row = run_record(scene, result.runs[method], result.info, method=method,
+                         command="bench", extras={"point": combo}).row()
+        append_record(out / "records.jsonl", row)
+        rows.append(row)
+    every = read_records(out / "records.jsonl")
+    write_csv(every, out / "records.csv")
+    write_summary(every, out / "summary.csv")
+    return rows
 
 
-def _fmt(value):
-    return "" if value is None else f"{value:.4f}"
+def figure_names(rows: list[dict]) -> list[str]:
+    """The mean per-pass figures of the rows (``*_ms_mean``), totals first, in a stable order."""
+    names = ["total_draw_gpu_ms_mean", "shadow_method_gpu_ms_mean"]
+    for r in rows:
+        names += [k for k in r if k.endswith("_ms_mean") and k not in names
+                  and k != "total_draw_cpu_ms_mean"]
+    return names + ["total_draw_cpu_ms_mean"]
 
 
-def figure_names(records: list[dict]) -> list[str]:
-    """The per-frame figures (``*_ms``) of the records, totals first, in a stable order."""
-    names = ["total_draw_gpu_ms"]
-    for r in records:
-        names += [k for k in r if k.endswith("_ms") and k not in names and k != "total_draw_cpu_ms"]
-    return names + ["total_draw_cpu_ms"]
+def write_summary(rows: list[dict], path) -> None:
+    """The thesis's figures, one row per record (all records of the file)."""
+    from .records import write_csv
+
+    figures = figure_names(rows)
+    keep = ["utc_time", "gl_renderer", "timings_meaningful", "scene", "method", "point",
+            "triangles", *figures, "memory_theoretical_mb"]
+    write_csv([{k: r.get(k) for k in keep} for r in rows], path)
 
 
-def format_table(records: list[dict]) -> str:
+def format_table(rows: list[dict]) -> str:
     """A short fixed-width table of the per-pass means (ms)."""
-    figures = figure_names(records)
-    short = [f.removesuffix("_ms").replace("total_draw_", "")[:9] for f in figures]
+    figures = figure_names(rows)
+    short = [f.removesuffix("_ms_mean").replace("total_draw_", "").replace("shadow_method_",
+                                                                            "method_")[:9]
+             for f in figures]
     head = f"{'setting':<44} " + " ".join(f"{s:>9}" for s in short)
     lines = [head, "-" * len(head)]
-    for r in records:
-        name = " ".join(s.split(".", 1)[-1] for s in r["sweep"]) or "(defaults)"
+    for r in rows:
+        point = r.get("point")
+        combo = json.loads(point) if isinstance(point, str) else (point or [])
+        name = " ".join(s.split(".", 1)[-1] for s in combo) or "(defaults)"
         vals = [r.get(f) for f in figures]
         lines.append(f"{name[:44]:<44} " + " ".join(f"{v:9.3f}" if v is not None else f"{'-':>9}"
                                                    for v in vals))

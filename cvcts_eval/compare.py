@@ -1,23 +1,28 @@
-"""``cvcts-eval compare``: CVCTS, the CSM baseline and Embree on exactly the same pixels.
+"""``cvcts-eval compare``: every shadow method and Embree on exactly the same pixels.
 
-The G-buffer points read back from the GPU are what Embree traces from, so the comparison measures
-shadow error alone, not rasterization differences; an independent Embree primary-ray render checks
-the G-buffer itself. Writes everything ``render`` writes, plus ``shadow_csm.npy``,
-``shadow_reference.npy`` (uint8: 1 occluded, 0 lit or no geometry), ``shadow_soft_reference.npy``,
-``metrics.json``, ``timings_csm.json``, ``image_csm.png``, ``image_reference.png``,
-``diff_cvcts.png``, ``diff_csm.png``, ``diff_legend.png`` and ``side_by_side.png``.
+All methods run in the same frames over one shared G-buffer; its points, read back from the GPU,
+are what Embree traces from, so the comparison measures shadow error alone, not rasterization
+differences; an independent Embree primary-ray render checks the G-buffer itself. Writes the
+G-buffer (``position.npy``, ``normal.npy``), per method ``shadow_<m>.npy``, ``image_<m>.png``,
+``diff_<m>.png``, ``timings_<m>.json`` and its own views, plus ``shadow_reference.npy`` (uint8:
+1 occluded, 0 lit or no geometry), ``shadow_soft_reference.npy``, ``image_reference.png``,
+``metrics.json``, ``diff_legend.png``, ``side_by_side.png`` and ``records.jsonl``/``records.csv``
+(one :class:`~cvcts_eval.records.RunRecord` per method).
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from .render import _json, _png, check_out_folder, cvcts_writers, run_renderer, \
-    write_outputs_atomically
+from .render import (check_out_folder, gbuffer_writers, json_writer, method_writers,
+                     records_writers, run_methods, run_record, timings_document,
+                     write_outputs_atomically)
 
-__all__ = ["compare_to_folder", "compare_scene", "shade_reference"]
+__all__ = ["compare_to_folder", "compare_scene", "shade_reference", "Reference",
+           "trace_reference", "score_run", "Comparison"]
 
 
 def shade_reference(albedo, normal, to_light, occlusion, background) -> np.ndarray:
@@ -36,112 +41,171 @@ def shade_reference(albedo, normal, to_light, occlusion, background) -> np.ndarr
     return out
 
 
-def compare_scene(scene, *, soft_rays: int = 16, progress: bool = False) -> dict:
-    """Run all three and score both methods; returns buffers, records and metrics."""
-    from .gl.csm import CsmRenderer, csm_applies
-    from .gl.pipeline import CvctsRenderer
-    from .gl.gbuffer import BACKGROUND
-    from .metrics import light_directions, shadow_metrics
+@dataclass
+class Reference:
+    """Embree's verdict on the G-buffer's points: hard shadows, the soft (cone) fraction, the
+    shaded reference image and the primary-ray check of the G-buffer itself."""
+
+    hard: np.ndarray
+    soft: np.ndarray | None
+    image: np.ndarray
+    to_light: np.ndarray
+    gbuffer_check: dict
+    summary: dict
+
+
+def trace_reference(scene, gbuffer: dict, *, soft_rays: int = 16) -> Reference:
+    """Trace the reference from the read-back G-buffer (cached by content hash: a sweep traces
+    it once per scene, camera, light and size). The soft reference's cone has the scene's
+    ``cvcts.cone_aperture_deg``."""
     from . import raytrace
+    from .gl.gbuffer import BACKGROUND
+    from .metrics import light_directions
 
     cfg = scene.config
-    cv_buffers, cv_record = run_renderer(CvctsRenderer, scene, progress=progress, method="cvcts")
-    applies, why = csm_applies(scene)
-    if applies:
-        csm_buffers, csm_record = run_renderer(CsmRenderer, scene, progress=progress, method="csm")
-        same = np.array_equal(cv_buffers["position"], csm_buffers["position"], equal_nan=True)
-    else:
-        csm_buffers, csm_record, same = None, {"method": "csm", "applies": False, "reason": why}, None
-
-    position, normal = cv_buffers["position"], cv_buffers["normal"]
+    position, normal = gbuffer["position"], gbuffer["normal"]
     start = time.perf_counter()
     embree = raytrace.EmbreeScene(scene)
-    reference = raytrace.hard_shadows_cached(scene, position, normal, embree=embree)
-    hard_seconds = time.perf_counter() - start
+    hard = raytrace.hard_shadows_cached(scene, position, normal, embree=embree)
+    seconds = time.perf_counter() - start
     soft = None
     if soft_rays > 0:
         soft = raytrace.soft_shadows_cached(scene, position, normal,
                                             aperture_deg=cfg.cvcts.cone_aperture_deg,
                                             rays_per_pixel=soft_rays, embree=embree)
-    gbuffer_check = raytrace.check_gbuffer(scene, position)
-
+    check = raytrace.check_gbuffer(scene, position)
     light = cfg.light
     to_light = light_directions(position, light.type,
                                 light.direction if light.type == "directional" else light.position)
-    image_reference = shade_reference(cv_buffers["albedo"], normal, to_light,
-                                      np.where(np.isnan(position[..., 0]), np.nan,
-                                               reference.astype(np.float64)), BACKGROUND)
-    common = dict(position=position, normal=normal, to_light=to_light,
-                  finest_voxel_size=cfg.cvcts.cascade_size / cfg.cvcts.cascade_resolution,
-                  camera_position=cfg.camera.position, soft_reference=soft,
-                  image_reference=image_reference)
-    metrics = {"cvcts": shadow_metrics(cv_buffers["shadow"], reference,
-                                       cascade_index=cv_buffers["cascade_index"],
-                                       image_method=cv_buffers["image"],
-                                       cascades=cv_record["cascades"], **common)}
-    if applies:
-        metrics["csm"] = shadow_metrics(csm_buffers["shadow"], reference,
-                                        cascade_index=csm_buffers["cascade_index"],
-                                        image_method=csm_buffers["image"], **common)
-        metrics["csm"]["gbuffer_identical_to_cvcts"] = bool(same)
-    else:
-        metrics["csm"] = {"applies": False, "reason": why}
-    rays = int(np.count_nonzero(~np.isnan(position[..., 0])))
-    metrics["reference"] = {
+    image = shade_reference(gbuffer["albedo"], normal, to_light,
+                            np.where(np.isnan(position[..., 0]), np.nan, hard.astype(np.float64)),
+                            BACKGROUND)
+    summary = {
         "method": "embree hard shadows from the read-back G-buffer",
-        "rays": rays,
+        "rays": int(np.count_nonzero(~np.isnan(position[..., 0]))),
+        # None when the result came from the cache (nothing was traced)
         "rays_per_second": embree.last_rays_per_second,
-        "seconds_including_cache": hard_seconds,
+        "seconds_including_cache": seconds,
         "soft_rays_per_pixel": soft_rays,
         # the scalars only: per-pixel arrays (masks, errors) stay out of the JSON
-        "gbuffer_check": {k: v for k, v in gbuffer_check.items() if np.ndim(v) == 0},
+        "gbuffer_check": {k: v for k, v in check.items() if np.ndim(v) == 0},
     }
-    metrics["renderer"] = cv_record["renderer"]
-    return {"cvcts": (cv_buffers, cv_record), "csm": (csm_buffers, csm_record),
-            "reference": reference, "soft": soft, "image_reference": image_reference,
-            "metrics": metrics, "gbuffer_disagree": gbuffer_check.get("disagree_mask"),
-            "evaluated_to_light": to_light}
+    return Reference(hard, soft, image, to_light, check, summary)
+
+
+def score_run(scene, run, reference: Reference) -> dict:
+    """:func:`cvcts_eval.metrics.shadow_metrics` of one method's run against the reference."""
+    from .metrics import shadow_metrics
+
+    cfg = scene.config
+    b = run.buffers
+    return shadow_metrics(b["shadow"], reference.hard, position=b["position"], normal=b["normal"],
+                          to_light=reference.to_light,
+                          finest_voxel_size=cfg.cvcts.cascade_size / cfg.cvcts.cascade_resolution,
+                          camera_position=cfg.camera.position, soft_reference=reference.soft,
+                          image_reference=reference.image, cascade_index=b["cascade_index"],
+                          image_method=b["image"], cascades=run.cascades or None)
+
+
+def reference_columns(reference: Reference) -> dict:
+    """The reference's scalars for a run record (``reference.*`` columns)."""
+    check = reference.summary["gbuffer_check"]
+    return {"rays": reference.summary["rays"],
+            "soft_rays_per_pixel": reference.summary["soft_rays_per_pixel"],
+            "gbuffer_agree_fraction": check.get("agree_fraction")}
+
+
+@dataclass
+class Comparison:
+    """What :func:`compare_scene` returns."""
+
+    scene: object
+    gbuffer: dict
+    runs: dict                       # name -> MethodRun, for the methods that apply
+    not_applicable: dict             # name -> reason
+    reference: Reference
+    metrics: dict                    # name -> metrics, or {"applies": False, "reason"}; "reference"
+    info: dict
+    origin: np.ndarray
+    records: list = field(default_factory=list)
+
+
+def compare_scene(scene, *, soft_rays: int = 16, progress: bool = False,
+                  methods=None) -> Comparison:
+    """Run every registered method (or ``methods``) that applies in the same frames, trace the
+    reference, score each; methods that do not apply are reported with their reason."""
+    from .methods import applies, method_names
+
+    names = tuple(methods or method_names())
+    verdicts = {name: applies(name, scene) for name in names}
+    running = [name for name in names if verdicts[name][0]]
+    not_applicable = {name: why for name, (ok, why) in verdicts.items() if not ok}
+    result = run_methods(scene, running, progress=progress)
+    reference = trace_reference(scene, result.gbuffer, soft_rays=soft_rays)
+    metrics = {}
+    records = []
+    ref_columns = reference_columns(reference)
+    for name in names:
+        if name in not_applicable:
+            metrics[name] = {"applies": False, "reason": not_applicable[name]}
+            records.append(run_record(scene, None, result.info, method=name, command="compare",
+                                      status="not_applicable", error=not_applicable[name]))
+            continue
+        run = result.runs[name]
+        metrics[name] = score_run(scene, run, reference)
+        records.append(run_record(scene, run, result.info, method=name, command="compare",
+                                  metrics=metrics[name], reference=ref_columns))
+    metrics["reference"] = reference.summary
+    metrics["renderer"] = result.info["renderer"]
+    return Comparison(scene, result.gbuffer, result.runs, not_applicable, reference, metrics,
+                      result.info, result.origin, records)
+
+
+def diff_writers(comparison: Comparison) -> tuple[dict, dict]:
+    """``diff_<m>.png`` per method and ``diff_legend.png``; also the diff images by name."""
+    from .images import diff_image, save_diff_legend, write_png
+    from .metrics import evaluated_mask
+
+    g, ref = comparison.gbuffer, comparison.reference
+    diffs = {}
+    for name, run in comparison.runs.items():
+        evaluated = evaluated_mask(run.buffers["shadow"], position=g["position"],
+                                   normal=g["normal"], to_light=ref.to_light)
+        diffs[name] = diff_image(run.buffers["shadow"], ref.hard, evaluated)
+    writers = {f"diff_{name}.png": (lambda d: lambda p: write_png(p, d))(d)
+               for name, d in diffs.items()}
+    writers["diff_legend.png"] = lambda p: save_diff_legend(p)
+    return writers, diffs
 
 
 def compare_to_folder(scene, out, *, soft_rays: int = 16, progress: bool = False) -> dict:
     """Run :func:`compare_scene` and write every output, whole or not at all."""
-    from .images import diff_image, save_diff_legend, side_by_side
-    from .metrics import evaluated_mask
+    from .images import side_by_side, write_png
+    from .methods import method_label
 
     out = check_out_folder(out)
-    result = compare_scene(scene, soft_rays=soft_rays, progress=progress)
-    cv_buffers, cv_record = result["cvcts"]
-    csm_buffers, csm_record = result["csm"]
-    reference, metrics = result["reference"], result["metrics"]
-    position, normal = cv_buffers["position"], cv_buffers["normal"]
-    evaluated = evaluated_mask(cv_buffers["shadow"], position=position, normal=normal,
-                               to_light=result["evaluated_to_light"])
-    diff_cvcts = diff_image(cv_buffers["shadow"], reference, evaluated)
-    panels = {"CVCTS": cv_buffers["image"]}
-    writers = cvcts_writers(scene, cv_buffers, cv_record)
-    writers.update({
-        "shadow_reference.npy": lambda p: np.save(p, reference.astype(np.uint8)),
-        "image_reference.png": lambda p: _png(p, result["image_reference"]),
-        "diff_cvcts.png": lambda p: _png(p, diff_cvcts),
-        "diff_legend.png": lambda p: save_diff_legend(p),
-        "metrics.json": _json(metrics),
-        "timings_csm.json": _json(csm_record),
-    })
-    if result["soft"] is not None:
-        writers["shadow_soft_reference.npy"] = lambda p: np.save(p, result["soft"].astype(np.float32))
-    if csm_buffers is not None:
-        diff_csm = diff_image(csm_buffers["shadow"], reference, evaluated)
-        writers.update({
-            "shadow_csm.npy": lambda p: np.save(p, csm_buffers["shadow"]),
-            "image_csm.png": lambda p: _png(p, csm_buffers["image"]),
-            "diff_csm.png": lambda p: _png(p, diff_csm),
-        })
-        panels["CSM"] = csm_buffers["image"]
-    panels["Embree (hard)"] = result["image_reference"]
-    panels["diff CVCTS"] = diff_cvcts
-    if csm_buffers is not None:
-        panels["diff CSM"] = diff_csm
+    c = compare_scene(scene, soft_rays=soft_rays, progress=progress)
+    ref = c.reference
+    writers = {**gbuffer_writers(c.gbuffer),
+               "shadow_reference.npy": lambda p: np.save(p, ref.hard.astype(np.uint8)),
+               "image_reference.png": lambda p: write_png(p, ref.image),
+               "metrics.json": json_writer(c.metrics)}
+    if ref.soft is not None:
+        writers["shadow_soft_reference.npy"] = lambda p: np.save(p, ref.soft.astype(np.float32))
+    for name, run in c.runs.items():
+        writers.update(method_writers(run))
+        writers[f"timings_{name}.json"] = json_writer(
+            timings_document(scene, run, c.info, c.origin))
+    first = next(iter(c.runs.values()), None)
+    if first is not None:   # the cascade index of the first method (CVCTS's), as `render` writes
+        writers["cascade_index.npy"] = lambda p: np.save(p, first.buffers["cascade_index"])
+    diff, diffs = diff_writers(c)
+    writers.update(diff)
+    writers.update(records_writers(c.records))
+    panels = {method_label(n): run.buffers["image"] for n, run in c.runs.items()}
+    panels["Embree (hard)"] = ref.image
+    panels.update({f"diff {method_label(n)}": d for n, d in diffs.items()})
     writers["side_by_side.png"] = lambda p: side_by_side(
-        panels, p, title=f"{scene.config.name}: {cv_record['renderer']}")
+        panels, p, title=f"{scene.config.name}: {c.info['renderer']}")
     names = write_outputs_atomically(out, writers)
-    return {"outputs": names, "metrics": metrics, "cvcts": cv_record, "csm": csm_record}
+    return {"outputs": names, "metrics": c.metrics, "records": [r.row() for r in c.records]}

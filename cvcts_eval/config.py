@@ -44,6 +44,11 @@ __all__ = [
     "MAX_CASCADE_COUNT",
     "VOXELIZATION_VARIANTS",
     "VOXEL_FORMATS",
+    "SectionReader",
+    "check_against_gl",
+    "check_render_against_gl",
+    "parse_cvcts_settings",
+    "parse_csm_settings",
 ]
 
 Vec3 = tuple[float, float, float]
@@ -105,6 +110,11 @@ class ObjectConfig:
     extents: Vec3 = (1.0, 1.0, 1.0)
     radius: float = 1.0
     sphere_subdivisions: int = 3
+    #: Copies of the placed object on a square-ish grid of the x/z plane (ceil(sqrt(copies))
+    #: columns), the first at the placed position, the rest toward +x and -z (thesis Figure 4.7).
+    copies: int = 1
+    #: Distance between neighbouring copies; None = 1.25 x the largest horizontal (x/z) extent.
+    copy_spacing: float | None = None
 
     @property
     def label(self) -> str:
@@ -200,11 +210,19 @@ class SceneConfig:
     light: LightConfig
     render: RenderConfig = field(default_factory=RenderConfig)
     objects: tuple[ObjectConfig, ...] = ()
-    cvcts: CvctsConfig = field(default_factory=CvctsConfig)
     timing: TimingConfig = field(default_factory=TimingConfig)
-    csm: CsmConfig = field(default_factory=CsmConfig)
+    #: Each registered shadow method's settings, by its section name (``cvcts``, ``csm``, ...;
+    #: see :mod:`cvcts_eval.methods`); also readable as attributes (``config.cvcts``).
+    methods: Mapping[str, Any] = field(default_factory=dict)
     #: The overrides applied on top of the file, as given (for the record).
     overrides: tuple[str, ...] = ()
+
+    def __getattr__(self, name: str) -> Any:
+        # only reached for names that are not fields: the method sections
+        methods = self.__dict__.get("methods", {})
+        if name in methods:
+            return methods[name]
+        raise AttributeError(f"{type(self).__name__!r} has no attribute or method section {name!r}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -212,7 +230,10 @@ class SceneConfig:
 
 
 class _Reader:
-    """Reads typed values out of one TOML table, remembering which keys it consumed."""
+    """Reads typed values out of one TOML table, remembering which keys it consumed.
+
+    A method module's ``parse_settings(reader)`` gets one of these for its section; every value
+    it reads is checked here (types, ranges, unknown keys via :meth:`finish`)."""
 
     def __init__(self, source: Path, prefix: str, table: Mapping[str, Any], overridden: set[str]):
         self.source = source
@@ -344,6 +365,9 @@ def _did_you_mean(name: str, known: Iterable[str]) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
+SectionReader = _Reader
+
+
 def _section(root: _Reader, name: str, *, required: bool = False) -> _Reader:
     table = root.raw(name, {}, required=required)
     if not isinstance(table, dict):
@@ -440,11 +464,13 @@ def _object(r: _Reader, folder: Path) -> ObjectConfig:
     if any(not 0.0 <= c <= 1.0 for c in color):
         raise r.fail("color", f"components must lie in [0, 1], got {list(color)}")
     kw["color"] = color
+    kw["copies"] = r.integer("copies", 1, minimum=1, maximum=64)
+    kw["copy_spacing"] = r.number("copy_spacing", None, positive=True)
     r.finish()
     return ObjectConfig(**kw)
 
 
-def _cvcts(r: _Reader) -> CvctsConfig:
+def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
     count = r.integer("cascade_count", 3, minimum=1, maximum=MAX_CASCADE_COUNT)
     size = r.number("cascade_size", 32.0, positive=True)
     resolution = r.integer("cascade_resolution", 512, minimum=4, maximum=65536, power_of_two=True)
@@ -477,7 +503,7 @@ def _cvcts(r: _Reader) -> CvctsConfig:
                        samples, fmt, snap, shader, budget, clear)
 
 
-def _csm(r: _Reader) -> CsmConfig:
+def parse_csm_settings(r: _Reader) -> CsmConfig:
     count = r.integer("cascade_count", 4, minimum=1, maximum=MAX_CASCADE_COUNT)
     lam = r.number("split_lambda", 0.75, minimum=0.0, maximum=1.0)
     resolution = r.integer("resolution", 2048, minimum=512, maximum=4096, power_of_two=True)
@@ -537,12 +563,22 @@ def parse_scene_config(data: Mapping[str, Any], source: Path, *, overridden: Ite
         if not isinstance(table, dict):
             raise reader.fail("", f"expected a table, got {_describe(table)}")
         objects.append(_object(reader, source.parent))
-    cvcts = _cvcts(_section(root, "cvcts"))
     timing = _timing(_section(root, "timing"))
-    csm = _csm(_section(root, "csm"))
+    methods = _method_sections(root)
     root.finish()
-    return SceneConfig(name, source, camera, light, render, tuple(objects), cvcts, timing, csm,
+    return SceneConfig(name, source, camera, light, render, tuple(objects), timing, methods,
                        tuple(overrides))
+
+
+def _method_sections(root: _Reader) -> dict[str, Any]:
+    """Each registered method's section, parsed by the method's own ``parse_settings``."""
+    from .methods import REGISTRY, method_module
+
+    out = {}
+    for name in REGISTRY:
+        module = method_module(name)
+        out[module.SECTION] = module.parse_settings(_section(root, module.SECTION))
+    return out
 
 
 def parse_override(text: str) -> tuple[list[str | int], Any]:
@@ -624,11 +660,20 @@ def load_scene_config(path: str | Path, overrides: Sequence[str] = ()) -> SceneC
 
 
 def as_dict(obj: Any) -> Any:
-    """Dataclasses, tuples and paths to plain JSON-ready values (for records and summaries)."""
+    """Dataclasses, tuples and paths to plain JSON-ready values (for records and summaries).
+
+    A :class:`SceneConfig`'s method sections come out beside the others (``"cvcts": {...}``),
+    as the scene file has them."""
+    if isinstance(obj, SceneConfig):
+        out = {f.name: as_dict(getattr(obj, f.name)) for f in fields(obj) if f.name != "methods"}
+        out.update(as_dict(obj.methods))
+        return out
     if hasattr(obj, "__dataclass_fields__"):
         return {f.name: as_dict(getattr(obj, f.name)) for f in fields(obj)}
     if isinstance(obj, (list, tuple)):
         return [as_dict(v) for v in obj]
+    if isinstance(obj, Mapping):
+        return {str(k): as_dict(v) for k, v in obj.items()}
     if isinstance(obj, Path):
         return str(obj)
     return obj
@@ -643,16 +688,15 @@ def _cross(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]
 
 
 def check_against_gl(config: SceneConfig, limits: Mapping[str, Any]) -> None:
-    """Check settings against what the GL driver offers, before anything is allocated.
+    """Check the CVCTS settings against what the GL driver offers, before anything is allocated.
 
     ``limits`` holds ``max_3d_texture_size``, ``max_samples`` and ``extensions`` (a mapping of
     extension name to bool), as :func:`cvcts_eval.gl.context.gl_info` returns them.
     """
     cv = config.cvcts
-    src = config.source
     key = "cvcts."
-    overridden = {o.split("=", 1)[0].strip() for o in config.overrides}
-    origin = lambda k: "--set" if key + k in overridden else src  # noqa: E731
+    of = _origin_of(config)
+    origin = lambda k: of(key + k)  # noqa: E731
     if cv.cascade_resolution > int(limits["max_3d_texture_size"]):
         raise ConfigError(origin("cascade_resolution"), key + "cascade_resolution",
                           f"{cv.cascade_resolution} exceeds this driver's GL_MAX_3D_TEXTURE_SIZE "
@@ -666,7 +710,18 @@ def check_against_gl(config: SceneConfig, limits: Mapping[str, Any]) -> None:
         raise ConfigError(origin("voxelization"), key + "voxelization",
                           "'conservative_nv' needs GL_NV_conservative_raster, which "
                           f"{limits.get('renderer', 'this driver')} lacks; use 'conservative'")
+
+
+def _origin_of(config: SceneConfig):
+    """``key -> "--set"`` for keys overridden on the command line, else the scene file."""
+    overridden = {o.split("=", 1)[0].strip() for o in config.overrides}
+    return lambda key: "--set" if key in overridden else config.source
+
+
+def check_render_against_gl(config: SceneConfig, limits: Mapping[str, Any]) -> None:
+    """The render size against GL_MAX_TEXTURE_SIZE, before any G-buffer is allocated."""
+    origin = _origin_of(config)
     for axis, size in (("width", config.render.width), ("height", config.render.height)):
         if size > int(limits["max_texture_size"]):
-            raise ConfigError(origin(axis), f"render.{axis}", f"{size} exceeds this driver's "
-                              f"GL_MAX_TEXTURE_SIZE {limits['max_texture_size']}")
+            raise ConfigError(origin(f"render.{axis}"), f"render.{axis}", f"{size} exceeds this "
+                              f"driver's GL_MAX_TEXTURE_SIZE {limits['max_texture_size']}")

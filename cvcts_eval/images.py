@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DIFF_LEGEND", "DIFF_DESCRIPTIONS", "diff_image", "legend_html", "save_diff_legend",
+__all__ = ["write_png", "samples_image", "distance_image", "shadow_image", "DIFF_LEGEND", "DIFF_DESCRIPTIONS", "diff_image", "legend_html", "save_diff_legend",
            "side_by_side"]
 
 #: name -> RGB of each class of :func:`diff_image`, in legend order.
@@ -34,6 +34,40 @@ DIFF_DESCRIPTIONS: dict[str, str] = {
     "false lit": "method lit where the reference is shadowed (light leak)",
     "not evaluated": "no geometry, or facing away from the light",
 }
+
+
+def write_png(path, rgb: np.ndarray) -> None:
+    """An (H, W, 3) uint8 image as PNG (row 0 at the top)."""
+    from PIL import Image
+
+    Image.fromarray(np.ascontiguousarray(rgb, dtype=np.uint8), "RGB").save(path)
+
+
+def samples_image(samples: np.ndarray) -> np.ndarray:
+    """RGB = samples in cascades 1-3, scaled by a common 99th percentile (thesis Figure 5.1)."""
+    rgb = samples[..., :3]
+    scale = np.percentile(rgb[rgb > 0], 99) if np.any(rgb > 0) else 1.0
+    return (np.clip(rgb / scale, 0, 1) * 255).round().astype(np.uint8)
+
+
+def distance_image(distance: np.ndarray, max_distance: float) -> np.ndarray:
+    """Ray distance travelled before stopping, viridis (thesis Figure 5.2); black: no geometry."""
+    from matplotlib import colormaps
+
+    t = np.clip(np.nan_to_num(distance, nan=0.0) / max_distance, 0, 1)
+    rgb = (colormaps["viridis"](t)[..., :3] * 255).round().astype(np.uint8)
+    rgb[np.isnan(distance)] = 0
+    return rgb
+
+
+def shadow_image(shadow: np.ndarray) -> np.ndarray:
+    """A shadow buffer (0 lit .. 1 shadowed, NaN no geometry) as grey: white lit, black shadowed,
+    blue where there is no geometry."""
+    s = np.asarray(shadow, np.float64)
+    grey = np.round((1.0 - np.clip(np.nan_to_num(s, nan=0.0), 0, 1)) * 255).astype(np.uint8)
+    rgb = np.repeat(grey[..., None], 3, axis=-1)
+    rgb[np.isnan(s)] = (40, 60, 110)
+    return rgb
 
 
 def diff_image(shadow_method, shadow_reference, evaluated, threshold: float = 0.5) -> np.ndarray:

@@ -1,7 +1,7 @@
 """The regression suite's golden figures: ``reference/golden/<scene>.json``.
 
 For every scene in ``scenes/`` at a CI-sized setting, the golden file holds the error metrics of
-CVCTS and CSM against the Embree reference, the checksum of the reference mask, a tolerance per
+every registered shadow method against the Embree reference, the checksum of the reference mask, a tolerance per
 figure and a note of how and on what renderer it was made. ``tests/test_regression.py`` recomputes
 them: a figure that gets worse by more than its tolerance fails, and so does a missing golden file;
 ``pytest --regenerate-references`` rewrites them on purpose.
@@ -46,17 +46,19 @@ def golden_path(scene_path, root=None) -> Path:
 def figures_for(scene_path) -> tuple[dict, dict]:
     """Recompute the figures of one scene at the CI setting: ``(figures, result)``."""
     from .compare import compare_scene
+    from .methods import method_names
     from .scene import load_scene
 
     scene = load_scene(scene_path, CI_OVERRIDES)
     result = compare_scene(scene, soft_rays=SOFT_RAYS)
-    m = result["metrics"]
+    m = result.metrics
+    hard = result.reference.hard
     figures = {"renderer": m["renderer"],
                "reference_mask_sha256": hashlib.sha256(
-                   np.ascontiguousarray(result["reference"], np.uint8).tobytes()).hexdigest(),
-               "reference_shadowed_pixels": int(np.count_nonzero(result["reference"])),
+                   np.ascontiguousarray(hard, np.uint8).tobytes()).hexdigest(),
+               "reference_shadowed_pixels": int(np.count_nonzero(hard)),
                "methods": {}}
-    for method in ("cvcts", "csm"):
+    for method in method_names():
         if m[method].get("applies") is False:
             figures["methods"][method] = {"applies": False}
             continue

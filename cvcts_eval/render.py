@@ -1,13 +1,19 @@
-"""``cvcts-eval render``: run the thesis's frame protocol and write every output, whole or not at all.
+"""Running methods by the frame protocol, and ``cvcts-eval render``.
 
-Outputs (row 0 is the top of every image):
+:func:`run_methods` renders one scene with any registered methods in the same frames (one shared
+G-buffer) by the scene's ``[timing]`` protocol and reads every buffer back once;
+:func:`run_record` turns one method's run into a :class:`~cvcts_eval.records.RunRecord`.
+
+``render`` writes (row 0 is the top of every image):
 
 - ``position.npy`` float32 (H, W, 3) world-space position, NaN where no geometry;
 - ``normal.npy`` float32 (H, W, 3) unit world-space normal, NaN where none;
-- ``shadow_cvcts.npy`` float32 (H, W): 0 fully lit, 1 fully shadowed, NaN where no geometry;
+- ``shadow_<method>.npy`` float32 (H, W): 0 fully lit, 1 fully shadowed, NaN where no geometry;
 - ``cascade_index.npy`` int8 (H, W): the cascade (0-based) of the pixel's first sample, -1 none;
-- ``image_cvcts.png``, ``cascade_samples.png`` (RGB = samples in cascades 1-3), ``ray_distance.png``;
-- ``timings.json``: renderer, per-frame figures, means, memory, resolved settings.
+- ``image_<method>.png`` and the method's own views (CVCTS: ``cascade_samples.png``,
+  ``ray_distance.png``);
+- ``timings.json``: renderer, per-frame figures, means, memory, resolved settings;
+- ``records.jsonl`` / ``records.csv``: the run's record (:mod:`cvcts_eval.records`).
 """
 
 from __future__ import annotations
@@ -16,17 +22,22 @@ import json
 import os
 import shutil
 import statistics
-import subprocess
 import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .config import as_dict
 from .errors import CvctsError
+from .records import json_default
 
-__all__ = ["run_protocol", "render_to_folder", "write_outputs_atomically", "FIGURES"]
+__all__ = ["run_protocol", "collect_frames", "summarize_frames", "run_methods", "MethodRun",
+           "FrameResult", "run_record", "render_to_folder", "write_outputs_atomically",
+           "json_writer", "records_writers", "FIGURES"]
 
+#: The thesis's five figures (section 4) every CVCTS record carries.
 FIGURES = ("total_draw_gpu_ms", "voxelization_ms", "deferred_rendering_ms", "cone_tracing_ms",
            "total_draw_cpu_ms")
 
@@ -36,12 +47,9 @@ def _mean(values):
     return statistics.fmean(kept) if kept else None
 
 
-def run_protocol(renderer, timing, *, progress: bool = False) -> dict:
-    """The thesis's protocol (section 4): per repeat, ``warmup + frames`` frames, the warm-up
-    frames dropped, the mean of the rest; the repeats' means averaged.
-
-    Rejected timer results (None) are left out of the means and counted.
-    """
+def collect_frames(renderer, timing, *, progress: bool = False) -> list[list[dict]]:
+    """The thesis's protocol (section 4): per repeat, ``warmup + frames`` frames; the warm-up
+    frames are dropped. Returns the kept frames' records, per repeat."""
     from tqdm import tqdm
 
     total = timing.repeats * (timing.warmup + timing.frames)
@@ -58,6 +66,14 @@ def run_protocol(renderer, timing, *, progress: bool = False) -> dict:
             repeats.append(frames)
     finally:
         bar.close()
+    return repeats
+
+
+def summarize_frames(repeats: list[list[dict]], timing) -> dict:
+    """The mean of each repeat's frames, and the repeats' means averaged (the thesis's figure).
+
+    Rejected timer results (None) are left out of the means and counted.
+    """
     figures = list(repeats[0][0]) if repeats and repeats[0] else list(FIGURES)
     repeat_means = [{k: _mean([f[k] for f in frames]) for k in figures} for frames in repeats]
     means = {k: _mean([m[k] for m in repeat_means]) for k in figures}
@@ -66,40 +82,118 @@ def run_protocol(renderer, timing, *, progress: bool = False) -> dict:
             "means": means, "rejected_results": rejected}
 
 
-def _git_revision() -> str | None:
-    """The checkout's short revision; ``$CVCTS_GIT_REVISION`` where the tree has no .git (a copy
-    sent to a GPU machine)."""
-    if os.environ.get("CVCTS_GIT_REVISION"):
-        return os.environ["CVCTS_GIT_REVISION"]
+def run_protocol(renderer, timing, *, progress: bool = False) -> dict:
+    """:func:`collect_frames` then :func:`summarize_frames`."""
+    return summarize_frames(collect_frames(renderer, timing, progress=progress), timing)
+
+
+@dataclass
+class MethodRun:
+    """One method's part of a run: its buffers, timings, memory and cascades."""
+
+    name: str
+    buffers: dict
+    timings: dict          # summarize_frames() of the method's figures
+    memory: dict
+    cascades: list
+    extras: dict
+    writers: dict = field(default_factory=dict)
+
+
+@dataclass
+class FrameResult:
+    """What :func:`run_methods` returns: the shared G-buffer, each method's run, the GL info."""
+
+    gbuffer: dict
+    runs: dict             # name -> MethodRun
+    info: dict
+    origin: np.ndarray
+
+
+def run_methods(scene, names: Sequence[str], *, progress: bool = False) -> FrameResult:
+    """Render ``scene`` with the methods ``names`` in the same frames (one shared G-buffer) by
+    its ``[timing]`` protocol; read every buffer back once, after the last frame."""
+    from .gl.frame import FrameRenderer
+
+    renderer = FrameRenderer(scene, names)
     try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                             text=True, timeout=5, cwd=Path(__file__).resolve().parent)
-        return out.stdout.strip() or None if out.returncode == 0 else None
-    except (OSError, subprocess.SubprocessError):
-        return None
+        repeats = collect_frames(renderer, scene.config.timing, progress=progress)
+        gbuffer = renderer.read_gbuffer()
+        runs = {}
+        for name, method in renderer.methods.items():
+            own = [[renderer.method_figures(f, name) for f in frames] for frames in repeats]
+            buffers = {**gbuffer, **method.read()}
+            runs[name] = MethodRun(name, buffers, summarize_frames(own, scene.config.timing),
+                                   method.memory(), method.cascade_summaries(),
+                                   method.record_extras(), method.writers(buffers))
+    finally:
+        renderer.release()
+    return FrameResult(gbuffer, runs, renderer.info, renderer.origin)
 
 
-def _png(path: Path, rgb: np.ndarray) -> None:
-    from PIL import Image
-
-    Image.fromarray(np.ascontiguousarray(rgb, dtype=np.uint8), "RGB").save(path)
+def _mb(value):
+    return None if value is None else value / 2**20
 
 
-def samples_image(samples: np.ndarray) -> np.ndarray:
-    """RGB = samples in cascades 1-3, scaled by a common 99th percentile (thesis Figure 5.1)."""
-    rgb = samples[..., :3]
-    scale = np.percentile(rgb[rgb > 0], 99) if np.any(rgb > 0) else 1.0
-    return (np.clip(rgb / scale, 0, 1) * 255).round().astype(np.uint8)
+def run_record(scene, run: MethodRun | None, info: dict | None, *, method: str, command: str,
+               metrics: dict | None = None, reference: dict | None = None, status: str = "ok",
+               error: str = "", extras: dict | None = None, record_id: str | None = None):
+    """The :class:`~cvcts_eval.records.RunRecord` of one method's run (``run`` None for a point
+    that did not render: failed or not applicable)."""
+    from .methods import method_label, method_module
+    from .records import (RunRecord, flat_settings, metric_columns, point_key, provenance,
+                          scene_sha256, timing_columns)
+
+    cfg = scene.config
+    settings = flat_settings(cfg, method)
+    scene_hash = scene_sha256(scene)
+    timings, memory = {}, {}
+    frames_timed = rejected = 0
+    if run is not None:
+        frames = [f for repeat in run.timings["frames"] for f in repeat]
+        timings = timing_columns(frames)
+        frames_timed, rejected = len(frames), run.timings["rejected_results"]
+        memory = run.memory
+    columns = dict(metric_columns(metrics))
+    for key, value in (reference or {}).items():
+        columns[f"reference.{key}"] = value
+    return RunRecord(
+        record_id=record_id or point_key(scene_hash, method, settings),
+        status=status, command=command, provenance=provenance(info),
+        scene=cfg.name, scene_file=str(cfg.source), scene_sha256=scene_hash,
+        width_px=cfg.render.width, height_px=cfg.render.height,
+        triangles=scene.triangle_count, vertices=scene.vertex_count, objects=len(scene.objects),
+        method=method, method_label=method_label(method), settings=settings,
+        memory_theoretical_mb=_mb(method_module(method).theoretical_memory_bytes(cfg)),
+        memory_allocated_mb=_mb(memory.get("allocated_texel_bytes")),
+        memory_driver_mb=_mb(memory.get("driver_reported_bytes")),
+        frames_timed=frames_timed, rejected_timer_results=rejected, timings=timings,
+        metrics=columns, extras={**(run.extras if run else {}), **(extras or {})}, error=error)
 
 
-def distance_image(distance: np.ndarray, max_distance: float) -> np.ndarray:
-    """Ray distance travelled before stopping, viridis (thesis Figure 5.2); black: no geometry."""
-    from matplotlib import colormaps
+def timings_document(scene, run: MethodRun, info: dict, origin) -> dict:
+    """``timings.json``: the method's means, per-frame figures, memory, cascades, settings."""
+    from .records import git_revision
 
-    t = np.clip(np.nan_to_num(distance, nan=0.0) / max_distance, 0, 1)
-    rgb = (colormaps["viridis"](t)[..., :3] * 255).round().astype(np.uint8)
-    rgb[np.isnan(distance)] = 0
-    return rgb
+    return {
+        "scene": scene.config.name,
+        "method": run.name,
+        "renderer": info["renderer"],
+        "gl_version": info["version"],
+        "software_renderer": info["software_renderer"],
+        "timings_meaningful": not info["software_renderer"],
+        "git_revision": git_revision(),
+        "width": scene.config.render.width,
+        "height": scene.config.render.height,
+        "triangles": scene.triangle_count,
+        **run.timings["means"],
+        "timing": run.timings,
+        "memory": run.memory,
+        "cascades": run.cascades,
+        **run.extras,
+        "render_origin": [float(c) for c in origin],
+        "settings": as_dict(scene.config),
+    }
 
 
 def write_outputs_atomically(out: Path, writers: dict) -> list[str]:
@@ -129,78 +223,52 @@ def check_out_folder(out) -> Path:
     return out
 
 
-def run_renderer(renderer_class, scene, *, progress: bool = False, method: str) -> tuple[dict, dict]:
-    """Run one method by the scene's ``[timing]`` protocol: ``(buffers, record)``.
-
-    The buffers are read back once, after the last frame; the record holds the renderer, the
-    per-frame figures and their means, memory and the resolved settings.
-    """
-    renderer = renderer_class(scene)
-    try:
-        timings = run_protocol(renderer, scene.config.timing, progress=progress)
-        buffers = renderer.read_outputs()
-        cascades = [c.summary() for c in renderer.cascades]
-        memory = renderer.memory()
-        extra = renderer.record_extras()
-    finally:
-        renderer.release()
-    info = renderer.info
-    record = {
-        "scene": scene.config.name,
-        "method": method,
-        "renderer": info["renderer"],
-        "gl_version": info["version"],
-        "software_renderer": info["software_renderer"],
-        "timings_meaningful": not info["software_renderer"],
-        "git_revision": _git_revision(),
-        "width": scene.config.render.width,
-        "height": scene.config.render.height,
-        "triangles": scene.triangle_count,
-        **timings["means"],
-        "timing": timings,
-        "memory": memory,
-        "cascades": cascades,
-        **extra,
-        "render_origin": [float(c) for c in renderer.origin],
-        "settings": as_dict(scene.config),
-    }
-    return buffers, record
+def json_writer(document) -> callable:
+    """A writer of ``document`` as indented JSON."""
+    return lambda p: p.write_text(json.dumps(document, indent=2, default=json_default) + "\n")
 
 
-def _json_default(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"not JSON-serializable: {type(value).__name__}")
+def records_writers(records) -> dict:
+    """``records.jsonl`` (one line per record) and ``records.csv`` (the same rows)."""
+    from .records import write_csv
+
+    rows = [r.row() for r in records]
+    text = "".join(json.dumps(r, default=json_default) + "\n" for r in rows)
+    return {"records.jsonl": lambda p: p.write_text(text),
+            "records.csv": lambda p: write_csv(rows, p)}
 
 
-def _json(record) -> callable:
-    return lambda p: p.write_text(json.dumps(record, indent=2, default=_json_default) + "\n")
+def method_writers(run: MethodRun) -> dict:
+    """The files of one method's buffers: ``shadow_<m>.npy``, ``image_<m>.png``, its own views."""
+    from .images import write_png
+
+    b = run.buffers
+    return {f"shadow_{run.name}.npy": lambda p: np.save(p, b["shadow"]),
+            f"image_{run.name}.png": lambda p: write_png(p, b["image"]),
+            **run.writers}
 
 
-def cvcts_writers(scene, buffers: dict, record: dict) -> dict:
-    """The files ``render`` writes, as name -> writer."""
-    max_distance = scene.config.cvcts.resolved_max_distance()
-    return {
-        "position.npy": lambda p: np.save(p, buffers["position"]),
-        "normal.npy": lambda p: np.save(p, buffers["normal"]),
-        "shadow_cvcts.npy": lambda p: np.save(p, buffers["shadow"]),
-        "cascade_index.npy": lambda p: np.save(p, buffers["cascade_index"]),
-        "image_cvcts.png": lambda p: _png(p, buffers["image"]),
-        "cascade_samples.png": lambda p: _png(p, samples_image(buffers["samples"])),
-        "ray_distance.png": lambda p: _png(p, distance_image(buffers["ray_distance"], max_distance)),
-        "timings.json": _json(record),
-    }
+def gbuffer_writers(gbuffer: dict) -> dict:
+    return {"position.npy": lambda p: np.save(p, gbuffer["position"]),
+            "normal.npy": lambda p: np.save(p, gbuffer["normal"])}
 
 
-def render_to_folder(scene, out, *, progress: bool = False) -> dict:
-    """Render ``scene`` by its ``[timing]`` protocol and write all outputs into ``out``."""
-    from .gl.pipeline import CvctsRenderer
+def render_to_folder(scene, out, *, method: str = "cvcts", progress: bool = False) -> dict:
+    """Render ``scene`` with ``method`` by its ``[timing]`` protocol and write every output."""
+    from .methods import applies
 
     out = check_out_folder(out)
-    buffers, record = run_renderer(CvctsRenderer, scene, progress=progress, method="cvcts")
-    record["outputs"] = write_outputs_atomically(out, cvcts_writers(scene, buffers, record))
-    return record
+    ok, why = applies(method, scene)
+    if not ok:
+        raise CvctsError(scene.config.source, method, f"does not apply: {why}")
+    result = run_methods(scene, [method], progress=progress)
+    run = result.runs[method]
+    record = run_record(scene, run, result.info, method=method, command="render")
+    document = timings_document(scene, run, result.info, result.origin)
+    writers = {**gbuffer_writers(result.gbuffer),
+               **method_writers(run),
+               "cascade_index.npy": lambda p: np.save(p, run.buffers["cascade_index"]),
+               "timings.json": json_writer(document),
+               **records_writers([record])}
+    document["outputs"] = write_outputs_atomically(out, writers)
+    return document

@@ -265,16 +265,32 @@ def _unshare(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.nd
     return vertices[faces].reshape(-1, 3), np.arange(faces.size, dtype=np.int64).reshape(-1, 3)
 
 
+def _mesh(path: Path, key: str, subdivide: int) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh file, Loop-subdivided ``subdivide`` times; read-only arrays, cached while the
+    file's size and modification time stay the same (a sweep loads one mesh for every point)."""
+    try:
+        stat = Path(path).stat()
+        stamp = (stat.st_mtime_ns, stat.st_size)
+    except OSError:
+        stamp = None   # load_mesh_file says what is wrong (failures are never cached)
+    return _load_subdivided(Path(path), key, subdivide, stamp)
+
+
+@functools.lru_cache(maxsize=8)
+def _load_subdivided(path: Path, key: str, subdivide: int, stamp) -> tuple[np.ndarray, np.ndarray]:
+    vertices, faces = load_mesh_file(path, key)
+    if subdivide:
+        import trimesh
+
+        vertices, faces = trimesh.remesh.subdivide_loop(vertices, faces, iterations=subdivide)
+    return _frozen(np.asarray(vertices, np.float64)), _frozen(np.asarray(faces))
+
+
 def place_object(obj: ObjectConfig, source: Path, index: int) -> SceneObject:
     key = f"objects[{index}].mesh"
     if obj.mesh is not None:
-        vertices, faces = load_mesh_file(obj.mesh, key)
+        vertices, faces = _mesh(obj.mesh, key, obj.subdivide)
         smooth = True
-        if obj.subdivide:
-            import trimesh
-
-            vertices, faces = trimesh.remesh.subdivide_loop(vertices, faces,
-                                                            iterations=obj.subdivide)
     else:
         vertices, faces, smooth = _primitive(obj)
     vertices = np.asarray(vertices, dtype=np.float64)
@@ -295,6 +311,25 @@ def place_object(obj: ObjectConfig, source: Path, index: int) -> SceneObject:
     if not smooth:
         vertices, faces = _unshare(vertices, faces)
     normals = _vertex_normals(vertices, faces)
+    if obj.copies > 1:
+        # The thesis's vertex experiment (Figure 4.7): N copies on a square-ish grid of the x/z
+        # plane, ceil(sqrt(N)) columns, the first where the object was placed, the others toward
+        # +x (columns) and -z (rows). Copies are translations: normals are tiled, not recomputed.
+        spacing = obj.copy_spacing
+        if spacing is None:
+            extent = vertices.max(axis=0) - vertices.min(axis=0)
+            spacing = 1.25 * float(max(extent[0], extent[2]))
+            if not spacing > 0.0:
+                raise MeshError(obj.mesh or source, f"objects[{index}].copies",
+                                "the object has no horizontal extent: give copy_spacing")
+        columns = math.isqrt(obj.copies - 1) + 1   # ceil(sqrt(copies)), exactly
+        k = np.arange(obj.copies)
+        offsets = np.stack([(k % columns) * spacing, np.zeros(obj.copies),
+                            -(k // columns) * spacing], axis=1)
+        count = len(vertices)
+        vertices = (vertices[None, :, :] + offsets[:, None, :]).reshape(-1, 3)
+        faces = (faces[None, :, :] + (k * count)[:, None, None]).reshape(-1, 3)
+        normals = np.tile(normals, (obj.copies, 1))
     return SceneObject(obj.label, _frozen(vertices), _frozen(faces.astype(np.int32)),
                        _frozen(normals), obj.color)
 

@@ -25,7 +25,8 @@ def test_compare_writes_every_output(ctx, tmp_path):
     assert main(args) == 0
     names = {p.name for p in out.iterdir()}
     assert names >= {"position.npy", "normal.npy", "shadow_cvcts.npy", "cascade_index.npy",
-                     "image_cvcts.png", "cascade_samples.png", "ray_distance.png", "timings.json",
+                     "image_cvcts.png", "cascade_samples.png", "ray_distance.png",
+                     "timings_cvcts.json", "timings_csm.json", "records.jsonl", "records.csv",
                      "shadow_csm.npy", "shadow_reference.npy", "metrics.json", "diff_cvcts.png",
                      "diff_csm.png", "side_by_side.png", "diff_legend.png"}
     ref = np.load(out / "shadow_reference.npy")
@@ -41,8 +42,19 @@ def test_compare_writes_every_output(ctx, tmp_path):
             assert key in metrics[method], (method, key)
         m = metrics[method]
         assert m["mismatch"] == pytest.approx(m["false_shadow"] + m["false_lit"])
-    assert metrics["csm"]["gbuffer_identical_to_cvcts"] is True
     assert metrics["reference"]["gbuffer_check"]["agree_fraction"] >= 0.995
+    # one record per method, time and error in the same row
+    rows = [json.loads(line) for line in (out / "records.jsonl").read_text().splitlines()]
+    assert [r["method"] for r in rows] == ["cvcts", "csm"]
+    for r in rows:
+        assert r["status"] == "ok" and r["command"] == "compare"
+        assert r["metric.iou"] == pytest.approx(metrics[r["method"]]["iou"])
+        assert r["total_draw_gpu_ms_mean"] is None or r["total_draw_gpu_ms_mean"] > 0
+        assert "deferred_rendering_ms_median" in r and "shadow_method_gpu_ms_p95" in r
+    assert rows[0]["cvcts.cascade_resolution"] == 64 and "csm.resolution" not in rows[0]
+    assert rows[1]["csm.resolution"] == 512 and "cvcts.cascade_resolution" not in rows[1]
+    assert rows[0]["memory_theoretical_mb"] == pytest.approx(3 * 64**3 / 2**20)
+    assert rows[1]["memory_theoretical_mb"] == pytest.approx(4 * 4 * 512**2 / 2**20)
 
 
 def test_point_lights_score_cvcts_and_say_csm_does_not_apply(ctx):
@@ -51,16 +63,19 @@ def test_point_lights_score_cvcts_and_say_csm_does_not_apply(ctx):
                         {"primitive": "box", "extents": [1.0, 0.5, 1.0], "translate": [0.0, 3.0, 0.0]}],
                cvcts={"cascade_count": 2, "cascade_size": 16.0, "cascade_resolution": 64})
     result = compare_scene(sc, soft_rays=0)
-    assert result["metrics"]["csm"] == {"applies": False, "reason": result["metrics"]["csm"]["reason"]}
-    assert "directional" in result["metrics"]["csm"]["reason"]
-    assert result["metrics"]["cvcts"]["evaluated_pixels"] > 0
+    assert result.metrics["csm"] == {"applies": False, "reason": result.metrics["csm"]["reason"]}
+    assert "directional" in result.metrics["csm"]["reason"]
+    assert result.metrics["cvcts"]["evaluated_pixels"] > 0
+    statuses = {r.method: (r.status, r.error) for r in result.records}
+    assert statuses["cvcts"] == ("ok", "")
+    assert statuses["csm"][0] == "not_applicable" and "directional" in statuses["csm"][1]
 
 
 def mismatches(method, key, values, fixed):
     out = []
     for v in values:
         sc = load_scene(BOX, BASE + fixed + [f"{key}={v}"])
-        out.append(compare_scene(sc, soft_rays=0)["metrics"][method]["mismatch"])
+        out.append(compare_scene(sc, soft_rays=0, methods=[method]).metrics[method]["mismatch"])
     return out
 
 

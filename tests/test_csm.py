@@ -112,12 +112,32 @@ def test_csm_box_shadow_matches_its_footprint(ctx, filt):
     assert np.all(shadow[ground & (d > 1.5)] == 0.0)
 
 
-def test_csm_g_buffer_equals_cvcts_g_buffer(ctx):
+def test_one_frame_draws_one_g_buffer_shared_by_every_method(ctx):
+    from cvcts_eval.gl.frame import FrameRenderer
+
     sc = box_scene()
-    a, _ = render_csm(ctx, sc)
-    b, _ = render_once(sc, ctx)
-    np.testing.assert_array_equal(a["position"], b["position"])
-    np.testing.assert_array_equal(a["normal"], b["normal"])
+    r = FrameRenderer(sc, ("cvcts", "csm"), ctx)
+    try:
+        frame = r.frame()
+        a, b = r.read("cvcts"), r.read("csm")
+        figures = {name: r.method_figures(frame, name) for name in ("cvcts", "csm")}
+    finally:
+        r.release()
+    # one G-buffer pass in the frame, and both methods read the very same arrays
+    assert [k for k in frame if "deferred" in k] == ["deferred_rendering_ms"]
+    assert a["position"] is b["position"] and a["normal"] is b["normal"]
+    for name, own in (("cvcts", ("voxelization_ms", "cone_tracing_ms")),
+                      ("csm", ("shadow_map_ms", "shading_ms"))):
+        f = figures[name]
+        assert set(own) <= set(f) and f["deferred_rendering_ms"] == frame["deferred_rendering_ms"]
+        parts = [f[k] for k in own]
+        if None not in parts and f["deferred_rendering_ms"] is not None:
+            assert f["shadow_method_gpu_ms"] == pytest.approx(sum(parts))
+            assert f["total_draw_gpu_ms"] == pytest.approx(sum(parts) + f["deferred_rendering_ms"])
+    # the same G-buffer as a frame of CVCTS alone
+    alone, _ = render_once(sc, ctx)
+    np.testing.assert_array_equal(alone["position"], a["position"])
+    np.testing.assert_array_equal(alone["normal"], a["normal"])
 
 
 def test_csm_refuses_point_lights(ctx):

@@ -20,19 +20,15 @@ SCENES = sorted((ROOT / "scenes").glob("*.toml"))
 
 
 def write_failure_images(scene_path, result, root=ROOT / "reports" / "regression-failures"):
-    from cvcts_eval.images import diff_image, side_by_side
-    from cvcts_eval.metrics import evaluated_mask
+    from cvcts_eval.compare import diff_writers
+    from cvcts_eval.images import side_by_side
+    from cvcts_eval.methods import method_label
 
     folder = root / scene_path.stem
     folder.mkdir(parents=True, exist_ok=True)
-    cv, _ = result["cvcts"]
-    evaluated = evaluated_mask(cv["shadow"], position=cv["position"], normal=cv["normal"],
-                               to_light=result["evaluated_to_light"])
-    panels = {"Embree (hard)": result["image_reference"],
-              "diff CVCTS": diff_image(cv["shadow"], result["reference"], evaluated)}
-    csm, _ = result["csm"]
-    if csm is not None:
-        panels["diff CSM"] = diff_image(csm["shadow"], result["reference"], evaluated)
+    _, diffs = diff_writers(result)
+    panels = {"Embree (hard)": result.reference.image}
+    panels.update({f"diff {method_label(name)}": d for name, d in diffs.items()})
     side_by_side(panels, folder / "diff.png", title=f"regression failure: {scene_path.name}")
     return folder
 

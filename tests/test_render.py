@@ -18,7 +18,8 @@ SMALL = ["--set", "render.width=96", "--set", "render.height=80",
          "--set", "cvcts.cascade_resolution=64", "--set", "timing.frames=2",
          "--set", "timing.warmup=1", "--quiet"]
 OUTPUTS = {"position.npy", "normal.npy", "shadow_cvcts.npy", "cascade_index.npy",
-           "image_cvcts.png", "cascade_samples.png", "ray_distance.png", "timings.json"}
+           "image_cvcts.png", "cascade_samples.png", "ray_distance.png", "timings.json",
+           "records.jsonl", "records.csv"}
 
 
 def test_render_writes_the_whole_contract(ctx, tmp_path, capsys):

@@ -171,7 +171,7 @@ def test_objects_outside_a_cascade_are_skipped_but_change_nothing(ctx):
         renderer = CvctsRenderer(sc, ctx, cull_objects=cull)
         try:
             renderer.frame()
-            results[cull] = ([renderer.voxels(i) for i in range(2)], list(renderer.voxelize.culled))
+            results[cull] = ([renderer.voxels(i) for i in range(2)], list(renderer.method.voxelize.culled))
         finally:
             renderer.release()
     assert results[True][1] == [1, 1]   # the far sphere lies outside both cascades
@@ -194,7 +194,7 @@ def test_cascades_are_cleared_every_frame(ctx, clear, monkeypatch):
         try:
             renderer.frame()
             if skip_clear:
-                monkeypatch.setattr(renderer.voxelize, "clear", lambda: None)
+                monkeypatch.setattr(renderer.method.voxelize, "clear", lambda: None)
             renderer.frame(camera_position=away)
             return renderer.voxels(0)
         finally:

@@ -2,9 +2,9 @@
 
 Shaders: ``shaders/csm_depth.glsl``, ``shaders/csm_shade_comp.glsl``. Cascade fitting (practical
 splits, stable bounding spheres, texel snapping) is float64 CPU math in :mod:`cvcts_eval.csm_math`.
-The renderer owns its own G-buffer pass, the same code as CVCTS's, so its per-frame timings are
-comparable figure for figure: ``shadow_map_ms``, ``deferred_rendering_ms``, ``shading_ms`` and
-their sum ``total_draw_gpu_ms``, plus ``total_draw_cpu_ms``.
+It reads the G-buffer the frame renderer draws once for every method (:mod:`cvcts_eval.gl.frame`),
+so its timings are comparable figure for figure with CVCTS's: ``shadow_map_ms``,
+``deferred_rendering_ms`` (shared), ``shading_ms``, ``total_draw_gpu_ms`` and ``total_draw_cpu_ms``.
 """
 
 from __future__ import annotations
@@ -17,14 +17,11 @@ from ..config import CSM_FILTERS
 from ..csm_math import fit_cascades
 from ..errors import ConfigError
 from .context import check_error, get_context, gl_info, park
-from .gbuffer import BACKGROUND, GBUFFER_UNITS, GBufferPass, GBufferSettings
-from .geometry import SceneBuffers
+from .frame import FrameRenderer
+from .gbuffer import BACKGROUND, GBUFFER_UNITS
 from .program import load_compute, load_program, set_uniforms
-from .timing import PassTimer
 
-__all__ = ["CsmRenderer", "CSM_PASSES", "csm_applies"]
-
-CSM_PASSES = ("shadow_map", "deferred_rendering", "shading")
+__all__ = ["CsmMethod", "CsmRenderer", "csm_applies"]
 _MAX = 8
 _MAP_UNIT0 = len(GBUFFER_UNITS)
 
@@ -51,17 +48,22 @@ class CsmSettings:
     blend_band: float
 
 
-class CsmRenderer:
-    """Renders one scene with cascaded shadow maps (directional light)."""
+class CsmMethod:
+    """Cascaded shadow maps (directional light), shading the shared G-buffer.
 
-    def __init__(self, scene, ctx=None, origin=None):
+    The ``csm`` entry of the method registry. Passes: ``shadow_map`` (one depth pass per cascade,
+    before the G-buffer) and ``shading`` (a compute pass over the G-buffer).
+    """
+
+    passes = ("shadow_map", "shading")
+
+    def __init__(self, ctx, scene, geometry, origin):
         ok, why = csm_applies(scene)
         if not ok:
             raise ConfigError(scene.config.source, "light.type", why)
-        self.ctx = ctx or get_context()
-        self.scene = scene
+        self.ctx, self.scene, self.buffers = ctx, scene, geometry
         cfg, c = scene.config, scene.config.csm
-        self.info = gl_info(self.ctx)
+        self.info = gl_info(ctx)
         if c.resolution > self.info["max_texture_size"]:
             raise ConfigError(cfg.source, "csm.resolution", f"{c.resolution} exceeds "
                               f"GL_MAX_TEXTURE_SIZE {self.info['max_texture_size']}")
@@ -70,7 +72,7 @@ class CsmRenderer:
             c.max_distance if c.max_distance is not None else cfg.cvcts.resolved_max_distance(),
             c.stable, c.depth_bias_texels, c.slope_bias_texels, c.normal_offset_texels, c.filter,
             c.blend_band)
-        self.origin = np.asarray(scene.render_origin if origin is None else origin, np.float64)
+        self.origin = np.asarray(origin, np.float64)
         try:
             self._allocate(cfg, c)
         except BaseException:
@@ -80,10 +82,7 @@ class CsmRenderer:
         self._prepared = None
 
     def _allocate(self, cfg, c) -> None:
-        scene = self.scene
-        self.buffers = SceneBuffers(self.ctx, scene, self.origin)
         w, h = cfg.render.width, cfg.render.height
-        self.gbuffer = GBufferPass(self.ctx, self.buffers, GBufferSettings(w, h))
         self.depth_program = load_program(self.ctx, "csm_depth.glsl")
         self.depth_vao = self.buffers.vertex_array(self.depth_program)
         self.maps = [self.ctx.depth_texture((c.resolution, c.resolution))
@@ -99,7 +98,6 @@ class CsmRenderer:
         self.out_shadow = self.ctx.texture(size, 1, dtype="f4")
         self.out_image = self.ctx.texture(size, 4, dtype="f1")
         self.out_cascade = self.ctx.texture(size, 1, dtype="f4")
-        self.timer = PassTimer(self.ctx, CSM_PASSES)
         check_error(self.ctx, "CSM allocation")
         set_uniforms(self.shade, resolution=c.resolution, depth_bias_texels=c.depth_bias_texels,
                      slope_bias_texels=c.slope_bias_texels,
@@ -114,40 +112,35 @@ class CsmRenderer:
                             split_lambda=st.split_lambda, max_distance=st.max_distance,
                             resolution=st.resolution, stable=st.stable, anchor=self.origin)
 
-    def frame(self) -> dict:
-        """Render one frame; CPU work (fitting, matrices, uniform arrays) happens first, outside
-        the timed passes, and only once while the camera stays put."""
+    def prepare(self, camera_position=None) -> None:
+        """Cascade fitting, light matrices and uniform arrays, before the timed passes (the
+        shadow cascades follow the view camera; ``camera_position`` moves only CVCTS's)."""
+        if self._prepared is not None:
+            return
+        cascades = self.fit()
+        light = [c.light_matrix(self.origin) for c in cascades]
+        matrices = [np.ascontiguousarray(m.T, np.float32).tobytes() for m in light]
+        self._prepared = (cascades, matrices, self._shade_uniforms(cascades, light))
+
+    def run_before_gbuffer(self, timer) -> None:
         import moderngl
 
-        if self._prepared is None:
-            cfg = self.scene.config
-            cascades = self.fit()
-            vp = self.gbuffer.prepare(cfg.camera, self.origin)
-            light = [c.light_matrix(self.origin) for c in cascades]
-            matrices = [np.ascontiguousarray(m.T, np.float32).tobytes() for m in light]
-            self._prepared = (cascades, vp, matrices, self._shade_uniforms(cascades, light))
-        cascades, vp, matrices, uniforms = self._prepared
-
-        def passes(timer):
-            ctx = self.ctx
-            with timer.measure("shadow_map"):
-                ctx.enable(moderngl.DEPTH_TEST)
-                ctx.disable(moderngl.CULL_FACE)
-                for m, fbo in zip(matrices, self.fbos):
-                    fbo.use()
-                    fbo.clear(depth=1.0)
-                    self.depth_program["light_matrix"].write(m)
-                    self.depth_vao.render(moderngl.TRIANGLES)
-                ctx.disable(moderngl.DEPTH_TEST)
-            with timer.measure("deferred_rendering"):
-                self.gbuffer.run(vp)
-            with timer.measure("shading"):
-                self._shade(uniforms)
-
-        record = self.timer.frame(passes)
-        check_error(self.ctx, "CSM frame")
+        cascades, matrices, _ = self._prepared
+        ctx = self.ctx
+        with timer.measure("shadow_map"):
+            ctx.enable(moderngl.DEPTH_TEST)
+            ctx.disable(moderngl.CULL_FACE)
+            for m, fbo in zip(matrices, self.fbos):
+                fbo.use()
+                fbo.clear(depth=1.0)
+                self.depth_program["light_matrix"].write(m)
+                self.depth_vao.render(moderngl.TRIANGLES)
+            ctx.disable(moderngl.DEPTH_TEST)
         self.cascades = cascades
-        return record
+
+    def run_after_gbuffer(self, timer, gbuffer) -> None:
+        with timer.measure("shading"):
+            self._shade(gbuffer, self._prepared[2])
 
     def _shade_uniforms(self, cascades, light_matrices) -> dict:
         cfg = self.scene.config
@@ -171,12 +164,12 @@ class CsmRenderer:
                 "camera_forward": tuple(float(v) for v in forward),
                 "to_light": tuple(float(v) for v in cfg.light.direction)}
 
-    def _shade(self, uniforms) -> None:
+    def _shade(self, gbuffer, uniforms) -> None:
         import moderngl
 
         s = self.shade
         set_uniforms(s, **uniforms)
-        self.gbuffer.use_textures()
+        gbuffer.use_textures()
         for i in range(_MAX):
             self.maps[min(i, len(self.maps) - 1)].use(_MAP_UNIT0 + i)
         for unit, tex in enumerate((self.out_shadow, self.out_image, self.out_cascade)):
@@ -187,39 +180,69 @@ class CsmRenderer:
                                 | moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT
                                 | moderngl.TEXTURE_UPDATE_BARRIER_BIT)
 
-    def read_outputs(self) -> dict[str, np.ndarray]:
+    def read(self) -> dict[str, np.ndarray]:
         w, h = self.scene.config.render.width, self.scene.config.render.height
-        out = self.gbuffer.read(self.origin)
         shadow = np.frombuffer(self.out_shadow.read(), np.float32).reshape(h, w)[::-1]
         image = np.frombuffer(self.out_image.read(), np.uint8).reshape(h, w, 4)[::-1]
         cascade = np.frombuffer(self.out_cascade.read(), np.float32).reshape(h, w)[::-1]
         covered = shadow >= 0
-        out.update({
+        return {
             "shadow": np.ascontiguousarray(np.where(covered, shadow, np.nan).astype(np.float32)),
             "image": np.ascontiguousarray(image[..., :3]),
             "cascade_index": np.ascontiguousarray(cascade.round().astype(np.int8)),
-        })
-        return out
+        }
+
+    def cascade_summaries(self) -> list[dict]:
+        return []   # shadow-map cascades are split by camera distance, not voxel boxes
 
     def memory(self) -> dict:
         st = self.settings
         per = st.resolution ** 2 * 4   # DEPTH_COMPONENT32F
         return {"map_bytes": per, "cascades": st.cascade_count,
                 "total_bytes_theoretical": per * st.cascade_count,
-                "total_mb_theoretical": per * st.cascade_count / 2**20,
                 # moderngl's depth textures are GL_DEPTH_COMPONENT24, padded to 4 bytes a texel
-                "texture_format": "depth24"}
+                "texture_format": "depth24",
+                "allocated_texel_bytes": sum(m.width * m.height * 4 for m in self.maps),
+                "driver_reported_bytes": None}
 
     def record_extras(self) -> dict:
-        """What this method adds to its run record."""
+        return {}
+
+    def writers(self, buffers: dict) -> dict:
         return {}
 
     def release(self):
         park(self.ctx)
         parts = [*getattr(self, "fbos", ()), *getattr(self, "maps", ())]
         parts += [getattr(self, name, None) for name in (
-            "depth_vao", "depth_program", "shade", "out_shadow", "out_image", "out_cascade",
-            "gbuffer", "timer", "buffers")]
+            "depth_vao", "depth_program", "shade", "out_shadow", "out_image", "out_cascade")]
         for part in parts:
             if part is not None:
                 part.release()
+        self.fbos, self.maps = [], []
+        for name in ("depth_vao", "depth_program", "shade", "out_shadow", "out_image",
+                     "out_cascade"):
+            setattr(self, name, None)
+
+
+class CsmRenderer(FrameRenderer):
+    """A frame of the shared G-buffer and CSM alone (what tests use)."""
+
+    def __init__(self, scene, ctx=None, origin=None):
+        super().__init__(scene, ("csm",), ctx, origin=origin)
+        self.method = self.methods["csm"]
+        self.cascades = None
+
+    def frame(self, camera_position=None) -> dict:
+        record = super().frame(camera_position)
+        self.cascades = self.method.cascades
+        return self.method_figures(record, "csm")
+
+    def fit(self):
+        return self.method.fit()
+
+    def read_outputs(self) -> dict[str, np.ndarray]:
+        return self.read("csm")
+
+    def memory(self) -> dict:
+        return self.method.memory()

@@ -1,7 +1,9 @@
-"""The CVCTS frame: voxelization, deferred rendering, cone tracing (thesis 3), pass by pass.
+"""The CVCTS method on the GPU: voxelization, then cone tracing over the shared G-buffer (thesis 3).
 
-The pipeline owns the passes and hands each what it reads; no pass reaches into another's
-textures. Everything on the GPU is relative to the scene's render origin (float64 on the CPU).
+:class:`CvctsMethod` is the ``cvcts`` entry of the method registry (:mod:`cvcts_eval.methods`);
+the frame renderer (:mod:`cvcts_eval.gl.frame`) runs it beside the shared G-buffer. The pass
+order is the thesis's: voxelization, deferred rendering, cone tracing. Everything on the GPU is
+relative to the render origin (float64 on the CPU).
 """
 
 from __future__ import annotations
@@ -11,65 +13,52 @@ import numpy as np
 from ..cascades import build_cascades, cascade_memory_bytes
 from ..config import check_against_gl
 from .cone_trace import ConeTracePass, ConeTraceSettings
-from .context import check_error, get_context, gl_info, park
+from .context import check_error, gl_info, park
+from .frame import FrameRenderer
 from .raw import available_video_memory_kib
-from .gbuffer import GBufferPass, GBufferSettings
-from .geometry import SceneBuffers
-from .timing import PassTimer
 from .voxelize import VoxelizePass, VoxelizeSettings
 
-__all__ = ["CvctsRenderer"]
+__all__ = ["CvctsMethod", "CvctsRenderer"]
 
 
-class CvctsRenderer:
-    """Renders one scene with CVCTS. Create once, call :meth:`frame` per frame.
+class CvctsMethod:
+    """Voxel cascades and cone-traced shadows, reading the shared G-buffer.
 
     Parameters
     ----------
-    scene : cvcts_eval.scene.Scene
-    ctx : moderngl.Context, optional
-        Defaults to the process's context (:func:`cvcts_eval.gl.context.get_context`).
+    ctx, scene, geometry, origin
+        As the frame renderer hands them (see :class:`cvcts_eval.methods.ShadowMethod`).
     cull_objects : bool
         Skip objects whose bounds miss a cascade's box when voxelizing it.
-    origin : (3,) float, optional
-        The render origin, subtracted in float64 before anything becomes float32. Defaults to
-        the scene's (:attr:`Scene.render_origin`); ``(0, 0, 0)`` sends world coordinates to the
-        GPU, which tests use to show what the subtraction prevents.
     """
 
-    def __init__(self, scene, ctx=None, *, cull_objects: bool = True, origin=None):
-        self.ctx = ctx or get_context()
-        self.scene = scene
+    passes = ("voxelization", "cone_tracing")
+
+    def __init__(self, ctx, scene, geometry, origin, *, cull_objects: bool = True):
+        self.ctx, self.scene, self.origin = ctx, scene, np.asarray(origin, np.float64)
         cfg, cv = scene.config, scene.config.cvcts
-        self.info = gl_info(self.ctx)
+        self.info = gl_info(ctx)
         check_against_gl(cfg, self.info)   # before anything is allocated
-        self.origin = np.asarray(scene.render_origin if origin is None else origin, np.float64)
-        self.buffers = self.voxelize = self.gbuffer = self.cone_trace = self.timer = None
+        self.voxelize = self.cone_trace = None
         try:
-            self._allocate(cfg, cv, cull_objects)
+            free_before = available_video_memory_kib(ctx)
+            self.voxelize = VoxelizePass(ctx, geometry, VoxelizeSettings(
+                cv.cascade_resolution, cv.cascade_count, cv.voxelization, cv.msaa_samples,
+                cv.voxel_format, cull_objects, cv.clear))
+            ctx.finish()
+            free_after = available_video_memory_kib(ctx)
+            self.measured_cascade_bytes = (None if free_before is None or free_after is None
+                                           else (free_before - free_after) * 1024)
+            w, h = cfg.render.width, cfg.render.height
+            self.cone_trace = ConeTracePass(ctx, ConeTraceSettings(
+                w, h, cv.cone_aperture_deg, cv.resolved_max_distance(), cv.step_factor,
+                cv.start_bias_voxels, cv.occlusion_gain, cv.cone_trace_shader))
+            check_error(ctx, "CVCTS allocation")
         except BaseException:
-            self.release()   # a failed compile or allocation must not strand the others
+            self.release()
             raise
         self.cascades = None
-        self._prepared = None
-
-    def _allocate(self, cfg, cv, cull_objects) -> None:
-        self.buffers = SceneBuffers(self.ctx, self.scene, self.origin)
-        w, h = cfg.render.width, cfg.render.height
-        free_before = available_video_memory_kib(self.ctx)
-        self.voxelize = VoxelizePass(self.ctx, self.buffers, VoxelizeSettings(
-            cv.cascade_resolution, cv.cascade_count, cv.voxelization, cv.msaa_samples,
-            cv.voxel_format, cull_objects, cv.clear))
-        self.ctx.finish()
-        free_after = available_video_memory_kib(self.ctx)
-        self.measured_cascade_bytes = (None if free_before is None or free_after is None
-                                       else (free_before - free_after) * 1024)
-        self.gbuffer = GBufferPass(self.ctx, self.buffers, GBufferSettings(w, h))
-        self.cone_trace = ConeTracePass(self.ctx, ConeTraceSettings(
-            w, h, cv.cone_aperture_deg, cv.resolved_max_distance(), cv.step_factor,
-            cv.start_bias_voxels, cv.occlusion_gain, cv.cone_trace_shader))
-        self.timer = PassTimer(self.ctx)
-        check_error(self.ctx, "renderer allocation")
+        self._plan = None
 
     def cascades_for(self, camera_position=None):
         cv = self.scene.config.cvcts
@@ -77,52 +66,37 @@ class CvctsRenderer:
         return build_cascades(position, cv.cascade_size, cv.cascade_count, cv.cascade_resolution,
                               bytes_per_voxel=cv.bytes_per_voxel, snap=cv.snap)
 
-    def frame(self, camera_position=None) -> dict:
-        """Render one frame; return its timings (ms; None where a query result was rejected).
+    def prepare(self, camera_position=None) -> None:
+        """Cascade snapping, grid offsets, culling and uniform arrays, before the timed passes."""
+        cascades = self.cascades_for(camera_position)
+        self._plan = (cascades, self.voxelize.prepare(cascades, self.origin),
+                      self.cone_trace.prepare(cascades, self.origin, self.scene.config.light))
 
-        ``camera_position`` moves the cascades (not the view) for stability experiments. All CPU
-        work (cascade snapping, offsets, culling, uniform arrays) happens before the timed passes,
-        so the timer queries measure GPU work, not Python.
-        """
-        cfg = self.scene.config
-        key = None if camera_position is None else tuple(map(float, camera_position))
-        if self._prepared is None or self._prepared[0] != key:
-            cascades = self.cascades_for(camera_position)
-            view_projection = self.gbuffer.prepare(cfg.camera, self.origin)
-            self._prepared = (key, cascades, view_projection,
-                              self.voxelize.prepare(cascades, self.origin),
-                              self.cone_trace.prepare(cascades, self.origin, cfg.light))
-        _, cascades, view_projection, voxel_plan, cone_plan = self._prepared
-
-        def passes(timer):
-            with timer.measure("voxelization"):
-                self.voxelize.run(voxel_plan)
-            with timer.measure("deferred_rendering"):
-                self.gbuffer.run(view_projection)
-            with timer.measure("cone_tracing"):
-                self.cone_trace.run(self.gbuffer, self.voxelize.textures, cone_plan)
-
-        record = self.timer.frame(passes)
-        check_error(self.ctx, "frame")
+    def run_before_gbuffer(self, timer) -> None:
+        cascades, voxel_plan, _ = self._plan
+        with timer.measure("voxelization"):
+            self.voxelize.run(voxel_plan)
         self.cascades = cascades
-        return record
+
+    def run_after_gbuffer(self, timer, gbuffer) -> None:
+        with timer.measure("cone_tracing"):
+            self.cone_trace.run(gbuffer, self.voxelize.textures, self._plan[2])
 
     def voxels(self, index: int) -> np.ndarray:
         """(R, R, R) bool occupancy of cascade ``index`` after the last frame, [x, y, z]."""
         return self.voxelize.read(index)
 
-    def read_outputs(self) -> dict[str, np.ndarray]:
-        """Read the last frame's buffers back (once)."""
-        out = self.gbuffer.read(self.origin)
-        out.update(self.cone_trace.read())
-        return out
+    def read(self) -> dict[str, np.ndarray]:
+        return self.cone_trace.read()
+
+    def cascade_summaries(self) -> list[dict]:
+        return [c.summary() for c in self.cascades or ()]
 
     def memory(self) -> dict:
         cv = self.scene.config.cvcts
         per = cascade_memory_bytes(cv.cascade_resolution, cv.bytes_per_voxel)
         return {"cascade_bytes_theoretical": per, "cascades": cv.cascade_count,
                 "total_bytes_theoretical": per * cv.cascade_count,
-                "total_mb_theoretical": per * cv.cascade_count / 2**20,
                 "texture_format": cv.voxel_format,
                 "allocated_texel_bytes": sum(t.width * t.height * t.depth * t.components
                                              for t in self.voxelize.textures),
@@ -130,11 +104,50 @@ class CvctsRenderer:
                 "driver_reported_bytes": self.measured_cascade_bytes}
 
     def record_extras(self) -> dict:
-        """What this method adds to its run record."""
-        return {"objects_culled_per_cascade": list(self.voxelize.culled)}
+        return {"cvcts.objects_culled_per_cascade": list(self.voxelize.culled)}
+
+    def writers(self, buffers: dict) -> dict:
+        """``cascade_samples.png`` (thesis Figure 5.1) and ``ray_distance.png`` (Figure 5.2)."""
+        from ..images import distance_image, samples_image, write_png
+
+        max_distance = self.scene.config.cvcts.resolved_max_distance()
+        return {
+            "cascade_samples.png": lambda p: write_png(p, samples_image(buffers["samples"])),
+            "ray_distance.png": lambda p: write_png(
+                p, distance_image(buffers["ray_distance"], max_distance)),
+        }
 
     def release(self):
         park(self.ctx)
-        for part in (self.voxelize, self.gbuffer, self.cone_trace, self.timer, self.buffers):
+        for part in (self.voxelize, self.cone_trace):
             if part is not None:
                 part.release()
+        self.voxelize = self.cone_trace = None
+
+
+class CvctsRenderer(FrameRenderer):
+    """A frame of the shared G-buffer and CVCTS alone, with the method's views at hand
+    (``voxels``, ``cascades``, ``memory``): what tests and stability experiments use."""
+
+    def __init__(self, scene, ctx=None, *, cull_objects: bool = True, origin=None):
+        super().__init__(scene, ("cvcts",), ctx, origin=origin,
+                         options={"cvcts": {"cull_objects": cull_objects}})
+        self.method = self.methods["cvcts"]
+        self.cascades = None
+
+    def frame(self, camera_position=None) -> dict:
+        record = super().frame(camera_position)
+        self.cascades = self.method.cascades
+        return self.method_figures(record, "cvcts")
+
+    def cascades_for(self, camera_position=None):
+        return self.method.cascades_for(camera_position)
+
+    def voxels(self, index: int) -> np.ndarray:
+        return self.method.voxels(index)
+
+    def read_outputs(self) -> dict[str, np.ndarray]:
+        return self.read("cvcts")
+
+    def memory(self) -> dict:
+        return self.method.memory()

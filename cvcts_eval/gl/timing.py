@@ -10,10 +10,8 @@ from __future__ import annotations
 import time
 from contextlib import contextmanager
 
-__all__ = ["PassTimer", "plausible_ns", "PASSES"]
+__all__ = ["PassTimer", "plausible_ns"]
 
-#: The thesis's per-pass figures (section 4), in the order the passes run.
-PASSES = ("voxelization", "deferred_rendering", "cone_tracing")
 _MAX_PLAUSIBLE_NS = 10_000_000_000
 #: No pass of a frame takes less than a microsecond on any GPU (llvmpipe has returned 1 ns).
 _MIN_PLAUSIBLE_NS = 1_000
@@ -36,7 +34,7 @@ def _query_pool(ctx) -> list:
 class PassTimer:
     """One timer query per pass, reused every frame (and by later timers of the context)."""
 
-    def __init__(self, ctx, passes=PASSES):
+    def __init__(self, ctx, passes):
         self.ctx = ctx
         pool = _query_pool(ctx)
         self.queries = {name: pool.pop() if pool else ctx.query(time=True) for name in passes}
@@ -47,11 +45,10 @@ class PassTimer:
             yield
 
     def frame(self, run_passes) -> dict:
-        """Run one frame (``run_passes(timer)``), finish the GPU, return its five figures in ms.
-
-        ``total_draw_cpu_ms`` is the wall time of the whole frame with the GPU finished;
-        ``total_draw_gpu_ms`` the sum of the pass times (None if any pass time was rejected).
-        """
+        """Run one frame (``run_passes(timer)``), finish the GPU, return each pass's time in ms
+        (``<pass>_ms``, None where the result was rejected) and ``total_draw_cpu_ms``, the wall
+        time of the whole frame with the GPU finished. Totals per method are the frame
+        renderer's business (:func:`cvcts_eval.gl.frame.method_figures`)."""
         start = time.perf_counter()
         run_passes(self)
         self.ctx.finish()
@@ -60,8 +57,6 @@ class PassTimer:
         for name, query in self.queries.items():
             ns = query.elapsed
             record[f"{name}_ms"] = ns / 1e6 if plausible_ns(ns) else None
-        parts = [record[f"{n}_ms"] for n in self.queries]
-        record["total_draw_gpu_ms"] = None if None in parts else sum(parts)
         record["total_draw_cpu_ms"] = cpu_ms
         return record
 

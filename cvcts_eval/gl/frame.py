@@ -1,0 +1,159 @@
+"""A frame: one G-buffer, shared, then every shadow method reads it and writes its shadow buffer.
+
+The frame renderer owns the scene buffers, the G-buffer pass and one instance of each method
+(looked up in :mod:`cvcts_eval.methods`); it hands each method what it reads, and times every pass
+with one timer query each. The G-buffer is its own figure (``deferred_rendering_ms``), so each
+method's cost is reported with it (``total_draw_gpu_ms``, the thesis's figure) and without it
+(``shadow_method_gpu_ms``). Methods' passes run in the thesis's order: the scene-only passes
+(voxelization, shadow maps), then the G-buffer, then the screen-space passes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from contextlib import contextmanager
+
+import numpy as np
+
+from ..config import check_render_against_gl
+from .context import check_error, get_context, gl_info, park
+from .gbuffer import GBufferPass, GBufferSettings
+from .geometry import SceneBuffers
+from .timing import PassTimer
+
+__all__ = ["FrameRenderer", "GBUFFER_PASS"]
+
+#: The shared G-buffer pass's name in the timings (the thesis's "Deferred Rendering").
+GBUFFER_PASS = "deferred_rendering"
+
+
+class _MethodTimer:
+    """The frame's timer as one method sees it: its pass names, prefixed with the method's."""
+
+    def __init__(self, timer: PassTimer, prefix: str):
+        self.timer, self.prefix = timer, prefix
+
+    @contextmanager
+    def measure(self, name: str):
+        with self.timer.measure(f"{self.prefix}.{name}"):
+            yield
+
+
+class FrameRenderer:
+    """Renders one scene: the shared G-buffer and the named shadow methods, every frame.
+
+    Parameters
+    ----------
+    scene : cvcts_eval.scene.Scene
+    methods : sequence of str
+        Registry names (:data:`cvcts_eval.methods.REGISTRY`), in the order they run.
+    ctx : moderngl.Context, optional
+        Defaults to the process's context.
+    origin : (3,) float, optional
+        The render origin, subtracted in float64 before anything becomes float32; defaults to
+        the scene's. ``(0, 0, 0)`` sends world coordinates to the GPU (tests show why not).
+    options : mapping, optional
+        ``{method name: {keyword: value}}`` passed to that method's constructor.
+    """
+
+    def __init__(self, scene, methods: Sequence[str] = ("cvcts",), ctx=None, *, origin=None,
+                 options=None):
+        from ..methods import method_class
+
+        self.ctx = ctx or get_context()
+        self.scene = scene
+        self.info = gl_info(self.ctx)
+        check_render_against_gl(scene.config, self.info)   # before anything is allocated
+        self.origin = np.asarray(scene.render_origin if origin is None else origin, np.float64)
+        self.names = tuple(methods)
+        classes = {name: method_class(name) for name in self.names}
+        self.buffers = self.gbuffer = self.timer = None
+        self.methods: dict = {}
+        options = options or {}
+        try:
+            self.buffers = SceneBuffers(self.ctx, scene, self.origin)
+            cfg = scene.config
+            self.gbuffer = GBufferPass(self.ctx, self.buffers,
+                                       GBufferSettings(cfg.render.width, cfg.render.height))
+            for name, cls in classes.items():
+                self.methods[name] = cls(self.ctx, scene, self.buffers, self.origin,
+                                         **options.get(name, {}))
+            passes = [GBUFFER_PASS] + [f"{name}.{p}" for name, m in self.methods.items()
+                                       for p in m.passes]
+            self.timer = PassTimer(self.ctx, passes)
+            check_error(self.ctx, "frame allocation")
+        except BaseException:
+            self.release()   # a failed compile or allocation must not strand the others
+            raise
+        self._prepared_key = ...
+        self._view = None
+        self._read = None
+
+    def frame(self, camera_position=None) -> dict:
+        """Render one frame; return every pass's time (``"deferred_rendering_ms"``,
+        ``"<method>.<pass>_ms"``; None where a result was rejected) and ``total_draw_cpu_ms``.
+
+        ``camera_position`` moves the methods' camera-centred structures (cascades), not the
+        view, for stability experiments. CPU work happens before the timed passes, once while
+        the camera stays put, so the timer queries measure GPU work, not Python.
+        """
+        key = None if camera_position is None else tuple(map(float, camera_position))
+        if key != self._prepared_key:
+            self._view = self.gbuffer.prepare(self.scene.config.camera, self.origin)
+            for method in self.methods.values():
+                method.prepare(camera_position)
+            self._prepared_key = key
+        timers = {name: _MethodTimer(self.timer, name) for name in self.methods}
+
+        def passes(timer):
+            for name, method in self.methods.items():
+                method.run_before_gbuffer(timers[name])
+            with timer.measure(GBUFFER_PASS):
+                self.gbuffer.run(self._view)
+            for name, method in self.methods.items():
+                method.run_after_gbuffer(timers[name], self.gbuffer)
+
+        record = self.timer.frame(passes)
+        check_error(self.ctx, "frame")
+        self._read = None
+        return record
+
+    def method_figures(self, frame: dict, name: str) -> dict:
+        """One method's view of a frame's timings, in the thesis's figures: its passes,
+        ``deferred_rendering_ms``, ``shadow_method_gpu_ms`` (its passes alone),
+        ``total_draw_gpu_ms`` (with the G-buffer) and ``total_draw_cpu_ms``."""
+        return method_figures(frame, name, self.methods[name].passes)
+
+    def read_gbuffer(self) -> dict[str, np.ndarray]:
+        """The last frame's G-buffer (read back once per frame, shared by every method)."""
+        if self._read is None:
+            self._read = self.gbuffer.read(self.origin)
+        return self._read
+
+    def read(self, name: str) -> dict[str, np.ndarray]:
+        """The G-buffer and method ``name``'s buffers of the last frame."""
+        return {**self.read_gbuffer(), **self.methods[name].read()}
+
+    def release(self):
+        park(self.ctx)
+        for part in (*self.methods.values(), self.gbuffer, self.timer, self.buffers):
+            if part is not None:
+                part.release()
+        self.methods = {}
+        self.gbuffer = self.timer = self.buffers = None
+
+
+def method_figures(frame: dict, name: str, passes: Sequence[str]) -> dict:
+    """See :meth:`FrameRenderer.method_figures` (a function, for frames read back from files)."""
+    out = {}
+    own = []
+    for p in passes:
+        out[f"{p}_ms"] = value = frame.get(f"{name}.{p}_ms")
+        own.append(value)
+    gbuffer = frame.get(f"{GBUFFER_PASS}_ms")
+    out[f"{GBUFFER_PASS}_ms"] = gbuffer
+    out["shadow_method_gpu_ms"] = None if None in own else sum(own)
+    out["total_draw_gpu_ms"] = (None if out["shadow_method_gpu_ms"] is None or gbuffer is None
+                                else out["shadow_method_gpu_ms"] + gbuffer)
+    out["total_draw_cpu_ms"] = frame.get("total_draw_cpu_ms")
+    return out

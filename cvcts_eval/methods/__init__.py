@@ -1,0 +1,102 @@
+"""The shadow methods: a registry ``name -> module`` and the :class:`ShadowMethod` protocol.
+
+A frame is one G-buffer, shared, then each method reads it and writes its shadow buffer.
+Commands, sweeps, the regression suite and the report find methods here and name none of them:
+adding a technique is one module (its settings section, its GL class) plus one line in
+:data:`REGISTRY`.
+
+A method module defines:
+
+- ``NAME``, ``LABEL`` (for tables and plots) and ``SECTION`` (its scene-file section, ``[cvcts]``);
+- ``parse_settings(reader)``: its section, validated (``reader`` is a
+  :class:`cvcts_eval.config.SectionReader`), returning a frozen settings dataclass;
+- ``applies(scene) -> (bool, reason)``: whether it can render the scene at all (no GL);
+- ``theoretical_memory_bytes(config) -> int``: what its textures need, before allocating (no GL);
+- ``Method``: the class implementing :class:`ShadowMethod`, built by the frame renderer
+  (:class:`cvcts_eval.gl.frame.FrameRenderer`); its module imports moderngl only inside methods.
+"""
+
+from __future__ import annotations
+
+import importlib
+from types import ModuleType
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+__all__ = ["REGISTRY", "ShadowMethod", "method_names", "method_module", "method_class",
+           "method_section", "method_label", "applies"]
+
+#: name -> module. One line per method; the order is the order of tables and plots.
+REGISTRY: dict[str, str] = {
+    "cvcts": "cvcts_eval.methods.cvcts",
+    "csm": "cvcts_eval.methods.csm",
+}
+
+
+@runtime_checkable
+class ShadowMethod(Protocol):
+    """What the frame renderer needs of a shadow technique.
+
+    Constructed as ``Method(ctx, scene, geometry, origin, **options)``; ``geometry`` is the
+    shared :class:`cvcts_eval.gl.geometry.SceneBuffers`, ``origin`` the float64 render origin.
+    """
+
+    #: The timed passes the method runs, in order; ``deferred_rendering`` (the shared G-buffer)
+    #: is not one of them.
+    passes: ClassVar[tuple[str, ...]]
+    info: dict
+
+    def prepare(self, camera_plan: Any) -> None:
+        """CPU work before the timed passes (cascade fitting, uniforms); cached by the caller."""
+
+    def run_before_gbuffer(self, timer) -> None:
+        """GL work that needs only the scene (voxelization, shadow maps), inside ``timer``."""
+
+    def run_after_gbuffer(self, timer, gbuffer) -> None:
+        """GL work that reads the shared G-buffer (cone tracing, shading), inside ``timer``."""
+
+    def read(self) -> dict:
+        """The last frame's buffers: at least ``shadow`` (H, W) float32 0 lit .. 1 shadowed, NaN
+        where no geometry, ``image`` (H, W, 3) uint8 shaded and ``cascade_index`` (H, W) int8."""
+
+    def memory(self) -> dict:
+        """``total_bytes_theoretical``, ``allocated_texel_bytes``, ``driver_reported_bytes``."""
+
+    def record_extras(self) -> dict:
+        """Scalars this method adds to its run record."""
+
+    def cascade_summaries(self) -> list[dict]:
+        """Plain-data cascades of the last frame (for per-cascade metrics), or []."""
+
+    def writers(self, buffers: dict) -> dict:
+        """Extra output files of ``render``/``compare``: name -> ``f(path)``."""
+
+    def release(self) -> None: ...
+
+
+def method_names() -> tuple[str, ...]:
+    return tuple(REGISTRY)
+
+
+def method_module(name: str) -> ModuleType:
+    """The module of method ``name`` (imported on first use); unknown names are a ConfigError."""
+    if name not in REGISTRY:
+        from ..errors import ConfigError
+
+        raise ConfigError("--method", name, f"unknown shadow method; known: {', '.join(REGISTRY)}")
+    return importlib.import_module(REGISTRY[name])
+
+
+def method_class(name: str) -> type:
+    return method_module(name).Method
+
+
+def method_section(name: str) -> str:
+    return method_module(name).SECTION
+
+
+def method_label(name: str) -> str:
+    return method_module(name).LABEL
+
+
+def applies(name: str, scene) -> tuple[bool, str]:
+    return method_module(name).applies(scene)

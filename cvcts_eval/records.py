@@ -1,0 +1,404 @@
+"""Run records: one flat row per (scene, method, setting), written by every command.
+
+A :class:`RunRecord` joins what a run cost (per-pass GPU times with their statistics over frames,
+memory) with what it got wrong (every error figure of ``compare``), and says where it came from
+(project version and revision, GL renderer and driver, CPU, host, UTC time, scene content hash).
+Its :meth:`RunRecord.row` is one flat mapping of column -> scalar: ``pandas.read_json(path,
+lines=True)`` and ``pandas.read_csv`` read the record files without post-processing.
+
+Column names (units in the names):
+
+- identity: ``record_id`` (the point key: a hash of scene content, method and resolved settings),
+  ``status`` (``ok``, ``failed`` or ``not_applicable``), ``error`` (one line, empty when ok),
+  ``command``;
+- provenance: ``project_version``, ``git_revision``, ``gl_renderer``, ``gl_vendor``,
+  ``gl_version`` (holds the driver version on NVIDIA and Mesa), ``software_renderer``,
+  ``timings_meaningful``, ``cpu``, ``host``, ``python_version``, ``utc_time``;
+- scene: ``scene``, ``scene_file``, ``scene_sha256``, ``width_px``, ``height_px``, ``triangles``,
+  ``vertices``, ``objects``;
+- method: ``method``, ``method_label``, and every resolved setting as ``<section>.<key>``
+  (``cvcts.cascade_resolution``, ``render.width``, ``timing.frames``, ...); lists become JSON text;
+- memory: ``memory_theoretical_mb``, ``memory_allocated_mb`` (texels allocated, as GL was asked),
+  ``memory_driver_mb`` (what the driver reports, NVIDIA only);
+- time: ``frames_timed``, ``rejected_timer_results``, and for every figure F of the method
+  (``total_draw_gpu_ms``, ``shadow_method_gpu_ms`` = the method's own passes without the shared
+  G-buffer, ``deferred_rendering_ms``, each pass, ``total_draw_cpu_ms``): ``F_mean``, ``F_median``,
+  ``F_p95``, ``F_std`` over all timed frames of all repeats;
+- error: every scalar of :func:`cvcts_eval.metrics.shadow_metrics` as ``metric.<name>``
+  (``metric.iou``, ``metric.mismatch`` ... fractions of the evaluated pixels), plus the reference's
+  ``reference.rays`` and ``reference.gbuffer_agree_fraction``;
+- extras: ``grid``, ``preset``, ``point`` (a sweep's grid name, preset and overrides).
+"""
+
+from __future__ import annotations
+
+import datetime
+import hashlib
+import json
+import math
+import os
+import platform
+import socket
+import statistics
+import subprocess
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+__all__ = ["RunRecord", "Provenance", "provenance", "git_revision", "flat_settings",
+           "timing_columns", "metric_columns", "point_key", "scene_sha256", "STATUSES",
+           "read_records", "write_csv", "json_default", "append_record", "repair_tail",
+           "latest_rows"]
+
+STATUSES = ("ok", "failed", "not_applicable")
+
+
+def git_revision() -> str | None:
+    """This project's revision: ``$CVCTS_GIT_REVISION`` when set (a copy without ``.git``, sent
+    to a GPU machine), else ``git rev-parse`` run in the package's own checkout, and only when
+    that checkout's top level is this project (holds ``cvcts_eval/`` and ``pyproject.toml``): a
+    copy sitting inside some other repository must not record that repository's revision."""
+    if os.environ.get("CVCTS_GIT_REVISION"):
+        return os.environ["CVCTS_GIT_REVISION"]
+    here = Path(__file__).resolve().parent
+    try:
+        top = subprocess.run(["git", "rev-parse", "--show-toplevel"], capture_output=True,
+                             text=True, timeout=5, cwd=here)
+        if top.returncode != 0 or Path(top.stdout.strip()).resolve() != here.parent:
+            return None
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, timeout=5, cwd=here)
+        rev = out.stdout.strip()
+        if not rev or out.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5, cwd=here)
+        return rev + ("-dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+@dataclass(frozen=True)
+class Provenance:
+    project_version: str
+    git_revision: str | None
+    gl_renderer: str | None
+    gl_vendor: str | None
+    gl_version: str | None
+    software_renderer: bool | None
+    cpu: str
+    host: str
+    python_version: str
+    utc_time: str
+
+    @property
+    def timings_meaningful(self) -> bool:
+        return self.software_renderer is False
+
+
+def provenance(gl_info: Mapping[str, Any] | None) -> Provenance:
+    """Where a record comes from; ``gl_info`` as :func:`cvcts_eval.gl.context.gl_info` returns
+    it (None when no GL context was made, e.g. a point that failed before rendering)."""
+    from . import __version__
+
+    gl = gl_info or {}
+    return Provenance(
+        project_version=__version__, git_revision=git_revision(),
+        gl_renderer=gl.get("renderer"), gl_vendor=gl.get("vendor"), gl_version=gl.get("version"),
+        software_renderer=gl.get("software_renderer"), cpu=_cpu_name(), host=socket.gethostname(),
+        python_version=platform.python_version(),
+        utc_time=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
+
+
+def _scalar(value: Any) -> Any:
+    """A JSON/CSV scalar: lists and tuples become compact JSON text, NaN/inf become None."""
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, (list, tuple)):
+        return json.dumps([_scalar(v) for v in value], separators=(",", ":"))
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
+        value = value.item()   # numpy scalars
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def flat_settings(config, method: str | None) -> dict[str, Any]:
+    """Every resolved setting that a record of ``method`` depends on, as ``section.key`` columns.
+
+    The common sections (camera, light, render, timing) and the method's own section; another
+    method's section is left out (it does not change this method's result).
+    """
+    from .config import as_dict
+    from .methods import method_section
+
+    out: dict[str, Any] = {}
+    sections = ["camera", "light", "render", "timing"]
+    if method is not None:
+        sections.append(method_section(method))
+    for section in sections:
+        values = as_dict(getattr(config, section))
+        for key, value in values.items():
+            out[f"{section}.{key}"] = _scalar(value)
+    return out
+
+
+def _percentile(values: list[float], q: float) -> float:
+    """Linear-interpolation percentile (numpy's default), without numpy."""
+    s = sorted(values)
+    if len(s) == 1:
+        return s[0]
+    pos = (len(s) - 1) * q / 100.0
+    lo = math.floor(pos)
+    hi = min(lo + 1, len(s) - 1)
+    return s[lo] + (s[hi] - s[lo]) * (pos - lo)
+
+
+def timing_columns(frames: Iterable[Mapping[str, float | None]]) -> dict[str, float | None]:
+    """``F_mean``, ``F_median``, ``F_p95``, ``F_std`` (population) for every figure ``F`` of the
+    frames; rejected results (None) are left out, and a figure with none kept gives None."""
+    frames = list(frames)
+    names: list[str] = []
+    for f in frames:
+        names += [k for k in f if k not in names]
+    out: dict[str, float | None] = {}
+    for name in names:
+        kept = [float(f[name]) for f in frames if f.get(name) is not None]
+        out[f"{name}_mean"] = statistics.fmean(kept) if kept else None
+        out[f"{name}_median"] = statistics.median(kept) if kept else None
+        out[f"{name}_p95"] = _percentile(kept, 95) if kept else None
+        out[f"{name}_std"] = statistics.pstdev(kept) if kept else None
+    return out
+
+
+def metric_columns(metrics: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The scalar figures of :func:`cvcts_eval.metrics.shadow_metrics` as ``metric.<name>``."""
+    if not metrics:
+        return {}
+    return {f"metric.{k}": _scalar(v) for k, v in metrics.items()
+            if v is None or isinstance(v, (bool, int, float, str))}
+
+
+def _canonical_json(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), default=str)
+
+
+def scene_sha256(scene) -> str:
+    """Content hash of what a scene renders: placed geometry (float64 vertices, faces, colours),
+    camera, light and render size. Equal for equal content, whatever the file is called."""
+    from .config import as_dict
+
+    h = hashlib.sha256()
+    for obj in scene.objects:
+        for array in (obj.vertices, obj.faces):
+            h.update(str(array.dtype).encode() + str(array.shape).encode())
+            h.update(memoryview(array).cast("B"))
+        h.update(_canonical_json(list(obj.color)).encode())
+    cfg = scene.config
+    h.update(_canonical_json({"camera": as_dict(cfg.camera), "light": as_dict(cfg.light),
+                              "render": as_dict(cfg.render)}).encode())
+    return h.hexdigest()
+
+
+def point_key(scene_hash: str, method: str, settings: Mapping[str, Any], *,
+              extra: Mapping[str, Any] | None = None) -> str:
+    """The identity of a measured point: scene content, method and every resolved setting (the
+    timing protocol included); a sweep skips a point whose key is already in its records."""
+    payload = {"scene": scene_hash, "method": method, "settings": dict(settings),
+               "extra": dict(extra or {})}
+    return hashlib.sha256(_canonical_json(payload).encode()).hexdigest()[:20]
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One row of a record table. Build with the constructor, write :meth:`row`."""
+
+    record_id: str
+    status: str
+    command: str
+    provenance: Provenance
+    scene: str
+    scene_file: str
+    scene_sha256: str
+    width_px: int
+    height_px: int
+    triangles: int
+    vertices: int
+    objects: int
+    method: str
+    method_label: str
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    memory_theoretical_mb: float | None = None
+    memory_allocated_mb: float | None = None
+    memory_driver_mb: float | None = None
+    frames_timed: int = 0
+    rejected_timer_results: int = 0
+    timings: Mapping[str, float | None] = field(default_factory=dict)
+    metrics: Mapping[str, Any] = field(default_factory=dict)
+    extras: Mapping[str, Any] = field(default_factory=dict)
+    error: str = ""
+
+    def __post_init__(self):
+        if self.status not in STATUSES:
+            raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
+
+    def row(self) -> dict[str, Any]:
+        """The flat mapping written to records.jsonl (one line) and records.csv (one row)."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == "provenance":
+                out.update({k.name: getattr(value, k.name) for k in fields(value)})
+                out["timings_meaningful"] = value.timings_meaningful
+            elif f.name in ("settings", "timings", "metrics", "extras"):
+                out.update({k: _scalar(v) for k, v in value.items()})
+            else:
+                out[f.name] = _scalar(value)
+        return out
+
+
+def json_default(value):
+    """``json.dumps(default=...)`` for numpy values and paths."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"not JSON-serializable: {type(value).__name__}")
+
+
+def read_records(path) -> list[dict[str, Any]]:
+    """The whole lines of a records.jsonl file, in order. A last line without its newline (a
+    write cut short by a kill) is not a record and is left out; any other bad line is an error."""
+    from .errors import CvctsError
+
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return []
+    except OSError as exc:
+        raise CvctsError(path, "-", f"cannot read: {exc}") from None
+    lines = data.split(b"\n")
+    complete, tail = lines[:-1], lines[-1]   # tail is b"" when the file ends with a newline
+    rows = []
+    for number, line in enumerate(complete, 1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise CvctsError(path, f"line {number}", f"not a JSON record: {exc}") from None
+        if not isinstance(row, dict) or "record_id" not in row:
+            raise CvctsError(path, f"line {number}", "not a run record (no record_id)")
+        rows.append(row)
+    del tail  # an unterminated last line: a record whose write was cut short
+    return rows
+
+
+def write_csv(rows: list[Mapping[str, Any]], path) -> None:
+    """All rows as one CSV (the union of their columns, in first-seen order), written atomically."""
+    import csv
+
+    path = Path(path)
+    columns: list[str] = []
+    seen = set()
+    for r in rows:
+        for k in r:
+            if k not in seen:
+                seen.add(k)
+                columns.append(k)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
+        writer.writeheader()
+        for r in rows:
+            writer.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in columns})
+    os.replace(tmp, path)
+
+
+def repair_tail(path: str | os.PathLike) -> int:
+    """Cut off a partial last line (a write cut short by a kill); return the bytes dropped."""
+    path = Path(path)
+    try:
+        fd = os.open(path, os.O_RDWR)
+    except FileNotFoundError:
+        return 0
+    try:
+        size = os.fstat(fd).st_size
+        if size == 0 or os.pread(fd, 1, size - 1) == b"\n":
+            return 0
+        end = size
+        keep = 0
+        while end > 0:
+            start = max(0, end - 65536)
+            chunk = os.pread(fd, end - start, start)
+            at = chunk.rfind(b"\n")
+            if at >= 0:
+                keep = start + at + 1
+                break
+            end = start
+        os.ftruncate(fd, keep)
+        os.fsync(fd)
+        return size - keep
+    finally:
+        os.close(fd)
+
+
+def append_record(path: str | os.PathLike, row: Mapping[str, Any]) -> None:
+    """Append one record as one whole line: one ``os.write`` on an ``O_APPEND`` descriptor, then
+    fsync. A partial last line left by a kill is cut off first (:func:`repair_tail`), so a killed
+    writer never loses or doubles a record and never glues two together."""
+    # NaN and infinities are not JSON: they become null, as RunRecord.row() writes them
+    clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+             for k, v in row.items()}
+    data = (json.dumps(clean, default=json_default) + "\n").encode("utf-8")
+    path = Path(path)
+    created = not path.exists()
+    repair_tail(path)
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        written = os.write(fd, data)
+        while written < len(data):   # only on a full disk or a signal; we are the only writer
+            written += os.write(fd, data[written:])
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    if created:
+        _fsync_dir(path.parent)
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def latest_rows(rows: Iterable[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """One row per record id, in order of first appearance: the last ``ok`` or
+    ``not_applicable`` row of the id when there is one, else its last row (a point retried after
+    a failure keeps its success; one that failed again keeps its latest error)."""
+    best: dict[str, Mapping[str, Any]] = {}
+    for row in rows:
+        rid = row.get("record_id")
+        kept = best.get(rid)
+        if kept is None or row.get("status") != "failed" or kept.get("status") == "failed":
+            best[rid] = row
+    return list(best.values())

@@ -35,6 +35,7 @@ def _scene_command(sub, name: str, help: str, description: str) -> argparse.Argu
 
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
+    from .methods import method_names
 
     parser = argparse.ArgumentParser(
         prog="cvcts-eval",
@@ -59,8 +60,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_scene_check)
 
     p = _scene_command(sub, "render", "render a scene with CVCTS and write its buffers and timings",
-                       "Render a scene with CVCTS: G-buffer, voxel cascades, cone-traced shadows, "
-                       "per-pass GPU timings. Outputs are written whole or not at all.")
+                       "Render a scene with CVCTS (or --method): G-buffer, voxel cascades, "
+                       "cone-traced shadows, per-pass GPU timings, a run record. Outputs are "
+                       "written whole or not at all.")
+    p.add_argument("--method", choices=method_names(), default="cvcts",
+                   help="the shadow technique to render (default: cvcts)")
     p.set_defaults(func=_cmd_render)
 
     p = _scene_command(sub, "compare", "score CVCTS and CSM against Embree ray-traced shadows",
@@ -73,17 +77,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = _scene_command(sub, "bench", "time CVCTS settings by the thesis's protocol",
                        "Render each combination of the sweeps by the thesis's protocol (110 frames, "
-                       "first 10 dropped, 3 repeats) and append run records to DIR/runs.jsonl and a "
-                       "table to DIR/summary.csv. Timings from software renderers are recorded but "
-                       "marked meaningless.")
+                       "first 10 dropped, 3 repeats) and append run records to DIR/records.jsonl; "
+                       "DIR/records.csv and DIR/summary.csv are derived from the whole file. "
+                       "Timings from software renderers are recorded but marked meaningless.")
     p.add_argument("--sweep", dest="sweeps", action="append", default=[],
                    metavar="SECTION.KEY=V1,V2,...",
                    help="values to try for one setting; several --sweep give their product")
-    p.add_argument("--method", choices=("cvcts", "csm"), default="cvcts",
+    p.add_argument("--method", choices=method_names(), default="cvcts",
                    help="the shadow technique to time (default: cvcts)")
     p.add_argument("--scene-protocol", action="store_true",
                    help="use the scene's [timing] section instead of the thesis's protocol")
     p.set_defaults(func=_cmd_bench)
+
+    from .sweep import add_sweep_parser
+
+    add_sweep_parser(sub)
     return parser
 
 
@@ -134,7 +142,7 @@ def _cmd_render(args) -> int:
     from .scene import load_scene
 
     scene = load_scene(args.file, args.overrides)
-    record = render_to_folder(scene, args.out, progress=not args.quiet)
+    record = render_to_folder(scene, args.out, method=args.method, progress=not args.quiet)
     if not args.quiet:
         print(f"wrote {args.out}: {', '.join(record['outputs'])}")
     return 0
@@ -157,8 +165,10 @@ def _cmd_compare(args) -> int:
 def format_metrics(metrics: dict) -> str:
     keys = ("mismatch", "false_shadow", "false_lit", "iou", "mismatch_away_from_edges",
             "boundary_mean_px", "boundary_p95_px", "ssim")
+    from .methods import method_names
+
     lines = [f"{'method':<8}" + "".join(f"{k[:14]:>15}" for k in keys)]
-    for method in ("cvcts", "csm"):
+    for method in method_names():
         m = metrics.get(method, {})
         if m.get("applies") is False:
             lines.append(f"{method:<8} does not apply: {m['reason']}")
@@ -178,7 +188,7 @@ def _cmd_bench(args) -> int:
     records = run_bench(args.file, args.out, overrides=args.overrides, sweeps=args.sweeps,
                         thesis_protocol=not args.scene_protocol, progress=not args.quiet,
                         method=args.method)
-    print(f"renderer: {records[0]['renderer']}" if records else "no settings")
+    print(f"renderer: {records[0]['gl_renderer']}" if records else "no settings")
     print(format_table(records))
     return 0
 

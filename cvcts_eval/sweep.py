@@ -1,0 +1,1023 @@
+"""``cvcts-eval sweep``: grids of points, each timed and scored, recorded resumably.
+
+A *grid file* (TOML) names the points; :func:`run_sweep` measures every point of every scene once
+and appends one :class:`~cvcts_eval.records.RunRecord` row per point to ``DIR/records.jsonl``::
+
+    name = "cvcts-vs-csm"                # required: recorded in every row (column ``grid``)
+    description = "..."                  # optional
+    thesis_experiment = "cascade_count"  # optional: which thesis table the grid reproduces
+    protocol = "thesis"                  # optional: "thesis" (default), "quick" or "scene"
+    methods = ["cvcts", "csm"]           # optional: default every method table and preset
+    [cvcts]                  # the points of method cvcts: the product of these lists
+    cascade_resolution = [128, 256, 512] # bare keys are keys of the method's own section
+    cone_aperture_deg = [1.0, 3.0]
+    "render.width" = [128, 256]          # a quoted dotted key sweeps another section's key
+    [csm]                    # an empty table is one point at the scene's settings
+    [fixed]                  # overrides applied to every point, as --set would
+    "render.height" = 256    # (a key swept by a method table cannot also be fixed)
+    [presets.thesis_main]    # one named point (column ``preset``); its method by ``method``
+    method = "cvcts"
+    cascade_resolution = 512
+
+A method may also have several product tables (``[[cvcts]]`` ... ``[[cvcts]]``): its points are
+the union of their products. A vector setting is swept with a list of lists
+(``"light.direction" = [[0, 1, 0], [1, 1, 0]]``).
+
+Overrides are applied in this order: the timing protocol (``thesis``: 110 frames of which the
+first 10 are dropped, 3 repetitions; ``quick``, or ``--quick``: 3 frames, 1 dropped, 1
+repetition; ``scene``: none, the scene's own ``[timing]``), then ``[fixed]``, then ``--set``, then
+the point's own values (a preset may override [fixed]; ``--set`` may not fix a swept key).
+
+Rules a rerun relies on:
+
+- every point is validated (no GL) before anything runs: a grid or scene file that is wrong
+  (unknown keys, wrong types, a [fixed] value out of range) stops the sweep with one line; a
+  point whose *value* is refused (a memory budget, a range) becomes a ``failed`` row and the
+  sweep goes on;
+- a point is identified by its record id (a hash of the scene's content, the method and every
+  resolved setting, see :func:`cvcts_eval.records.point_key`; not the grid: points with equal
+  settings are measured once per folder, whoever asks); a rerun skips points already recorded as
+  ``ok`` or ``not_applicable`` and retries ``failed`` ones (a refusal at validation is written
+  again only when its error changes);
+- only the driver writes records: each finished point is one whole line, written by one
+  ``os.write`` on an ``O_APPEND`` descriptor and fsynced; a partial last line left by a kill is
+  cut off before the next append; ``records.csv`` is rebuilt from the whole ``records.jsonl``
+  after every run (one row per record id, see :func:`latest_rows`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.resources
+import itertools
+import json
+import math
+import os
+import re
+import sys
+import time
+import tomllib
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigError, CvctsError
+from .records import append_record, latest_rows, repair_tail
+
+__all__ = ["Grid", "Preset", "PlannedPoint", "SweepSummary", "SweepInterrupted",
+           "THESIS_PROTOCOL", "QUICK_PROTOCOL", "PROTOCOLS", "THESIS_EXPERIMENTS",
+           "shipped_grids", "load_grid", "parse_grid", "toml_value", "expand_points",
+           "prepare_points", "run_sweep",
+           "add_sweep_parser"]
+
+#: Thesis section 4: 110 frames, the first 10 dropped, three repetitions averaged.
+THESIS_PROTOCOL = ("timing.frames=100", "timing.warmup=10", "timing.repeats=3")
+#: For CI and software renderers: the machinery, not the figures.
+QUICK_PROTOCOL = ("timing.frames=2", "timing.warmup=1", "timing.repeats=1")
+PROTOCOLS = {"thesis": THESIS_PROTOCOL, "quick": QUICK_PROTOCOL, "scene": ()}
+#: The thesis's experiments a grid may reproduce (``reference/thesis_tables.csv``).
+THESIS_EXPERIMENTS = ("cascade_count", "cascade_size", "cascade_resolution", "vertices",
+                      "defaults", "texture_size")
+IMAGE_CHOICES = ("first", "all", "none")
+EXECUTORS = ("local", "dask")
+
+_GRID_KEYS = ("name", "description", "thesis_experiment", "protocol", "methods", "fixed",
+              "presets")
+_SEGMENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*|[0-9]+")
+_STRUCTURAL = ("unknown key", "expected ", "missing (required)", "no such object",
+               "is not a table", "cannot set a whole", "cannot parse value", "needs exactly one")
+
+
+# --------------------------------------------------------------------------------------------
+# grid files
+
+
+@dataclass(frozen=True)
+class Preset:
+    """One named point: ``settings`` are ``(dotted path, value)`` pairs."""
+
+    name: str
+    method: str
+    settings: tuple[tuple[str, Any], ...]
+    #: path -> the key as the grid file wrote it (for messages)
+    written: tuple[tuple[str, str], ...] = ()
+
+
+@dataclass(frozen=True)
+class Product:
+    """One method table: the cartesian product of ``axes`` (``(path, values)`` pairs)."""
+
+    method: str
+    label: str     # "cvcts" or "cvcts[1]" (the second [[cvcts]] table), for messages
+    axes: tuple[tuple[str, tuple[Any, ...]], ...]
+    written: tuple[tuple[str, str], ...] = ()
+
+    def combinations(self) -> list[tuple[tuple[str, Any], ...]]:
+        paths = [p for p, _ in self.axes]
+        return [tuple(zip(paths, combo))
+                for combo in itertools.product(*[values for _, values in self.axes])]
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A validated grid file."""
+
+    name: str
+    source: str               # the file, or "experiments/NAME.toml" for a shipped grid
+    text: str                 # the file as read (copied to DIR/grid.toml)
+    methods: tuple[str, ...]
+    products: tuple[Product, ...]
+    presets: tuple[Preset, ...] = ()
+    fixed: tuple[tuple[str, Any], ...] = ()
+    protocol: str = "thesis"
+    description: str = ""
+    thesis_experiment: str | None = None
+
+    def swept_paths(self, method: str) -> set[str]:
+        """Every dotted key a point of ``method`` sets itself."""
+        out = {p for prod in self.products if prod.method == method for p, _ in prod.axes}
+        return out | {p for pre in self.presets if pre.method == method for p, _ in pre.settings}
+
+
+def _method_section(name: str) -> str:
+    from .methods import method_section
+
+    return method_section(name)
+
+
+def _method_names() -> tuple[str, ...]:
+    from .methods import method_names
+
+    return method_names()
+
+
+def shipped_grids() -> list[str]:
+    """Names of the grids shipped in ``cvcts_eval/experiments/`` (usable as ``--grid NAME``)."""
+    folder = importlib.resources.files("cvcts_eval") / "experiments"
+    try:
+        return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+    except (FileNotFoundError, NotADirectoryError):
+        return []
+
+
+def _read_grid(grid: str | os.PathLike) -> tuple[str, str]:
+    """(source label, text) of a grid file path or shipped grid name."""
+    text_arg = os.fspath(grid)
+    path = Path(text_arg)
+    if path.is_file():
+        try:
+            return str(path), path.read_bytes().decode("utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(path, "-", f"cannot read grid file: {exc}") from None
+    if path.is_dir():
+        raise ConfigError(path, "-", "is a directory, expected a grid file (.toml)")
+    if re.fullmatch(r"[A-Za-z0-9_.-]+", text_arg) and not text_arg.endswith(".toml"):
+        resource = importlib.resources.files("cvcts_eval") / "experiments" / f"{text_arg}.toml"
+        if resource.is_file():
+            return f"experiments/{text_arg}.toml", resource.read_text(encoding="utf-8")
+    known = ", ".join(shipped_grids()) or "none"
+    raise ConfigError("--grid", text_arg, f"no such grid file or shipped grid (shipped: {known})")
+
+
+def load_grid(grid: str | os.PathLike) -> Grid:
+    """Read and validate a grid file, or a shipped grid by name (``thesis-count``)."""
+    source, text = _read_grid(grid)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(source, "-", f"invalid TOML: {exc}") from None
+    return parse_grid(data, source, text=text)
+
+
+def _describe(value: Any) -> str:
+    from .config import _describe as describe
+
+    return describe(value)
+
+
+def _did_you_mean(name: str, known: Iterable[str]) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(name, sorted(known), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _check_value(source: str, key: str, value: Any, *, what: str = "value") -> None:
+    """A setting value: a TOML scalar or a (nested) list of them; tables and dates are not."""
+    if isinstance(value, dict):
+        raise ConfigError(source, key, f"a table is not a setting {what} (quote dotted keys: "
+                                       f"\"render.width\" = ...)")
+    if isinstance(value, list):
+        for item in value:
+            _check_value(source, key, item, what=what)
+    elif not isinstance(value, (bool, int, float, str)):
+        raise ConfigError(source, key, f"{type(value).__name__} is not a setting {what}")
+
+
+def _flatten(table: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """Nested tables (unquoted dotted keys) to ``(dotted key, leaf)`` pairs, in file order."""
+    out = []
+    for key, value in table.items():
+        if isinstance(value, dict) and value:
+            out += _flatten(value, f"{prefix}{key}.")
+        else:
+            out.append((f"{prefix}{key}", value))
+    return out
+
+
+def _check_path(source: str, key: str, path: str) -> None:
+    parts = path.split(".")
+    if len(parts) < 2 or not all(_SEGMENT.fullmatch(p) for p in parts) or parts[0].isdecimal():
+        raise ConfigError(source, key, f"{path!r} is not a section.key path")
+
+
+def _setting_paths(source: str, table_label: str, table: Mapping[str, Any], section: str | None,
+                   foreign: Mapping[str, str]) -> list[tuple[str, str, Any]]:
+    """``(path, written key, value)`` of a method table, preset or [fixed].
+
+    A bare key is a key of ``section`` (the method's); a dotted key is a whole path. ``foreign``
+    maps the other methods' sections to their names: their keys cannot change these points.
+    """
+    out, seen = [], {}
+    for written, value in _flatten(table):
+        key = f"{table_label}.{written}"
+        if "." not in written:
+            if section is None:
+                raise ConfigError(source, key, "expected a section.key path (e.g. "
+                                               "\"render.width\")")
+            path = f"{section}.{written}"
+        else:
+            path = written
+        _check_path(source, key, path)
+        head = path.split(".", 1)[0]
+        if head in foreign:
+            raise ConfigError(source, key, f"is a setting of method {foreign[head]!r}; it cannot "
+                                           f"change the points of {table_label.split('[')[0]!r}")
+        if path in seen:
+            raise ConfigError(source, key, f"sets {path!r} again (also set as {seen[path]!r})")
+        seen[path] = written
+        out.append((path, written, value))
+    return out
+
+
+def parse_grid(data: Mapping[str, Any], source: str | os.PathLike, *, text: str = "") -> Grid:
+    """Validate a parsed grid document (see the module docstring for the format)."""
+    source = os.fspath(source)
+    registry = _method_names()
+    sections = {m: _method_section(m) for m in registry}
+    for key in data:
+        if key not in _GRID_KEYS and key not in registry:
+            kind = (isinstance(data[key], dict)
+                    or (isinstance(data[key], list) and data[key]
+                        and all(isinstance(t, dict) for t in data[key])))
+            if kind:
+                raise ConfigError(source, key, "unknown shadow method; known: "
+                                  + ", ".join(registry) + _did_you_mean(key, registry))
+            raise ConfigError(source, key, "unknown key" + _did_you_mean(key, (*_GRID_KEYS,
+                                                                                 *registry)))
+    name = data.get("name")
+    if name is None:
+        raise ConfigError(source, "name", "missing (required)")
+    if not isinstance(name, str) or not name.strip():
+        raise ConfigError(source, "name", f"expected a non-empty string, got {_describe(name)}")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ConfigError(source, "description", f"expected a string, got {_describe(description)}")
+    experiment = data.get("thesis_experiment")
+    if experiment is not None and experiment not in THESIS_EXPERIMENTS:
+        raise ConfigError(source, "thesis_experiment",
+                          f"must be one of {', '.join(map(repr, THESIS_EXPERIMENTS))}, "
+                          f"got {_describe(experiment)}")
+    protocol = data.get("protocol", "thesis")
+    if protocol not in PROTOCOLS:
+        raise ConfigError(source, "protocol", f"must be one of {', '.join(map(repr, PROTOCOLS))}, "
+                                              f"got {_describe(protocol)}")
+
+    # method tables
+    products: list[Product] = []
+    table_methods: list[str] = []
+    for method in [k for k in data if k in registry]:
+        raw = data[method]
+        tables = raw if isinstance(raw, list) else [raw]
+        if not tables or not all(isinstance(t, dict) for t in tables):
+            raise ConfigError(source, method, f"expected a table [{method}] or tables "
+                                              f"[[{method}]], got {_describe(raw)}")
+        foreign = {s: m for m, s in sections.items() if m != method}
+        table_methods.append(method)
+        for index, table in enumerate(tables):
+            label = method if len(tables) == 1 else f"{method}[{index}]"
+            axes, written = [], []
+            for path, key, values in _setting_paths(source, label, table, sections[method],
+                                                    foreign):
+                where = f"{label}.{key}"
+                if not isinstance(values, list):
+                    raise ConfigError(source, where, f"expected a list of values (one point "
+                                      f"each), got {_describe(values)}; a single value is "
+                                      f"[{toml_value(values) if _is_value(values) else '...'}]")
+                if not values:
+                    raise ConfigError(source, where, "is an empty list: no points")
+                _check_value(source, where, values)
+                for i, v in enumerate(values):
+                    if any(_same(v, w) for w in values[:i]):
+                        raise ConfigError(source, where, f"lists the value {toml_value(v)} twice")
+                axes.append((path, tuple(values)))
+                written.append((path, key))
+            products.append(Product(method, label, tuple(axes), tuple(written)))
+
+    # presets
+    presets: list[Preset] = []
+    raw_presets = data.get("presets", {})
+    if not isinstance(raw_presets, dict):
+        raise ConfigError(source, "presets", f"expected tables [presets.NAME], got "
+                                             f"{_describe(raw_presets)}")
+    for pname, table in raw_presets.items():
+        label = f"presets.{pname}"
+        if not isinstance(table, dict):
+            raise ConfigError(source, label, f"expected a table [{label}], got {_describe(table)}")
+        method = table.get("method")
+        if method is None:
+            raise ConfigError(source, f"{label}.method", "missing (required): the preset's "
+                                                         "shadow method")
+        if method not in registry:
+            raise ConfigError(source, f"{label}.method", f"unknown shadow method "
+                              f"{_describe(method)}; known: {', '.join(registry)}")
+        foreign = {s: m for m, s in sections.items() if m != method}
+        rest = {k: v for k, v in table.items() if k != "method"}
+        settings, written = [], []
+        for path, key, value in _setting_paths(source, label, rest, sections[method], foreign):
+            _check_value(source, f"{label}.{key}", value)
+            settings.append((path, value))
+            written.append((path, key))
+        presets.append(Preset(pname, method, tuple(settings), tuple(written)))
+
+    # [fixed]
+    raw_fixed = data.get("fixed", {})
+    if not isinstance(raw_fixed, dict):
+        raise ConfigError(source, "fixed", f"expected a table [fixed], got {_describe(raw_fixed)}")
+    fixed = []
+    for path, key, value in _setting_paths(source, "fixed", raw_fixed, None, {}):
+        _check_value(source, f"fixed.{key}", value)
+        fixed.append((path, value))
+    fixed_paths = {p for p, _ in fixed}
+    for prod in products:
+        for path, key in prod.written:
+            if path in fixed_paths:
+                raise ConfigError(source, f"{prod.label}.{key}", f"is both swept here and set "
+                                  f"in [fixed] ({path!r}); keep one")
+
+    # methods
+    present = list(dict.fromkeys(table_methods + [p.method for p in presets]))
+    if "methods" in data:
+        methods = data["methods"]
+        if (not isinstance(methods, list) or not methods
+                or not all(isinstance(m, str) for m in methods)):
+            raise ConfigError(source, "methods", f"expected a non-empty list of method names, "
+                                                 f"got {_describe(methods)}")
+        for m in methods:
+            if m not in registry:
+                raise ConfigError(source, "methods", f"unknown shadow method {m!r}; known: "
+                                  + ", ".join(registry) + _did_you_mean(m, registry))
+        if len(set(methods)) != len(methods):
+            raise ConfigError(source, "methods", "names a method twice")
+        for m in present:
+            if m not in methods:
+                raise ConfigError(source, "methods", f"does not list {m!r}, which has points in "
+                                                     "the grid; add it or remove them")
+        # a listed method without a table or preset: one point at the scene's settings
+        for m in methods:
+            if m not in present:
+                products.append(Product(m, m, ()))
+        methods = tuple(methods)
+    else:
+        methods = tuple(present)
+    if not methods:
+        raise ConfigError(source, "-", "the grid has no points: add a method table ("
+                          + ", ".join(f"[{m}]" for m in registry) + ") or a [presets.NAME]")
+    return Grid(name=name, source=source, text=text, methods=methods, products=tuple(products),
+                presets=tuple(presets), fixed=tuple(fixed), protocol=protocol,
+                description=description, thesis_experiment=experiment)
+
+
+def _is_value(value: Any) -> bool:
+    try:
+        toml_value(value)
+        return True
+    except TypeError:
+        return False
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal as settings (1 == 1.0; True is not 1)."""
+    if isinstance(a, bool) or isinstance(b, bool):
+        return type(a) is type(b) and a == b
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return type(a) is not list and type(b) is not list and a == b
+
+
+def _toml_string(text: str) -> str:
+    out = ['"']
+    for ch in text:
+        if ch == '"':
+            out.append('\\"')
+        elif ch == "\\":
+            out.append("\\\\")
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04x}")
+        else:
+            out.append(ch)
+    out.append('"')
+    return "".join(out)
+
+
+def toml_value(value: Any) -> str:
+    """A setting value as TOML text (what ``--set KEY=TEXT`` parses back to the same value):
+    strings quoted, booleans lowercase, lists as ``[a, b]``, floats always with a float form."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        text = repr(value)
+        return text if any(c in text for c in ".en") else text + ".0"
+    if isinstance(value, str):
+        return _toml_string(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    raise TypeError(f"{type(value).__name__} is not a setting value")
+
+
+def _override(path: str, value: Any) -> str:
+    return f"{path}={toml_value(value)}"
+
+
+# --------------------------------------------------------------------------------------------
+# points
+
+
+@dataclass
+class PlannedPoint:
+    """One point of a sweep, before and after validation."""
+
+    scene_path: str
+    method: str
+    table: str                              # "cvcts", "cvcts[1]", "presets.NAME"
+    own: tuple[tuple[str, Any], ...]        # the point's own (path, value) settings
+    overrides: tuple[str, ...]              # protocol + [fixed] + --set + own, in that order
+    preset: str = ""
+    written: Mapping[str, str] = field(default_factory=dict)   # path -> key as written
+    spec: Any = None                        # points.PointSpec once validated
+    error: str = ""                         # the one-line refusal of a point that failed
+    record_id: str = ""
+    images: bool = False
+
+    @property
+    def own_text(self) -> str:
+        return " ".join(_override(p, v) for p, v in self.own)
+
+    @property
+    def label(self) -> str:
+        scene = self.spec.scene_name if self.spec is not None else Path(self.scene_path).stem
+        what = self.own_text or "(defaults)"
+        return f"{scene} {self.method}{f' [{self.preset}]' if self.preset else ''} {what}"
+
+
+def _cli_paths(overrides: Sequence[str]) -> dict[str, str]:
+    """dotted path -> override text of ``--set`` overrides (malformed ones are a ConfigError)."""
+    from .config import parse_override
+
+    out = {}
+    for text in overrides:
+        path, _ = parse_override(text)
+        out[".".join(str(p) for p in path)] = text
+    return out
+
+
+def expand_points(grid: Grid, scene_paths: Sequence[str | os.PathLike], *, quick: bool = False,
+                  overrides: Sequence[str] = ()) -> list[PlannedPoint]:
+    """Every point of every scene, in order (scene, method, its products, its presets); not
+    validated yet. ``overrides`` are extra fixed ``--set`` overrides (applied after [fixed])."""
+    protocol = QUICK_PROTOCOL if quick else PROTOCOLS[grid.protocol]
+    cli = _cli_paths(overrides)
+    for method in grid.methods:
+        swept = grid.swept_paths(method)
+        for path, text in cli.items():
+            if path in swept:
+                raise ConfigError("--set", path, f"is set by the points of grid {grid.name!r} "
+                                                 f"({method}); a --set cannot fix it")
+    base = (*protocol, *(_override(p, v) for p, v in grid.fixed), *overrides)
+    points = []
+    for scene in scene_paths:
+        scene = os.fspath(scene)
+        for method in grid.methods:
+            for prod in (p for p in grid.products if p.method == method):
+                for own in prod.combinations():
+                    points.append(PlannedPoint(
+                        scene, method, prod.label, own,
+                        (*base, *(_override(p, v) for p, v in own)),
+                        written=dict(prod.written)))
+            for pre in (p for p in grid.presets if p.method == method):
+                points.append(PlannedPoint(
+                    scene, method, f"presets.{pre.name}", pre.settings,
+                    (*base, *(_override(p, v) for p, v in pre.settings)), preset=pre.name,
+                    written=dict(pre.written)))
+    return points
+
+
+def _points():
+    """The module that prepares and runs points (replaced by a fake in unit tests)."""
+    from . import points
+
+    return points
+
+
+def _key_path(key: str) -> str:
+    """``objects[0].copies`` (a config error's key) -> ``objects.0.copies`` (an override path)."""
+    return re.sub(r"\[(\d+)\]", r".\1", key)
+
+
+def _structural(exc: CvctsError) -> bool:
+    """A grid or scene *file* mistake (unknown key, wrong type, bad path) rather than a value
+    a setting refuses (a range, a memory budget, a GL limit)."""
+    reason = exc.reason
+    return (isinstance(exc, ConfigError) and not _is_mesh_error(exc)
+            and (reason.startswith(_STRUCTURAL) or re.match(r"element \d+: expected ", reason)
+                 is not None))
+
+
+def _is_mesh_error(exc) -> bool:
+    from .errors import MeshError
+
+    return isinstance(exc, MeshError)
+
+
+def _fallback_id(scene_path: str, method: str, overrides: Sequence[str]) -> str:
+    """A stable id for a point refused at validation (no resolved settings to hash)."""
+    from .records import point_key
+
+    try:
+        scene_hash = hashlib.sha256(Path(scene_path).read_bytes()).hexdigest()
+    except OSError:
+        scene_hash = f"unreadable:{scene_path}"
+    return point_key(scene_hash, method, {"overrides": list(overrides)},
+                     extra={"refused_at_validation": True})
+
+
+def prepare_points(grid: Grid, points: list[PlannedPoint], *, quick: bool = False,
+                   overrides: Sequence[str] = (), progress: bool = False) -> list[PlannedPoint]:
+    """Validate every point (no GL), in place; return them with duplicates (equal record ids)
+    merged. A file mistake raises ConfigError naming the grid or the scene; a refused value
+    sets the point's ``error`` and its fallback ``record_id``."""
+    from tqdm import tqdm
+
+    pts = _points()
+    protocol = QUICK_PROTOCOL if quick else PROTOCOLS[grid.protocol]
+    base = (*protocol, *(_override(p, v) for p, v in grid.fixed), *overrides)
+    fixed_paths = {p for p, _ in grid.fixed}
+    cli_paths = set(_cli_paths(overrides))
+    # The scene with [fixed] and --set only: a mistake there is no point's fault.
+    for scene, method in dict.fromkeys((p.scene_path, p.method) for p in points):
+        try:
+            pts.prepare_point(scene, method, base)
+        except CvctsError as exc:
+            path = _key_path(exc.key)
+            if path in grid.swept_paths(method) and not _structural(exc):
+                continue   # the points set it: each of them decides
+            if exc.source == "--set" and path in fixed_paths and path not in cli_paths:
+                raise ConfigError(grid.source, f"fixed.{path}", f"{exc.reason} (scene {scene})"
+                                  ) from None
+            if exc.source == "--set":   # [fixed] and --set are both "--set" to the scene loader
+                raise ConfigError("--set" if cli_paths else grid.source, exc.key,
+                                  f"{exc.reason} (scene {scene} with the grid's [fixed]"
+                                  f"{' and --set' if cli_paths else ''}; every {method} point "
+                                  "would be refused)") from None
+            raise
+    for point in tqdm(points, desc="validate", unit="point", disable=not progress, leave=False):
+        try:
+            point.spec = pts.prepare_point(point.scene_path, point.method, point.overrides)
+            point.record_id = point.spec.record_id
+        except CvctsError as exc:
+            if _structural(exc):
+                path = _key_path(exc.key)
+                if path in point.written:
+                    raise ConfigError(grid.source, f"{point.table}.{point.written[path]}",
+                                      f"{exc.reason} (scene {point.scene_path})") from None
+                raise ConfigError(grid.source, point.table, f"{exc} (scene {point.scene_path})"
+                                  ) from None
+            point.error = " ".join(str(exc).split())
+            point.record_id = _fallback_id(point.scene_path, point.method, point.overrides)
+    merged: dict[str, PlannedPoint] = {}
+    for point in points:
+        kept = merged.get(point.record_id)
+        if kept is None:
+            merged[point.record_id] = point
+        elif point.preset and point.preset not in kept.preset.split("+"):
+            kept.preset = f"{kept.preset}+{point.preset}" if kept.preset else point.preset
+    return list(merged.values())
+
+
+def _choose_images(points: list[PlannedPoint], images: str) -> None:
+    seen = set()
+    for point in points:
+        if point.spec is None:
+            continue
+        first = (point.scene_path, point.method) not in seen
+        seen.add((point.scene_path, point.method))
+        point.images = images == "all" or (images == "first" and (first or bool(point.preset)))
+
+
+# --------------------------------------------------------------------------------------------
+# the record file
+
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+class _Lock:
+    """One driver per sweep folder: an exclusive flock on DIR/.sweep.lock (freed by a kill)."""
+
+    def __init__(self, folder: Path):
+        self.path = folder / ".sweep.lock"
+        self.fd = None
+
+    def __enter__(self):
+        try:
+            import fcntl
+        except ImportError:   # pragma: no cover - not Linux
+            return self
+        self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(self.fd)
+            self.fd = None
+            raise ConfigError(self.path.parent, "-", "another sweep is writing records in this "
+                                                     "folder (its .sweep.lock is held)") from None
+        return self
+
+    def __exit__(self, *exc):
+        if self.fd is not None:
+            os.close(self.fd)   # closing releases the lock
+        return False
+
+
+# --------------------------------------------------------------------------------------------
+# running
+
+
+@dataclass
+class SweepSummary:
+    points: int = 0
+    done: int = 0
+    skipped: int = 0
+    failed: int = 0
+    records: Path = Path("records.jsonl")
+    csv: Path = Path("records.csv")
+    dry_run: bool = False
+    interrupted: bool = False
+    repaired_bytes: int = 0
+    #: (point label, one-line error) of every point that failed in this invocation
+    failures: list[tuple[str, str]] = field(default_factory=list)
+    #: a dry run's plan: ("run" | "skip" | "refused", point label) per point
+    plan: list[tuple[str, str]] = field(default_factory=list)
+    seconds: float = 0.0
+
+    def line(self) -> str:
+        if self.dry_run:
+            return (f"{self.points} points: {self.points - self.skipped - self.failed} to run, "
+                    f"{self.skipped} skipped (already in records), {self.failed} refused at "
+                    f"validation; dry run, nothing written")
+        return (f"{self.points} points: {self.done} done, {self.skipped} skipped (already in "
+                f"records), {self.failed} failed; records: {self.records}")
+
+    def __str__(self) -> str:
+        return self.line()
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a sweep: what was finished is written; ``summary`` says how far it got."""
+
+    def __init__(self, summary: SweepSummary):
+        super().__init__(summary.line())
+        self.summary = summary
+
+
+def _one_line(exc: BaseException) -> str:
+    if isinstance(exc, CvctsError):
+        return str(exc)
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _extras(grid: Grid, point: PlannedPoint) -> dict[str, Any]:
+    return {"grid": grid.name, "preset": point.preset, "point": point.own_text,
+            "thesis_experiment": grid.thesis_experiment or ""}
+
+
+def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.PathLike,
+              out: str | os.PathLike, *, quick: bool = False, executor: str = "local",
+              scheduler: Any = None, soft_rays: int = 16, progress: bool | None = None,
+              images: str = "first", overrides: Sequence[str] = (),
+              dry_run: bool = False) -> SweepSummary:
+    """Measure every point of ``grid`` on every scene; append their records to
+    ``out/records.jsonl`` and rebuild ``out/records.csv``.
+
+    Parameters
+    ----------
+    scene_paths : sequence of path
+    grid : Grid, or a grid file path, or a shipped grid name (``thesis-count``)
+    out : path
+        The sweep folder: ``records.jsonl``, ``records.csv``, ``grid.toml`` (the grid used last)
+        and ``images/<record_id>/`` (galleries).
+    quick : bool
+        Use the quick timing protocol (2 frames + 1 dropped, 1 repeat) whatever the grid says.
+    executor : "local" or "dask"
+        In this process, or as tasks on the Dask cluster at ``scheduler`` (an address such as
+        ``tcp://host:8786``, or a ``distributed.Client``). Workers need one thread each (one GL
+        context per process) and, for images, a filesystem shared with the driver.
+    soft_rays : int
+        Rays per pixel of the soft Embree reference (0: none).
+    progress : bool or None
+        A tqdm bar on stderr; None: only when stderr is a terminal.
+    images : "first", "all" or "none"
+        Gallery PNGs for the first point of each (scene, method) and every preset; every point;
+        or none.
+    overrides : sequence of str
+        Extra ``section.key=value`` overrides for every point, after the grid's [fixed].
+    dry_run : bool
+        Validate and count, run and write nothing.
+
+    Raises
+    ------
+    ConfigError
+        For a wrong grid file, scene file, [fixed] or ``--set`` (before anything runs).
+    SweepInterrupted
+        On Ctrl-C; the records finished so far are kept and ``records.csv`` is rebuilt.
+    """
+    from .records import read_records, write_csv
+
+    started = time.monotonic()
+    if images not in IMAGE_CHOICES:
+        raise ConfigError("--images", str(images), f"must be one of {', '.join(IMAGE_CHOICES)}")
+    if executor not in EXECUTORS:
+        raise ConfigError("--executor", str(executor), f"must be one of {', '.join(EXECUTORS)}")
+    if executor == "local" and scheduler is not None:
+        raise ConfigError("--scheduler", str(scheduler), "is only used with --executor dask")
+    if isinstance(soft_rays, bool) or not isinstance(soft_rays, int) or soft_rays < 0:
+        raise ConfigError("--soft-rays", str(soft_rays), "must be an integer >= 0")
+    if executor == "dask":
+        _require_distributed()
+        if scheduler is None:
+            raise ConfigError("--scheduler", "-", "--executor dask needs --scheduler ADDRESS "
+                                                  "(e.g. tcp://host:8786)")
+    if not scene_paths:
+        raise ConfigError("sweep", "SCENE", "give at least one scene file")
+    if progress is None:
+        progress = sys.stderr.isatty()
+    if not isinstance(grid, Grid):
+        grid = load_grid(grid)
+    out = Path(out)
+    records_path, csv_path = out / "records.jsonl", out / "records.csv"
+    summary = SweepSummary(records=records_path, csv=csv_path, dry_run=dry_run)
+
+    planned = expand_points(grid, scene_paths, quick=quick, overrides=overrides)
+    planned = prepare_points(grid, planned, quick=quick, overrides=overrides, progress=progress)
+    _choose_images(planned, images)
+    summary.points = len(planned)
+
+    if dry_run:
+        done_ids = {r["record_id"] for r in read_records(records_path)
+                    if r.get("status") in ("ok", "not_applicable")}
+        for p in planned:
+            state = "skip" if p.record_id in done_ids else "refused" if p.error else "run"
+            summary.plan.append((state, p.label + (f": {p.error}" if state == "refused" else "")))
+        summary.skipped = sum(state == "skip" for state, _ in summary.plan)
+        summary.failed = sum(state == "refused" for state, _ in summary.plan)
+        summary.seconds = time.monotonic() - started
+        return summary
+
+    out.mkdir(parents=True, exist_ok=True)
+    with _Lock(out):
+        summary.repaired_bytes = repair_tail(records_path)
+        existing = read_records(records_path)
+        done_ids = {r["record_id"] for r in existing if r.get("status") in ("ok", "not_applicable")}
+        refused_before = {(r["record_id"], r.get("error")) for r in existing
+                          if r.get("status") == "failed"}
+        pending = [p for p in planned if p.record_id not in done_ids and not p.error]
+        client, owned = (_dask_client(scheduler) if executor == "dask" and pending
+                         else (None, False))   # a cluster that is not there fails here, early
+        try:
+            _write_text_atomic(out / "grid.toml", grid.text or _grid_as_comment(grid))
+            for point in planned:
+                if point.record_id in done_ids:
+                    summary.skipped += 1
+                elif point.error:
+                    # refused at validation: recorded once, again only if the refusal changes
+                    summary.failed += 1
+                    summary.failures.append((point.label, point.error))
+                    if (point.record_id, point.error) not in refused_before:
+                        append_record(records_path, _points().failed_row(
+                            point.scene_path, point.method, point.overrides, point.error,
+                            record_id=point.record_id, extras=_extras(grid, point)))
+            if client is not None:
+                _run_dask(pending, grid, out, summary, soft_rays=soft_rays, progress=progress,
+                          client=client)
+            elif pending:
+                _run_local(pending, grid, out, summary, soft_rays=soft_rays, progress=progress)
+        except KeyboardInterrupt:
+            summary.interrupted = True
+            raise SweepInterrupted(summary) from None
+        finally:
+            if owned:
+                client.close()
+            write_csv([dict(r) for r in latest_rows(read_records(records_path))], csv_path)
+            summary.seconds = time.monotonic() - started
+    return summary
+
+
+def _grid_as_comment(grid: Grid) -> str:
+    return f"# grid {grid.name!r} was given as an object, not a file\nname = " \
+           f"{toml_value(grid.name)}\n"
+
+
+def _images_dir(out: Path, point: PlannedPoint) -> str | None:
+    return str((out / "images" / point.record_id).resolve()) if point.images else None
+
+
+def _record(point: PlannedPoint, row: Mapping[str, Any] | None, exc: BaseException | None,
+            grid: Grid, records_path: Path, summary: SweepSummary) -> None:
+    """Write one finished point (its row, or a failed row for ``exc``) and count it."""
+    if exc is not None or row is None:
+        error = _one_line(exc) if exc is not None else "the point returned no record"
+        row = _points().failed_row(point.scene_path, point.method, point.overrides, error,
+                                   record_id=point.record_id, extras=_extras(grid, point))
+        summary.failures.append((point.label, error))
+    append_record(records_path, row)
+    if row.get("status") == "failed":
+        summary.failed += 1
+        if exc is None:
+            summary.failures.append((point.label, str(row.get("error", ""))))
+    else:
+        summary.done += 1
+
+
+def _bar(total: int, grid: Grid, progress: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=grid.name, unit="point", disable=not progress,
+                dynamic_ncols=True, file=sys.stderr)
+
+
+def _run_local(pending: list[PlannedPoint], grid: Grid, out: Path, summary: SweepSummary, *,
+               soft_rays: int, progress: bool) -> None:
+    pts = _points()
+    with _bar(len(pending), grid, progress) as bar:
+        for point in pending:
+            bar.set_postfix_str(point.label[:60], refresh=False)
+            row, error = None, None
+            try:
+                row = pts.run_point(point.spec, soft_rays=soft_rays,
+                                    images_dir=_images_dir(out, point),
+                                    extras=_extras(grid, point), command="sweep")
+            except Exception as exc:   # any failure of one point is that point's record
+                error = exc
+            _record(point, row, error, grid, out / "records.jsonl", summary)
+            bar.update(1)
+
+
+def _require_distributed():
+    try:
+        import distributed
+    except ImportError:
+        raise ConfigError("--executor", "dask", "needs dask.distributed, which is not "
+                                                "installed: install cvcts_eval[distributed]"
+                          ) from None
+    return distributed
+
+
+def _dask_client(scheduler: Any):
+    """``(client, owned)`` for ``scheduler`` (an address or a ``distributed.Client``), checked:
+    every worker must run one task at a time (one GL context per process)."""
+    Client = _require_distributed().Client
+    if isinstance(scheduler, Client):
+        client, owned = scheduler, False
+    else:
+        try:
+            client, owned = Client(scheduler, timeout=30, set_as_default=False), True
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ConfigError("--scheduler", str(scheduler), f"cannot connect: {_one_line(exc)}"
+                              ) from None
+    workers = client.scheduler_info().get("workers", {})
+    crowded = [(addr, w.get("nthreads")) for addr, w in workers.items()
+               if (w.get("nthreads") or 1) > 1]
+    if crowded:
+        if owned:
+            client.close()
+        addr, n = crowded[0]
+        raise ConfigError("--scheduler", str(scheduler), f"worker {addr} runs {n} threads; each "
+                          "worker process holds one GL context and must run one task at a time: "
+                          "start workers with --nthreads 1")
+    return client, owned
+
+
+def _run_dask(pending: list[PlannedPoint], grid: Grid, out: Path, summary: SweepSummary, *,
+              soft_rays: int, progress: bool, client) -> None:
+    """Points as Dask tasks; their rows come back here and only this process writes them."""
+    from asyncio import CancelledError
+
+    from distributed import as_completed
+
+    run_point = _points().run_point
+    futures = {}
+    for point in pending:
+        future = client.submit(run_point, point.spec, soft_rays=soft_rays,
+                               images_dir=_images_dir(out, point), extras=_extras(grid, point),
+                               command="sweep", pure=False)
+        futures[future] = point
+    with _bar(len(pending), grid, progress) as bar:
+        try:
+            for future in as_completed(futures, loop=client.loop):
+                point = futures[future]
+                row, error = None, None
+                try:
+                    row = future.result()
+                except (Exception, CancelledError) as exc:   # the task raised, or was lost
+                    error = exc
+                _record(point, row, error, grid, out / "records.jsonl", summary)
+                bar.set_postfix_str(point.label[:60], refresh=False)
+                bar.update(1)
+        except BaseException:
+            client.cancel(list(futures))
+            raise
+
+
+# --------------------------------------------------------------------------------------------
+# command line
+
+
+def add_sweep_parser(subparsers) -> None:
+    """Add the ``sweep`` subcommand to ``subparsers`` (``build_parser``'s); it runs
+    :func:`_cmd_sweep`."""
+    shipped = ", ".join(shipped_grids())
+    p = subparsers.add_parser(
+        "sweep", help="measure a grid of settings (time and error) and record every point",
+        description="Time (by the thesis's protocol, or --quick) and score against Embree every "
+                    "point of a grid of settings, on every scene; append one run record per "
+                    "point to DIR/records.jsonl as soon as it is done, and rebuild "
+                    "DIR/records.csv. A rerun skips points already recorded and retries failed "
+                    "ones; a failing point is recorded and the sweep goes on. Exit status 1 "
+                    "when a point failed, 2 for bad input.")
+    p.add_argument("scenes", nargs="+", metavar="SCENE", help="scene files (.toml)")
+    p.add_argument("--grid", required=True, metavar="GRID",
+                   help=f"grid file (.toml) or the name of a shipped grid ({shipped})")
+    p.add_argument("--out", required=True, metavar="DIR", help="sweep folder (created)")
+    p.add_argument("--quick", action="store_true",
+                   help="quick timing protocol (2 frames after 1 dropped, 1 repeat) for CI")
+    p.add_argument("--executor", choices=EXECUTORS, default="local",
+                   help="run points in this process (default) or on a Dask cluster")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="the Dask scheduler (tcp://host:8786) for --executor dask; workers need "
+                        "--nthreads 1 and cvcts_eval[distributed] installed")
+    p.add_argument("--soft-rays", type=int, default=16, metavar="N",
+                   help="rays per pixel of the soft (cone) reference; 0 skips it (default 16)")
+    p.add_argument("--images", choices=IMAGE_CHOICES, default="first",
+                   help="gallery PNGs under DIR/images/: for the first point of each scene and "
+                        "method and every preset (default), every point, or none")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="SECTION.KEY=VALUE",
+                   help="an extra fixed override for every point, after the grid's [fixed] "
+                        "(it cannot fix a key the grid sweeps); repeatable")
+    p.add_argument("--dry-run", action="store_true",
+                   help="validate every point and say what would run; run and write nothing")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or failure lines")
+    p.set_defaults(func=_cmd_sweep)
+
+
+def _cmd_sweep(args) -> int:
+    try:
+        summary = run_sweep(args.scenes, args.grid, args.out, quick=args.quick,
+                            executor=args.executor, scheduler=args.scheduler,
+                            soft_rays=args.soft_rays, progress=False if args.quiet else None,
+                            images=args.images, overrides=args.overrides, dry_run=args.dry_run)
+    except SweepInterrupted as exc:
+        print(f"interrupted: {exc.summary.line()}; rerun the same command to resume",
+              file=sys.stderr)
+        return 130
+    if not args.quiet:
+        for state, label in summary.plan:
+            print(f"{state:<8} {label}")
+        if summary.repaired_bytes:
+            print(f"note: dropped a partial last line ({summary.repaired_bytes} bytes) of "
+                  f"{summary.records}, left by an interrupted write", file=sys.stderr)
+        for label, error in summary.failures:
+            print(f"failed: {label}: {error}", file=sys.stderr)
+    print(summary.line())
+    return 1 if summary.failed and not summary.dry_run else 0

@@ -1,7 +1,9 @@
 # Two commands do all the set-up (see README.md):
 #   make test     create .venv if missing, install the package with its test extras, run pytest
-#   make report   the same set-up, then the main job: render the default scene with CVCTS and the
-#                 shadow-map baseline, score both against Embree, write everything to reports/
+#   make report   the same set-up, then the main job: sweep CVCTS and the shadow-map baseline over
+#                 a small grid of the default scene (reduced size, quick protocol), score every point
+#                 against Embree, and build the accuracy-versus-cost report (reports/NAME/index.html)
+#   make report FULL=1   the thesis's grids and cvcts-vs-csm at full size and protocol (a GPU's job)
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -10,8 +12,12 @@ STAMP := $(VENV)/.installed-stamp
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgles2
 SCENE ?= scenes/dragon_plane.toml
 REPORT_DIR ?= reports/dragon_plane
-# Extra overrides for `make report`, e.g. SET="--set cvcts.cascade_resolution=256"
+SWEEP_DIR ?= reports/sweeps/dragon_plane
+# Extra overrides for every point of `make report`, e.g. SET="--set render.width=256"
 SET ?=
+FULL ?=
+GRIDS := thesis-count thesis-defaults thesis-size thesis-resolution thesis-vertices \
+         thesis-texture-size cvcts-vs-csm
 
 .PHONY: test report system-deps clean
 
@@ -19,7 +25,14 @@ test: $(STAMP)
 	$(PY) -m pytest $(PYTEST_ARGS)
 
 report: $(STAMP)
-	$(PY) -m cvcts_eval compare $(SCENE) --out $(REPORT_DIR) $(SET)
+ifeq ($(FULL),)
+	$(PY) -m cvcts_eval sweep $(SCENE) --grid quick --quick --out $(SWEEP_DIR) $(SET)
+else
+	@for grid in $(GRIDS); do \
+	  $(PY) -m cvcts_eval sweep $(SCENE) --grid $$grid --out $(SWEEP_DIR)/$$grid $(SET) || exit $$?; \
+	done
+endif
+	$(PY) -m cvcts_eval report $(if $(FULL),$(addprefix $(SWEEP_DIR)/,$(GRIDS)),$(SWEEP_DIR)) --out $(REPORT_DIR)
 
 # libEGL and a driver (Mesa's llvmpipe on a machine without a GPU, or NVIDIA's EGL driver).
 system-deps:

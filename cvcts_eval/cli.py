@@ -89,9 +89,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="use the scene's [timing] section instead of the thesis's protocol")
     p.set_defaults(func=_cmd_bench)
 
+    from .report import add_report_parser
     from .sweep import add_sweep_parser
 
     add_sweep_parser(sub)
+    add_report_parser(sub)
     return parser
 
 

@@ -394,10 +394,11 @@ def _fsync_dir(folder: Path) -> None:
 def latest_rows(rows: Iterable[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
     """One row per record id, in order of first appearance: the last ``ok`` or
     ``not_applicable`` row of the id when there is one, else its last row (a point retried after
-    a failure keeps its success; one that failed again keeps its latest error)."""
-    best: dict[str, Mapping[str, Any]] = {}
-    for row in rows:
-        rid = row.get("record_id")
+    a failure keeps its success; one that failed again keeps its latest error). Rows without an
+    id are all kept."""
+    best: dict[Any, Mapping[str, Any]] = {}
+    for n, row in enumerate(rows):
+        rid = row.get("record_id") or ("", n)
         kept = best.get(rid)
         if kept is None or row.get("status") != "failed" or kept.get("status") == "failed":
             best[rid] = row

@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# How reports/h100/ was made: run on the GPU machine from the project root, after
+#   bash ../shared/device/prepare.sh        (here, once per checkout)
+#   source .gl/env.sh                       (there, first)
+# Usage: reports/h100/reproduce.sh PART OUT
+#   PART = thesis   the thesis's grids on scenes/dragon_plane.toml (Tables 4.1-4.4, 4.6, 5.1)
+#   PART = versus   cvcts-vs-csm on dragon_plane, box_plane and sphere_plane
+#   PART = tests    pytest -m "gl or gpu" on the GPU (the NVIDIA check of the GL code)
+# Sweeps are resumable: records already in OUT/sweeps/*/records.jsonl are skipped, so a run cut
+# off by a time limit continues where it stopped. Everything is timed by the thesis's protocol
+# (110 frames, first 10 dropped, 3 repetitions) and scored against Embree on the same pixels.
+set -uo pipefail
+part=${1:?PART}
+out=${2:?OUT}
+mkdir -p "$out/sweeps"
+export CVCTS_CACHE_DIR=${CVCTS_CACHE_DIR:-/tmp/cvcts-cache}
+python3 -m cvcts_eval info --json > "$out/gl_info.json"
+nvidia-smi --query-gpu=name,driver_version,clocks.sm,clocks.max.sm,temperature.gpu \
+  --format=csv > "$out/nvidia_smi.csv" 2>/dev/null || true
+sweep() {   # sweep SCENE GRID
+  local name
+  name=$(basename "$1" .toml)-$2
+  python3 -m cvcts_eval sweep "$1" --grid "$2" --out "$out/sweeps/$name" --images first \
+    2>&1 | tail -n 3
+}
+case $part in
+  thesis)
+    for grid in thesis-defaults thesis-count thesis-resolution thesis-size thesis-texture-size \
+                thesis-vertices; do
+      sweep scenes/dragon_plane.toml "$grid"
+    done ;;
+  versus)
+    for scene in dragon_plane box_plane sphere_plane; do
+      sweep "scenes/$scene.toml" cvcts-vs-csm
+    done ;;
+  tests)
+    python3 -m pytest -m "gl or gpu" -q -p no:cacheprovider 2>&1 | tail -n 25 ;;
+  *) echo "unknown part $part"; exit 2 ;;
+esac

@@ -5,6 +5,8 @@
 # Usage: reports/h100/reproduce.sh PART OUT
 #   PART = thesis   the thesis's grids on scenes/dragon_plane.toml (Tables 4.1-4.4, 4.6, 5.1)
 #   PART = versus   cvcts-vs-csm on dragon_plane, box_plane and sphere_plane
+#   PART = all      both, most important first (cvcts-vs-csm on the default scene, the thesis's
+#                   grids, then the other scenes); rerun it to continue after a time limit
 #   PART = tests    pytest -m "gl or gpu" on the GPU (the NVIDIA check of the GL code)
 # Sweeps are resumable: records already in OUT/sweeps/*/records.jsonl are skipped, so a run cut
 # off by a time limit continues where it stopped. Everything is timed by the thesis's protocol
@@ -23,16 +25,21 @@ sweep() {   # sweep SCENE GRID
   python3 -m cvcts_eval sweep "$1" --grid "$2" --out "$out/sweeps/$name" --images first \
     2>&1 | tail -n 3
 }
+thesis() {
+  for grid in thesis-defaults thesis-count thesis-resolution thesis-size thesis-texture-size \
+              thesis-vertices; do
+    sweep scenes/dragon_plane.toml "$grid"
+  done
+}
+versus() {
+  for scene in "$@"; do
+    sweep "scenes/$scene.toml" cvcts-vs-csm
+  done
+}
 case $part in
-  thesis)
-    for grid in thesis-defaults thesis-count thesis-resolution thesis-size thesis-texture-size \
-                thesis-vertices; do
-      sweep scenes/dragon_plane.toml "$grid"
-    done ;;
-  versus)
-    for scene in dragon_plane box_plane sphere_plane; do
-      sweep "scenes/$scene.toml" cvcts-vs-csm
-    done ;;
+  thesis) thesis ;;
+  versus) versus dragon_plane box_plane sphere_plane ;;
+  all) versus dragon_plane; thesis; versus box_plane sphere_plane ;;
   tests)
     python3 -m pytest -m "gl or gpu" -q -p no:cacheprovider 2>&1 | tail -n 25 ;;
   *) echo "unknown part $part"; exit 2 ;;

@@ -103,3 +103,23 @@ def test_the_page_paints(page, tmp_path):
         grey = im.convert("L")
         bands = [grey.crop((0, y, 1280, y + 200)).getextrema() for y in range(0, 2400, 200)]
         assert sum(lo < 128 for lo, _ in bands) >= 9, bands
+
+
+def test_a_real_quick_sweep_reports_and_loads_in_the_browser(ctx, tmp_path, capsys):
+    """What `make report` does on a CPU, end to end and smaller: sweep, report, open."""
+    from cvcts_eval.cli import main
+
+    root = Path(__file__).resolve().parents[1]
+    sweep_dir, out = tmp_path / "sweep", tmp_path / "report"
+    assert main(["sweep", str(root / "scenes" / "dragon_plane.toml"), "--grid", "quick", "--quick",
+                 "--out", str(sweep_dir), "--soft-rays", "1", "--quiet",
+                 "--set", "render.width=48", "--set", "render.height=48"]) == 0
+    assert main(["report", str(sweep_dir), "--out", str(out)]) == 0
+    assert capsys.readouterr().out.strip().endswith("index.html")
+    page = out / "index.html"
+    html = page.read_text()
+    assert "llvmpipe" in html and html.count("<img") >= 10
+    dom = run_chromium(page, tmp_path / "profile", "--virtual-time-budget=10000",
+                       "--dump-dom").stdout
+    attrs = dict(re.findall(r'data-images-(\w+)="(\d+)"', re.search(r"<body[^>]*>", dom).group(0)))
+    assert int(attrs["loaded"]) == html.count("<img") and int(attrs["broken"]) == 0, attrs

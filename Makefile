@@ -25,11 +25,14 @@ test: $(STAMP)
 	$(PY) -m pytest $(PYTEST_ARGS)
 
 report: $(STAMP)
+# A sweep exits 1 when a point failed (it is recorded, and the report shows it): go on.
 ifeq ($(FULL),)
-	$(PY) -m cvcts_eval sweep $(SCENE) --grid quick --quick --out $(SWEEP_DIR) $(SET)
+	$(PY) -m cvcts_eval sweep $(SCENE) --grid quick --quick --out $(SWEEP_DIR) $(SET) \
+	  || [ $$? -eq 1 ]
 else
 	@for grid in $(GRIDS); do \
-	  $(PY) -m cvcts_eval sweep $(SCENE) --grid $$grid --out $(SWEEP_DIR)/$$grid $(SET) || exit $$?; \
+	  $(PY) -m cvcts_eval sweep $(SCENE) --grid $$grid --out $(SWEEP_DIR)/$$grid $(SET); \
+	  rc=$$?; [ $$rc -le 1 ] || exit $$rc; \
 	done
 endif
 	$(PY) -m cvcts_eval report $(if $(FULL),$(addprefix $(SWEEP_DIR)/,$(GRIDS)),$(SWEEP_DIR)) --out $(REPORT_DIR)

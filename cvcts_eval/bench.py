@@ -10,17 +10,15 @@ are derived from the whole record file after every invocation, never from one in
 from __future__ import annotations
 
 import itertools
-import json
 from collections.abc import Sequence
 from pathlib import Path
 
 from .errors import ConfigError
+from .sweep import THESIS_PROTOCOL
 
 __all__ = ["parse_sweep", "sweep_settings", "run_bench", "THESIS_PROTOCOL",
            "format_table", "write_summary"]
 
-#: Thesis section 4: 110 frames, the first 10 dropped, three repetitions.
-THESIS_PROTOCOL = ("timing.frames=100", "timing.warmup=10", "timing.repeats=3")
 
 
 def parse_sweep(text: str) -> tuple[str, list[str]]:
@@ -67,7 +65,7 @@ def run_bench(scene_path, out, *, overrides: Sequence[str] = (), sweeps: Sequenc
     for combo, scene in zip(tqdm(combos, desc="settings", disable=not progress), scenes):
         result = run_methods(scene, [method])
         row = run_record(scene, result.runs[method], result.info, method=method,
-                         command="bench", extras={"point": combo}).row()
+                         command="bench", extras={"point": " ".join(combo)}).row()
         append_record(out / "records.jsonl", row)
         rows.append(row)
     every = read_records(out / "records.jsonl")
@@ -104,8 +102,7 @@ def format_table(rows: list[dict]) -> str:
     head = f"{'setting':<44} " + " ".join(f"{s:>9}" for s in short)
     lines = [head, "-" * len(head)]
     for r in rows:
-        point = r.get("point")
-        combo = json.loads(point) if isinstance(point, str) else (point or [])
+        combo = (r.get("point") or "").split()   # the sweep's form: path=value path=value
         name = " ".join(s.split(".", 1)[-1] for s in combo) or "(defaults)"
         vals = [r.get(f) for f in figures]
         lines.append(f"{name[:44]:<44} " + " ".join(f"{v:9.3f}" if v is not None else f"{'-':>9}"

@@ -17,12 +17,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .config import CvctsConfig
 from .render import (check_out_folder, gbuffer_writers, json_writer, method_writers,
                      records_writers, run_methods, run_record, timings_document,
                      write_outputs_atomically)
 
 __all__ = ["compare_to_folder", "compare_scene", "shade_reference", "Reference",
-           "trace_reference", "score_run", "Comparison"]
+           "trace_reference", "score_run", "Comparison", "reference_inputs",
+           "EVALUATION_VOXEL_WORLD"]
 
 
 def shade_reference(albedo, normal, to_light, occlusion, background) -> np.ndarray:
@@ -93,6 +95,19 @@ def trace_reference(scene, gbuffer: dict, *, soft_rays: int = 16) -> Reference:
     return Reference(hard, soft, image, to_light, check, summary)
 
 
+#: The voxel the evaluation's edge band is measured in (``metrics.EDGE_BAND_VOXELS`` of them):
+#: the finest voxel of the thesis's main CVCTS setting, 32 / 512 world units, for every method
+#: and every setting, so that "mismatch away from edges" counts the same pixels for all of them.
+EVALUATION_VOXEL_WORLD = CvctsConfig().cascade_size / CvctsConfig().cascade_resolution
+
+
+def reference_inputs(scene, soft_rays: int) -> dict:
+    """What a method's scores depend on beyond its own settings: part of every record's id."""
+    return {"soft_rays_per_pixel": int(soft_rays),
+            "soft_aperture_deg": float(scene.config.cvcts.cone_aperture_deg),
+            "evaluation_voxel_world": EVALUATION_VOXEL_WORLD}
+
+
 def score_run(scene, run, reference: Reference) -> dict:
     """:func:`cvcts_eval.metrics.shadow_metrics` of one method's run against the reference."""
     from .metrics import shadow_metrics
@@ -101,7 +116,7 @@ def score_run(scene, run, reference: Reference) -> dict:
     b = run.buffers
     return shadow_metrics(b["shadow"], reference.hard, position=b["position"], normal=b["normal"],
                           to_light=reference.to_light,
-                          finest_voxel_size=cfg.cvcts.cascade_size / cfg.cvcts.cascade_resolution,
+                          finest_voxel_size=EVALUATION_VOXEL_WORLD,
                           camera_position=cfg.camera.position, soft_reference=reference.soft,
                           image_reference=reference.image, cascade_index=b["cascade_index"],
                           image_method=b["image"], cascades=run.cascades or None)
@@ -131,7 +146,7 @@ class Comparison:
 
 
 def compare_scene(scene, *, soft_rays: int = 16, progress: bool = False,
-                  methods=None) -> Comparison:
+                  methods=None, command: str = "compare") -> Comparison:
     """Run every registered method (or ``methods``) that applies in the same frames, trace the
     reference, score each; methods that do not apply are reported with their reason."""
     from .methods import applies, method_names
@@ -145,16 +160,20 @@ def compare_scene(scene, *, soft_rays: int = 16, progress: bool = False,
     metrics = {}
     records = []
     ref_columns = reference_columns(reference)
+    inputs = reference_inputs(scene, soft_rays)
+    frame = {"frame_methods": " ".join(running)}   # whose passes share the frames' CPU time
     for name in names:
         if name in not_applicable:
             metrics[name] = {"applies": False, "reason": not_applicable[name]}
-            records.append(run_record(scene, None, result.info, method=name, command="compare",
-                                      status="not_applicable", error=not_applicable[name]))
+            records.append(run_record(scene, None, result.info, method=name, command=command,
+                                      status="not_applicable", error=not_applicable[name],
+                                      reference_inputs=inputs))
             continue
         run = result.runs[name]
         metrics[name] = score_run(scene, run, reference)
-        records.append(run_record(scene, run, result.info, method=name, command="compare",
-                                  metrics=metrics[name], reference=ref_columns))
+        records.append(run_record(scene, run, result.info, method=name, command=command,
+                                  metrics=metrics[name], reference=ref_columns,
+                                  reference_inputs=inputs, extras=frame))
     metrics["reference"] = reference.summary
     metrics["renderer"] = result.info["renderer"]
     return Comparison(scene, result.gbuffer, result.runs, not_applicable, reference, metrics,

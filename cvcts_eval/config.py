@@ -179,8 +179,13 @@ class CsmConfig:
     split_lambda: float = 0.75
     #: Depth texels per side of each cascade's shadow map (power of two, 512 to 4096).
     resolution: int = 2048
-    #: Shadow distance from the camera; None ("auto") = CVCTS's maximum ray distance.
+    #: Shadow distance from the camera; None ("auto") = :data:`CSM_AUTO_MAX_DISTANCE`, the maximum
+    #: ray distance of the thesis's main CVCTS setting, whatever ``[cvcts]`` says: the baseline
+    #: must not move when CVCTS's settings are swept.
     max_distance: float | None = None
+
+    def resolved_max_distance(self) -> float:
+        return CSM_AUTO_MAX_DISTANCE if self.max_distance is None else self.max_distance
     #: Stable cascades: bounding spheres and texel-snapped origins (no shimmering).
     stable: bool = True
     #: Receiver depth bias: constant + slope-scaled, in shadow-map texels (world size).
@@ -191,6 +196,10 @@ class CsmConfig:
     filter: str = "pcf3"
     #: Fraction of each cascade's depth range blended into the next one (0: no blend band).
     blend_band: float = 0.0
+
+
+#: The CSM baseline's automatic shadow distance: 32 x 2^2, CVCTS's at its main setting.
+CSM_AUTO_MAX_DISTANCE = CvctsConfig().resolved_max_distance()
 
 
 @dataclass(frozen=True)

@@ -32,20 +32,25 @@ def _load(scene_path, overrides):
     return load_scene(scene_path, list(overrides))
 
 
-def _identity(scene, method: str) -> str:
+def _identity(scene, method: str, soft_rays: int) -> str:
+    from .compare import reference_inputs
     from .records import flat_settings, point_key, scene_sha256
 
-    return point_key(scene_sha256(scene), method, flat_settings(scene.config, method))
+    return point_key(scene_sha256(scene), method, flat_settings(scene.config, method),
+                     extra=reference_inputs(scene, soft_rays))
 
 
-def prepare_point(scene_path, method: str, overrides: Sequence[str] = ()) -> PointSpec:
-    """Load and validate the point's scene (CvctsError on bad input); its record id. No GL."""
+def prepare_point(scene_path, method: str, overrides: Sequence[str] = (), *,
+                  soft_rays: int = 16) -> PointSpec:
+    """Load and validate the point's scene (CvctsError on bad input); its record id (scene
+    content, method, every resolved setting, and what the scores depend on: ``soft_rays``).
+    No GL."""
     from .methods import method_module
 
     method_module(method)   # an unknown method is a ConfigError here, before anything runs
     scene = _load(scene_path, overrides)
-    return PointSpec(str(scene_path), method, tuple(overrides), _identity(scene, method),
-                     scene.config.name)
+    return PointSpec(str(scene_path), method, tuple(overrides),
+                     _identity(scene, method, soft_rays), scene.config.name)
 
 
 def _write_images(folder: Path, comparison, name: str) -> None:
@@ -77,7 +82,8 @@ def run_point(spec: PointSpec, *, soft_rays: int = 16, images_dir=None,
 
     scene = _load(spec.scene_path, spec.overrides)
     extras = dict(extras or {})
-    comparison = compare_scene(scene, soft_rays=soft_rays, methods=[spec.method])
+    comparison = compare_scene(scene, soft_rays=soft_rays, methods=[spec.method],
+                               command=command)
     record = comparison.records[0]
     if images_dir is not None and spec.method in comparison.runs:
         _write_images(Path(images_dir), comparison, spec.method)

@@ -123,9 +123,14 @@ def run_methods(scene, names: Sequence[str], *, progress: bool = False) -> Frame
         for name, method in renderer.methods.items():
             own = [[renderer.method_figures(f, name) for f in frames] for frames in repeats]
             buffers = {**gbuffer, **method.read()}
-            runs[name] = MethodRun(name, buffers, summarize_frames(own, scene.config.timing),
-                                   method.memory(), method.cascade_summaries(),
-                                   method.record_extras(), method.writers(buffers))
+            timings = summarize_frames(own, scene.config.timing)
+            # rejected queries of the passes themselves (a derived total is not another one)
+            raw = [f"{name}.{p}_ms" for p in method.passes] + ["deferred_rendering_ms"]
+            timings["rejected_results"] = sum(f[k] is None for frames in repeats for f in frames
+                                              for k in raw)
+            runs[name] = MethodRun(name, buffers, timings, method.memory(),
+                                   method.cascade_summaries(), method.record_extras(),
+                                   method.writers(buffers))
     finally:
         renderer.release()
     return FrameResult(gbuffer, runs, renderer.info, renderer.origin)
@@ -137,9 +142,11 @@ def _mb(value):
 
 def run_record(scene, run: MethodRun | None, info: dict | None, *, method: str, command: str,
                metrics: dict | None = None, reference: dict | None = None, status: str = "ok",
-               error: str = "", extras: dict | None = None, record_id: str | None = None):
+               error: str = "", extras: dict | None = None, record_id: str | None = None,
+               reference_inputs: dict | None = None):
     """The :class:`~cvcts_eval.records.RunRecord` of one method's run (``run`` None for a point
-    that did not render: failed or not applicable)."""
+    that did not render: failed or not applicable). ``reference_inputs`` (what the scores
+    depend on beyond the method's settings) are part of the record's id and its columns."""
     from .methods import method_label, method_module
     from .records import (RunRecord, flat_settings, metric_columns, point_key, provenance,
                           scene_sha256, timing_columns)
@@ -155,10 +162,10 @@ def run_record(scene, run: MethodRun | None, info: dict | None, *, method: str, 
         frames_timed, rejected = len(frames), run.timings["rejected_results"]
         memory = run.memory
     columns = dict(metric_columns(metrics))
-    for key, value in (reference or {}).items():
+    for key, value in {**(reference_inputs or {}), **(reference or {})}.items():
         columns[f"reference.{key}"] = value
     return RunRecord(
-        record_id=record_id or point_key(scene_hash, method, settings),
+        record_id=record_id or point_key(scene_hash, method, settings, extra=reference_inputs),
         status=status, command=command, provenance=provenance(info),
         scene=cfg.name, scene_file=str(cfg.source), scene_sha256=scene_hash,
         width_px=cfg.render.width, height_px=cfg.render.height,

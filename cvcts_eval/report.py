@@ -23,7 +23,7 @@ What the page holds, all derived from the records (nothing typed by hand):
 
 The baseline "default point" of a method (the CSM point that CVCTS points are held against) is,
 in this order: a record whose ``preset`` is ``default``/``defaults``; else a record whose
-settings equal :data:`METHOD_DEFAULTS` (the documented defaults of ``[csm]``: resolution 2048, 4
+settings equal the method module's ``DEFAULT_POINT`` (for ``[csm]``: resolution 2048, 4
 cascades, pcf3), the one with the fewest overrides first; else a record whose ``point`` overrides
 nothing of the method's own section. When none qualifies the finding says so.
 """
@@ -51,7 +51,7 @@ from .records import STATUSES, latest_rows, read_records
 
 __all__ = ["build_report", "add_report_parser", "load_record_sets", "RecordSet",
            "pareto_front", "compute_findings", "thesis_comparison_rows", "timings_meaningful",
-           "default_point", "method_sections", "METHOD_DEFAULTS", "THESIS_TABLES",
+           "default_point", "method_sections", "THESIS_TABLES",
            "THESIS_TEXTURE_TABLE"]
 
 #: The thesis's published tables (a checkout has them; an installed wheel may not).
@@ -70,16 +70,32 @@ GBUFFER = "deferred_rendering_ms"
 TOTAL_FIGURES = ("total_draw_gpu_ms", "shadow_method_gpu_ms", "total_draw_cpu_ms")
 COMMON_SECTIONS = frozenset({"camera", "light", "render", "timing"})
 NOT_SETTINGS = frozenset({"metric", "reference"})
-BASELINE_METHOD = "csm"
-THESIS_METHOD = "cvcts"
 DEFAULT_PRESETS = ("default", "defaults")
-#: The documented defaults of a baseline method's section (README, ``[csm]``).
-METHOD_DEFAULTS: dict[str, dict[str, Any]] = {
-    "csm": {"csm.resolution": 2048, "csm.cascade_count": 4, "csm.filter": "pcf3"},
-}
-#: Settings whose pass-time scaling is reported: column -> (power, how the power reads).
-SCALING_POWERS = {"cvcts.cascade_resolution": (3, "cascade_resolution³ (voxels per cascade)"),
-                  "csm.resolution": (2, "resolution² (texels per shadow map)")}
+
+
+def _registry():
+    from . import methods   # no GL: method modules import moderngl only inside their methods
+
+    return methods
+
+
+def _method_defaults(method: str) -> dict[str, Any]:
+    """The settings that make a point ``method``'s default (its module's ``DEFAULT_POINT``)."""
+    reg = _registry()
+    return reg.default_point(method) if method in reg.REGISTRY else {}
+
+
+def _scaling_powers() -> dict[str, tuple[int, str]]:
+    """Setting column -> (power, how it reads), from each method's ``SCALING``."""
+    reg = _registry()
+    out = {}
+    for name in reg.method_names():
+        found = reg.scaling(name)
+        if found is not None:
+            out[found[0]] = (found[1], found[2])
+    return out
+
+
 SCALING_KEYS = ("resolution", "cascade_count", "cascade_size")
 MAX_GALLERY_BYTES = 48 * 2**20
 MAX_BARS = 60
@@ -533,7 +549,7 @@ def default_point(rows: Sequence[Mapping], method: str) -> tuple[Mapping | None,
     by_preset = [r for r in mine if str(r.get("preset") or "").lower() in DEFAULT_PRESETS]
     if by_preset:
         return by_preset[0], f"preset {by_preset[0]['preset']!r}"
-    defaults = METHOD_DEFAULTS.get(method, {})
+    defaults = _method_defaults(method)
     equal = [r for r in mine if defaults and all(_same(r.get(k), v) for k, v in defaults.items())]
     if equal:
         best = min(equal, key=lambda r: len(_point_overrides(r)))
@@ -551,13 +567,14 @@ def default_point(rows: Sequence[Mapping], method: str) -> tuple[Mapping | None,
 
 def _default_match_findings(group: SceneGroup) -> list[dict]:
     """The cheapest point of each other method that matches or beats the baseline's default."""
-    baseline, rule = default_point(group.rows, BASELINE_METHOD)
-    others = [m for m in _unique(r["method"] for r in group.rows) if m != BASELINE_METHOD]
+    baseline_method = _registry().BASELINE
+    baseline, rule = default_point(group.rows, baseline_method)
+    others = [m for m in _unique(r["method"] for r in group.rows) if m != baseline_method]
     if baseline is None:
-        if not others or not any(r["method"] == BASELINE_METHOD for r in group.rows):
+        if not others or not any(r["method"] == baseline_method for r in group.rows):
             return []
-        label = _label_of(group.rows, BASELINE_METHOD)
-        text = (f"{group.name}: {rule.replace(BASELINE_METHOD, label, 1)}, so no other "
+        label = _label_of(group.rows, baseline_method)
+        text = (f"{group.name}: {rule.replace(baseline_method, label, 1)}, so no other "
                 f"method's point is held against {label}'s default.")
         return [_finding("default_match", text, group.name, method=None, match=None)]
     b_iou, b_mis = _num(baseline, IOU.column), _num(baseline, MISMATCH_AWAY.column)
@@ -667,7 +684,7 @@ def _series_key(row: Mapping, x_col: str, rows: Sequence[Mapping]) -> str:
 def _scaling_sentence(label: str, renderer: str, figure: str, x_col: str,
                       fit: tuple[float, int, list[float]]) -> str:
     slope, groups, xs = fit
-    power, reads = SCALING_POWERS.get(x_col, (1, x_col.split(".", 1)[-1]))
+    power, reads = _scaling_powers().get(x_col, (1, x_col.split(".", 1)[-1]))
     name = x_col.split(".", 1)[-1]
     shown = round(slope / power, 2) + 0.0   # + 0.0: never "-0.00"
     trend = "is flat in" if abs(shown) < 0.05 else "grows with" if shown > 0 else "falls with"
@@ -700,7 +717,7 @@ def _scaling_findings(ok_rows: Sequence[Mapping]) -> list[dict]:
                             "scaling", _scaling_sentence(_label(rows[0]), renderer, figure, x_col,
                                                          fit),
                             method=method, renderer=renderer, figure=figure, variable=x_col,
-                            slope=fit[0] / SCALING_POWERS.get(x_col, (1,))[0]))
+                            slope=fit[0] / _scaling_powers().get(x_col, (1,))[0]))
     if len(timed) < len(ok_rows):
         out.append(_finding("note", f"{len(ok_rows) - len(timed)} records from software renderers"
                             f" are left out of the scaling sentences; {SOFTWARE_WHY}."))
@@ -820,7 +837,7 @@ def thesis_comparison_rows(rows: Iterable[Mapping], columns: Sequence[str]) -> l
     ``renderer``, ``triangles``, ``preset``): one row per record, our figures in its places
     (``value`` is the swept value: count, size, resolution, or our vertex count)."""
     ok_rows = [r for r in _ok(rows) if r.get("thesis_experiment")
-               and r.get("method") == THESIS_METHOD]
+               and r.get("method") == _registry().SUBJECT]
     by_name = {e.name: e for e in THESIS_EXPERIMENTS}
     out = []
     for r in ok_rows:
@@ -869,7 +886,7 @@ def _thesis_table(exp: ThesisExperiment, rows: Sequence[Mapping], thesis: Sequen
                   ranks: Mapping[float, int]) -> dict | None:
     """Our rows of one experiment beside the thesis's, one block per scene and renderer."""
     mine = [r for r in rows if r.get("thesis_experiment") == exp.name
-            and r.get("method") == THESIS_METHOD]
+            and r.get("method") == _registry().SUBJECT]
     if not mine:
         return None
     blocks = []
@@ -1168,7 +1185,7 @@ def _thesis_plots(exp: ThesisExperiment, rows: Sequence[Mapping], thesis: Sequen
                   ranks: Mapping[float, int]) -> tuple[list[Plot], list[str]]:
     """The experiment's thesis figure redrawn, one per scene and renderer with real timings."""
     mine = [r for r in rows if r["thesis_experiment"] == exp.name
-            and r["method"] == THESIS_METHOD]
+            and r["method"] == _registry().SUBJECT]
     if exp.figure is None or not mine:
         return [], []
     timed = [r for r in mine if timings_meaningful(r)]

@@ -513,7 +513,8 @@ def expand_points(grid: Grid, scene_paths: Sequence[str | os.PathLike], *, quick
     base = (*protocol, *(_override(p, v) for p, v in grid.fixed), *overrides)
     points = []
     for scene in scene_paths:
-        scene = os.fspath(scene)
+        # absolute: a Dask worker started in another folder must find it too (not in the id)
+        scene = os.path.abspath(os.fspath(scene))
         for method in grid.methods:
             for prod in (p for p in grid.products if p.method == method):
                 for own in prod.combinations():
@@ -569,7 +570,8 @@ def _fallback_id(scene_path: str, method: str, overrides: Sequence[str]) -> str:
 
 
 def prepare_points(grid: Grid, points: list[PlannedPoint], *, quick: bool = False,
-                   overrides: Sequence[str] = (), progress: bool = False) -> list[PlannedPoint]:
+                   overrides: Sequence[str] = (), progress: bool = False,
+                   soft_rays: int = 16) -> list[PlannedPoint]:
     """Validate every point (no GL), in place; return them with duplicates (equal record ids)
     merged. A file mistake raises ConfigError naming the grid or the scene; a refused value
     sets the point's ``error`` and its fallback ``record_id``."""
@@ -583,7 +585,7 @@ def prepare_points(grid: Grid, points: list[PlannedPoint], *, quick: bool = Fals
     # The scene with [fixed] and --set only: a mistake there is no point's fault.
     for scene, method in dict.fromkeys((p.scene_path, p.method) for p in points):
         try:
-            pts.prepare_point(scene, method, base)
+            pts.prepare_point(scene, method, base, soft_rays=soft_rays)
         except CvctsError as exc:
             path = _key_path(exc.key)
             if path in grid.swept_paths(method) and not _structural(exc):
@@ -599,7 +601,8 @@ def prepare_points(grid: Grid, points: list[PlannedPoint], *, quick: bool = Fals
             raise
     for point in tqdm(points, desc="validate", unit="point", disable=not progress, leave=False):
         try:
-            point.spec = pts.prepare_point(point.scene_path, point.method, point.overrides)
+            point.spec = pts.prepare_point(point.scene_path, point.method, point.overrides,
+                                           soft_rays=soft_rays)
             point.record_id = point.spec.record_id
         except CvctsError as exc:
             if _structural(exc):
@@ -789,7 +792,8 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
     summary = SweepSummary(records=records_path, csv=csv_path, dry_run=dry_run)
 
     planned = expand_points(grid, scene_paths, quick=quick, overrides=overrides)
-    planned = prepare_points(grid, planned, quick=quick, overrides=overrides, progress=progress)
+    planned = prepare_points(grid, planned, quick=quick, overrides=overrides, progress=progress,
+                             soft_rays=soft_rays)
     _choose_images(planned, images)
     summary.points = len(planned)
 

@@ -47,7 +47,7 @@ def _switch(name: str):
     return tuple(s for s in text.split(",") if s)
 
 
-def prepare_point(scene_path, method, overrides=()) -> PointSpec:
+def prepare_point(scene_path, method, overrides=(), *, soft_rays=16) -> PointSpec:
     from cvcts_eval.config import as_dict, load_scene_config
     from cvcts_eval.records import point_key
 

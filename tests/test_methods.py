@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from cvcts_eval import methods
@@ -175,7 +176,7 @@ def test_run_point_joins_time_and_error_in_one_row(ctx, tmp_path):
 
     overrides = ("render.width=48", "render.height=48", "cvcts.cascade_resolution=32",
                  "timing.frames=2", "timing.warmup=0", "timing.repeats=1")
-    spec = prepare_point(DRAGON, "cvcts", overrides)
+    spec = prepare_point(DRAGON, "cvcts", overrides, soft_rays=0)
     row = run_point(spec, soft_rays=0, images_dir=tmp_path / "img", extras={"grid": "g"})
     assert row["record_id"] == spec.record_id and row["status"] == "ok" and row["grid"] == "g"
     assert 0 < row["metric.iou"] <= 1 and row["frames_timed"] == 2
@@ -186,6 +187,60 @@ def test_run_point_joins_time_and_error_in_one_row(ctx, tmp_path):
         "diff_cvcts.png", "diff_legend.png", "cascade_samples.png", "ray_distance.png"}
     json.dumps(row)
     # another setting is another point; the same setting is the same point
-    assert prepare_point(DRAGON, "cvcts", overrides).record_id == spec.record_id
-    other = prepare_point(DRAGON, "cvcts", overrides[:2] + ("cvcts.cascade_resolution=64",))
+    assert prepare_point(DRAGON, "cvcts", overrides, soft_rays=0).record_id == spec.record_id
+    other = prepare_point(DRAGON, "cvcts", overrides[:2] + ("cvcts.cascade_resolution=64",),
+                          soft_rays=0)
     assert other.record_id != spec.record_id
+    # the reference it is scored against is part of the point: more soft rays, another point
+    assert prepare_point(DRAGON, "cvcts", overrides, soft_rays=4).record_id != spec.record_id
+    with pytest.raises(RuntimeError, match="record id changed"):   # and a mismatch is caught
+        run_point(spec, soft_rays=4)
+
+
+def test_a_csm_point_does_not_depend_on_cvcts_settings_except_its_reference(ctx):
+    """CSM's shadow distance and the evaluation band are the scene's, not CVCTS's: sweeping
+    CVCTS settings must not change (or re-identify) a CSM point; the soft reference's cone
+    (cvcts.cone_aperture_deg) does re-identify it, since the CSM record's mae_soft uses it."""
+    from cvcts_eval.compare import compare_scene
+    from cvcts_eval.points import prepare_point
+    from cvcts_eval.scene import load_scene
+
+    base = ["render.width=64", "render.height=64", "csm.resolution=512", "timing.frames=1",
+            "timing.warmup=0"]
+    moved = base + ["cvcts.cascade_size=64", "cvcts.cascade_count=2"]
+    a, b = (prepare_point(ROOT / "scenes" / "box_plane.toml", "csm", o, soft_rays=0)
+            for o in (base, moved))
+    assert a.record_id == b.record_id
+    ma, mb = (compare_scene(load_scene(ROOT / "scenes" / "box_plane.toml", o), soft_rays=0,
+                            methods=["csm"]).metrics["csm"] for o in (base, moved))
+    for key in ("mismatch", "iou", "mismatch_away_from_edges", "edge_band_world"):
+        assert ma[key] == mb[key], key
+    c = prepare_point(ROOT / "scenes" / "box_plane.toml", "csm",
+                      base + ["cvcts.cone_aperture_deg=6"], soft_rays=0)
+    assert c.record_id != a.record_id
+
+
+def test_methods_in_one_frame_give_what_each_gives_alone(ctx):
+    """No GL state leaks between methods sharing a frame: every shadow buffer equals the one the
+    method renders in frames of its own, in either order."""
+    from cvcts_eval.gl.frame import FrameRenderer
+
+    sc = scene(objects=[{"primitive": "plane", "size": [20.0, 20.0]},
+                        {"primitive": "box", "extents": [2.0, 1.0, 2.0], "translate": [0, 2, 0]}],
+               cvcts={"cascade_size": 32.0, "voxelization": "conservative"})
+
+    def shadows(names):
+        r = FrameRenderer(sc, names, ctx)
+        try:
+            r.frame()
+            return {n: (r.read(n)["shadow"], r.read(n)["image"]) for n in names}
+        finally:
+            r.release()
+
+    alone = {**shadows(("cvcts",)), **shadows(("csm",))}
+    for order in (("cvcts", "csm"), ("csm", "cvcts")):
+        together = shadows(order)
+        for name in order:
+            np.testing.assert_array_equal(together[name][0], alone[name][0])
+            np.testing.assert_array_equal(together[name][1], alone[name][1])
+    assert np.nanmax(alone["cvcts"][0]) > 0.5 and np.nanmax(alone["csm"][0]) > 0.5

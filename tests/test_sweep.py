@@ -751,7 +751,7 @@ def test_dask_missing_is_one_line(tmp_path, scene, fake, monkeypatch):
 
 SHIPPED_POINTS = {"thesis-count": 3, "thesis-defaults": 1, "thesis-size": 5,
                   "thesis-resolution": 4, "thesis-vertices": 9, "thesis-texture-size": 4,
-                  "cvcts-vs-csm": 37, "quick": 5}
+                  "cvcts-vs-csm": 37, "quick": 6}
 
 
 def _memory_mb(cfg, method) -> float:

@@ -27,11 +27,10 @@ _MAP_UNIT0 = len(GBUFFER_UNITS)
 
 
 def csm_applies(scene) -> tuple[bool, str]:
-    """Whether the baseline applies to the scene's light, and why not."""
-    if scene.config.light.type != "directional":
-        return False, ("cascaded shadow maps cover directional lights only; this scene has a "
-                       f"{scene.config.light.type} light")
-    return True, ""
+    """Whether the baseline applies to the scene's light, and why not (see the method module)."""
+    from ..methods.csm import applies
+
+    return applies(scene)
 
 
 @dataclass(frozen=True)
@@ -69,7 +68,7 @@ class CsmMethod:
                               f"GL_MAX_TEXTURE_SIZE {self.info['max_texture_size']}")
         self.settings = CsmSettings(
             c.cascade_count, c.resolution, c.split_lambda,
-            c.max_distance if c.max_distance is not None else cfg.cvcts.resolved_max_distance(),
+            c.resolved_max_distance(),
             c.stable, c.depth_bias_texels, c.slope_bias_texels, c.normal_offset_texels, c.filter,
             c.blend_band)
         self.origin = np.asarray(origin, np.float64)
@@ -197,7 +196,7 @@ class CsmMethod:
 
     def memory(self) -> dict:
         st = self.settings
-        per = st.resolution ** 2 * 4   # DEPTH_COMPONENT32F
+        per = st.resolution ** 2 * 4   # 4 bytes a texel (see texture_format)
         return {"map_bytes": per, "cascades": st.cascade_count,
                 "total_bytes_theoretical": per * st.cascade_count,
                 # moderngl's depth textures are GL_DEPTH_COMPONENT24, padded to 4 bytes a texel

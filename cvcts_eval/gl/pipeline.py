@@ -104,7 +104,8 @@ class CvctsMethod:
                 "driver_reported_bytes": self.measured_cascade_bytes}
 
     def record_extras(self) -> dict:
-        return {"cvcts.objects_culled_per_cascade": list(self.voxelize.culled)}
+        # a measurement, not a setting: no section prefix
+        return {"objects_culled_per_cascade": list(self.voxelize.culled)}
 
     def writers(self, buffers: dict) -> dict:
         """``cascade_samples.png`` (thesis Figure 5.1) and ``ray_distance.png`` (Figure 5.2)."""

@@ -13,7 +13,10 @@ A method module defines:
 - ``applies(scene) -> (bool, reason)``: whether it can render the scene at all (no GL);
 - ``theoretical_memory_bytes(config) -> int``: what its textures need, before allocating (no GL);
 - ``Method``: the class implementing :class:`ShadowMethod`, built by the frame renderer
-  (:class:`cvcts_eval.gl.frame.FrameRenderer`); its module imports moderngl only inside methods.
+  (:class:`cvcts_eval.gl.frame.FrameRenderer`); its module imports moderngl only inside methods;
+- optionally ``DEFAULT_POINT`` (the settings, by key, that make a point "the default" in the
+  report's findings) and ``SCALING`` (``(key, power, description)``: the setting whose size a
+  pass's time is fitted against, e.g. cascade_resolution to the 3rd power).
 """
 
 from __future__ import annotations
@@ -22,14 +25,18 @@ import importlib
 from types import ModuleType
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
-__all__ = ["REGISTRY", "ShadowMethod", "method_names", "method_module", "method_class",
-           "method_section", "method_label", "applies"]
+__all__ = ["REGISTRY", "SUBJECT", "BASELINE", "ShadowMethod", "method_names", "method_module",
+           "method_class", "method_section", "method_label", "applies", "default_point", "scaling"]
 
 #: name -> module. One line per method; the order is the order of tables and plots.
 REGISTRY: dict[str, str] = {
     "cvcts": "cvcts_eval.methods.cvcts",
     "csm": "cvcts_eval.methods.csm",
 }
+#: The method under test (the thesis's) and the baseline it is held against, for the report's
+#: findings ("the cheapest CVCTS point that matches CSM's default").
+SUBJECT = "cvcts"
+BASELINE = "csm"
 
 
 @runtime_checkable
@@ -100,3 +107,16 @@ def method_label(name: str) -> str:
 
 def applies(name: str, scene) -> tuple[bool, str]:
     return method_module(name).applies(scene)
+
+
+def default_point(name: str) -> dict:
+    """``{"<section>.<key>": value}`` of method ``name``'s default point ({} if it has none)."""
+    module = method_module(name)
+    return {f"{module.SECTION}.{k}": v for k, v in getattr(module, "DEFAULT_POINT", {}).items()}
+
+
+def scaling(name: str) -> tuple[str, int, str] | None:
+    """``("<section>.<key>", power, description)`` or None (see the module notes)."""
+    module = method_module(name)
+    found = getattr(module, "SCALING", None)
+    return None if found is None else (f"{module.SECTION}.{found[0]}", found[1], found[2])

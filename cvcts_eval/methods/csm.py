@@ -8,20 +8,40 @@ G-buffer); cascade fitting is :mod:`cvcts_eval.csm_math`.
 from __future__ import annotations
 
 from ..config import CsmConfig, parse_csm_settings
-from ..gl.csm import CsmMethod as Method, csm_applies
 
 __all__ = ["NAME", "LABEL", "SECTION", "Method", "parse_settings", "applies",
-           "theoretical_memory_bytes", "DEFAULTS"]
+           "theoretical_memory_bytes", "DEFAULTS", "DEFAULT_POINT", "SCALING"]
 
 NAME = "csm"
 LABEL = "CSM"
 SECTION = "csm"
 parse_settings = parse_csm_settings
 DEFAULTS = CsmConfig()
-applies = csm_applies
+#: What makes a point the default one in the report's findings.
+DEFAULT_POINT = {k: getattr(DEFAULTS, k) for k in ("resolution", "cascade_count", "filter")}
+#: A depth pass writes resolution^2 texels a cascade.
+SCALING = ("resolution", 2, "resolution² (texels per shadow map)")
+
+
+def applies(scene) -> tuple[bool, str]:
+    """Shadow maps cover directional lights only."""
+    if scene.config.light.type != "directional":
+        return False, ("cascaded shadow maps cover directional lights only; this scene has a "
+                       f"{scene.config.light.type} light")
+    return True, ""
 
 
 def theoretical_memory_bytes(config) -> int:
     """4 bytes per depth texel (GL_DEPTH_COMPONENT24 padded), resolution^2 per cascade."""
     c = config.csm
     return 4 * c.resolution ** 2 * c.cascade_count
+
+
+def __getattr__(name: str):
+    # ``Method`` is the GL class, imported on first use: reading a method's settings, memory or
+    # defaults (config, sweeps, the report) loads no GL code
+    if name == "Method":
+        from ..gl.csm import CsmMethod
+
+        return CsmMethod
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -9,10 +9,9 @@ from __future__ import annotations
 
 from ..cascades import total_memory_bytes
 from ..config import CvctsConfig, parse_cvcts_settings
-from ..gl.pipeline import CvctsMethod as Method
 
 __all__ = ["NAME", "LABEL", "SECTION", "Method", "parse_settings", "applies",
-           "theoretical_memory_bytes", "DEFAULTS"]
+           "theoretical_memory_bytes", "DEFAULTS", "DEFAULT_POINT", "SCALING"]
 
 NAME = "cvcts"
 LABEL = "CVCTS"
@@ -20,6 +19,11 @@ SECTION = "cvcts"
 parse_settings = parse_cvcts_settings
 #: The settings a section with no keys resolves to (the thesis's main setting, Table 4.2).
 DEFAULTS = CvctsConfig()
+#: What makes a point the default one in the report's findings.
+DEFAULT_POINT = {k: getattr(DEFAULTS, k) for k in ("cascade_count", "cascade_size",
+                                                   "cascade_resolution", "voxelization")}
+#: Voxelization writes resolution^3 texels a cascade: its time is fitted against that.
+SCALING = ("cascade_resolution", 3, "cascade_resolution³ (voxels per cascade)")
 
 
 def applies(scene) -> tuple[bool, str]:
@@ -31,3 +35,13 @@ def theoretical_memory_bytes(config) -> int:
     """resolution^3 x bytes per voxel x cascades, as the thesis counts (section 4)."""
     cv = config.cvcts
     return total_memory_bytes(cv.cascade_count, cv.cascade_resolution, cv.bytes_per_voxel)
+
+
+def __getattr__(name: str):
+    # ``Method`` is the GL class, imported on first use: reading a method's settings, memory or
+    # defaults (config, sweeps, the report) loads no GL code
+    if name == "Method":
+        from ..gl.pipeline import CvctsMethod
+
+        return CvctsMethod
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

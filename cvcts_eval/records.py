@@ -25,9 +25,14 @@ Column names (units in the names):
   G-buffer, ``deferred_rendering_ms``, each pass, ``total_draw_cpu_ms``): ``F_mean``, ``F_median``,
   ``F_p95``, ``F_std`` over all timed frames of all repeats;
 - error: every scalar of :func:`cvcts_eval.metrics.shadow_metrics` as ``metric.<name>``
-  (``metric.iou``, ``metric.mismatch`` ... fractions of the evaluated pixels), plus the reference's
-  ``reference.rays`` and ``reference.gbuffer_agree_fraction``;
-- extras: ``grid``, ``preset``, ``point`` (a sweep's grid name, preset and overrides).
+  (``metric.iou``, ``metric.mismatch`` ... fractions of the evaluated pixels), and the reference:
+  ``reference.rays``, ``reference.gbuffer_agree_fraction`` and what the scores depend on beyond
+  the method's settings (``reference.soft_rays_per_pixel``, ``reference.soft_aperture_deg``,
+  ``reference.evaluation_voxel_world``: part of the record id);
+- extras: ``frame_methods`` (the methods whose passes shared the frames: their CPU time
+  ``total_draw_cpu_ms`` is the whole frame's), a method's own measurements
+  (``objects_culled_per_cascade``), and a sweep's ``grid``, ``preset``, ``point`` (the point's
+  own overrides, ``path=value`` separated by spaces), ``thesis_experiment`` and ``images_dir``.
 """
 
 from __future__ import annotations

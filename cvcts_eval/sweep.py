@@ -24,8 +24,8 @@ the union of their products. A vector setting is swept with a list of lists
 (``"light.direction" = [[0, 1, 0], [1, 1, 0]]``).
 
 Overrides are applied in this order: the timing protocol (``thesis``: 110 frames of which the
-first 10 are dropped, 3 repetitions; ``quick``, or ``--quick``: 3 frames, 1 dropped, 1
-repetition; ``scene``: none, the scene's own ``[timing]``), then ``[fixed]``, then ``--set``, then
+first 10 are dropped, 3 repetitions; ``quick``, or ``--quick``: 2 frames timed after 1
+dropped, 1 repetition; ``scene``: none, the scene's own ``[timing]``), then ``[fixed]``, then ``--set``, then
 the point's own values (a preset may override [fixed]; ``--set`` may not fix a swept key).
 
 Rules a rerun relies on:

@@ -1004,6 +1004,11 @@ def _accuracy_plot(group: SceneGroup, series: Sequence[Series], cost: Cost, name
         if cost.log:
             ax.set_xscale("log")
             _plain_log_ticks(ax.xaxis)
+        if quality.percent:
+            # errors span 0.01% to tens of % (a start bias that self-shadows): linear below 0.1%,
+            # logarithmic above, so one outlier does not flatten every other point
+            ax.set_yscale("symlog", linthresh=0.1, linscale=0.5)
+            ax.set_ylim(bottom=0)
         ax.set_xlabel(f"{cost.label} ({cost.unit})")
         ax.set_ylabel(quality.axis)
         ax.set_title(f"{quality.label} against {cost.label.split(' (')[0]}", fontsize=10)

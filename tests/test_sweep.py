@@ -725,6 +725,30 @@ def test_dask_executor_on_a_local_cluster(tmp_path, scene, fake, monkeypatch):
     assert fake.RUN == []   # nothing ran in this process
 
 
+@pytest.mark.slow
+@pytest.mark.gl
+def test_dask_workers_render_real_points_with_their_own_gl_context(tmp_path):
+    """No fake: two worker processes, each making its own GL context on first use, render and
+    score real points; the driver writes the records, each once, equal to a local run's ids."""
+    distributed = pytest.importorskip("distributed", reason="install cvcts_eval[distributed]")
+    grid = tmp_path / "g.toml"
+    grid.write_text('name = "tiny"\nprotocol = "quick"\n[cvcts]\ncascade_resolution = [16, 32]\n'
+                    '[csm]\nresolution = [512]\n[fixed]\n"render.width" = 32\n'
+                    '"render.height" = 32\n')
+    out, local = tmp_path / "out", tmp_path / "local"
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        summary = sweep.run_sweep([DRAGON], grid, out, executor="dask", soft_rays=0,
+                                  scheduler=cluster.scheduler_address, images="none")
+    assert (summary.done, summary.failed) == (3, 0)
+    rows = lines_of(out / "records.jsonl")
+    assert len(rows) == 3 and {r["status"] for r in rows} == {"ok"}
+    assert all(0 <= r["metric.iou"] <= 1 and r["frames_timed"] == 2 for r in rows)
+    sweep.run_sweep([DRAGON], grid, local, soft_rays=0, images="none")
+    assert sorted(r["record_id"] for r in rows) == sorted(
+        r["record_id"] for r in lines_of(local / "records.jsonl"))
+
+
 def test_dask_workers_must_have_one_thread(tmp_path, scene, fake):
     distributed = pytest.importorskip("distributed", reason="install cvcts_eval[distributed]")
     out = tmp_path / "out"

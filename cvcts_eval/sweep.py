@@ -50,7 +50,6 @@ from __future__ import annotations
 import hashlib
 import importlib.resources
 import itertools
-import json
 import math
 import os
 import re

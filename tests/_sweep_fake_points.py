@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 SLEEP = 0.0
@@ -26,13 +25,7 @@ FAIL_ONCE_DIR: str | None = None
 RUN: list[str] = []
 
 
-@dataclass(frozen=True)
-class PointSpec:
-    scene_path: str
-    method: str
-    overrides: tuple[str, ...]
-    record_id: str
-    scene_name: str
+from cvcts_eval.points import PointSpec  # the real one: only prepare/run are faked
 
 
 def _switch(name: str):

@@ -16,8 +16,8 @@ import numpy as np
 from ..config import CSM_FILTERS
 from ..csm_math import fit_cascades
 from ..errors import ConfigError
-from .context import check_error, get_context, gl_info, park
-from .frame import FrameRenderer
+from .context import check_error, gl_info, park
+from .frame import SingleMethodRenderer
 from .gbuffer import BACKGROUND, GBUFFER_UNITS
 from .program import load_compute, load_program, set_uniforms
 
@@ -224,24 +224,13 @@ class CsmMethod:
             setattr(self, name, None)
 
 
-class CsmRenderer(FrameRenderer):
-    """A frame of the shared G-buffer and CSM alone (what tests use)."""
+class CsmRenderer(SingleMethodRenderer):
+    """The shared G-buffer and CSM alone (what tests use)."""
+
+    METHOD = "csm"
 
     def __init__(self, scene, ctx=None, origin=None):
-        super().__init__(scene, ("csm",), ctx, origin=origin)
-        self.method = self.methods["csm"]
-        self.cascades = None
-
-    def frame(self, camera_position=None) -> dict:
-        record = super().frame(camera_position)
-        self.cascades = self.method.cascades
-        return self.method_figures(record, "csm")
+        super().__init__(scene, ctx, origin=origin)
 
     def fit(self):
         return self.method.fit()
-
-    def read_outputs(self) -> dict[str, np.ndarray]:
-        return self.read("csm")
-
-    def memory(self) -> dict:
-        return self.method.memory()

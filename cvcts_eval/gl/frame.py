@@ -21,7 +21,7 @@ from .gbuffer import GBufferPass, GBufferSettings
 from .geometry import SceneBuffers
 from .timing import PassTimer
 
-__all__ = ["FrameRenderer", "GBUFFER_PASS"]
+__all__ = ["FrameRenderer", "SingleMethodRenderer", "GBUFFER_PASS"]
 
 #: The shared G-buffer pass's name in the timings (the thesis's "Deferred Rendering").
 GBUFFER_PASS = "deferred_rendering"
@@ -141,6 +141,30 @@ class FrameRenderer:
                 part.release()
         self.methods = {}
         self.gbuffer = self.timer = self.buffers = None
+
+
+class SingleMethodRenderer(FrameRenderer):
+    """Frames of the shared G-buffer and one method (``METHOD``), that method's figures from
+    :meth:`frame` and its views at hand: what tests and stability experiments use."""
+
+    METHOD: str = ""
+
+    def __init__(self, scene, ctx=None, *, origin=None, **options):
+        super().__init__(scene, (self.METHOD,), ctx, origin=origin,
+                         options={self.METHOD: options})
+        self.method = self.methods[self.METHOD]
+        self.cascades = None
+
+    def frame(self, camera_position=None) -> dict:
+        record = super().frame(camera_position)
+        self.cascades = self.method.cascades
+        return self.method_figures(record, self.METHOD)
+
+    def read_outputs(self) -> dict[str, np.ndarray]:
+        return self.read(self.METHOD)
+
+    def memory(self) -> dict:
+        return self.method.memory()
 
 
 def method_figures(frame: dict, name: str, passes: Sequence[str]) -> dict:

@@ -14,7 +14,7 @@ from ..cascades import build_cascades, cascade_memory_bytes
 from ..config import check_against_gl
 from .cone_trace import ConeTracePass, ConeTraceSettings
 from .context import check_error, gl_info, park
-from .frame import FrameRenderer
+from .frame import SingleMethodRenderer
 from .raw import available_video_memory_kib
 from .voxelize import VoxelizePass, VoxelizeSettings
 
@@ -126,29 +126,16 @@ class CvctsMethod:
         self.voxelize = self.cone_trace = None
 
 
-class CvctsRenderer(FrameRenderer):
-    """A frame of the shared G-buffer and CVCTS alone, with the method's views at hand
-    (``voxels``, ``cascades``, ``memory``): what tests and stability experiments use."""
+class CvctsRenderer(SingleMethodRenderer):
+    """The shared G-buffer and CVCTS alone, with its cascades and voxels at hand."""
+
+    METHOD = "cvcts"
 
     def __init__(self, scene, ctx=None, *, cull_objects: bool = True, origin=None):
-        super().__init__(scene, ("cvcts",), ctx, origin=origin,
-                         options={"cvcts": {"cull_objects": cull_objects}})
-        self.method = self.methods["cvcts"]
-        self.cascades = None
-
-    def frame(self, camera_position=None) -> dict:
-        record = super().frame(camera_position)
-        self.cascades = self.method.cascades
-        return self.method_figures(record, "cvcts")
+        super().__init__(scene, ctx, origin=origin, cull_objects=cull_objects)
 
     def cascades_for(self, camera_position=None):
         return self.method.cascades_for(camera_position)
 
     def voxels(self, index: int) -> np.ndarray:
         return self.method.voxels(index)
-
-    def read_outputs(self) -> dict[str, np.ndarray]:
-        return self.read("cvcts")
-
-    def memory(self) -> dict:
-        return self.method.memory()

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from ..config import CsmConfig, parse_csm_settings
 
-__all__ = ["NAME", "LABEL", "SECTION", "Method", "parse_settings", "applies",
+__all__ = ["NAME", "LABEL", "SECTION", "parse_settings", "applies",
            "theoretical_memory_bytes", "DEFAULTS", "DEFAULT_POINT", "SCALING"]
 
 NAME = "csm"

@@ -10,7 +10,7 @@ from __future__ import annotations
 from ..cascades import total_memory_bytes
 from ..config import CvctsConfig, parse_cvcts_settings
 
-__all__ = ["NAME", "LABEL", "SECTION", "Method", "parse_settings", "applies",
+__all__ = ["NAME", "LABEL", "SECTION", "parse_settings", "applies",
            "theoretical_memory_bytes", "DEFAULTS", "DEFAULT_POINT", "SCALING"]
 
 NAME = "cvcts"

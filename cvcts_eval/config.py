@@ -152,9 +152,10 @@ class CvctsConfig:
     cone_trace_shader: str = "compute"
     #: Refuse settings whose cascade textures would exceed this many MB (checked before allocation).
     memory_budget_mb: float = 4096.0
-    #: How the cascades are cleared each frame: "glclear" (glClearTexImage, the thesis's way, and
-    #: the one measured on an H100) or "compute" (image stores; see shaders/clear_voxels_comp.glsl).
-    clear: str = "glclear"
+    #: How the cascades are cleared each frame: "compute" (image stores, the default; see
+    #: shaders/clear_voxels_comp.glsl) or "glclear" (glClearTexImage, the thesis's way: 26 ms
+    #: against 1.7 ms for 3 x 512^3 R8 on an H100, voxelization included).
+    clear: str = "compute"
 
     @property
     def bytes_per_voxel(self) -> int:
@@ -498,7 +499,7 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
     snap = r.boolean("snap", True)
     shader = r.string("cone_trace_shader", "compute", choices=("compute", "fragment"))
     budget = r.number("memory_budget_mb", 4096.0, positive=True)
-    clear = r.string("clear", "glclear", choices=("glclear", "compute"))
+    clear = r.string("clear", "compute", choices=("compute", "glclear"))
     total_mb = total_memory_bytes(count, resolution, VOXEL_FORMATS[fmt]) / 2**20
     if total_mb > budget:
         reason = (f"{count} cascades of {resolution}^3 {fmt} need {total_mb:g} MB, over "

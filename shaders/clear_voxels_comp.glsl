@@ -1,9 +1,8 @@
 #version 450 core
 // Clear one cascade's 3D texture with image stores, one invocation per voxel ([cvcts] clear =
-// "compute"). The thesis used glClearTexImage (the default here): on an H100 the voxelization
-// pass, clears included, took 26.2 ms at 3 x 512^3 R8 and scaled with the texture bytes (3.8 ms
-// at 256^3), about 15 GB/s, as if the zeros crossed PCIe. This path writes them on the GPU; it
-// has not been timed on a GPU yet.
+// "compute", the default). The thesis used glClearTexImage ("glclear"): on an H100 the
+// voxelization pass, clears included, took 26.16 ms with it at 3 x 512^3 R8, about 15 GB/s, as if
+// the zeros crossed PCIe; with this clear it took 1.66 ms (issue 8's measurement).
 #ifdef COMPUTE_SHADER
 layout(local_size_x = 8, local_size_y = 8, local_size_z = 4) in;
 layout(r8, binding = 0) writeonly uniform image3D voxels;

@@ -1,8 +1,9 @@
 """Voxelization of every cascade (thesis 3.1, 3.4). Shaders: ``shaders/voxelize.glsl``.
 
 Reads: the scene buffers and the frame's cascades (from :mod:`cvcts_eval.cascades`). Writes: one
-3D occupancy texture per cascade (GL_R8: 0 empty, 1 occupied), cleared every frame with
-glClearTexImage as the thesis does, then filled with image stores. The orthographic projection of
+3D occupancy texture per cascade (GL_R8: 0 empty, 1 occupied), cleared every frame by a compute
+pass of image stores (or glClearTexImage, as the thesis did: ``[cvcts] clear``), then filled
+with image stores. The orthographic projection of
 the cascade box and the choice of the dominant axis happen in the geometry shader; the cascade's
 box minimum relative to the render origin is computed in float64 on the CPU.
 """
@@ -33,8 +34,8 @@ class VoxelizeSettings:
     #: Draw only the objects whose bounds touch the cascade box (thesis future work: "skip
     #: models outside a cascade"); the geometry shader also drops triangles outside it.
     cull_objects: bool = True
-    #: "glclear" (glClearTexImage) or "compute" (image stores).
-    clear: str = "glclear"
+    #: "compute" (image stores) or "glclear" (glClearTexImage, the thesis's).
+    clear: str = "compute"
 
 
 class VoxelizePass:

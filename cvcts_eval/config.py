@@ -156,6 +156,11 @@ class CvctsConfig:
     #: shaders/clear_voxels_comp.glsl) or "glclear" (glClearTexImage, the thesis's way: 26 ms
     #: against 1.7 ms for 3 x 512^3 R8 on an H100, voxelization included).
     clear: str = "compute"
+    #: Work skips (each on by default, each bit-identical in what the metrics and images see;
+    #: tests/test_skips.py): draw into a cascade only the objects whose bounds touch its box ...
+    cull_objects: bool = True
+    #: ... and trace no cone from a pixel that faces away from the light.
+    skip_unlit: bool = True
 
     @property
     def bytes_per_voxel(self) -> int:
@@ -500,6 +505,8 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
     shader = r.string("cone_trace_shader", "compute", choices=("compute", "fragment"))
     budget = r.number("memory_budget_mb", 4096.0, positive=True)
     clear = r.string("clear", "compute", choices=("compute", "glclear"))
+    cull_objects = r.boolean("cull_objects", True)
+    skip_unlit = r.boolean("skip_unlit", True)
     total_mb = total_memory_bytes(count, resolution, VOXEL_FORMATS[fmt]) / 2**20
     if total_mb > budget:
         reason = (f"{count} cascades of {resolution}^3 {fmt} need {total_mb:g} MB, over "
@@ -509,8 +516,12 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
             raise ConfigError("--set", r.key("cascade_resolution"), reason)
         raise r.fail("cascade_resolution", reason)
     r.finish()
-    return CvctsConfig(count, size, resolution, aperture, max_distance, step, bias, gain, variant,
-                       samples, fmt, snap, shader, budget, clear)
+    return CvctsConfig(
+        cascade_count=count, cascade_size=size, cascade_resolution=resolution,
+        cone_aperture_deg=aperture, max_distance=max_distance, step_factor=step,
+        start_bias_voxels=bias, occlusion_gain=gain, voxelization=variant, msaa_samples=samples,
+        voxel_format=fmt, snap=snap, cone_trace_shader=shader, memory_budget_mb=budget,
+        clear=clear, cull_objects=cull_objects, skip_unlit=skip_unlit)
 
 
 def parse_csm_settings(r: _Reader) -> CsmConfig:

@@ -20,7 +20,7 @@ void main() {
         imageStore(out_ray, pixel, vec4(0.0, -1.0, 0.0, 0.0));
         return;
     }
-    ConeResult r = trace_shadow_cone(position, normal);
+    ConeResult r = shadow_at(position, normal);
     imageStore(out_shadow, pixel, vec4(r.occlusion));
     imageStore(out_image, pixel, vec4(shade_point(albedo, position, normal, r.occlusion), 1.0));
     imageStore(out_samples, pixel, r.samples);

@@ -25,7 +25,7 @@ void main() {
         out_ray = vec2(0.0, -1.0);
         return;
     }
-    ConeResult r = trace_shadow_cone(position, normal);
+    ConeResult r = shadow_at(position, normal);
     out_shadow = r.occlusion;
     out_image = vec4(shade_point(albedo, position, normal, r.occlusion), 1.0);
     out_samples = r.samples;

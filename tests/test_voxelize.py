@@ -161,20 +161,21 @@ def test_translating_scene_and_camera_by_1e5_changes_no_voxel(ctx):
 
 
 def test_objects_outside_a_cascade_are_skipped_but_change_nothing(ctx):
-    sc = scene(objects=[{"primitive": "box", "extents": [1.0, 1.0, 1.0]},
-                        {"primitive": "sphere", "radius": 1.0, "translate": [40.0, 0.0, 0.0]}],
-               cvcts={"cascade_count": 2, "cascade_size": 16.0, "cascade_resolution": 32,
-                      "voxelization": "conservative"},
-               camera={"position": [0.0, 3.0, 5.0]})
     results = {}
     for cull in (True, False):
-        renderer = CvctsRenderer(sc, ctx, cull_objects=cull)
+        sc = scene(objects=[{"primitive": "box", "extents": [1.0, 1.0, 1.0]},
+                            {"primitive": "sphere", "radius": 1.0, "translate": [40.0, 0.0, 0.0]}],
+                   cvcts={"cascade_count": 2, "cascade_size": 16.0, "cascade_resolution": 32,
+                          "voxelization": "conservative", "cull_objects": cull},
+                   camera={"position": [0.0, 3.0, 5.0]})
+        renderer = CvctsRenderer(sc, ctx)
         try:
             renderer.frame()
             results[cull] = ([renderer.voxels(i) for i in range(2)], list(renderer.method.voxelize.culled))
         finally:
             renderer.release()
     assert results[True][1] == [1, 1]   # the far sphere lies outside both cascades
+    assert results[False][1] == [0, 0]  # the twin: culling off draws it into both
     for a, b in zip(results[True][0], results[False][0]):
         assert np.array_equal(a, b)
 

@@ -34,6 +34,8 @@ class ConeTraceSettings:
     start_bias_voxels: float = 2.0
     occlusion_gain: float = 1.0
     shader: str = "compute"
+    #: No cone from pixels facing away from the light (see ``shadow_at`` in the shader).
+    skip_unlit: bool = True
 
 
 class ConeTracePass:
@@ -67,6 +69,7 @@ class ConeTracePass:
                      max_distance=settings.max_distance, step_factor=settings.step_factor,
                      start_bias=settings.start_bias_voxels,
                      occlusion_gain=settings.occlusion_gain, background=BACKGROUND,
+                     skip_unlit=int(settings.skip_unlit),
                      **GBUFFER_UNITS,
                      **{f"cascade{i}": _CASCADE_UNIT0 + i for i in range(_MAX_CASCADES)})
 

@@ -27,14 +27,13 @@ class CvctsMethod:
     Parameters
     ----------
     ctx, scene, geometry, origin
-        As the frame renderer hands them (see :class:`cvcts_eval.methods.ShadowMethod`).
-    cull_objects : bool
-        Skip objects whose bounds miss a cascade's box when voxelizing it.
+        As the frame renderer hands them (see :class:`cvcts_eval.methods.ShadowMethod`). The
+        work skips are settings of the scene's ``[cvcts]`` section.
     """
 
     passes = ("voxelization", "cone_tracing")
 
-    def __init__(self, ctx, scene, geometry, origin, *, cull_objects: bool = True):
+    def __init__(self, ctx, scene, geometry, origin):
         self.ctx, self.scene, self.origin = ctx, scene, np.asarray(origin, np.float64)
         cfg, cv = scene.config, scene.config.cvcts
         self.info = gl_info(ctx)
@@ -44,7 +43,7 @@ class CvctsMethod:
             free_before = available_video_memory_kib(ctx)
             self.voxelize = VoxelizePass(ctx, geometry, VoxelizeSettings(
                 cv.cascade_resolution, cv.cascade_count, cv.voxelization, cv.msaa_samples,
-                cv.voxel_format, cull_objects, cv.clear))
+                cv.voxel_format, cv.cull_objects, cv.clear))
             ctx.finish()
             free_after = available_video_memory_kib(ctx)
             self.measured_cascade_bytes = (None if free_before is None or free_after is None
@@ -52,7 +51,7 @@ class CvctsMethod:
             w, h = cfg.render.width, cfg.render.height
             self.cone_trace = ConeTracePass(ctx, ConeTraceSettings(
                 w, h, cv.cone_aperture_deg, cv.resolved_max_distance(), cv.step_factor,
-                cv.start_bias_voxels, cv.occlusion_gain, cv.cone_trace_shader))
+                cv.start_bias_voxels, cv.occlusion_gain, cv.cone_trace_shader, cv.skip_unlit))
             check_error(ctx, "CVCTS allocation")
         except BaseException:
             self.release()
@@ -131,8 +130,8 @@ class CvctsRenderer(SingleMethodRenderer):
 
     METHOD = "cvcts"
 
-    def __init__(self, scene, ctx=None, *, cull_objects: bool = True, origin=None):
-        super().__init__(scene, ctx, origin=origin, cull_objects=cull_objects)
+    def __init__(self, scene, ctx=None, *, origin=None):
+        super().__init__(scene, ctx, origin=origin)
 
     def cascades_for(self, camera_position=None):
         return self.method.cascades_for(camera_position)

@@ -31,6 +31,7 @@ uniform float max_distance;
 uniform float step_factor;
 uniform float start_bias;        // in voxels of the cascade holding the surface point
 uniform float occlusion_gain;
+uniform int skip_unlit;          // 1: no cone where the surface faces away from the light
 
 // The lowest cascade whose box contains p (closed box), or -1.
 int select_cascade(vec3 p) {
@@ -96,8 +97,22 @@ ConeResult trace_shadow_cone(vec3 position, vec3 normal) {
     return r;
 }
 
+// Unit vector from a surface point toward this pass's light.
+vec3 light_direction_at(vec3 position) {
+    return light_is_point != 0 ? normalize(light_vector - position) : light_vector;
+}
+
+// The shadow of a surface point. With skip_unlit, a point facing away from the light (the
+// Lambert term of shade() is 0, so no occlusion can change its colour) takes no cone: occlusion
+// 1, no samples, distance 0, no cascade. Its shaded colour is bit-identical to a traced one's,
+// and the metrics never count such pixels (metrics.py: evaluated pixels face the light).
+ConeResult shadow_at(vec3 position, vec3 normal) {
+    if (skip_unlit != 0 && dot(normal, light_direction_at(position)) <= 0.0)
+        return ConeResult(1.0, vec4(0.0), 0.0, -1);
+    return trace_shadow_cone(position, normal);
+}
+
 // The shaded colour of a surface point with this pass's light.
 vec3 shade_point(vec3 albedo, vec3 position, vec3 normal, float occlusion) {
-    vec3 to_light = light_is_point != 0 ? normalize(light_vector - position) : light_vector;
-    return shade(albedo, normal, to_light, occlusion);
+    return shade(albedo, normal, light_direction_at(position), occlusion);
 }

@@ -62,6 +62,8 @@ LIGHT_TYPES = ("directional", "point")
 VOXELIZATION_VARIANTS = ("raster", "msaa", "conservative", "conservative_nv")
 #: Bytes per voxel of each supported 3D texture format.
 VOXEL_FORMATS = {"r8": 1}
+#: ``[timing] motion``: whether the scene's geometry counts as moved every frame.
+MOTIONS = ("dynamic", "static")
 
 
 # --------------------------------------------------------------------------------------------
@@ -159,8 +161,11 @@ class CvctsConfig:
     #: Work skips (each on by default, each bit-identical in what the metrics and images see;
     #: tests/test_skips.py): draw into a cascade only the objects whose bounds touch its box ...
     cull_objects: bool = True
-    #: ... and trace no cone from a pixel that faces away from the light.
+    #: ... trace no cone from a pixel that faces away from the light ...
     skip_unlit: bool = True
+    #: ... and keep a cascade's voxels from the last frame when neither its box nor the geometry
+    #: changed (never under ``[timing] motion = "dynamic"``).
+    reuse: bool = True
 
     @property
     def bytes_per_voxel(self) -> int:
@@ -202,6 +207,11 @@ class CsmConfig:
     filter: str = "pcf3"
     #: Fraction of each cascade's depth range blended into the next one (0: no blend band).
     blend_band: float = 0.0
+    #: Skips: draw into a cascade's map only the objects whose bounds touch its light box ...
+    cull_objects: bool = True
+    #: ... and keep the maps of the last frame when neither their light boxes nor the geometry
+    #: changed (never under ``[timing] motion = "dynamic"``).
+    reuse: bool = True
 
 
 #: The CSM baseline's automatic shadow distance: 32 x 2^2, CVCTS's at its main setting.
@@ -215,6 +225,10 @@ class TimingConfig:
     frames: int = 5
     warmup: int = 1
     repeats: int = 1
+    #: "dynamic" (the thesis's protocol): every frame counts as one in which the scene's geometry
+    #: moved, so nothing drawn from it may be reused from the last frame. "static": the scene
+    #: stands still, and a method's ``reuse`` skip may keep what it drew last frame.
+    motion: str = "dynamic"
 
 
 @dataclass(frozen=True)
@@ -507,6 +521,7 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
     clear = r.string("clear", "compute", choices=("compute", "glclear"))
     cull_objects = r.boolean("cull_objects", True)
     skip_unlit = r.boolean("skip_unlit", True)
+    reuse = r.boolean("reuse", True)
     total_mb = total_memory_bytes(count, resolution, VOXEL_FORMATS[fmt]) / 2**20
     if total_mb > budget:
         reason = (f"{count} cascades of {resolution}^3 {fmt} need {total_mb:g} MB, over "
@@ -521,7 +536,8 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
         cone_aperture_deg=aperture, max_distance=max_distance, step_factor=step,
         start_bias_voxels=bias, occlusion_gain=gain, voxelization=variant, msaa_samples=samples,
         voxel_format=fmt, snap=snap, cone_trace_shader=shader, memory_budget_mb=budget,
-        clear=clear, cull_objects=cull_objects, skip_unlit=skip_unlit)
+        clear=clear, cull_objects=cull_objects, skip_unlit=skip_unlit,
+        reuse=reuse)
 
 
 def parse_csm_settings(r: _Reader) -> CsmConfig:
@@ -536,17 +552,20 @@ def parse_csm_settings(r: _Reader) -> CsmConfig:
     normal_offset = r.number("normal_offset_texels", 1.5, minimum=0.0, maximum=1000.0)
     filt = r.string("filter", "pcf3", choices=CSM_FILTERS)
     blend = r.number("blend_band", 0.0, minimum=0.0, maximum=0.5)
+    cull_objects = r.boolean("cull_objects", True)
+    reuse = r.boolean("reuse", True)
     r.finish()
     return CsmConfig(count, lam, resolution, max_distance, stable, depth_bias, slope_bias,
-                     normal_offset, filt, blend)
+                     normal_offset, filt, blend, cull_objects, reuse)
 
 
 def _timing(r: _Reader) -> TimingConfig:
     frames = r.integer("frames", 5, minimum=1, maximum=100_000)
     warmup = r.integer("warmup", 1, minimum=0, maximum=100_000)
     repeats = r.integer("repeats", 1, minimum=1, maximum=1000)
+    motion = r.string("motion", "dynamic", choices=MOTIONS)
     r.finish()
-    return TimingConfig(frames, warmup, repeats)
+    return TimingConfig(frames, warmup, repeats, motion)
 
 
 # --------------------------------------------------------------------------------------------

@@ -13,7 +13,7 @@ from cvcts_eval.metrics import evaluated_mask
 pytestmark = pytest.mark.gl
 
 
-def spheres_under_a_low_sun(**cvcts):
+def spheres_under_a_low_sun(motion="dynamic", csm=None, **cvcts):
     """Two spheres on a plane, lit from low behind them: a large part of each sphere faces
     away from the light, and the spheres cast long shadows on the plane."""
     return scene(
@@ -23,7 +23,9 @@ def spheres_under_a_low_sun(**cvcts):
         objects=[{"primitive": "plane", "size": [20.0, 20.0]},
                  {"primitive": "sphere", "radius": 1.0, "translate": [-1.5, 1.0, 0.0]},
                  {"primitive": "sphere", "radius": 0.7, "translate": [1.5, 0.7, 0.5]}],
-        cvcts={"cascade_count": 2, "cascade_size": 16.0, "cascade_resolution": 64, **cvcts})
+        cvcts={"cascade_count": 2, "cascade_size": 16.0, "cascade_resolution": 64, **cvcts},
+        csm={"cascade_count": 2, "resolution": 512, **(csm or {})},
+        timing={"frames": 1, "warmup": 0, "repeats": 1, "motion": motion})
 
 
 def test_unlit_pixels_take_no_cone_and_change_nothing_the_metrics_or_images_see(ctx):
@@ -50,3 +52,65 @@ def test_unlit_pixels_take_no_cone_and_change_nothing_the_metrics_or_images_see(
     traced = geometry & ~facing_away
     for key in ("shadow", "samples", "ray_distance", "cascade_index"):
         assert np.array_equal(on[key][traced], off[key][traced]), key
+
+
+def renderer_frames(renderer, positions):
+    """Render one frame at each camera position (None: the scene's); return, per frame, the
+    read-back outputs and the method's record extras."""
+    out = []
+    for position in positions:
+        renderer.frame(camera_position=position)
+        out.append((renderer.read_outputs(), renderer.method.record_extras()))
+    return out
+
+
+def cvcts_run(sc, ctx, positions, before_frame=None):
+    from cvcts_eval.gl.pipeline import CvctsRenderer
+
+    renderer = CvctsRenderer(sc, ctx)
+    try:
+        frames = []
+        for i, position in enumerate(positions):
+            if before_frame is not None:
+                before_frame(i, renderer)
+            frames += renderer_frames(renderer, [position])
+            frames[-1] = frames[-1] + ([renderer.voxels(c) for c in range(2)],)
+        return frames
+    finally:
+        renderer.release()
+
+
+STILL_THEN_MOVED = [None, None, None, (3.0, 6.0, 9.0), (3.0, 6.0, 9.0)]
+
+
+def test_cascades_are_reused_while_nothing_moves_and_equal_a_fresh_voxelization(ctx):
+    frames = cvcts_run(spheres_under_a_low_sun("static"), ctx, STILL_THEN_MOVED)
+    fresh = cvcts_run(spheres_under_a_low_sun("static", reuse=False), ctx, STILL_THEN_MOVED)
+    voxelized = [extras["cascades_voxelized_last_frame"] for _, extras, _ in frames]
+    # both cascades on the first frame, none while still, those whose box moved, then none
+    assert voxelized[0] == 2 and voxelized[1:3] == [0, 0] and voxelized[3] > 0 and voxelized[4] == 0
+    assert [e["cascades_voxelized_last_frame"] for _, e, _ in fresh] == [2] * 5
+    for (a, _, va), (b, _, vb) in zip(frames, fresh):
+        assert all(np.array_equal(x, y) for x, y in zip(va, vb))
+        for key in ("shadow", "image", "samples"):
+            assert np.array_equal(a[key], b[key], equal_nan=True), key
+    # under the thesis's protocol (motion "dynamic") nothing is ever reused
+    dynamic = cvcts_run(spheres_under_a_low_sun(), ctx, STILL_THEN_MOVED[:3])
+    assert [e["cascades_voxelized_last_frame"] for _, e, _ in dynamic] == [2, 2, 2]
+
+
+def test_reuse_check_detects_stale_cascades(ctx):
+    """The twin of the reuse test: a reuse that wrongly believes the moved cascades up to date
+    leaves voxels that differ from a fresh voxelization, and the comparison above sees it."""
+    def pretend_up_to_date(i, renderer):
+        if i == 3:   # before the moved frame: claim to hold the moved cascades already
+            voxelize = renderer.method.voxelize
+            cascades = renderer.method.cascades_for(STILL_THEN_MOVED[3])
+            plan = voxelize.prepare(cascades, renderer.origin)
+            voxelize._holds = [(entry, renderer.buffers.version) for entry in plan]
+
+    broken = cvcts_run(spheres_under_a_low_sun("static"), ctx, STILL_THEN_MOVED,
+                       before_frame=pretend_up_to_date)
+    fresh = cvcts_run(spheres_under_a_low_sun("static", reuse=False), ctx, STILL_THEN_MOVED)
+    assert broken[3][1]["cascades_voxelized_last_frame"] == 0
+    assert not all(np.array_equal(x, y) for x, y in zip(broken[3][2], fresh[3][2]))

@@ -45,6 +45,8 @@ class CsmSettings:
     normal_offset_texels: float
     filter: str
     blend_band: float
+    cull_objects: bool = True
+    reuse: bool = True
 
 
 class CsmMethod:
@@ -70,7 +72,7 @@ class CsmMethod:
             c.cascade_count, c.resolution, c.split_lambda,
             c.resolved_max_distance(),
             c.stable, c.depth_bias_texels, c.slope_bias_texels, c.normal_offset_texels, c.filter,
-            c.blend_band)
+            c.blend_band, c.cull_objects, c.reuse)
         self.origin = np.asarray(origin, np.float64)
         try:
             self._allocate(cfg, c)
@@ -79,6 +81,11 @@ class CsmMethod:
             raise
         self.cascades = None
         self._prepared = None
+        self.culled = [0] * c.cascade_count
+        #: per map, what it holds: (matrix, draws, geometry version), None when unknown
+        self._holds = [None] * c.cascade_count
+        self.drawn_last_frame = 0
+        self.reused = 0
 
     def _allocate(self, cfg, c) -> None:
         w, h = cfg.render.width, cfg.render.height
@@ -112,29 +119,61 @@ class CsmMethod:
                             resolution=st.resolution, stable=st.stable, anchor=self.origin)
 
     def prepare(self, camera_position=None) -> None:
-        """Cascade fitting, light matrices and uniform arrays, before the timed passes (the
-        shadow cascades follow the view camera; ``camera_position`` moves only CVCTS's)."""
+        """Cascade fitting, light matrices, culling and uniform arrays, before the timed passes
+        (the shadow cascades follow the view camera; ``camera_position`` moves only CVCTS's)."""
         if self._prepared is not None:
             return
         cascades = self.fit()
         light = [c.light_matrix(self.origin) for c in cascades]
         matrices = [np.ascontiguousarray(m.T, np.float32).tobytes() for m in light]
-        self._prepared = (cascades, matrices, self._shade_uniforms(cascades, light))
+        draws = [self._draws(c) for c in cascades]
+        self._prepared = (cascades, matrices, self._shade_uniforms(cascades, light), draws)
+
+    def _draws(self, cascade) -> tuple:
+        """The index ranges to draw into one map: every object, or (culling) those whose world
+        box, seen from the light, overlaps the map's square window. Depth covers the whole scene,
+        so only x and y can miss; a caster outside the window writes no texel."""
+        objects = self.buffers.objects
+        if not self.settings.cull_objects:
+            return ((0, sum(o.count for o in objects)),)
+        kept = []
+        for o in objects:
+            lo, hi = o.bounds
+            corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                                for z in (lo[2], hi[2])])
+            ls = (corners - cascade.center) @ cascade.basis[:2].T
+            # a texel-sized margin: culling must never drop a triangle the rasterizer would draw
+            margin = cascade.radius + cascade.texel_size
+            if np.all(ls.max(0) >= -margin) and np.all(ls.min(0) <= margin):
+                kept.append((o.first, o.count))
+        self.culled[cascade.index] = len(objects) - len(kept)
+        return tuple(kept)
 
     def run_before_gbuffer(self, timer) -> None:
         import moderngl
 
-        cascades, matrices, _ = self._prepared
+        cascades, matrices, _, draws = self._prepared
         ctx = self.ctx
+        version = self.buffers.version
         with timer.measure("shadow_map"):
-            ctx.enable(moderngl.DEPTH_TEST)
-            ctx.disable(moderngl.CULL_FACE)
-            for m, fbo in zip(matrices, self.fbos):
-                fbo.use()
-                fbo.clear(depth=1.0)
-                self.depth_program["light_matrix"].write(m)
-                self.depth_vao.render(moderngl.TRIANGLES)
-            ctx.disable(moderngl.DEPTH_TEST)
+            stale = []
+            for i, holds in enumerate(zip(matrices, draws, [version] * len(draws))):
+                if self.settings.reuse and self._holds[i] == holds:
+                    self.reused += 1
+                    continue
+                stale.append(i)
+                self._holds[i] = holds
+            self.drawn_last_frame = len(stale)
+            if stale:
+                ctx.enable(moderngl.DEPTH_TEST)
+                ctx.disable(moderngl.CULL_FACE)
+                for i in stale:
+                    self.fbos[i].use()
+                    self.fbos[i].clear(depth=1.0)
+                    self.depth_program["light_matrix"].write(matrices[i])
+                    for first, count in draws[i]:
+                        self.depth_vao.render(moderngl.TRIANGLES, vertices=count, first=first)
+                ctx.disable(moderngl.DEPTH_TEST)
         self.cascades = cascades
 
     def run_after_gbuffer(self, timer, gbuffer) -> None:
@@ -205,7 +244,8 @@ class CsmMethod:
                 "driver_reported_bytes": None}
 
     def record_extras(self) -> dict:
-        return {}
+        return {"objects_culled_per_map": list(self.culled),
+                "maps_drawn_last_frame": self.drawn_last_frame, "map_frames_reused": self.reused}
 
     def writers(self, buffers: dict) -> dict:
         return {}

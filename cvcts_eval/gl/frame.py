@@ -95,7 +95,9 @@ class FrameRenderer:
 
         ``camera_position`` moves the methods' camera-centred structures (cascades), not the
         view, for stability experiments. CPU work happens before the timed passes, once while
-        the camera stays put, so the timer queries measure GPU work, not Python.
+        the camera stays put, so the timer queries measure GPU work, not Python. Under
+        ``[timing] motion = "dynamic"`` every frame counts as one in which the geometry moved
+        (``buffers.version`` is bumped), so no method reuses what it drew the frame before.
         """
         key = None if camera_position is None else tuple(map(float, camera_position))
         if key != self._prepared_key:
@@ -103,6 +105,8 @@ class FrameRenderer:
             for method in self.methods.values():
                 method.prepare(camera_position)
             self._prepared_key = key
+        if self.scene.config.timing.motion == "dynamic":
+            self.buffers.version += 1   # as if the geometry moved: nothing drawn may be reused
         timers = {name: _MethodTimer(self.timer, name) for name in self.methods}
 
         def passes(timer):

@@ -50,6 +50,10 @@ class SceneBuffers:
         uint32 triangle indices.
     objects : list of ObjectRange
         Per-object index ranges, for per-object draws and culling.
+    version : int
+        Bumped whenever the geometry counts as changed (every frame under ``[timing] motion =
+        "dynamic"``, see :class:`cvcts_eval.gl.frame.FrameRenderer`): what a method drew from an
+        older version may not be reused.
     """
 
     def __init__(self, ctx, scene, origin=None):
@@ -66,6 +70,7 @@ class SceneBuffers:
         self.vbo = ctx.buffer(np.hstack([positions, normals, colors]).astype(np.float32).tobytes())
         self.ibo = ctx.buffer(faces.tobytes())
         check_error(ctx, "scene buffers")
+        self.version = 0
         self.objects = []
         first = 0
         for obj in scene.objects:

@@ -34,7 +34,8 @@ class CvctsMethod:
     passes = ("voxelization", "cone_tracing")
 
     def __init__(self, ctx, scene, geometry, origin):
-        self.ctx, self.scene, self.origin = ctx, scene, np.asarray(origin, np.float64)
+        self.ctx, self.scene, self.geometry = ctx, scene, geometry
+        self.origin = np.asarray(origin, np.float64)
         cfg, cv = scene.config, scene.config.cvcts
         self.info = gl_info(ctx)
         check_against_gl(cfg, self.info)   # before anything is allocated
@@ -43,7 +44,7 @@ class CvctsMethod:
             free_before = available_video_memory_kib(ctx)
             self.voxelize = VoxelizePass(ctx, geometry, VoxelizeSettings(
                 cv.cascade_resolution, cv.cascade_count, cv.voxelization, cv.msaa_samples,
-                cv.voxel_format, cv.cull_objects, cv.clear))
+                cv.voxel_format, cv.cull_objects, cv.clear, cv.reuse))
             ctx.finish()
             free_after = available_video_memory_kib(ctx)
             self.measured_cascade_bytes = (None if free_before is None or free_after is None
@@ -74,7 +75,7 @@ class CvctsMethod:
     def run_before_gbuffer(self, timer) -> None:
         cascades, voxel_plan, _ = self._plan
         with timer.measure("voxelization"):
-            self.voxelize.run(voxel_plan)
+            self.voxelize.run(voxel_plan, self.geometry.version)
         self.cascades = cascades
 
     def run_after_gbuffer(self, timer, gbuffer) -> None:
@@ -104,7 +105,9 @@ class CvctsMethod:
 
     def record_extras(self) -> dict:
         # a measurement, not a setting: no section prefix
-        return {"objects_culled_per_cascade": list(self.voxelize.culled)}
+        return {"objects_culled_per_cascade": list(self.voxelize.culled),
+                "cascades_voxelized_last_frame": self.voxelize.voxelized_last_frame,
+                "cascade_frames_reused": self.voxelize.reused}
 
     def writers(self, buffers: dict) -> dict:
         """``cascade_samples.png`` (thesis Figure 5.1) and ``ray_distance.png`` (Figure 5.2)."""

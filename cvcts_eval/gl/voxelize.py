@@ -36,6 +36,9 @@ class VoxelizeSettings:
     cull_objects: bool = True
     #: "compute" (image stores) or "glclear" (glClearTexImage, the thesis's).
     clear: str = "compute"
+    #: Keep a cascade from the last frame when its plan (box, scale, draws) and the geometry's
+    #: version are unchanged.
+    reuse: bool = True
 
 
 class VoxelizePass:
@@ -66,6 +69,11 @@ class VoxelizePass:
         self.program["voxels"].value = 0
         self.clear_program = load_compute(ctx, "clear_voxels_comp.glsl")
         self.culled = [0] * settings.cascade_count
+        #: per cascade, what it holds: (plan entry, geometry version), None when unknown
+        self._holds = [None] * settings.cascade_count
+        #: cascades voxelized in the last frame, and cascade-frames reused since allocation
+        self.voxelized_last_frame = 0
+        self.reused = 0
         self.clear()   # defined content from the start (and storage committed)
 
     def prepare(self, cascades, origin) -> list:
@@ -84,20 +92,33 @@ class VoxelizePass:
             plan.append((offset, 1.0 / cascade.voxel_size, ranges))
         return plan
 
-    def run(self, plan) -> None:
-        """Clear every cascade texture, then voxelize each (GL calls only: see :meth:`prepare`)."""
+    def run(self, plan, version: int = 0) -> None:
+        """Clear and voxelize every cascade whose content is out of date (all of them unless
+        ``reuse``): GL calls only, see :meth:`prepare`. ``version`` is the geometry's."""
         import moderngl
 
         ctx = self.ctx
-        self.clear()
+        stale = []
+        for index, entry in enumerate(plan):
+            holds = (entry, version)
+            if self.settings.reuse and self._holds[index] == holds:
+                self.reused += 1
+                continue
+            stale.append(index)
+            self._holds[index] = holds
+        self.voxelized_last_frame = len(stale)
+        if not stale:
+            return
+        self.clear(stale)
         self.fbo.use()
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         nv = self.settings.variant == "conservative_nv"
         if nv:
             set_capability(GL_CONSERVATIVE_RASTERIZATION_NV, True)
         try:
-            for (offset, scale, ranges), tex in zip(plan, self.textures):
-                tex.bind_to_image(0, read=False, write=True, format=_GL_R8)
+            for index in stale:
+                offset, scale, ranges = plan[index]
+                self.textures[index].bind_to_image(0, read=False, write=True, format=_GL_R8)
                 self.program["grid_offset"].value = offset
                 self.program["grid_scale"].value = scale
                 for first, count in ranges:
@@ -110,21 +131,24 @@ class VoxelizePass:
                            | moderngl.TEXTURE_UPDATE_BARRIER_BIT
                            | moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
 
-    def clear(self) -> None:
-        """Zero every cascade texture, by compute image stores or glClearTexImage."""
+    def clear(self, indices=None) -> None:
+        """Zero the cascade textures ``indices`` (all by default), by compute image stores or
+        glClearTexImage."""
         import moderngl
 
         ctx = self.ctx
         # the previous frame's image stores and texture fetches end before the clears
         ctx.memory_barrier(moderngl.TEXTURE_UPDATE_BARRIER_BIT
                            | moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
+        textures = [self.textures[i] for i in
+                    (range(len(self.textures)) if indices is None else indices)]
         if self.settings.clear == "glclear":
-            for tex in self.textures:
+            for tex in textures:
                 clear_texture(tex)
             return
         groups = ((self.settings.resolution + 7) // 8, (self.settings.resolution + 7) // 8,
                   (self.settings.resolution + 3) // 4)
-        for tex in self.textures:
+        for tex in textures:
             tex.bind_to_image(0, read=False, write=True, format=_GL_R8)
             self.clear_program.run(*groups)
         ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)

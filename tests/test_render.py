@@ -43,13 +43,17 @@ def test_render_writes_the_whole_contract(ctx, tmp_path, capsys):
         assert key in record
     assert record["settings"]["cvcts"]["cascade_resolution"] == 64
     assert record["memory"]["total_bytes_theoretical"] == 3 * 64**3
-    assert record["timing"]["protocol"] == {"frames": 2, "warmup": 1, "repeats": 1}
+    assert record["timing"]["protocol"] == {"frames": 2, "warmup": 1, "repeats": 1,
+                                          "motion": "dynamic"}
     assert len(record["timing"]["frames"][0]) == 2
     assert record["software_renderer"] == (not record["timings_meaningful"])
-    # far ground beyond the largest cascade gets no sample (-1), nearer ground always one
+    # far ground beyond the largest cascade gets no sample (-1), nearer surfaces facing the
+    # light always one (those facing away take no cone: [cvcts] skip_unlit)
     top = record["cascades"][-1]
     inside_top = np.all(np.abs(pos - np.array(top["center"])) <= top["size"] / 2 - 1.0, axis=-1)
-    assert np.all(index[geometry & inside_top] >= 0)
+    lit_side = np.nan_to_num(nrm) @ np.asarray(record["settings"]["light"]["direction"]) > 0
+    assert np.all(index[geometry & inside_top & lit_side] >= 0)
+    assert np.all(index[geometry & ~lit_side] == -1)
     assert np.any(geometry & (index == -1))
 
 

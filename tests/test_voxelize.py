@@ -195,7 +195,7 @@ def test_cascades_are_cleared_every_frame(ctx, clear, monkeypatch):
         try:
             renderer.frame()
             if skip_clear:
-                monkeypatch.setattr(renderer.method.voxelize, "clear", lambda: None)
+                monkeypatch.setattr(renderer.method.voxelize, "clear", lambda indices=None: None)
             renderer.frame(camera_position=away)
             return renderer.voxels(0)
         finally:

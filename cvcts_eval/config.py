@@ -59,9 +59,12 @@ LIGHT_TYPES = ("directional", "point")
 #: Voxelization variants (thesis 3.1): plain rasterization, MSAA sample coverage (the thesis's
 #: choice), conservative coverage by geometry-shader triangle dilation, and NVIDIA's hardware
 #: conservative rasterization (GL_NV_conservative_raster) where the driver has it.
-VOXELIZATION_VARIANTS = ("raster", "msaa", "conservative", "conservative_nv")
+VOXELIZATION_VARIANTS = ("raster", "msaa", "conservative", "conservative_nv", "compute")
 #: Bytes per voxel of each supported 3D texture format.
 VOXEL_FORMATS = {"r8": 1}
+#: ``[cvcts] clear``: image stores over the whole volume, stores of 0 where the last frame stored
+#: 1, or glClearTexImage (the thesis's).
+CLEAR_MODES = ("compute", "written", "glclear")
 #: ``[timing] motion``: whether the scene's geometry counts as moved every frame.
 MOTIONS = ("dynamic", "static")
 
@@ -518,7 +521,7 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
     snap = r.boolean("snap", True)
     shader = r.string("cone_trace_shader", "compute", choices=("compute", "fragment"))
     budget = r.number("memory_budget_mb", 4096.0, positive=True)
-    clear = r.string("clear", "compute", choices=("compute", "glclear"))
+    clear = r.string("clear", "compute", choices=CLEAR_MODES)
     cull_objects = r.boolean("cull_objects", True)
     skip_unlit = r.boolean("skip_unlit", True)
     reuse = r.boolean("reuse", True)

@@ -101,9 +101,9 @@ void main() {
 #endif
 
 #ifdef FRAGMENT_SHADER
-#include "voxel_overlap.glsl"
 layout(r8) writeonly uniform image3D voxels;
 uniform int resolution;
+uniform float store_value;   // 1 to voxelize; 0 to clear exactly what the same draw wrote
 #if VARIANT == 1
 centroid in vec3 g_uvw;
 #else
@@ -114,36 +114,19 @@ flat in vec3 g_tri0;
 flat in vec3 g_tri1;
 flat in vec3 g_tri2;
 
-ivec3 from_uvw(ivec3 v, int axis) {
-    return axis == 0 ? v.zxy : (axis == 1 ? v.yzx : v);
-}
+#include "voxel_overlap.glsl"
+#include "voxel_column.glsl"
 
 void mark(ivec3 uvw) {
-    imageStore(voxels, from_uvw(uvw, g_axis), vec4(1.0));
+    imageStore(voxels, from_uvw(uvw, g_axis), vec4(store_value));
 }
 
 void main() {
     int R = resolution;
     ivec2 pixel = ivec2(floor(gl_FragCoord.xy));
 #if CONSERVATIVE
-    vec3 a = g_tri0, b = g_tri1, c = g_tri2;
-    vec2 lo = vec2(pixel), hi = lo + 1.0;
-    // the dilated triangle over-covers: drop pixels outside the triangle's own 2D bounding box
-    if (any(greaterThan(lo, max(a.xy, max(b.xy, c.xy)))) || any(lessThan(hi, min(a.xy, min(b.xy, c.xy)))))
-        discard;
-    // depth range of the triangle's plane over the pixel square, within the triangle's own range
-    vec3 n = cross(b - a, c - a);                       // n.z != 0: z is the dominant axis
-    vec2 slope = -n.xy / n.z;                           // dw/du, dw/dv
-    float w_center = a.z + dot(slope, (lo + 0.5) - a.xy);
-    float half_span = 0.5 * (abs(slope.x) + abs(slope.y));
-    float w_lo = max(w_center - half_span, min(a.z, min(b.z, c.z)));
-    float w_hi = min(w_center + half_span, max(a.z, max(b.z, c.z)));
-    int k0 = max(int(floor(w_lo)) - 1, 0), k1 = min(int(floor(w_hi)) + 1, R - 1);
-    for (int k = k0; k <= k1; ++k) {
-        vec3 box_center = vec3(lo + 0.5, float(k) + 0.5);
-        if (triangle_box_overlap(a, b, c, box_center, vec3(0.5)))
-            mark(ivec3(pixel, k));
-    }
+    // the dilated triangle over-covers: the column test drops pixels outside its bounding box
+    voxelize_column(g_tri0, g_tri1, g_tri2, pixel, R);
 #else
     ivec3 v = ivec3(floor(g_uvw));
     if (any(lessThan(v, ivec3(0))) || any(greaterThanEqual(v, ivec3(R)))) discard;

@@ -51,9 +51,15 @@ Z = 10.0
     pytest.param([[[-1.51, 0.013, Z + 0.031], [1.47, 0.021, Z + 0.04], [1.49, 0.029, Z + 0.04]]],
                  id="sliver"),
     pytest.param(dragon_triangles(3.0, offset=(0.03, 0.01, Z)), id="dragon"),
+    # larger than the cascade: the compute variant's tile kernel walks it
+    pytest.param([[[-7.13, -6.07, Z - 0.31], [6.91, -5.83, Z + 0.47], [0.21, 7.33, Z - 0.11]]],
+                 id="large"),
+    pytest.param(np.concatenate([box_triangles([-1.7, -1.3, Z - 0.9], [1.6, 1.45, Z + 1.2]),
+                                 dragon_triangles(2.0, offset=(0.2, -0.1, Z))]), id="mixed"),
 ])
-def test_conservative_equals_exact_overlap(ctx, triangles):
-    gpu, grid = voxelize_gpu(ctx, triangles, "conservative")
+@pytest.mark.parametrize("variant", ["conservative", "compute"])
+def test_conservative_equals_exact_overlap(ctx, triangles, variant):
+    gpu, grid = voxelize_gpu(ctx, triangles, variant)
     expected = voxelize_conservative(grid, R)
     assert expected.any()
     diff = np.argwhere(gpu != expected)
@@ -102,7 +108,7 @@ def test_msaa_lies_between_raster_and_exact(ctx):
     assert msaa.sum() > raster.sum()
 
 
-@pytest.mark.parametrize("variant", ["raster", "conservative"])
+@pytest.mark.parametrize("variant", ["raster", "conservative", "compute"])
 def test_moving_the_camera_inside_one_voxel_cell_changes_nothing(ctx, variant):
     dragon = dragon_triangles(3.0, offset=(0.0, 0.0, Z))
     cams = [(0.01, 0.02, Z), (0.06, -0.055, Z + 0.031)]  # the same 1/8 cell of every axis
@@ -113,16 +119,17 @@ def test_moving_the_camera_inside_one_voxel_cell_changes_nothing(ctx, variant):
     assert not np.array_equal(without[0], without[1])
 
 
+@pytest.mark.parametrize("variant", ["conservative", "compute"])
 @pytest.mark.parametrize("k", [(1, 0, 0), (3, -2, 1)])
-def test_moving_the_camera_by_k_voxels_shifts_the_content_by_k(ctx, k):
+def test_moving_the_camera_by_k_voxels_shifts_the_content_by_k(ctx, k, variant):
     # dyadic vertices and camera: every float32 subtraction on the GPU is exact
     dragon = dragon_triangles(3.0, quantum=2.0**-12, offset=(0.0, 0.0, Z))
     k = np.array(k)
     cam0 = np.array([0.0, 0.0, Z])
 
     def shifted_equal(cam1, snap=True):
-        a = voxelize_gpu(ctx, dragon, "conservative", camera=tuple(cam0), snap=snap)[0]
-        b = voxelize_gpu(ctx, dragon, "conservative", camera=tuple(cam1), snap=snap)[0]
+        a = voxelize_gpu(ctx, dragon, variant, camera=tuple(cam0), snap=snap)[0]
+        b = voxelize_gpu(ctx, dragon, variant, camera=tuple(cam1), snap=snap)[0]
         # world voxel w sits at a[w - c0] and b[w - c1]: compare on the overlap
         sa = tuple(slice(max(0, d), R + min(0, d)) for d in k)
         sb = tuple(slice(max(0, -d), R + min(0, -d)) for d in k)
@@ -135,7 +142,8 @@ def test_moving_the_camera_by_k_voxels_shifts_the_content_by_k(ctx, k):
     assert shifted_equal(cam0 + (k + 0.37) * VOXEL)
 
 
-def test_translating_scene_and_camera_by_1e5_changes_no_voxel(ctx):
+@pytest.mark.parametrize("variant", ["conservative", "compute"])
+def test_translating_scene_and_camera_by_1e5_changes_no_voxel(ctx, variant):
     t = np.array([1e5, -1e5, 1e5])
     base = dragon_triangles(6.0, offset=(0.013, 0.007, 0.0))
 
@@ -143,7 +151,7 @@ def test_translating_scene_and_camera_by_1e5_changes_no_voxel(ctx):
         sc = triangle_scene(base + offset, camera={"position": list(offset + [0.3, 1.1, 4.0]),
                                                    "target": list(offset)},
                             cvcts={"cascade_count": 2, "cascade_size": 8.0,
-                                   "cascade_resolution": 64, "voxelization": "conservative"})
+                                   "cascade_resolution": 64, "voxelization": variant})
         renderer = CvctsRenderer(sc, ctx, origin=origin)
         try:
             renderer.frame()
@@ -180,22 +188,27 @@ def test_objects_outside_a_cascade_are_skipped_but_change_nothing(ctx):
         assert np.array_equal(a, b)
 
 
-@pytest.mark.parametrize("clear", ["glclear", "compute"])
-def test_cascades_are_cleared_every_frame(ctx, clear, monkeypatch):
+@pytest.mark.parametrize("variant", ["conservative", "compute", "msaa"])
+@pytest.mark.parametrize("clear", ["glclear", "compute", "written"])
+def test_cascades_are_cleared_every_frame(ctx, clear, variant, monkeypatch):
     """Move the cascades far between two frames of one renderer: the second frame must hold only
     what a fresh renderer makes there. The twin skips the clear and keeps stale voxels."""
     dragon = dragon_triangles(3.0, offset=(0.0, 0.0, Z))
     sc = triangle_scene(dragon, camera={"position": [0.0, 0.0, Z], "target": [0.0, 0.0, 0.0]},
                         cvcts={"cascade_size": SIZE, "cascade_resolution": R, "clear": clear,
-                               "voxelization": "conservative"})
+                               "voxelization": variant})
     away = (1.1, 0.0, Z)   # the dragon partly leaves the 4-unit box
 
     def frames(skip_clear=False):
         renderer = CvctsRenderer(sc, ctx)
         try:
             renderer.frame()
-            if skip_clear:
-                monkeypatch.setattr(renderer.method.voxelize, "clear", lambda indices=None: None)
+            if skip_clear:   # neither a whole-volume clear nor stores of 0 where 1 was stored
+                voxelize = renderer.method.voxelize
+                store = voxelize._voxelize
+                monkeypatch.setattr(voxelize, "clear", lambda indices=None: None)
+                monkeypatch.setattr(voxelize, "_voxelize",
+                                    lambda work, value: store(work, value) if value else None)
             renderer.frame(camera_position=away)
             return renderer.voxels(0)
         finally:
@@ -210,3 +223,16 @@ def test_cascades_are_cleared_every_frame(ctx, clear, monkeypatch):
     assert np.array_equal(frames(), expected)
     stale = frames(skip_clear=True)
     assert np.sum(stale & ~expected) > 100
+
+
+def test_the_compute_voxelizer_refuses_to_drop_what_its_queue_cannot_hold(ctx, monkeypatch):
+    """Large triangles go through the tile queue. With a queue too small for them, reading the
+    voxels raises instead of returning a volume with holes; with the bound the pass computes,
+    the same triangle is voxelized exactly (test_conservative_equals_exact_overlap[large])."""
+    from cvcts_eval.errors import GLResourceError
+    from cvcts_eval.gl import voxelize as voxelize_module
+
+    large = [[[-7.13, -6.07, Z - 0.31], [6.91, -5.83, Z + 0.47], [0.21, 7.33, Z - 0.11]]]
+    monkeypatch.setattr(voxelize_module, "tile_capacity", lambda *a: 1)
+    with pytest.raises(GLResourceError, match="over its capacity of 1"):
+        voxelize_gpu(ctx, large, "compute")

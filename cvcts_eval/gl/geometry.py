@@ -71,6 +71,10 @@ class SceneBuffers:
         self.ibo = ctx.buffer(faces.tobytes())
         check_error(ctx, "scene buffers")
         self.version = 0
+        #: float64 (triangles,): each triangle's largest axis extent, world units (the compute
+        #: voxelizer sizes its queue with it)
+        corners = scene.vertices[scene.faces] if len(scene.faces) else np.zeros((0, 3, 3))
+        self.triangle_extent = np.ptp(corners, axis=1).max(axis=1) if len(corners) else np.zeros(0)
         self.objects = []
         first = 0
         for obj in scene.objects:

@@ -44,7 +44,7 @@ class CvctsMethod:
             free_before = available_video_memory_kib(ctx)
             self.voxelize = VoxelizePass(ctx, geometry, VoxelizeSettings(
                 cv.cascade_resolution, cv.cascade_count, cv.voxelization, cv.msaa_samples,
-                cv.voxel_format, cv.cull_objects, cv.clear, cv.reuse))
+                cv.voxel_format, cv.cull_objects, cv.clear, cv.reuse, cv.cascade_size))
             ctx.finish()
             free_after = available_video_memory_kib(ctx)
             self.measured_cascade_bytes = (None if free_before is None or free_after is None

@@ -1,11 +1,14 @@
-"""Voxelization of every cascade (thesis 3.1, 3.4). Shaders: ``shaders/voxelize.glsl``.
+"""Voxelization of every cascade (thesis 3.1, 3.4). Shaders: ``shaders/voxelize.glsl`` (the
+rasterizer's variants) and ``shaders/voxelize_comp.glsl`` (``voxelization = "compute"``).
 
 Reads: the scene buffers and the frame's cascades (from :mod:`cvcts_eval.cascades`). Writes: one
 3D occupancy texture per cascade (GL_R8: 0 empty, 1 occupied), cleared every frame by a compute
 pass of image stores (or glClearTexImage, as the thesis did: ``[cvcts] clear``), then filled
 with image stores. The orthographic projection of
 the cascade box and the choice of the dominant axis happen in the geometry shader; the cascade's
-box minimum relative to the render origin is computed in float64 on the CPU.
+box minimum relative to the render origin is computed in float64 on the CPU. The compute variant
+reads the same vertex and index buffers, triangle-parallel, with the same exact per-column test
+as the "conservative" variant.
 """
 
 from __future__ import annotations
@@ -15,8 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import VOXELIZATION_VARIANTS
+from ..errors import GLResourceError
 from .context import check_error, park
-from .program import load_compute, load_program
+from .program import load_compute, load_program, set_uniforms
 from .raw import GL_CONSERVATIVE_RASTERIZATION_NV, clear_texture, set_capability
 
 __all__ = ["VoxelizeSettings", "VoxelizePass"]
@@ -34,11 +38,37 @@ class VoxelizeSettings:
     #: Draw only the objects whose bounds touch the cascade box (thesis future work: "skip
     #: models outside a cascade"); the geometry shader also drops triangles outside it.
     cull_objects: bool = True
-    #: "compute" (image stores) or "glclear" (glClearTexImage, the thesis's).
+    #: "compute" (image stores over the whole volume), "written" (store 0 where the last frame's
+    #: voxelization stored 1: the same draws again) or "glclear" (glClearTexImage, the thesis's).
     clear: str = "compute"
     #: Keep a cascade from the last frame when its plan (box, scale, draws) and the geometry's
     #: version are unchanged.
     reuse: bool = True
+    #: Side of the finest cascade, world units (the compute variant sizes its queue with it).
+    cascade_size: float = 32.0
+
+
+#: The compute variant's constants (``shaders/voxelize_comp.glsl``): triangles with more columns
+#: than SMALL_COLUMNS are cut into tiles of TILE_COLUMNS for the second kernel.
+SMALL_COLUMNS = 16
+TILE_COLUMNS = 256
+_GROUP = 64
+_MAX_GROUPS = 65535
+_TILE_GROUPS = 4096
+
+
+def tile_capacity(triangle_extent, resolution: int, voxel_sizes) -> int:
+    """An upper bound on the tiles the compute voxelizer queues in one frame: per cascade, each
+    triangle whose bounding square may span more than SMALL_COLUMNS columns (an extent of L
+    voxels touches at most floor(L) + 2 columns; never more than R^2) adds its tiles."""
+    extent = np.asarray(triangle_extent, np.float64)
+    total = 0
+    for voxel in voxel_sizes:
+        side = np.floor(extent / voxel) + 2.0
+        columns = np.minimum(side * side, float(resolution) ** 2)
+        big = columns > SMALL_COLUMNS
+        total += int(np.sum(np.ceil(columns[big] / TILE_COLUMNS)))
+    return total
 
 
 class VoxelizePass:
@@ -52,9 +82,9 @@ class VoxelizePass:
             raise ValueError(f"unknown voxelization variant {settings.variant!r}")
         self.ctx, self.buffers, self.settings = ctx, buffers, settings
         r = settings.resolution
-        variant_id = VOXELIZATION_VARIANTS.index(settings.variant)
-        self.program = load_program(ctx, "voxelize.glsl", {"VARIANT": variant_id})
-        self.vao = buffers.vertex_array(self.program)
+        self.compute = settings.variant == "compute"
+        self.program = self.vao = self.fbo = self.queue = None
+        self.kernels = ()
         self.textures = []
         for _ in range(settings.cascade_count):
             tex = ctx.texture3d((r, r, r), 1, dtype="f1")
@@ -62,11 +92,25 @@ class VoxelizePass:
             tex.filter = (moderngl.LINEAR, moderngl.LINEAR)  # hardware trilinear for cone tracing
             tex.repeat_x = tex.repeat_y = tex.repeat_z = False
             self.textures.append(tex)
-        samples = settings.msaa_samples if settings.variant == "msaa" else 0
-        self.fbo = ctx.empty_framebuffer((r, r), samples=samples)
-        check_error(ctx, "voxelization framebuffer")
-        self.program["resolution"].value = r
-        self.program["voxels"].value = 0
+        if self.compute:
+            self.kernels = tuple(load_compute(ctx, "voxelize_comp.glsl", {"KERNEL": k})
+                                 for k in (0, 1))
+            voxels = [settings.cascade_size * 2.0 ** i / r for i in range(settings.cascade_count)]
+            self.capacity = tile_capacity(buffers.triangle_extent, r, voxels)
+            self.queue = ctx.buffer(reserve=8 + 8 * max(self.capacity, 1))
+            check_error(ctx, f"voxelization queue of {self.capacity} tiles")
+            for k in self.kernels:
+                set_uniforms(k, resolution=r, queue_capacity=self.capacity,
+                             **{f"cascade{i}": i for i in range(8)})
+        else:
+            variant_id = VOXELIZATION_VARIANTS.index(settings.variant)
+            self.program = load_program(ctx, "voxelize.glsl", {"VARIANT": variant_id})
+            self.vao = buffers.vertex_array(self.program)
+            samples = settings.msaa_samples if settings.variant == "msaa" else 0
+            self.fbo = ctx.empty_framebuffer((r, r), samples=samples)
+            check_error(ctx, "voxelization framebuffer")
+            self.program["resolution"].value = r
+            self.program["voxels"].value = 0
         self.clear_program = load_compute(ctx, "clear_voxels_comp.glsl")
         self.culled = [0] * settings.cascade_count
         #: per cascade, what it holds: (plan entry, geometry version), None when unknown
@@ -84,9 +128,9 @@ class VoxelizePass:
         plan = []
         for cascade in cascades:
             lo, hi = cascade.box_min, cascade.box_max
-            ranges = [(o.first, o.count) for o in self.buffers.objects
-                      if not self.settings.cull_objects
-                      or not (np.any(o.bounds[0] > hi) or np.any(o.bounds[1] < lo))]
+            ranges = tuple((o.first, o.count) for o in self.buffers.objects
+                           if not self.settings.cull_objects
+                           or not (np.any(o.bounds[0] > hi) or np.any(o.bounds[1] < lo)))
             self.culled[cascade.index] = len(self.buffers.objects) - len(ranges)
             offset = tuple(np.float32(cascade.box_min - origin).tolist())
             plan.append((offset, 1.0 / cascade.voxel_size, ranges))
@@ -97,27 +141,54 @@ class VoxelizePass:
         ``reuse``): GL calls only, see :meth:`prepare`. ``version`` is the geometry's."""
         import moderngl
 
-        ctx = self.ctx
-        stale = []
+        stale, previous = [], []
         for index, entry in enumerate(plan):
             holds = (entry, version)
             if self.settings.reuse and self._holds[index] == holds:
                 self.reused += 1
                 continue
             stale.append(index)
+            previous.append(self._holds[index])
             self._holds[index] = holds
         self.voxelized_last_frame = len(stale)
         if not stale:
             return
-        self.clear(stale)
+        if self.settings.clear == "written":
+            # store 0 where the last voxelization of each cascade stored 1; a cascade whose
+            # content is unknown (the first frame) is cleared whole
+            known = [(i, held[0]) for i, held in zip(stale, previous) if held is not None]
+            unknown = [i for i, held in zip(stale, previous) if held is None]
+            if unknown:
+                self.clear(unknown)
+            self._voxelize(known, 0.0)
+            self.ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
+        else:
+            self.clear(stale)
+        self._voxelize([(i, plan[i]) for i in stale], 1.0)
+        # the image stores are visible to the cone tracer's fetches and to read-backs
+        self.ctx.memory_barrier(moderngl.TEXTURE_FETCH_BARRIER_BIT
+                                | moderngl.TEXTURE_UPDATE_BARRIER_BIT
+                                | moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
+
+    def _voxelize(self, work, value: float) -> None:
+        """Store ``value`` into every voxel the plan entries ``work`` ((cascade, entry) pairs)
+        overlap."""
+        if not work:
+            return
+        if self.compute:
+            self._voxelize_compute(work, value)
+            return
+        import moderngl
+
+        ctx = self.ctx
         self.fbo.use()
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        self.program["store_value"].value = value
         nv = self.settings.variant == "conservative_nv"
         if nv:
             set_capability(GL_CONSERVATIVE_RASTERIZATION_NV, True)
         try:
-            for index in stale:
-                offset, scale, ranges = plan[index]
+            for index, (offset, scale, ranges) in work:
                 self.textures[index].bind_to_image(0, read=False, write=True, format=_GL_R8)
                 self.program["grid_offset"].value = offset
                 self.program["grid_scale"].value = scale
@@ -126,14 +197,51 @@ class VoxelizePass:
         finally:
             if nv:
                 set_capability(GL_CONSERVATIVE_RASTERIZATION_NV, False)
-        # the image stores are visible to the cone tracer's fetches and to read-backs
-        ctx.memory_barrier(moderngl.TEXTURE_FETCH_BARRIER_BIT
-                           | moderngl.TEXTURE_UPDATE_BARRIER_BIT
-                           | moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
+
+    def _voxelize_compute(self, work, value: float) -> None:
+        import moderngl
+
+        ctx = self.ctx
+        triangles, tiles = self.kernels
+        # the last pass's reads of the queue end before its counter is reset
+        ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.BUFFER_UPDATE_BARRIER_BIT)
+        self.queue.write(b"\0\0\0\0", offset=0)
+        self.buffers.vbo.bind_to_storage_buffer(0)
+        self.buffers.ibo.bind_to_storage_buffer(1)
+        self.queue.bind_to_storage_buffer(2)
+        offsets = np.zeros((8, 3), np.float32)
+        scales = np.ones(8, np.float32)
+        for index, (offset, scale, _) in work:
+            offsets[index], scales[index] = offset, scale
+        for k in self.kernels:
+            set_uniforms(k, grid_offset=offsets.tobytes(), grid_scale=scales.tobytes(),
+                         store_value=value)
+        for index in range(len(self.textures)):
+            self.textures[index].bind_to_image(index, read=False, write=True, format=_GL_R8)
+        for index, (_, _, ranges) in work:
+            triangles["cascade"].value = index
+            for first, count in ranges:
+                n = count // 3
+                groups = (n + _GROUP - 1) // _GROUP
+                set_uniforms(triangles, first_triangle=first // 3, triangle_count=n)
+                triangles.run(min(groups, _MAX_GROUPS), (groups + _MAX_GROUPS - 1) // _MAX_GROUPS)
+        if self.capacity:
+            ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
+            tiles.run(min(self.capacity, _TILE_GROUPS))
+
+    def check(self) -> None:
+        """Raise if a frame queued more tiles than the compute voxelizer's queue holds (its
+        voxels would be missing). Reads 8 bytes back: call it outside the timed passes."""
+        if not self.compute:
+            return
+        asked = int(np.frombuffer(self.queue.read(size=8), np.uint32)[1])
+        if asked > self.capacity:
+            raise GLResourceError("<gl>", "voxelization", f"the compute voxelizer queued {asked} "
+                                  f"tiles, over its capacity of {self.capacity}: voxels are missing")
 
     def clear(self, indices=None) -> None:
         """Zero the cascade textures ``indices`` (all by default), by compute image stores or
-        glClearTexImage."""
+        glClearTexImage (the "written" clear falls back to image stores here)."""
         import moderngl
 
         ctx = self.ctx
@@ -155,11 +263,14 @@ class VoxelizePass:
 
     def read(self, index: int) -> np.ndarray:
         """(R, R, R) bool occupancy of one cascade, indexed [x, y, z] (a GPU-to-CPU copy)."""
+        self.check()
         r = self.settings.resolution
         data = np.frombuffer(self.textures[index].read(), dtype=np.uint8).reshape(r, r, r)
         return np.ascontiguousarray(data.transpose(2, 1, 0) > 0)
 
     def release(self):
         park(self.ctx)   # never leave a framebuffer bound that is about to be deleted
-        for obj in (self.vao, self.fbo, self.program, self.clear_program, *self.textures):
-            obj.release()
+        for obj in (self.vao, self.fbo, self.program, self.clear_program, self.queue,
+                    *self.kernels, *self.textures):
+            if obj is not None:
+                obj.release()

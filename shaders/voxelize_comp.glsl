@@ -1,0 +1,149 @@
+#version 450 core
+// Compute voxelization ([cvcts] voxelization = "compute"): triangle-parallel, exact conservative
+// (after Schwarz and Seidel 2010), the same per-column test as the "conservative" variant
+// (include/voxel_column.glsl), with no rasterizer in the way.
+//
+// KERNEL 0 (triangles): one invocation per triangle of one draw range and one cascade. It reads
+//   the triangle from the scene's vertex and index buffers, maps it into the cascade's grid
+//   (positions relative to the render origin, the cascade's offset computed in float64 on the
+//   CPU), drops it when it misses the cascade box, picks its dominant axis and walks the columns
+//   of its bounding box itself when there are at most SMALL_COLUMNS of them. A larger triangle
+//   (the ground plane's two cover 262,144 columns a cascade at 512^3) is cut into tiles of
+//   TILE_COLUMNS columns, appended to a queue for kernel 1: one invocation must not hold up the
+//   whole pass while it walks a quarter of a million columns.
+// KERNEL 1 (tiles): one workgroup per queued tile (a fixed number of workgroups striding over
+//   the queue), one column per invocation and step.
+//
+// store_value is 1 to voxelize and 0 to clear exactly what the same plan wrote (the "written"
+// clear).
+#ifdef COMPUTE_SHADER
+#ifndef KERNEL
+#define KERNEL 0
+#endif
+#define SMALL_COLUMNS 16
+#define TILE_COLUMNS 256
+layout(local_size_x = 64) in;
+
+#include "voxel_overlap.glsl"
+#include "voxel_column.glsl"
+
+layout(std430, binding = 0) readonly buffer Vertices { float vertex_data[]; };  // 9 floats a vertex
+layout(std430, binding = 1) readonly buffer Indices { uint index_data[]; };
+// queue[0]: tiles appended, queue[1]: the most tiles any frame asked for (overflow check),
+// then (triangle, cascade | tile << 3) pairs
+layout(std430, binding = 2) buffer Queue { uint queue[]; };
+
+layout(r8, binding = 0) writeonly uniform image3D cascade0;
+layout(r8, binding = 1) writeonly uniform image3D cascade1;
+layout(r8, binding = 2) writeonly uniform image3D cascade2;
+layout(r8, binding = 3) writeonly uniform image3D cascade3;
+layout(r8, binding = 4) writeonly uniform image3D cascade4;
+layout(r8, binding = 5) writeonly uniform image3D cascade5;
+layout(r8, binding = 6) writeonly uniform image3D cascade6;
+layout(r8, binding = 7) writeonly uniform image3D cascade7;
+
+uniform int resolution;
+uniform vec3 grid_offset[8];    // cascade box minimum relative to the render origin
+uniform float grid_scale[8];    // voxels per world unit
+uniform float store_value;
+uniform uint queue_capacity;    // tiles the queue holds
+#if KERNEL == 0
+uniform int cascade;            // the cascade of this dispatch
+uniform uint first_triangle;    // the draw range, in triangles
+uniform uint triangle_count;
+#endif
+
+int g_axis;
+int g_cascade;
+
+void mark(ivec3 uvw) {
+    ivec3 v = from_uvw(uvw, g_axis);
+    vec4 value = vec4(store_value);
+    // images may not be indexed by a non-constant: branch (the cascade is uniform per dispatch
+    // in kernel 0 and per workgroup in kernel 1)
+    switch (g_cascade) {
+        case 0: imageStore(cascade0, v, value); break;
+        case 1: imageStore(cascade1, v, value); break;
+        case 2: imageStore(cascade2, v, value); break;
+        case 3: imageStore(cascade3, v, value); break;
+        case 4: imageStore(cascade4, v, value); break;
+        case 5: imageStore(cascade5, v, value); break;
+        case 6: imageStore(cascade6, v, value); break;
+        default: imageStore(cascade7, v, value); break;
+    }
+}
+
+vec3 grid_vertex(uint index, int c) {
+    uint i = 9u * index;
+    vec3 p = vec3(vertex_data[i], vertex_data[i + 1u], vertex_data[i + 2u]);
+    return (p - grid_offset[c]) * grid_scale[c];   // the vertex shader's expression
+}
+
+// The triangle in cascade c's uvw grid space and its column bounds; false when it misses the
+// box or has no area.
+bool setup(uint triangle, int c, out vec3 a, out vec3 b, out vec3 d, out ivec2 lo, out ivec2 hi) {
+    vec3 p0 = grid_vertex(index_data[3u * triangle], c);
+    vec3 p1 = grid_vertex(index_data[3u * triangle + 1u], c);
+    vec3 p2 = grid_vertex(index_data[3u * triangle + 2u], c);
+    float R = float(resolution);
+    vec3 bmin = min(p0, min(p1, p2)), bmax = max(p0, max(p1, p2));
+    if (any(greaterThan(bmin, vec3(R))) || any(lessThan(bmax, vec3(0.0)))) return false;
+    vec3 n = abs(cross(p1 - p0, p2 - p0));
+    if (n.x + n.y + n.z == 0.0) return false;
+    g_axis = dominant_axis(p0, p1, p2);
+    a = to_uvw(p0, g_axis); b = to_uvw(p1, g_axis); d = to_uvw(p2, g_axis);
+    vec2 uv_min = min(a.xy, min(b.xy, d.xy)), uv_max = max(a.xy, max(b.xy, d.xy));
+    // every column whose closed square touches the triangle's bounds (touching counts)
+    lo = max(ivec2(ceil(uv_min)) - 1, ivec2(0));
+    hi = min(ivec2(floor(uv_max)), ivec2(resolution - 1));
+    return all(lessThanEqual(lo, hi));
+}
+
+void main() {
+#if KERNEL == 0
+    // a 2D dispatch past 65,535 workgroups a row (llvmpipe's limit)
+    uint t = (gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x) * gl_WorkGroupSize.x
+             + gl_LocalInvocationID.x;
+    if (t >= triangle_count) return;
+    uint triangle = first_triangle + t;
+    g_cascade = cascade;
+    vec3 a, b, d;
+    ivec2 lo, hi;
+    if (!setup(triangle, cascade, a, b, d, lo, hi)) return;
+    ivec2 extent = hi - lo + 1;
+    uint columns = uint(extent.x) * uint(extent.y);
+    if (columns <= uint(SMALL_COLUMNS)) {
+        for (int v = lo.y; v <= hi.y; ++v)
+            for (int u = lo.x; u <= hi.x; ++u)
+                voxelize_column(a, b, d, ivec2(u, v), resolution);
+        return;
+    }
+    uint tiles = (columns + uint(TILE_COLUMNS) - 1u) / uint(TILE_COLUMNS);
+    uint slot = atomicAdd(queue[0], tiles);
+    atomicMax(queue[1], slot + tiles);
+    for (uint k = 0u; k < tiles && slot + k < queue_capacity; ++k) {
+        queue[2u + 2u * (slot + k)] = triangle;
+        queue[3u + 2u * (slot + k)] = uint(cascade) | (k << 3u);
+    }
+#else
+    uint count = min(queue[0], queue_capacity);
+    for (uint tile = gl_WorkGroupID.x; tile < count; tile += gl_NumWorkGroups.x) {
+        uint triangle = queue[2u + 2u * tile];
+        uint entry = queue[3u + 2u * tile];
+        g_cascade = int(entry & 7u);
+        vec3 a, b, d;
+        ivec2 lo, hi;
+        if (!setup(triangle, g_cascade, a, b, d, lo, hi)) continue;
+        int width = hi.x - lo.x + 1;
+        uint columns = uint(width) * uint(hi.y - lo.y + 1);
+        uint first = (entry >> 3u) * uint(TILE_COLUMNS);
+        for (uint j = gl_LocalInvocationID.x; j < uint(TILE_COLUMNS); j += gl_WorkGroupSize.x) {
+            uint column = first + j;
+            if (column >= columns) break;
+            ivec2 uv = lo + ivec2(int(column % uint(width)), int(column / uint(width)));
+            voxelize_column(a, b, d, uv, resolution);
+        }
+    }
+#endif
+}
+#endif

@@ -8,6 +8,8 @@
 #   PART = all      both, most important first (cvcts-vs-csm on the default scene, the thesis's
 #                   grids, then the other scenes); rerun it to continue after a time limit
 #   PART = tests    pytest -m "gl or gpu" on the GPU (the NVIDIA check of the GL code)
+#   PART = perf     issue 8's grid (voxelization variants, clears, reuse, skips; CSM beside) and
+#                   the vertices experiment on the compute voxelizer, then a table of pass times
 # Sweeps are resumable: records already in OUT/sweeps/*/records.jsonl are skipped, so a run cut
 # off by a time limit continues where it stopped. Everything is timed by the thesis's protocol
 # (110 frames, first 10 dropped, 3 repetitions) and scored against Embree on the same pixels.
@@ -19,11 +21,28 @@ export CVCTS_CACHE_DIR=${CVCTS_CACHE_DIR:-/tmp/cvcts-cache}
 python3 -m cvcts_eval info --json > "$out/gl_info.json"
 nvidia-smi --query-gpu=name,driver_version,clocks.sm,clocks.max.sm,temperature.gpu \
   --format=csv > "$out/nvidia_smi.csv" 2>/dev/null || true
-sweep() {   # sweep SCENE GRID
-  local name
-  name=$(basename "$1" .toml)-$2
+sweep() {   # sweep SCENE GRID [NAME [ARGS...]]
+  local name=${3:-$(basename "$1" .toml)-$2}
   python3 -m cvcts_eval sweep "$1" --grid "$2" --out "$out/sweeps/$name" --images first \
-    2>&1 | tail -n 3
+    "${@:4}" 2>&1 | tail -n 3
+}
+table() {   # table FOLDER...: the pass times of every ok record, short
+  python3 - "$@" <<'PY'
+import json, sys
+from pathlib import Path
+cols = ["total_draw_gpu_ms", "voxelization_ms", "shadow_map_ms", "deferred_rendering_ms",
+        "cone_tracing_ms", "shading_ms"]
+print("method point".ljust(72) + "".join(c.replace("_ms", "")[:12].rjust(13) for c in cols) + "   IoU")
+for folder in sys.argv[1:]:
+    for line in (Path(folder) / "records.jsonl").read_text().splitlines():
+        r = json.loads(line)
+        if r.get("status") != "ok":
+            continue
+        cells = "".join(("%13.3f" % r[f"{c}_mean"]) if r.get(f"{c}_mean") is not None
+                        else " " * 13 for c in cols)
+        print(f"{r['method']} {r.get('point') or ''}"[:72].ljust(72) + cells
+              + "  %.3f" % r["metric.iou"])
+PY
 }
 thesis() {
   for grid in thesis-defaults thesis-count thesis-resolution thesis-size thesis-texture-size \
@@ -40,6 +59,11 @@ case $part in
   thesis) thesis ;;
   versus) versus dragon_plane box_plane sphere_plane ;;
   all) versus dragon_plane; thesis; versus box_plane sphere_plane ;;
+  perf)
+    sweep scenes/dragon_plane.toml perf
+    sweep scenes/dragon_plane.toml thesis-vertices dragon_plane-thesis-vertices-compute \
+      --set cvcts.voxelization=compute --set cvcts.clear=written
+    table "$out/sweeps/dragon_plane-perf" "$out/sweeps/dragon_plane-thesis-vertices-compute" ;;
   tests)
     python3 -m pytest -m "gl or gpu" -q -p no:cacheprovider 2>&1 | tail -n 25 ;;
   *) echo "unknown part $part"; exit 2 ;;

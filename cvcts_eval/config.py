@@ -49,6 +49,7 @@ __all__ = [
     "check_render_against_gl",
     "parse_cvcts_settings",
     "parse_csm_settings",
+    "PRESETS",
 ]
 
 Vec3 = tuple[float, float, float]
@@ -67,6 +68,12 @@ VOXEL_FORMATS = {"r8": 1}
 CLEAR_MODES = ("compute", "written", "glclear")
 #: ``[timing] motion``: whether the scene's geometry counts as moved every frame.
 MOTIONS = ("dynamic", "static")
+#: ``[render] preset``: where the defaults of each method's speed settings come from.
+#: "optimized": the fastest correct path (the dataclass defaults below); "thesis": the thesis's
+#: passes on the raster pipeline with no work skipped (and the compute clear: glClearTexImage's
+#: cost on datacenter GPUs is a driver artefact, not the method's). A key the scene or ``--set``
+#: gives wins over its preset; each method's module lists what its presets set (``PRESETS``).
+PRESETS = ("optimized", "thesis")
 
 
 # --------------------------------------------------------------------------------------------
@@ -96,6 +103,8 @@ class LightConfig:
 class RenderConfig:
     width: int = 720
     height: int = 720
+    #: One of :data:`PRESETS`: recorded in every record's ``preset`` column.
+    preset: str = "optimized"
 
 
 @dataclass(frozen=True)
@@ -267,11 +276,14 @@ class _Reader:
     A method module's ``parse_settings(reader)`` gets one of these for its section; every value
     it reads is checked here (types, ranges, unknown keys via :meth:`finish`)."""
 
-    def __init__(self, source: Path, prefix: str, table: Mapping[str, Any], overridden: set[str]):
+    def __init__(self, source: Path, prefix: str, table: Mapping[str, Any], overridden: set[str],
+                 defaults: Mapping[str, Any] | None = None):
         self.source = source
         self.prefix = prefix
         self.table = table
         self.overridden = overridden
+        #: defaults that replace the reader's own for keys the table lacks (a preset's)
+        self.defaults = dict(defaults or {})
         self.used: set[str] = set()
 
     def key(self, name: str) -> str:
@@ -289,6 +301,8 @@ class _Reader:
         self.used.add(name)
         if name in self.table:
             return self.table[name]
+        if name in self.defaults:
+            return self.defaults[name]
         if required:
             raise self.fail(name, "missing (required)")
         return default
@@ -344,7 +358,7 @@ class _Reader:
         return value
 
     def vector(self, name, length, default=..., *, positive=False) -> tuple[float, ...]:
-        if name not in self.table and default is not ...:
+        if name not in self.table and name not in self.defaults and default is not ...:
             self.used.add(name)
             return default
         value = self.raw(name, default, required=default is ...)
@@ -400,11 +414,12 @@ def _did_you_mean(name: str, known: Iterable[str]) -> str:
 SectionReader = _Reader
 
 
-def _section(root: _Reader, name: str, *, required: bool = False) -> _Reader:
+def _section(root: _Reader, name: str, *, required: bool = False,
+             defaults: Mapping[str, Any] | None = None) -> _Reader:
     table = root.raw(name, {}, required=required)
     if not isinstance(table, dict):
         raise root.fail(name, f"expected a table [{name}], got {_describe(table)}")
-    return _Reader(root.source, f"{name}.", table, root.overridden)
+    return _Reader(root.source, f"{name}.", table, root.overridden, defaults)
 
 
 # --------------------------------------------------------------------------------------------
@@ -454,8 +469,9 @@ def _light(r: _Reader) -> LightConfig:
 def _render(r: _Reader) -> RenderConfig:
     width = r.integer("width", 720, minimum=1, maximum=16384)
     height = r.integer("height", 720, minimum=1, maximum=16384)
+    preset = r.string("preset", "optimized", choices=PRESETS)
     r.finish()
-    return RenderConfig(width, height)
+    return RenderConfig(width, height, preset)
 
 
 def _object(r: _Reader, folder: Path) -> ObjectConfig:
@@ -607,20 +623,23 @@ def parse_scene_config(data: Mapping[str, Any], source: Path, *, overridden: Ite
             raise reader.fail("", f"expected a table, got {_describe(table)}")
         objects.append(_object(reader, source.parent))
     timing = _timing(_section(root, "timing"))
-    methods = _method_sections(root)
+    methods = _method_sections(root, render.preset)
     root.finish()
     return SceneConfig(name, source, camera, light, render, tuple(objects), timing, methods,
                        tuple(overrides))
 
 
-def _method_sections(root: _Reader) -> dict[str, Any]:
-    """Each registered method's section, parsed by the method's own ``parse_settings``."""
+def _method_sections(root: _Reader, preset: str = "optimized") -> dict[str, Any]:
+    """Each registered method's section, parsed by the method's own ``parse_settings``, with
+    the defaults of ``preset`` (the module's ``PRESETS[preset]``) for the keys it lacks."""
     from .methods import REGISTRY, method_module
 
     out = {}
     for name in REGISTRY:
         module = method_module(name)
-        out[module.SECTION] = module.parse_settings(_section(root, module.SECTION))
+        defaults = getattr(module, "PRESETS", {}).get(preset, {})
+        out[module.SECTION] = module.parse_settings(_section(root, module.SECTION,
+                                                            defaults=defaults))
     return out
 
 

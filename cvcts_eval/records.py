@@ -16,7 +16,8 @@ Column names (units in the names):
   ``timings_meaningful``, ``cpu``, ``host``, ``python_version``, ``utc_time``;
 - scene: ``scene``, ``scene_file``, ``scene_sha256``, ``width_px``, ``height_px``, ``triangles``,
   ``vertices``, ``objects``;
-- method: ``method``, ``method_label``, and every resolved setting as ``<section>.<key>``
+- method: ``method``, ``method_label``, ``preset`` (``optimized`` or ``thesis``: the path whose
+  defaults it ran with, see :data:`cvcts_eval.config.PRESETS`), and every resolved setting as ``<section>.<key>``
   (``cvcts.cascade_resolution``, ``render.width``, ``timing.frames``, ...); lists become JSON text;
 - memory: ``memory_theoretical_mb``, ``memory_allocated_mb`` (texels allocated, as GL was asked),
   ``memory_driver_mb`` (what the driver reports, NVIDIA only);
@@ -31,7 +32,8 @@ Column names (units in the names):
   ``reference.evaluation_voxel_world``: part of the record id);
 - extras: ``frame_methods`` (the methods whose passes shared the frames: their CPU time
   ``total_draw_cpu_ms`` is the whole frame's), a method's own measurements
-  (``objects_culled_per_cascade``), and a sweep's ``grid``, ``preset``, ``point`` (the point's
+  (``objects_culled_per_cascade``), and a sweep's ``grid``, ``point_name`` (the grid's name of a
+  named point, ``[presets.NAME]``), ``point`` (the point's
   own overrides, ``path=value`` separated by spaces), ``thesis_experiment`` and ``images_dir``.
 """
 
@@ -211,8 +213,10 @@ def scene_sha256(scene) -> str:
             h.update(memoryview(array).cast("B"))
         h.update(_canonical_json(list(obj.color)).encode())
     cfg = scene.config
+    # the render size, not the preset: a path is a setting of the methods, not scene content
+    render = {"width": cfg.render.width, "height": cfg.render.height}
     h.update(_canonical_json({"camera": as_dict(cfg.camera), "light": as_dict(cfg.light),
-                              "render": as_dict(cfg.render)}).encode())
+                              "render": render}).encode())
     return h.hexdigest()
 
 
@@ -243,6 +247,8 @@ class RunRecord:
     objects: int
     method: str
     method_label: str
+    #: ``render.preset`` (``optimized`` or ``thesis``): the path whose defaults the run used
+    preset: str = ""
     settings: Mapping[str, Any] = field(default_factory=dict)
     memory_theoretical_mb: float | None = None
     memory_allocated_mb: float | None = None
@@ -284,7 +290,9 @@ def json_default(value):
 
 def read_records(path) -> list[dict[str, Any]]:
     """The whole lines of a records.jsonl file, in order. A last line without its newline (a
-    write cut short by a kill) is not a record and is left out; any other bad line is an error."""
+    write cut short by a kill) is not a record and is left out; any other bad line is an error.
+    Records written before ``render.preset`` existed are read with today's columns (their named
+    point's ``preset`` as ``point_name``, and ``preset`` empty: unknown)."""
     from .errors import CvctsError
 
     path = Path(path)
@@ -306,9 +314,19 @@ def read_records(path) -> list[dict[str, Any]]:
             raise CvctsError(path, f"line {number}", f"not a JSON record: {exc}") from None
         if not isinstance(row, dict) or "record_id" not in row:
             raise CvctsError(path, f"line {number}", "not a run record (no record_id)")
-        rows.append(row)
+        rows.append(_current_columns(row))
     del tail  # an unterminated last line: a record whose write was cut short
     return rows
+
+
+def _current_columns(row: dict[str, Any]) -> dict[str, Any]:
+    if "render.preset" in row or "point_name" in row or "preset" not in row:
+        return row
+    out = {k: v for k, v in row.items() if k != "preset"}
+    out["preset"] = ""
+    if "grid" in row:
+        out["point_name"] = row.get("preset") or ""
+    return out
 
 
 def write_csv(rows: list[Mapping[str, Any]], path) -> None:

@@ -22,7 +22,7 @@ What the page holds, all derived from the records (nothing typed by hand):
 - findings: sentences generated from the numbers (:func:`compute_findings`).
 
 The baseline "default point" of a method (the CSM point that CVCTS points are held against) is,
-in this order: a record whose ``preset`` is ``default``/``defaults``; else a record whose
+in this order: a record whose ``point_name`` (a grid's named point) is ``default``/``defaults``; else a record whose
 settings equal the method module's ``DEFAULT_POINT`` (for ``[csm]``: resolution 2048, 4
 cascades, pcf3), the one with the fewest overrides first; else a record whose ``point`` overrides
 nothing of the method's own section. When none qualifies the finding says so.
@@ -439,8 +439,8 @@ def _point_label(row: Mapping, group: Sequence[Mapping]) -> str:
         section, _, key = path.partition(".")
         parts.append(f"{key if section in own and key else path}={_value_text(value)}")
     text = ", ".join(parts)
-    if row.get("preset"):
-        text = f"preset {row['preset']}" + (f", {text}" if text else "")
+    if row.get("point_name"):
+        text = f"point {row['point_name']}" + (f", {text}" if text else "")
     if len({r.get("grid") for r in same_method}) > 1 and row.get("grid"):
         text = f"{row['grid']}" + (f": {text}" if text else "")
     return text or empty
@@ -546,9 +546,9 @@ def default_point(rows: Sequence[Mapping], method: str) -> tuple[Mapping | None,
             and _num(r, IOU.column) is not None and _num(r, MISMATCH_AWAY.column) is not None]
     if not mine:
         return None, f"no scored {method} point"
-    by_preset = [r for r in mine if str(r.get("preset") or "").lower() in DEFAULT_PRESETS]
-    if by_preset:
-        return by_preset[0], f"preset {by_preset[0]['preset']!r}"
+    by_name = [r for r in mine if str(r.get("point_name") or "").lower() in DEFAULT_PRESETS]
+    if by_name:
+        return by_name[0], f"point {by_name[0]['point_name']!r}"
     defaults = _method_defaults(method)
     equal = [r for r in mine if defaults and all(_same(r.get(k), v) for k, v in defaults.items())]
     if equal:
@@ -560,7 +560,7 @@ def default_point(rows: Sequence[Mapping], method: str) -> tuple[Mapping | None,
     if plain:
         return plain[0], "no override of its own settings"
     wanted = ", ".join(f"{k.split('.', 1)[1]}={v}" for k, v in defaults.items())
-    return None, (f"no {method} point is a default point (none has preset 'default'"
+    return None, (f"no {method} point is a default point (none is named 'default'"
                   + (f", the default settings {wanted}" if wanted else "")
                   + " or no override of its own settings)")
 
@@ -742,7 +742,96 @@ def compute_findings(rows: Iterable[Mapping]) -> list[dict]:
                                 f"{len(group.rows) - len(timed)} records from software renderers;"
                                 f" {SOFTWARE_WHY}.", group.name))
         out += _default_match_findings(group)
-    return out + _scaling_findings(ok_rows)
+    return out + _path_findings(ok_rows) + _scaling_findings(ok_rows)
+
+
+# ---------------------------------------------------------------------------------------------
+# The two paths: the thesis's passes against the optimized ones
+
+PATHS = ("thesis", "optimized")
+PATH_TOTALS = ("total_draw_gpu_ms", "shadow_method_gpu_ms")
+
+
+def path_pairs(rows: Iterable[Mapping]) -> list[tuple[Mapping, Mapping]]:
+    """``(thesis record, optimized record)`` pairs of one point measured on both paths: the same
+    scene content, size, renderer and method, equal in every setting outside the keys the
+    presets set (:func:`cvcts_eval.methods.preset_keys`), and each record's preset keys at its
+    path's values (:func:`cvcts_eval.methods.path_settings`: a record with a skip switched off
+    by hand is on neither path). The first optimized record of a point is its partner."""
+    from .methods import REGISTRY, path_settings, preset_keys
+
+    ok_rows = _ok(rows)
+    pairs = []
+    for method in [m for m in _unique(r.get("method") for r in ok_rows) if m in REGISTRY]:
+        mine = [r for r in ok_rows if r["method"] == method]
+        keys = preset_keys(method)
+        on = {p: path_settings(method, p) for p in PATHS}
+
+        def ident(r: Mapping) -> tuple:
+            rest = sorted((c, json.dumps(r.get(c), sort_keys=True, default=str))
+                          for c in _setting_columns([r]) if c not in keys)
+            return (r.get("scene_sha256"), _renderer(r), r.get("width_px"), r.get("height_px"),
+                    tuple(rest))
+
+        def is_on(r: Mapping, path: str) -> bool:
+            return all(_same(r.get(k), v) for k, v in on[path].items())
+
+        optimized: dict[tuple, Mapping] = {}
+        for r in mine:
+            if is_on(r, "optimized"):
+                optimized.setdefault(ident(r), r)
+        for r in mine:
+            partner = optimized.get(ident(r)) if is_on(r, "thesis") else None
+            if partner is not None:
+                pairs.append((r, partner))
+    return pairs
+
+
+def _paths_section(ok_rows: Sequence[Mapping]) -> dict:
+    """The speed-up table: per pair of :func:`path_pairs`, each figure on both paths and their
+    ratio (thesis / optimized: above 1, the optimized path is faster)."""
+    from .methods import preset_keys
+
+    pairs = path_pairs(ok_rows)
+    timed = [(t, o) for t, o in pairs if timings_meaningful(t) and timings_meaningful(o)]
+    figures = list(PATH_TOTALS) + _pass_figures([r for pair in timed for r in pair])
+    lines = []
+    for thesis, optimized in timed:
+        keys = preset_keys(thesis["method"])
+        own = {k: v for k, v in _point_overrides(thesis).items() if k not in keys}
+        cells = []
+        for figure in figures:
+            a, b = _num(thesis, f"{figure}_mean"), _num(optimized, f"{figure}_mean")
+            cells.append({"thesis": _fmt(a), "optimized": _fmt(b),
+                          "ratio": _fmt_ratio(_ratio(a, b)), "value": _ratio(a, b)})
+        lines.append({"scene": _scene_name(thesis), "renderer": _renderer(thesis),
+                      "method": _label(thesis),
+                      "point": ", ".join(f"{k}={_value_text(v)}" for k, v in own.items())
+                      or "scene settings",
+                      "cells": cells, "iou_thesis": _fmt(_num(thesis, IOU.column)),
+                      "iou_optimized": _fmt(_num(optimized, IOU.column))})
+    notes = []
+    if len(timed) < len(pairs):
+        notes.append(f"{len(pairs) - len(timed)} pairs from software renderers are left out: "
+                     f"{SOFTWARE_WHY}.")
+    return {"present": bool(pairs), "figures": [f.replace("_ms", "").replace("_", " ")
+                                                for f in figures],
+            "lines": lines, "notes": notes}
+
+
+def _path_findings(ok_rows: Sequence[Mapping]) -> list[dict]:
+    """One sentence per pair of paths: how much faster the optimized frame is."""
+    out = []
+    for line in _paths_section(ok_rows)["lines"]:
+        total = line["cells"][0]
+        if total["value"] is None:
+            continue
+        out.append(_finding(
+            "paths", f"{line['scene']}, {line['method']} ({line['point']}) on {line['renderer']}:"
+            f" the optimized path's frame takes {total['optimized']} ms against the thesis "
+            f"path's {total['thesis']} ms ({total['ratio']}; IoU {line['iou_optimized']} "
+            f"against {line['iou_thesis']}).", line["scene"], ratio=total["value"]))
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -834,7 +923,7 @@ def _swept_value(row: Mapping, exp: ThesisExperiment) -> Any:
 
 def thesis_comparison_rows(rows: Iterable[Mapping], columns: Sequence[str]) -> list[dict]:
     """Our CVCTS records of the thesis experiments in the thesis CSV's ``columns`` (plus
-    ``renderer``, ``triangles``, ``preset``): one row per record, our figures in its places
+    ``renderer``, ``triangles``, ``preset``, ``point_name``): one row per record, our figures in its places
     (``value`` is the swept value: count, size, resolution, or our vertex count)."""
     ok_rows = [r for r in _ok(rows) if r.get("thesis_experiment")
                and r.get("method") == _registry().SUBJECT]
@@ -853,7 +942,7 @@ def thesis_comparison_rows(rows: Iterable[Mapping], columns: Sequence[str]) -> l
         ours |= {f: r.get(f"{f}_mean") for f in THESIS_FIGURES}
         line = {c: ours.get(c) for c in columns}
         line |= {"renderer": r.get("gl_renderer"), "triangles": r.get("triangles"),
-                 "preset": r.get("preset")}
+                 "preset": r.get("preset"), "point_name": r.get("point_name")}
         out.append(line)
     return out
 
@@ -1368,6 +1457,7 @@ def _context(sets: Sequence[RecordSet], title: str | None) -> dict:
         "scenes": scenes,
         "single_scenes": singles,
         "passes": _pass_section(ok_rows, palette),
+        "paths": _paths_section(ok_rows),
         "thesis": _thesis_section(ok_rows),
         "gallery": _gallery(ok_rows),
         "software_why": SOFTWARE_WHY,
@@ -1397,7 +1487,7 @@ def _write_folder(folder: Path, ctx: Mapping) -> None:
                                                      ensure_ascii=False) + "\n", encoding="utf-8")
     thesis = ctx["thesis"]
     if thesis.get("available"):
-        columns = thesis["columns"] + ["renderer", "triangles", "preset"]
+        columns = thesis["columns"] + ["renderer", "triangles", "preset", "point_name"]
         _write_csv(folder / "thesis_comparison.csv", columns,
                    thesis_comparison_rows(ctx["_rows"], thesis["columns"]))
 

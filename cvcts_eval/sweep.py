@@ -15,7 +15,7 @@ and appends one :class:`~cvcts_eval.records.RunRecord` row per point to ``DIR/re
     [csm]                    # an empty table is one point at the scene's settings
     [fixed]                  # overrides applied to every point, as --set would
     "render.height" = 256    # (a key swept by a method table cannot also be fixed)
-    [presets.thesis_main]    # one named point (column ``preset``); its method by ``method``
+    [presets.thesis_main]    # one named point (column ``point_name``); its method by ``method``
     method = "cvcts"
     cascade_resolution = 512
 
@@ -720,7 +720,7 @@ def _one_line(exc: BaseException) -> str:
 
 
 def _extras(grid: Grid, point: PlannedPoint) -> dict[str, Any]:
-    return {"grid": grid.name, "preset": point.preset, "point": point.own_text,
+    return {"grid": grid.name, "point_name": point.preset, "point": point.own_text,
             "thesis_experiment": grid.thesis_experiment or ""}
 
 

@@ -151,7 +151,7 @@ def with_changes(*changes) -> dict:
         node = doc
         parts = path.split(".")
         for p in parts[:-1]:
-            node = node[int(p)] if p.isdigit() else node[p]
+            node = node[int(p)] if p.isdigit() else node.setdefault(p, {})
         last = int(parts[-1]) if parts[-1].isdigit() else parts[-1]
         if value is DELETE:
             del node[last]
@@ -223,7 +223,9 @@ FILE_CASES = [
     ("empty-name", [("name", "  ")], "name", "is empty"),
     ("scalar-for-section", [("camera", 5)], "camera", "expected a table [camera]"),
     ("bad-choice", [("cvcts.voxelization", "magic")], "cvcts.voxelization",
-     "must be one of 'raster', 'msaa', 'conservative', 'conservative_nv', got 'magic'"),
+     "must be one of 'raster', 'msaa', 'conservative', 'conservative_nv', 'compute', got 'magic'"),
+    ("bad-preset", [("render.preset", "fast")], "render.preset",
+     "must be one of 'optimized', 'thesis', got 'fast'"),
     ("objects-not-tables", [("objects", [1, 2])], "objects[0]", "expected a table, got the number 1"),
     # non-finite
     ("nan-number", [("cvcts.cascade_size", float("nan"))], "cvcts.cascade_size",
@@ -705,3 +707,37 @@ def test_sphere_radius(tmp_path):
     r = np.linalg.norm(scene.vertices, axis=1)
     np.testing.assert_allclose(r, 2.5, rtol=1e-12)
     assert scene.triangle_count == 80  # icosphere: 20 * 4^1
+
+
+def test_presets_give_defaults_and_the_scene_wins(tmp_path):
+    from cvcts_eval.config import load_scene_config, parse_scene_config
+    from cvcts_eval.methods import preset_keys
+
+    path = write_scene(tmp_path, copy.deepcopy(BASE))
+    optimized = load_scene_config(path)
+    thesis = load_scene_config(path, ["render.preset=thesis"])
+    assert optimized.render.preset == "optimized" and thesis.render.preset == "thesis"
+    assert optimized.cvcts.skip_unlit and optimized.cvcts.reuse and optimized.csm.cull_objects
+    assert optimized.cvcts.cone_trace_shader == "compute"
+    assert (thesis.cvcts.skip_unlit, thesis.cvcts.cull_objects, thesis.cvcts.reuse) == (
+        False, False, False)
+    assert thesis.cvcts.cone_trace_shader == "fragment" and thesis.cvcts.clear == "compute"
+    assert (thesis.csm.cull_objects, thesis.csm.reuse) == (False, False)
+    # keys the preset does not set keep their values
+    assert thesis.cvcts.cascade_resolution == optimized.cvcts.cascade_resolution
+    # a key the scene (or --set) gives wins over its preset
+    mixed = load_scene_config(path, ["render.preset=thesis", "cvcts.skip_unlit=true"])
+    assert mixed.cvcts.skip_unlit and not mixed.cvcts.reuse
+    doc = copy.deepcopy(BASE)
+    doc.setdefault("cvcts", {})["reuse"] = True
+    doc.setdefault("render", {})["preset"] = "thesis"
+    assert parse_scene_config(doc, path).cvcts.reuse
+    # a path is not scene content: the scene's hash (and so its Embree reference) is shared
+    from cvcts_eval.records import scene_sha256
+
+    assert scene_sha256(load_scene(path)) == scene_sha256(load_scene(path, ["render.preset=thesis"]))
+    assert scene_sha256(load_scene(path)) != scene_sha256(load_scene(path, ["render.width=64"]))
+    # what the report pairs thesis and optimized records on
+    assert {"cvcts.skip_unlit", "cvcts.voxelization", "render.preset"} <= preset_keys("cvcts")
+    assert "cvcts.cascade_resolution" not in preset_keys("cvcts")
+    assert preset_keys("csm") == {"csm.cull_objects", "csm.reuse", "render.preset"}

@@ -63,6 +63,8 @@ def test_a_new_method_is_compared_and_recorded_with_no_other_change(ctx, toy_reg
     assert "nothing_ms_mean" in rows["toy"]
     assert rows["toy"]["metric.iou"] == 0.0
     assert rows["cvcts"]["metric.iou"] > 0.5 and rows["csm"]["metric.iou"] > 0.5
+    assert {r["preset"] for r in rows.values()} == {"optimized"}
+    assert {r["render.preset"] for r in rows.values()} == {"optimized"}
 
 
 def test_timing_columns_are_statistics_over_frames_without_rejected_ones():

@@ -65,7 +65,7 @@ def record(method: str, settings: dict, *, scene: str = "dragon_plane", renderer
     own = {**(CVCTS_DEFAULTS if method == "cvcts" else CSM_DEFAULTS), **settings}
     if point is None:
         point = " ".join(f"{method}.{k}={toml_text(v)}" for k, v in settings.items())
-    extras = {"grid": "cvcts-vs-csm", "thesis_experiment": "", "preset": ""} | extras
+    extras = {"grid": "cvcts-vs-csm", "thesis_experiment": "", "point_name": ""} | extras
     rid = hashlib.sha256(json.dumps([scene, method, own, triangles, renderer, extras],
                                     sort_keys=True).encode()).hexdigest()[:20]
     row = {"record_id": rid, "status": status, "error": error,
@@ -138,7 +138,7 @@ def thesis_sweep() -> list[dict]:
                     point=f"objects.0.copies={n}", thesis_experiment="vertices",
                     grid="thesis-vertices") for n in (1, 2, 3)]
     rows += [record("cvcts", {}, thesis_experiment="defaults", grid="thesis-defaults",
-                    preset="defaults", minute=30)]
+                    point_name="defaults", minute=30)]
     rows += [record("cvcts", {"cascade_resolution": r, "cascade_size": s},
                     thesis_experiment="texture_size", grid="thesis-texture")
              for r in (64, 512) for s in (64.0, 512.0)]
@@ -274,7 +274,7 @@ def test_scene_names_and_settings_are_escaped(tmp_path):
         rows = cost_sweep(evil)
     finally:
         del SCENES[evil]
-    rows[0]["preset"] = '"><img src=x onerror=alert(2)>'
+    rows[0]["point_name"] = '"><img src=x onerror=alert(2)>'
     index = report.build_report(write_sweep(tmp_path / "evil", rows), tmp_path / "out")
     html = index.read_text()
     assert evil not in html and "&lt;script&gt;alert(1)&lt;/script&gt;" in html
@@ -303,20 +303,21 @@ def test_per_pass_bars_show_the_gbuffer_for_each_method(built):
 # The thesis comparison
 
 
-def test_thesis_comparison_csv_has_the_thesis_columns_plus_three(built):
+def test_thesis_comparison_csv_has_the_thesis_columns_plus_four(built):
     with open(ROOT / "reference" / "thesis_tables.csv", newline="") as fh:
         thesis_columns = next(csv.reader(fh))
     with open(built / "thesis_comparison.csv", newline="") as fh:
         reader = csv.DictReader(fh)
         rows = list(reader)
-    assert reader.fieldnames == thesis_columns + ["renderer", "triangles", "preset"]
+    assert reader.fieldnames == thesis_columns + ["renderer", "triangles", "preset",
+                                                   "point_name"]
     experiments = [r["experiment"] for r in rows]
     assert experiments.count("cascade_resolution") == 4 and experiments.count("vertices") == 3
     assert experiments.count("defaults") == 1 and experiments.count("texture_size") == 4
     res = [r for r in rows if r["experiment"] == "cascade_resolution"]
     assert [r["value"] for r in res] == ["64", "128", "256", "512"]
     assert float(res[0]["memory_mb"]) == 0.75 and res[0]["renderer"] == H100
-    assert {r["preset"] for r in rows if r["experiment"] == "defaults"} == {"defaults"}
+    assert {r["point_name"] for r in rows if r["experiment"] == "defaults"} == {"defaults"}
 
 
 def test_thesis_tables_show_ratios_and_the_figures_are_redrawn(built):
@@ -391,16 +392,16 @@ def test_default_point_rules():
     point, rule = report.default_point(rows, "csm")
     assert point["csm.resolution"] == 2048 and point["csm.filter"] == "pcf3"
     assert rule.startswith("resolution=2048")
-    rows[-1]["preset"] = "default"          # a preset wins over the settings rule
+    rows[-1]["point_name"] = "default"      # a named point wins over the settings rule
     point, rule = report.default_point(rows, "csm")
-    assert point is rows[-1] and "preset" in rule
+    assert point is rows[-1] and "point 'default'" in rule
     none, reason = report.default_point([r for r in rows if r["method"] == "csm"
-                                         and r["csm.resolution"] != 2048 and not r.get("preset")],
+                                         and r["csm.resolution"] != 2048 and not r.get("point_name")],
                                         "csm")
     assert none is None and "no csm point is a default point" in reason
     without = [r for r in rows if r["method"] == "cvcts" or r["csm.resolution"] != 2048]
     for r in without:
-        r["preset"] = ""
+        r["point_name"] = ""
     text = _texts(report.compute_findings(without), "default_match")[0]
     assert "no CSM point is a default point" in text and "held against CSM's default" in text
 
@@ -553,3 +554,40 @@ def test_the_templates_ship_inside_the_package():
 
     base = importlib.resources.files("cvcts_eval") / "templates"
     assert (base / "report.html.j2").is_file() and (base / "report.md.j2").is_file()
+
+
+def _on_path(path: str, slower: float = 1.0, renderer: str = H100, **changes) -> dict:
+    """A default CVCTS record on one path (``render.preset``), its times scaled by ``slower``."""
+    from cvcts_eval.methods import path_settings
+
+    r = record("cvcts", {}, renderer=renderer, point=f"render.preset={path}", grid="perf")
+    r |= path_settings("cvcts", path) | {"render.preset": path, "preset": path}
+    r["record_id"] += f"-{path}-{renderer[:4]}-{len(changes)}"
+    for k in [k for k in r if k.endswith("_ms_mean")]:
+        r[k] *= slower
+    return r | changes
+
+
+def test_paths_pair_one_point_measured_on_both_paths_and_show_their_ratio(tmp_path):
+    thesis, optimized = _on_path("thesis", 3.0), _on_path("optimized")
+    other = _on_path("optimized", **{"cvcts.cascade_resolution": 64})   # another point
+    by_hand = _on_path("optimized", **{"cvcts.reuse": False})   # a skip off: on neither path
+    assert report.path_pairs([thesis, by_hand, other, optimized]) == [(thesis, optimized)]
+    assert report.path_pairs([thesis, by_hand, other]) == []
+    section = report._paths_section([thesis, optimized, other])
+    line = section["lines"][0]
+    assert line["point"] == "scene settings"
+    total = line["cells"][0]
+    assert total["value"] == pytest.approx(3.0) and total["ratio"] == "3.00×"
+    assert "voxelization" in section["figures"]
+    # a software renderer's pair is left out of the times, with a note
+    soft = report._paths_section([_on_path("thesis", 3.0, LLVMPIPE), _on_path("optimized",
+                                                                               renderer=LLVMPIPE)])
+    assert soft["present"] and not soft["lines"] and "software" in soft["notes"][0]
+    finding = [f for f in report.compute_findings([thesis, optimized]) if f["kind"] == "paths"]
+    assert len(finding) == 1 and "3.00×" in finding[0]["text"]
+    index = report.build_report(write_sweep(tmp_path / "paths", [thesis, optimized]),
+                                tmp_path / "out")
+    html = index.read_text()
+    assert 'id="paths"' in html and "3.00×" in html
+    assert "3.00×" in (tmp_path / "out" / "index.md").read_text()

@@ -114,3 +114,84 @@ def test_reuse_check_detects_stale_cascades(ctx):
     fresh = cvcts_run(spheres_under_a_low_sun("static", reuse=False), ctx, STILL_THEN_MOVED)
     assert broken[3][1]["cascades_voxelized_last_frame"] == 0
     assert not all(np.array_equal(x, y) for x, y in zip(broken[3][2], fresh[3][2]))
+
+
+def csm_run(sc, ctx, frames, between=None):
+    """``frames`` frames of the CSM renderer: per frame, its outputs and record extras.
+    ``between(i, renderer)`` runs before frame i (to move geometry or spoil a map)."""
+    from cvcts_eval.gl.csm import CsmRenderer
+
+    renderer = CsmRenderer(sc, ctx)
+    try:
+        out = []
+        for i in range(frames):
+            if between is not None:
+                between(i, renderer)
+            out += renderer_frames(renderer, [None])
+        return out
+    finally:
+        renderer.release()
+
+
+def test_shadow_maps_are_reused_while_nothing_moves_and_equal_fresh_ones(ctx):
+    def geometry_moves_at_3(i, renderer):
+        if i == 3:
+            renderer.buffers.version += 1   # what FrameRenderer does under motion "dynamic"
+
+    frames = csm_run(spheres_under_a_low_sun("static"), ctx, 5, geometry_moves_at_3)
+    fresh = csm_run(spheres_under_a_low_sun("static", csm={"reuse": False}), ctx, 5)
+    drawn = [extras["maps_drawn_last_frame"] for _, extras in frames]
+    assert drawn == [2, 0, 0, 2, 0]
+    assert frames[-1][1]["map_frames_reused"] == 6
+    assert [e["maps_drawn_last_frame"] for _, e in fresh] == [2] * 5
+    for (a, _), (b, _) in zip(frames, fresh):
+        for key in ("shadow", "image", "cascade_index"):
+            assert np.array_equal(a[key], b[key], equal_nan=True), key
+    dynamic = csm_run(spheres_under_a_low_sun(), ctx, 3)
+    assert [e["maps_drawn_last_frame"] for _, e in dynamic] == [2, 2, 2]
+
+
+def test_shadow_map_reuse_keeps_what_the_maps_hold(ctx):
+    """The twin: a reused map is read as it stands, so a map spoiled between frames (cleared,
+    as a reuse that missed a change would leave it) shows in the outputs the test compares;
+    with reuse off the same spoiling is drawn over."""
+    def spoil_maps_at_1(i, renderer):
+        if i == 1:
+            for fbo in renderer.method.fbos:
+                fbo.clear(depth=1.0)
+
+    reused = csm_run(spheres_under_a_low_sun("static"), ctx, 2, spoil_maps_at_1)
+    redrawn = csm_run(spheres_under_a_low_sun("static", csm={"reuse": False}), ctx, 2,
+                      spoil_maps_at_1)
+    assert reused[1][1]["maps_drawn_last_frame"] == 0
+    assert np.array_equal(redrawn[1][0]["shadow"], reused[0][0]["shadow"], equal_nan=True)
+    assert not np.array_equal(reused[1][0]["shadow"], reused[0][0]["shadow"], equal_nan=True)
+
+
+def spheres_spread_out(**csm):
+    """A long row of spheres from the camera into the distance: the near maps' windows miss
+    the far spheres."""
+    spheres = [{"primitive": "sphere", "radius": 0.6, "translate": [0.0, 0.6, -4.0 * k]}
+               for k in range(8)]
+    return scene(
+        camera={"position": [0.0, 3.0, 6.0], "target": [0.0, 0.5, -4.0], "fov_y_deg": 50.0},
+        light={"type": "directional", "direction": [0.4, 0.8, 0.3]},
+        render={"width": 96, "height": 96},
+        objects=[{"primitive": "plane", "size": [12.0, 60.0], "translate": [0.0, 0.0, -20.0]},
+                 *spheres],
+        csm={"cascade_count": 3, "resolution": 512, "max_distance": 40.0, **csm},
+        timing={"frames": 1, "warmup": 0, "repeats": 1})
+
+
+def test_shadow_maps_draw_only_objects_in_their_window_and_change_nothing(ctx):
+    from cvcts_eval.gl.csm import CsmRenderer
+
+    on, r_on = render_once(spheres_spread_out(), ctx, CsmRenderer)
+    off, r_off = render_once(spheres_spread_out(cull_objects=False), ctx, CsmRenderer)
+    # the twin: culling dropped objects from the near maps, and none with it off
+    culled = r_on.method.record_extras()["objects_culled_per_map"]
+    assert culled[0] >= 3 and r_off.method.record_extras()["objects_culled_per_map"] == [0, 0, 0]
+    for key in ("shadow", "image", "cascade_index"):
+        assert np.array_equal(on[key], off[key], equal_nan=True), key
+    # shadowed and lit pixels both: the identity is not one of blank maps
+    assert (on["shadow"] > 0.5).sum() > 100 and (on["shadow"] < 0.5).sum() > 100

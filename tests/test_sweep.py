@@ -388,7 +388,7 @@ def test_sweep_writes_records_csv_grid_and_extras(tmp_path, scene, fake):
     rows = lines_of(out / "records.jsonl")
     assert len(rows) == 6 and len({r["record_id"] for r in rows}) == 6
     assert {r["grid"] for r in rows} == {"small"} and {r["soft_rays"] for r in rows} == {3}
-    assert [r["preset"] for r in rows] == ["", "", "", "", "", "p"]
+    assert [r["point_name"] for r in rows] == ["", "", "", "", "", "p"]
     assert rows[1]["point"] == "cvcts.cascade_resolution=16 cvcts.cone_aperture_deg=4.0"
     assert all(r["pid"] == os.getpid() for r in rows)
     assert (out / "grid.toml").read_text() == path.read_text()
@@ -913,3 +913,15 @@ def test_copies_change_the_record_id():
     b = points.prepare_point(DRAGON, "cvcts", ["objects.0.copies=2"])
     c = points.prepare_point(DRAGON, "cvcts", [])
     assert a.record_id != b.record_id and a.record_id == c.record_id
+
+
+def test_records_written_before_presets_are_read_with_todays_columns(tmp_path):
+    from cvcts_eval.records import read_records
+
+    f = tmp_path / "records.jsonl"
+    f.write_text(json.dumps({"record_id": "old", "grid": "g", "preset": "csm_default"}) + "\n"
+                 + json.dumps({"record_id": "new", "grid": "g", "preset": "thesis",
+                               "render.preset": "thesis", "point_name": ""}) + "\n")
+    old, new = read_records(f)
+    assert old == {"record_id": "old", "grid": "g", "preset": "", "point_name": "csm_default"}
+    assert new["preset"] == "thesis" and new["point_name"] == ""

@@ -17,6 +17,10 @@ A method module defines:
 - optionally ``DEFAULT_POINT`` (the settings, by key, that make a point "the default" in the
   report's findings) and ``SCALING`` (``(key, power, description)``: the setting whose size a
   pass's time is fitted against, e.g. cascade_resolution to the 3rd power).
+- optionally ``PRESETS``: ``{preset name: {key: default}}``, the defaults each ``[render] preset``
+  (:data:`cvcts_eval.config.PRESETS`) gives the section; keys the scene gives win. The report's
+  speed-up table pairs records that differ only in these keys (and then ``DEFAULTS``, the
+  section's dataclass with no keys given, is needed).
 """
 
 from __future__ import annotations
@@ -26,7 +30,8 @@ from types import ModuleType
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 __all__ = ["REGISTRY", "SUBJECT", "BASELINE", "ShadowMethod", "method_names", "method_module",
-           "method_class", "method_section", "method_label", "applies", "default_point", "scaling"]
+           "method_class", "method_section", "method_label", "applies", "default_point", "scaling",
+           "preset_keys", "path_settings"]
 
 #: name -> module. One line per method; the order is the order of tables and plots.
 REGISTRY: dict[str, str] = {
@@ -120,3 +125,23 @@ def scaling(name: str) -> tuple[str, int, str] | None:
     module = method_module(name)
     found = getattr(module, "SCALING", None)
     return None if found is None else (f"{module.SECTION}.{found[0]}", found[1], found[2])
+
+
+def path_settings(name: str, preset: str) -> dict[str, Any]:
+    """``section.key -> value`` of every key some preset of method ``name`` sets, as ``preset``
+    resolves it (the preset's value, else the section's default): a record whose columns hold
+    these values ran on that path, whatever its ``render.preset`` says."""
+    module = method_module(name)
+    presets = getattr(module, "PRESETS", {})
+    keys = sorted({k for table in presets.values() for k in table})
+    table = presets.get(preset, {})
+    return {f"{module.SECTION}.{k}": table.get(k, getattr(module.DEFAULTS, k)) for k in keys}
+
+
+def preset_keys(name: str) -> frozenset[str]:
+    """The ``section.key`` columns of method ``name`` that some preset sets, and
+    ``render.preset``: what two records may differ in and still be one point on two paths."""
+    module = method_module(name)
+    keys = {f"{module.SECTION}.{k}" for table in getattr(module, "PRESETS", {}).values()
+            for k in table}
+    return frozenset(keys | {"render.preset"})

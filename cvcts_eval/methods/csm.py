@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from ..config import CsmConfig, parse_csm_settings
 
-__all__ = ["NAME", "LABEL", "SECTION", "parse_settings", "applies",
+__all__ = ["NAME", "LABEL", "SECTION", "parse_settings", "applies", "PRESETS",
            "theoretical_memory_bytes", "DEFAULTS", "DEFAULT_POINT", "SCALING"]
 
 NAME = "csm"
@@ -21,6 +21,8 @@ DEFAULTS = CsmConfig()
 DEFAULT_POINT = {k: getattr(DEFAULTS, k) for k in ("resolution", "cascade_count", "filter")}
 #: A depth pass writes resolution^2 texels a cascade.
 SCALING = ("resolution", 2, "resolution² (texels per shadow map)")
+#: ``[render] preset`` -> the defaults it gives this section: "thesis" skips no work.
+PRESETS = {"optimized": {}, "thesis": {"cull_objects": False, "reuse": False}}
 
 
 def applies(scene) -> tuple[bool, str]:

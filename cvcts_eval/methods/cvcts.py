@@ -10,7 +10,7 @@ from __future__ import annotations
 from ..cascades import total_memory_bytes
 from ..config import CvctsConfig, parse_cvcts_settings
 
-__all__ = ["NAME", "LABEL", "SECTION", "parse_settings", "applies",
+__all__ = ["NAME", "LABEL", "SECTION", "parse_settings", "applies", "PRESETS",
            "theoretical_memory_bytes", "DEFAULTS", "DEFAULT_POINT", "SCALING"]
 
 NAME = "cvcts"
@@ -24,6 +24,14 @@ DEFAULT_POINT = {k: getattr(DEFAULTS, k) for k in ("cascade_count", "cascade_siz
                                                    "cascade_resolution", "voxelization")}
 #: Voxelization writes resolution^3 texels a cascade: its time is fitted against that.
 SCALING = ("cascade_resolution", 3, "cascade_resolution³ (voxels per cascade)")
+#: ``[render] preset`` -> the defaults it gives this section ("optimized" = the dataclass's).
+#: "thesis": the thesis's passes on the raster pipeline (MSAA voxelization, cone tracing in the
+#: light pass's fragment shader), no work skipped, and the compute clear (see config.PRESETS).
+PRESETS = {
+    "optimized": {},
+    "thesis": {"voxelization": "msaa", "cone_trace_shader": "fragment", "clear": "compute",
+               "cull_objects": False, "skip_unlit": False, "reuse": False},
+}
 
 
 def applies(scene) -> tuple[bool, str]:

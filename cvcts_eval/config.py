@@ -171,7 +171,8 @@ class CvctsConfig:
     #: against 1.7 ms for 3 x 512^3 R8 on an H100, voxelization included).
     clear: str = "compute"
     #: Work skips (each on by default, each bit-identical in what the metrics and images see;
-    #: tests/test_skips.py): draw into a cascade only the objects whose bounds touch its box ...
+    #: tests/test_skips.py): draw into a cascade only the objects (and chunks of
+    #: 4096 triangles of large ones, see gl/geometry.py) whose bounds touch its box ...
     cull_objects: bool = True
     #: ... trace no cone from a pixel that faces away from the light ...
     skip_unlit: bool = True
@@ -219,7 +220,8 @@ class CsmConfig:
     filter: str = "pcf3"
     #: Fraction of each cascade's depth range blended into the next one (0: no blend band).
     blend_band: float = 0.0
-    #: Skips: draw into a cascade's map only the objects whose bounds touch its light box ...
+    #: Skips: draw into a cascade's map only the objects (and chunks of large ones) whose
+    #: bounds touch its light box ...
     cull_objects: bool = True
     #: ... and keep the maps of the last frame when neither their light boxes nor the geometry
     #: changed (never under ``[timing] motion = "dynamic"``).

@@ -32,7 +32,7 @@ Column names (units in the names):
   ``reference.evaluation_voxel_world``: part of the record id);
 - extras: ``frame_methods`` (the methods whose passes shared the frames: their CPU time
   ``total_draw_cpu_ms`` is the whole frame's), a method's own measurements
-  (``objects_culled_per_cascade``), and a sweep's ``grid``, ``point_name`` (the grid's name of a
+  (``objects_culled_per_cascade``, ``chunks_culled_per_cascade``), and a sweep's ``grid``, ``point_name`` (the grid's name of a
   named point, ``[presets.NAME]``), ``point`` (the point's
   own overrides, ``path=value`` separated by spaces), ``thesis_experiment`` and ``images_dir``.
 """

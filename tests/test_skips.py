@@ -195,3 +195,51 @@ def test_shadow_maps_draw_only_objects_in_their_window_and_change_nothing(ctx):
         assert np.array_equal(on[key], off[key], equal_nan=True), key
     # shadowed and lit pixels both: the identity is not one of blank maps
     assert (on["shadow"] > 0.5).sum() > 100 and (on["shadow"] < 0.5).sum() > 100
+
+
+def spheres_in_a_grid(cull=True, variant="msaa"):
+    """One object of four finely tessellated sphere copies (20,480 triangles: five chunks of
+    geometry.CHUNK_TRIANGLES), only the first of which reaches the small first cascade."""
+    return scene(
+        camera={"position": [0.0, 2.0, 4.0], "target": [2.0, 1.0, -2.0], "fov_y_deg": 60.0},
+        light={"type": "directional", "direction": [0.3, 0.8, 0.4]},
+        render={"width": 64, "height": 64},
+        objects=[{"primitive": "plane", "size": [40.0, 40.0]},
+                 {"primitive": "sphere", "radius": 1.0, "subdivisions": 4,
+                  "translate": [0.0, 1.0, 0.0], "copies": 4, "copy_spacing": 6.0}],
+        cvcts={"cascade_count": 2, "cascade_size": 8.0, "cascade_resolution": 64,
+               "voxelization": variant, "cull_objects": cull},
+        csm={"cascade_count": 3, "resolution": 512, "max_distance": 20.0, "cull_objects": cull},
+        timing={"frames": 1, "warmup": 0, "repeats": 1})
+
+
+@pytest.mark.parametrize("variant", ["msaa", "compute"])
+def test_chunks_of_a_large_object_outside_a_cascade_are_not_voxelized(ctx, variant):
+    from cvcts_eval.gl.geometry import CHUNK_TRIANGLES
+
+    on = cvcts_run(spheres_in_a_grid(True, variant), ctx, [None])[0]
+    off = cvcts_run(spheres_in_a_grid(False, variant), ctx, [None])[0]
+    (out_on, extras_on, voxels_on), (out_off, extras_off, voxels_off) = on, off
+    assert -(-4 * 5120 // CHUNK_TRIANGLES) == 5   # the chunks this test counts on
+    # the twin: the object reaches the first cascade, so only chunk culling can skip its
+    # other copies there; with culling off nothing is skipped
+    assert extras_on["objects_culled_per_cascade"][0] == 0
+    assert extras_on["chunks_culled_per_cascade"][0] >= 2
+    assert extras_off["chunks_culled_per_cascade"] == [0, 0]
+    for a, b in zip(voxels_on, voxels_off):
+        assert a.any() and np.array_equal(a, b)
+    for key in ("shadow", "image", "samples"):
+        assert np.array_equal(out_on[key], out_off[key], equal_nan=True), key
+
+
+def test_chunks_outside_a_shadow_map_window_are_not_drawn(ctx):
+    from cvcts_eval.gl.csm import CsmRenderer
+
+    on, r_on = render_once(spheres_in_a_grid(True), ctx, CsmRenderer)
+    off, r_off = render_once(spheres_in_a_grid(False), ctx, CsmRenderer)
+    extras_on, extras_off = r_on.method.record_extras(), r_off.method.record_extras()
+    assert extras_on["chunks_culled_per_map"][0] >= 1
+    assert extras_off["chunks_culled_per_map"] == [0, 0, 0]
+    for key in ("shadow", "image", "cascade_index"):
+        assert np.array_equal(on[key], off[key], equal_nan=True), key
+    assert (on["shadow"] > 0.5).sum() > 20

@@ -82,6 +82,7 @@ class CsmMethod:
         self.cascades = None
         self._prepared = None
         self.culled = [0] * c.cascade_count
+        self.chunks_culled = [0] * c.cascade_count
         #: per map, what it holds: (matrix, draws, geometry version), None when unknown
         self._holds = [None] * c.cascade_count
         self.drawn_last_frame = 0
@@ -133,21 +134,18 @@ class CsmMethod:
         """The index ranges to draw into one map: every object, or (culling) those whose world
         box, seen from the light, overlaps the map's square window. Depth covers the whole scene,
         so only x and y can miss; a caster outside the window writes no texel."""
-        objects = self.buffers.objects
-        if not self.settings.cull_objects:
-            return ((0, sum(o.count for o in objects)),)
-        kept = []
-        for o in objects:
-            lo, hi = o.bounds
+        def touches(lo, hi) -> bool:
             corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
                                 for z in (lo[2], hi[2])])
             ls = (corners - cascade.center) @ cascade.basis[:2].T
             # a texel-sized margin: culling must never drop a triangle the rasterizer would draw
             margin = cascade.radius + cascade.texel_size
-            if np.all(ls.max(0) >= -margin) and np.all(ls.min(0) <= margin):
-                kept.append((o.first, o.count))
-        self.culled[cascade.index] = len(objects) - len(kept)
-        return tuple(kept)
+            return bool(np.all(ls.max(0) >= -margin) and np.all(ls.min(0) <= margin))
+
+        ranges, objects, chunks = self.buffers.ranges_touching(touches, self.settings.cull_objects)
+        self.culled[cascade.index] = objects
+        self.chunks_culled[cascade.index] = chunks
+        return ranges
 
     def run_before_gbuffer(self, timer) -> None:
         import moderngl
@@ -245,6 +243,7 @@ class CsmMethod:
 
     def record_extras(self) -> dict:
         return {"objects_culled_per_map": list(self.culled),
+                "chunks_culled_per_map": list(self.chunks_culled),
                 "maps_drawn_last_frame": self.drawn_last_frame, "map_frames_reused": self.reused}
 
     def writers(self, buffers: dict) -> dict:

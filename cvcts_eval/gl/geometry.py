@@ -13,7 +13,12 @@ import numpy as np
 from ..errors import ArrayValidationError
 from .context import check_error
 
-__all__ = ["SceneBuffers", "validated_float32"]
+__all__ = ["SceneBuffers", "validated_float32", "CHUNK_TRIANGLES"]
+
+#: Triangles per chunk of a large object: culling tests each chunk's box on its own, so a mesh
+#: (or the copies of one, as in the thesis's vertices experiment) that only partly reaches a
+#: cascade or shadow map sends only the chunks that do. Consecutive triangles of the object.
+CHUNK_TRIANGLES = 4096
 
 
 def validated_float32(name: str, array, shape_tail: tuple[int, ...]) -> np.ndarray:
@@ -35,6 +40,21 @@ class ObjectRange:
     first: int        # first index in the index buffer
     count: int        # number of indices
     bounds: np.ndarray  # (2, 3) float64 world-space box
+    #: chunks of :data:`CHUNK_TRIANGLES` triangles: (first index, index count) each, and their
+    #: (k, 2, 3) float64 world boxes; one chunk (the object) for a small object
+    chunks: tuple[tuple[int, int], ...] = ()
+    chunk_bounds: np.ndarray | None = None
+
+
+def _chunks(vertices: np.ndarray, faces: np.ndarray, first: int):
+    """The chunk ranges and boxes of one object's faces (indices into its own vertices)."""
+    ranges, boxes = [], []
+    for start in range(0, len(faces), CHUNK_TRIANGLES):
+        part = faces[start:start + CHUNK_TRIANGLES]
+        corners = vertices[part.reshape(-1)]
+        ranges.append((first + 3 * start, 3 * len(part)))
+        boxes.append(np.stack([corners.min(0), corners.max(0)]))
+    return tuple(ranges), np.asarray(boxes, np.float64).reshape(-1, 2, 3)
 
 
 class SceneBuffers:
@@ -79,9 +99,35 @@ class SceneBuffers:
         first = 0
         for obj in scene.objects:
             count = obj.faces.size
+            chunks, boxes = _chunks(obj.vertices, obj.faces, first)
             self.objects.append(ObjectRange(obj.label, first, count,
-                                            np.stack([obj.vertices.min(0), obj.vertices.max(0)])))
+                                            np.stack([obj.vertices.min(0), obj.vertices.max(0)]),
+                                            chunks, boxes))
             first += count
+
+    def ranges_touching(self, touches, cull: bool = True):
+        """The index ranges to draw where ``touches(lo, hi)`` (float64 world box -> bool) may be
+        true: whole objects whose box fails are dropped, then the chunks of the rest whose box
+        fails; adjacent kept ranges are merged into one draw. Returns ``(ranges, objects culled,
+        chunks culled)`` (chunks of kept objects only); ``cull`` False keeps everything."""
+        total = sum(o.count for o in self.objects)
+        if not cull:
+            return ((0, total),) if total else (), 0, 0
+        kept: list[list[int]] = []
+        objects_culled = chunks_culled = 0
+        for o in self.objects:
+            if not touches(o.bounds[0], o.bounds[1]):
+                objects_culled += 1
+                continue
+            for (first, count), box in zip(o.chunks, o.chunk_bounds):
+                if len(o.chunks) > 1 and not touches(box[0], box[1]):
+                    chunks_culled += 1
+                    continue
+                if kept and kept[-1][0] + kept[-1][1] == first:
+                    kept[-1][1] += count
+                else:
+                    kept.append([first, count])
+        return tuple((f, c) for f, c in kept if c), objects_culled, chunks_culled
 
     def vertex_array(self, program):
         """A VAO binding what ``program`` reads (attributes it lacks are skipped)."""

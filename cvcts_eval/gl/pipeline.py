@@ -106,6 +106,7 @@ class CvctsMethod:
     def record_extras(self) -> dict:
         # a measurement, not a setting: no section prefix
         return {"objects_culled_per_cascade": list(self.voxelize.culled),
+                "chunks_culled_per_cascade": list(self.voxelize.chunks_culled),
                 "cascades_voxelized_last_frame": self.voxelize.voxelized_last_frame,
                 "cascade_frames_reused": self.voxelize.reused}
 

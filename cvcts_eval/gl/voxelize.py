@@ -113,6 +113,7 @@ class VoxelizePass:
             self.program["voxels"].value = 0
         self.clear_program = load_compute(ctx, "clear_voxels_comp.glsl")
         self.culled = [0] * settings.cascade_count
+        self.chunks_culled = [0] * settings.cascade_count
         #: per cascade, what it holds: (plan entry, geometry version), None when unknown
         self._holds = [None] * settings.cascade_count
         #: cascades voxelized in the last frame, and cascade-frames reused since allocation
@@ -123,15 +124,15 @@ class VoxelizePass:
     def prepare(self, cascades, origin) -> list:
         """CPU work of a frame, done before the timed pass: per cascade its float32 grid offset
         (box minimum minus the render origin, in float64 first), scale and the draw ranges of the
-        objects whose bounds touch its box."""
+        objects, and of the chunks of large ones, whose bounds touch its box."""
         origin = np.asarray(origin, dtype=np.float64)
         plan = []
         for cascade in cascades:
             lo, hi = cascade.box_min, cascade.box_max
-            ranges = tuple((o.first, o.count) for o in self.buffers.objects
-                           if not self.settings.cull_objects
-                           or not (np.any(o.bounds[0] > hi) or np.any(o.bounds[1] < lo)))
-            self.culled[cascade.index] = len(self.buffers.objects) - len(ranges)
+            ranges, objects, chunks = self.buffers.ranges_touching(
+                lambda a, b: not (np.any(a > hi) or np.any(b < lo)), self.settings.cull_objects)
+            self.culled[cascade.index] = objects
+            self.chunks_culled[cascade.index] = chunks
             offset = tuple(np.float32(cascade.box_min - origin).tolist())
             plan.append((offset, 1.0 / cascade.voxel_size, ranges))
         return plan

@@ -192,6 +192,8 @@ class CvctsConfig:
 
 #: Shadow-map filters of the CSM baseline.
 CSM_FILTERS = ("none", "pcf3", "pcf5", "poisson")
+#: How the baseline draws its depth maps.
+CSM_DEPTH_PASSES = ("raster", "compute")
 
 
 @dataclass(frozen=True)
@@ -226,6 +228,9 @@ class CsmConfig:
     #: ... and keep the maps of the last frame when neither their light boxes nor the geometry
     #: changed (never under ``[timing] motion = "dynamic"``).
     reuse: bool = True
+    #: "raster" (a depth-only draw per map) or "compute" (triangle-parallel, the rasterizer's
+    #: coverage rule, float32 depth by atomic minimum: shaders/csm_depth_comp.glsl).
+    depth_pass: str = "raster"
 
 
 #: The CSM baseline's automatic shadow distance: 32 x 2^2, CVCTS's at its main setting.
@@ -575,9 +580,10 @@ def parse_csm_settings(r: _Reader) -> CsmConfig:
     blend = r.number("blend_band", 0.0, minimum=0.0, maximum=0.5)
     cull_objects = r.boolean("cull_objects", True)
     reuse = r.boolean("reuse", True)
+    depth_pass = r.string("depth_pass", "raster", choices=CSM_DEPTH_PASSES)
     r.finish()
     return CsmConfig(count, lam, resolution, max_distance, stable, depth_bias, slope_bias,
-                     normal_offset, filt, blend, cull_objects, reuse)
+                     normal_offset, filt, blend, cull_objects, reuse, depth_pass)
 
 
 def _timing(r: _Reader) -> TimingConfig:

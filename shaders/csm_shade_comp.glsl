@@ -19,14 +19,23 @@ uniform float csm_split_far[MAX_CSM];
 uniform float csm_split_near[MAX_CSM];
 uniform float csm_texel[MAX_CSM];        // world size of one texel
 uniform float csm_depth_range[MAX_CSM];  // world depth covered by [0, 1]
-uniform sampler2D csm_map0;
-uniform sampler2D csm_map1;
-uniform sampler2D csm_map2;
-uniform sampler2D csm_map3;
-uniform sampler2D csm_map4;
-uniform sampler2D csm_map5;
-uniform sampler2D csm_map6;
-uniform sampler2D csm_map7;
+// COMPUTE_MAPS: the maps of the compute depth pass (csm_depth_comp.glsl), R32UI texels holding
+// float32 depth bits; otherwise the raster pass's depth textures
+#ifdef COMPUTE_MAPS
+#define MAP_SAMPLER usampler2D
+#define MAP_DEPTH(v) uintBitsToFloat((v).r)
+#else
+#define MAP_SAMPLER sampler2D
+#define MAP_DEPTH(v) (v).r
+#endif
+uniform MAP_SAMPLER csm_map0;
+uniform MAP_SAMPLER csm_map1;
+uniform MAP_SAMPLER csm_map2;
+uniform MAP_SAMPLER csm_map3;
+uniform MAP_SAMPLER csm_map4;
+uniform MAP_SAMPLER csm_map5;
+uniform MAP_SAMPLER csm_map6;
+uniform MAP_SAMPLER csm_map7;
 uniform int resolution;
 uniform vec3 camera_position;            // relative to the render origin
 uniform vec3 camera_forward;
@@ -44,14 +53,14 @@ layout(r32f, binding = 2) writeonly uniform image2D out_cascade;
 float map_depth(int i, ivec2 t) {
     t = clamp(t, ivec2(0), ivec2(resolution - 1));
     switch (i) {
-        case 0: return texelFetch(csm_map0, t, 0).r;
-        case 1: return texelFetch(csm_map1, t, 0).r;
-        case 2: return texelFetch(csm_map2, t, 0).r;
-        case 3: return texelFetch(csm_map3, t, 0).r;
-        case 4: return texelFetch(csm_map4, t, 0).r;
-        case 5: return texelFetch(csm_map5, t, 0).r;
-        case 6: return texelFetch(csm_map6, t, 0).r;
-        default: return texelFetch(csm_map7, t, 0).r;
+        case 0: return MAP_DEPTH(texelFetch(csm_map0, t, 0));
+        case 1: return MAP_DEPTH(texelFetch(csm_map1, t, 0));
+        case 2: return MAP_DEPTH(texelFetch(csm_map2, t, 0));
+        case 3: return MAP_DEPTH(texelFetch(csm_map3, t, 0));
+        case 4: return MAP_DEPTH(texelFetch(csm_map4, t, 0));
+        case 5: return MAP_DEPTH(texelFetch(csm_map5, t, 0));
+        case 6: return MAP_DEPTH(texelFetch(csm_map6, t, 0));
+        default: return MAP_DEPTH(texelFetch(csm_map7, t, 0));
     }
 }
 

@@ -29,9 +29,7 @@ layout(local_size_x = 64) in;
 
 layout(std430, binding = 0) readonly buffer Vertices { float vertex_data[]; };  // 9 floats a vertex
 layout(std430, binding = 1) readonly buffer Indices { uint index_data[]; };
-// queue[0]: tiles appended, queue[1]: the most tiles any frame asked for (overflow check),
-// then (triangle, cascade | tile << 3) pairs
-layout(std430, binding = 2) buffer Queue { uint queue[]; };
+#include "tile_queue.glsl"
 
 layout(r8, binding = 0) writeonly uniform image3D cascade0;
 layout(r8, binding = 1) writeonly uniform image3D cascade1;
@@ -46,7 +44,6 @@ uniform int resolution;
 uniform vec3 grid_offset[8];    // cascade box minimum relative to the render origin
 uniform float grid_scale[8];    // voxels per world unit
 uniform float store_value;
-uniform uint queue_capacity;    // tiles the queue holds
 #if KERNEL == 0
 uniform int cascade;            // the cascade of this dispatch
 uniform uint first_triangle;    // the draw range, in triangles
@@ -119,24 +116,18 @@ void main() {
         return;
     }
     uint tiles = (columns + uint(TILE_COLUMNS) - 1u) / uint(TILE_COLUMNS);
-    uint slot = atomicAdd(queue[0], tiles);
-    atomicMax(queue[1], slot + tiles);
-    for (uint k = 0u; k < tiles && slot + k < queue_capacity; ++k) {
-        queue[2u + 2u * (slot + k)] = triangle;
-        queue[3u + 2u * (slot + k)] = uint(cascade) | (k << 3u);
-    }
+    enqueue_tiles(triangle, uint(cascade), tiles);
 #else
-    uint count = min(queue[0], queue_capacity);
+    uint count = queued_tiles();
     for (uint tile = gl_WorkGroupID.x; tile < count; tile += gl_NumWorkGroups.x) {
-        uint triangle = queue[2u + 2u * tile];
-        uint entry = queue[3u + 2u * tile];
-        g_cascade = int(entry & 7u);
+        uint triangle = queued_triangle(tile);
+        g_cascade = int(queued_tag(tile));
         vec3 a, b, d;
         ivec2 lo, hi;
         if (!setup(triangle, g_cascade, a, b, d, lo, hi)) continue;
         int width = hi.x - lo.x + 1;
         uint columns = uint(width) * uint(hi.y - lo.y + 1);
-        uint first = (entry >> 3u) * uint(TILE_COLUMNS);
+        uint first = queued_index(tile) * uint(TILE_COLUMNS);
         for (uint j = gl_LocalInvocationID.x; j < uint(TILE_COLUMNS); j += gl_WorkGroupSize.x) {
             uint column = first + j;
             if (column >= columns) break;

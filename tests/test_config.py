@@ -740,4 +740,5 @@ def test_presets_give_defaults_and_the_scene_wins(tmp_path):
     # what the report pairs thesis and optimized records on
     assert {"cvcts.skip_unlit", "cvcts.voxelization", "render.preset"} <= preset_keys("cvcts")
     assert "cvcts.cascade_resolution" not in preset_keys("cvcts")
-    assert preset_keys("csm") == {"csm.cull_objects", "csm.reuse", "render.preset"}
+    assert preset_keys("csm") == {"csm.cull_objects", "csm.reuse", "csm.depth_pass",
+                                  "render.preset"}

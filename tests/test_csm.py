@@ -147,3 +147,54 @@ def test_csm_refuses_point_lights(ctx):
     sc = scene(light={"type": "point", "position": [0.0, 5.0, 0.0]})
     with pytest.raises(ConfigError, match="directional lights only"):
         CsmRenderer(sc, ctx)
+
+
+def slab_scene(depth_pass, **csm):
+    """A large thin slab held over the ground (its two big faces are triangles far over the
+    compute depth pass's inline limit, so they go through its tile queue) and a sphere."""
+    return scene(
+        camera={"position": [0.0, 7.0, 10.0], "target": [0.0, 0.5, 0.0], "fov_y_deg": 55.0},
+        light={"type": "directional", "direction": [0.35, 0.85, 0.25]},
+        render={"width": 96, "height": 96},
+        objects=[{"primitive": "plane", "size": [24.0, 24.0]},
+                 {"primitive": "box", "extents": [5.0, 0.3, 3.0], "translate": [-1.0, 2.5, 0.0]},
+                 {"primitive": "sphere", "radius": 0.8, "translate": [2.5, 0.8, 1.5]}],
+        csm={"cascade_count": 2, "resolution": 1024, "depth_pass": depth_pass, **csm},
+        timing={"frames": 1, "warmup": 0, "repeats": 1})
+
+
+@pytest.mark.gl
+def test_compute_depth_pass_gives_the_raster_pass_shadows(ctx):
+    raster, _ = render_csm(ctx, slab_scene("raster"))
+    compute, r = render_csm(ctx, slab_scene("compute"))
+    assert r.method.memory()["texture_format"] == "r32ui" and r.method.capacity > 100
+    a, b = raster["shadow"], compute["shadow"]
+    counted = np.isfinite(a)
+    assert np.array_equal(counted, np.isfinite(b))
+    assert (a[counted] > 0.5).sum() > 300   # the slab's and the sphere's shadows
+    # depth rounding only (float32 against 24-bit): at most a few filtered values move
+    assert ((a > 0.5) != (b > 0.5))[counted].mean() < 0.002
+    assert (np.abs(a - b)[counted] > 1e-6).mean() < 0.005
+    assert np.array_equal(raster["cascade_index"], compute["cascade_index"])
+
+
+@pytest.mark.gl
+def test_compute_depth_queue_overflow_is_caught_and_would_lose_shadows(ctx, monkeypatch):
+    """The twin of the test above: with a queue too small for the slab's tiles the check raises,
+    and what the pass drew without them loses the slab's shadow, which the comparison sees."""
+    from cvcts_eval.errors import GLResourceError
+    from cvcts_eval.gl import csm as csm_module
+
+    raster, _ = render_csm(ctx, slab_scene("raster"))
+    monkeypatch.setattr(csm_module, "depth_tile_capacity", lambda *args: 1)
+    renderer = csm_module.CsmRenderer(slab_scene("compute"), ctx)
+    try:
+        renderer.frame()
+        with pytest.raises(GLResourceError, match="over its capacity of 1"):
+            renderer.read_outputs()
+        monkeypatch.setattr(renderer.method, "check", lambda: None)
+        short = renderer.read_outputs()["shadow"]
+    finally:
+        renderer.release()
+    counted = np.isfinite(raster["shadow"])
+    assert ((raster["shadow"] > 0.5) != (short > 0.5))[counted].mean() > 0.02

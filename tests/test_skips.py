@@ -183,11 +183,13 @@ def spheres_spread_out(**csm):
         timing={"frames": 1, "warmup": 0, "repeats": 1})
 
 
-def test_shadow_maps_draw_only_objects_in_their_window_and_change_nothing(ctx):
+@pytest.mark.parametrize("depth_pass", ["raster", "compute"])
+def test_shadow_maps_draw_only_objects_in_their_window_and_change_nothing(ctx, depth_pass):
     from cvcts_eval.gl.csm import CsmRenderer
 
-    on, r_on = render_once(spheres_spread_out(), ctx, CsmRenderer)
-    off, r_off = render_once(spheres_spread_out(cull_objects=False), ctx, CsmRenderer)
+    on, r_on = render_once(spheres_spread_out(depth_pass=depth_pass), ctx, CsmRenderer)
+    off, r_off = render_once(spheres_spread_out(cull_objects=False, depth_pass=depth_pass), ctx,
+                             CsmRenderer)
     # the twin: culling dropped objects from the near maps, and none with it off
     culled = r_on.method.record_extras()["objects_culled_per_map"]
     assert culled[0] >= 3 and r_off.method.record_extras()["objects_culled_per_map"] == [0, 0, 0]

@@ -1,6 +1,7 @@
 """The cascaded-shadow-map baseline: depth pass per cascade, then a shading pass.
 
-Shaders: ``shaders/csm_depth.glsl``, ``shaders/csm_shade_comp.glsl``. Cascade fitting (practical
+Shaders: ``shaders/csm_depth.glsl`` (or ``shaders/csm_depth_comp.glsl``, ``[csm] depth_pass =
+"compute"``), ``shaders/csm_shade_comp.glsl``. Cascade fitting (practical
 splits, stable bounding spheres, texel snapping) is float64 CPU math in :mod:`cvcts_eval.csm_math`.
 It reads the G-buffer the frame renderer draws once for every method (:mod:`cvcts_eval.gl.frame`),
 so its timings are comparable figure for figure with CVCTS's: ``shadow_map_ms``,
@@ -15,15 +16,29 @@ import numpy as np
 
 from ..config import CSM_FILTERS
 from ..csm_math import fit_cascades
-from ..errors import ConfigError
+from ..errors import ConfigError, GLResourceError
 from .context import check_error, gl_info, park
 from .frame import SingleMethodRenderer
 from .gbuffer import BACKGROUND, GBUFFER_UNITS
 from .program import load_compute, load_program, set_uniforms
+from .tile_queue import TILE_GROUPS, dispatch_triangles, tile_bound
 
-__all__ = ["CsmMethod", "CsmRenderer", "csm_applies"]
+__all__ = ["CsmMethod", "CsmRenderer", "csm_applies", "depth_tile_capacity"]
 _MAX = 8
 _MAP_UNIT0 = len(GBUFFER_UNITS)
+_GL_R32UI = 0x8236
+#: The compute depth pass's constants (``shaders/csm_depth_comp.glsl``).
+SMALL_TEXELS = 64
+TILE_TEXELS = 256
+
+
+def depth_tile_capacity(triangle_extent, resolution: int, texel_sizes) -> int:
+    """An upper bound on the tiles the compute depth pass queues in one frame: per map, each
+    triangle whose texel bounds may hold more than SMALL_TEXELS texels adds its tiles. A
+    triangle's extent along any direction is at most sqrt(3) times its largest axis extent, and
+    an extent of L texels spans at most floor(L) + 2 texel centres (never more than R)."""
+    extent = np.asarray(triangle_extent, np.float64) * np.sqrt(3.0)
+    return tile_bound(extent, texel_sizes, resolution, SMALL_TEXELS, TILE_TEXELS)
 
 
 def csm_applies(scene) -> tuple[bool, str]:
@@ -47,6 +62,7 @@ class CsmSettings:
     blend_band: float
     cull_objects: bool = True
     reuse: bool = True
+    depth_pass: str = "raster"
 
 
 class CsmMethod:
@@ -72,7 +88,7 @@ class CsmMethod:
             c.cascade_count, c.resolution, c.split_lambda,
             c.resolved_max_distance(),
             c.stable, c.depth_bias_texels, c.slope_bias_texels, c.normal_offset_texels, c.filter,
-            c.blend_band, c.cull_objects, c.reuse)
+            c.blend_band, c.cull_objects, c.reuse, c.depth_pass)
         self.origin = np.asarray(origin, np.float64)
         try:
             self._allocate(cfg, c)
@@ -90,17 +106,36 @@ class CsmMethod:
 
     def _allocate(self, cfg, c) -> None:
         w, h = cfg.render.width, cfg.render.height
-        self.depth_program = load_program(self.ctx, "csm_depth.glsl")
-        self.depth_vao = self.buffers.vertex_array(self.depth_program)
-        self.maps = [self.ctx.depth_texture((c.resolution, c.resolution))
-                     for _ in range(c.cascade_count)]
-        check_error(self.ctx, f"{c.cascade_count} depth textures {c.resolution}^2")
-        for m in self.maps:
-            m.compare_func = ""   # read depths, compare in the shader
-            m.repeat_x = m.repeat_y = False
-        self.fbos = [self.ctx.framebuffer(depth_attachment=m) for m in self.maps]
-        self.shade = load_compute(self.ctx, "csm_shade_comp.glsl",
-                                  {"FILTER": CSM_FILTERS.index(c.filter)})
+        import moderngl
+
+        self.compute = c.depth_pass == "compute"
+        self.kernels, self.queue, self.capacity, self.fbos = (), None, 0, []
+        self.depth_program = self.depth_vao = None
+        if self.compute:
+            self.maps = [self.ctx.texture((c.resolution, c.resolution), 1, dtype="u4")
+                         for _ in range(c.cascade_count)]
+            check_error(self.ctx, f"{c.cascade_count} R32UI maps {c.resolution}^2")
+            for m in self.maps:
+                m.filter = (moderngl.NEAREST, moderngl.NEAREST)   # integer texels
+                m.repeat_x = m.repeat_y = False
+            self.kernels = tuple(load_compute(self.ctx, "csm_depth_comp.glsl", {"KERNEL": k})
+                                 for k in (0, 1, 2))
+            for k in self.kernels:
+                set_uniforms(k, resolution=c.resolution, **{f"map{i}": i for i in range(8)})
+        else:
+            self.depth_program = load_program(self.ctx, "csm_depth.glsl")
+            self.depth_vao = self.buffers.vertex_array(self.depth_program)
+            self.maps = [self.ctx.depth_texture((c.resolution, c.resolution))
+                         for _ in range(c.cascade_count)]
+            check_error(self.ctx, f"{c.cascade_count} depth textures {c.resolution}^2")
+            for m in self.maps:
+                m.compare_func = ""   # read depths, compare in the shader
+                m.repeat_x = m.repeat_y = False
+            self.fbos = [self.ctx.framebuffer(depth_attachment=m) for m in self.maps]
+        defines = {"FILTER": CSM_FILTERS.index(c.filter)}
+        if self.compute:
+            defines["COMPUTE_MAPS"] = 1
+        self.shade = load_compute(self.ctx, "csm_shade_comp.glsl", defines)
         size = (w, h)
         self.out_shadow = self.ctx.texture(size, 1, dtype="f4")
         self.out_image = self.ctx.texture(size, 4, dtype="f1")
@@ -128,7 +163,24 @@ class CsmMethod:
         light = [c.light_matrix(self.origin) for c in cascades]
         matrices = [np.ascontiguousarray(m.T, np.float32).tobytes() for m in light]
         draws = [self._draws(c) for c in cascades]
+        if self.compute:
+            self._reserve_queue(cascades)
         self._prepared = (cascades, matrices, self._shade_uniforms(cascades, light), draws)
+
+    def _reserve_queue(self, cascades) -> None:
+        """A tile queue for the compute depth pass that this frame's maps cannot overflow
+        (reallocated, outside the timed passes, only when a frame needs more)."""
+        need = depth_tile_capacity(self.buffers.triangle_extent, self.settings.resolution,
+                                   [c.texel_size for c in cascades])
+        if self.queue is not None and need <= self.capacity:
+            return
+        if self.queue is not None:
+            self.queue.release()
+        self.capacity = need
+        self.queue = self.ctx.buffer(reserve=8 + 8 * max(need, 1))
+        check_error(self.ctx, f"CSM depth queue of {need} tiles")
+        for k in self.kernels:
+            set_uniforms(k, queue_capacity=need)
 
     def _draws(self, cascade) -> tuple:
         """The index ranges to draw into one map: every object, or (culling) those whose world
@@ -162,7 +214,9 @@ class CsmMethod:
                 stale.append(i)
                 self._holds[i] = holds
             self.drawn_last_frame = len(stale)
-            if stale:
+            if stale and self.compute:
+                self._draw_compute(stale, matrices, draws)
+            elif stale:
                 ctx.enable(moderngl.DEPTH_TEST)
                 ctx.disable(moderngl.CULL_FACE)
                 for i in stale:
@@ -173,6 +227,50 @@ class CsmMethod:
                         self.depth_vao.render(moderngl.TRIANGLES, vertices=count, first=first)
                 ctx.disable(moderngl.DEPTH_TEST)
         self.cascades = cascades
+
+    def _draw_compute(self, stale, matrices, draws) -> None:
+        import moderngl
+
+        ctx = self.ctx
+        clear, triangles, tiles = self.kernels[2], self.kernels[0], self.kernels[1]
+        r = self.settings.resolution
+        mats = bytearray(64 * _MAX)
+        for i, m in enumerate(matrices):
+            mats[64 * i:64 * (i + 1)] = m
+        for k in self.kernels:
+            set_uniforms(k, light_matrix=bytes(mats))
+        for i, tex in enumerate(self.maps):
+            tex.bind_to_image(i, read=True, write=True, format=_GL_R32UI)
+        for i in stale:
+            clear["map"].value = i
+            clear.run((r + 7) // 8, (r + 7) // 8, 1)
+        # the last frame's reads of the queue end before its counter is reset
+        ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT
+                           | moderngl.SHADER_STORAGE_BARRIER_BIT
+                           | moderngl.BUFFER_UPDATE_BARRIER_BIT)
+        self.queue.write(b"\0\0\0\0", offset=0)
+        self.buffers.vbo.bind_to_storage_buffer(0)
+        self.buffers.ibo.bind_to_storage_buffer(1)
+        self.queue.bind_to_storage_buffer(2)
+        for i in stale:
+            triangles["map"].value = i
+            dispatch_triangles(triangles, draws[i])
+        if self.capacity:
+            ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
+            tiles.run(min(self.capacity, TILE_GROUPS))
+        ctx.memory_barrier(moderngl.TEXTURE_FETCH_BARRIER_BIT
+                           | moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
+
+    def check(self) -> None:
+        """Raise if a frame queued more tiles than the compute depth pass's queue holds (texels
+        would be missing). Reads 8 bytes back: call it outside the timed passes."""
+        if not self.compute or self.queue is None:
+            return
+        asked = int(np.frombuffer(self.queue.read(size=8), np.uint32)[1])
+        if asked > self.capacity:
+            raise GLResourceError("<gl>", "csm.depth_pass", f"the compute depth pass queued "
+                                  f"{asked} tiles, over its capacity of {self.capacity}: shadow "
+                                  "map texels are missing")
 
     def run_after_gbuffer(self, timer, gbuffer) -> None:
         with timer.measure("shading"):
@@ -217,6 +315,7 @@ class CsmMethod:
                                 | moderngl.TEXTURE_UPDATE_BARRIER_BIT)
 
     def read(self) -> dict[str, np.ndarray]:
+        self.check()
         w, h = self.scene.config.render.width, self.scene.config.render.height
         shadow = np.frombuffer(self.out_shadow.read(), np.float32).reshape(h, w)[::-1]
         image = np.frombuffer(self.out_image.read(), np.uint8).reshape(h, w, 4)[::-1]
@@ -236,8 +335,9 @@ class CsmMethod:
         per = st.resolution ** 2 * 4   # 4 bytes a texel (see texture_format)
         return {"map_bytes": per, "cascades": st.cascade_count,
                 "total_bytes_theoretical": per * st.cascade_count,
-                # moderngl's depth textures are GL_DEPTH_COMPONENT24, padded to 4 bytes a texel
-                "texture_format": "depth24",
+                # moderngl's depth textures are GL_DEPTH_COMPONENT24, padded to 4 bytes a texel;
+                # the compute pass's maps GL_R32UI (float32 depth bits)
+                "texture_format": "r32ui" if self.compute else "depth24",
                 "allocated_texel_bytes": sum(m.width * m.height * 4 for m in self.maps),
                 "driver_reported_bytes": None}
 
@@ -252,14 +352,16 @@ class CsmMethod:
     def release(self):
         park(self.ctx)
         parts = [*getattr(self, "fbos", ()), *getattr(self, "maps", ())]
+        parts += [*getattr(self, "kernels", ())]
         parts += [getattr(self, name, None) for name in (
-            "depth_vao", "depth_program", "shade", "out_shadow", "out_image", "out_cascade")]
+            "depth_vao", "depth_program", "shade", "out_shadow", "out_image", "out_cascade",
+            "queue")]
         for part in parts:
             if part is not None:
                 part.release()
-        self.fbos, self.maps = [], []
+        self.fbos, self.maps, self.kernels = [], [], ()
         for name in ("depth_vao", "depth_program", "shade", "out_shadow", "out_image",
-                     "out_cascade"):
+                     "out_cascade", "queue"):
             setattr(self, name, None)
 
 

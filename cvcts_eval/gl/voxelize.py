@@ -22,6 +22,7 @@ from ..errors import GLResourceError
 from .context import check_error, park
 from .program import load_compute, load_program, set_uniforms
 from .raw import GL_CONSERVATIVE_RASTERIZATION_NV, clear_texture, set_capability
+from .tile_queue import TILE_GROUPS, dispatch_triangles, tile_bound
 
 __all__ = ["VoxelizeSettings", "VoxelizePass"]
 
@@ -52,23 +53,13 @@ class VoxelizeSettings:
 #: than SMALL_COLUMNS are cut into tiles of TILE_COLUMNS for the second kernel.
 SMALL_COLUMNS = 16
 TILE_COLUMNS = 256
-_GROUP = 64
-_MAX_GROUPS = 65535
-_TILE_GROUPS = 4096
 
 
 def tile_capacity(triangle_extent, resolution: int, voxel_sizes) -> int:
     """An upper bound on the tiles the compute voxelizer queues in one frame: per cascade, each
     triangle whose bounding square may span more than SMALL_COLUMNS columns (an extent of L
     voxels touches at most floor(L) + 2 columns; never more than R^2) adds its tiles."""
-    extent = np.asarray(triangle_extent, np.float64)
-    total = 0
-    for voxel in voxel_sizes:
-        side = np.floor(extent / voxel) + 2.0
-        columns = np.minimum(side * side, float(resolution) ** 2)
-        big = columns > SMALL_COLUMNS
-        total += int(np.sum(np.ceil(columns[big] / TILE_COLUMNS)))
-    return total
+    return tile_bound(triangle_extent, voxel_sizes, resolution, SMALL_COLUMNS, TILE_COLUMNS)
 
 
 class VoxelizePass:
@@ -221,14 +212,10 @@ class VoxelizePass:
             self.textures[index].bind_to_image(index, read=False, write=True, format=_GL_R8)
         for index, (_, _, ranges) in work:
             triangles["cascade"].value = index
-            for first, count in ranges:
-                n = count // 3
-                groups = (n + _GROUP - 1) // _GROUP
-                set_uniforms(triangles, first_triangle=first // 3, triangle_count=n)
-                triangles.run(min(groups, _MAX_GROUPS), (groups + _MAX_GROUPS - 1) // _MAX_GROUPS)
+            dispatch_triangles(triangles, ranges)
         if self.capacity:
             ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
-            tiles.run(min(self.capacity, _TILE_GROUPS))
+            tiles.run(min(self.capacity, TILE_GROUPS))
 
     def check(self) -> None:
         """Raise if a frame queued more tiles than the compute voxelizer's queue holds (its

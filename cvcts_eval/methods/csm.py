@@ -22,7 +22,8 @@ DEFAULT_POINT = {k: getattr(DEFAULTS, k) for k in ("resolution", "cascade_count"
 #: A depth pass writes resolution^2 texels a cascade.
 SCALING = ("resolution", 2, "resolution² (texels per shadow map)")
 #: ``[render] preset`` -> the defaults it gives this section: "thesis" skips no work.
-PRESETS = {"optimized": {}, "thesis": {"cull_objects": False, "reuse": False}}
+PRESETS = {"optimized": {}, "thesis": {"cull_objects": False, "reuse": False,
+                                       "depth_pass": "raster"}}
 
 
 def applies(scene) -> tuple[bool, str]:

@@ -1,0 +1,47 @@
+"""What the triangle-parallel compute passes share (``shaders/voxelize_comp.glsl``,
+``shaders/csm_depth_comp.glsl``, both through ``shaders/include/tile_queue.glsl``): one invocation
+per triangle walks a small triangle's cells itself and cuts a large one into tiles of cells,
+queued for a second kernel whose workgroups stride over the queue. The queue is sized on the CPU
+with :func:`tile_bound` so that no frame can overflow it; each pass reads its overflow counter
+back outside the timed passes and raises if it ever did.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["tile_bound", "dispatch_triangles", "GROUP", "MAX_GROUPS", "TILE_GROUPS"]
+
+#: invocations of a triangle kernel's workgroup; workgroups a dispatch row may hold (llvmpipe's
+#: limit, NVIDIA's is far larger); workgroups of the tile kernel
+GROUP = 64
+MAX_GROUPS = 65535
+TILE_GROUPS = 4096
+
+
+def tile_bound(extent, cell_sizes, resolution: int, small: int, tile: int) -> int:
+    """An upper bound on the tiles one frame queues: per grid (one cell size of ``cell_sizes``
+    each), each triangle whose square of cells may hold more than ``small`` cells adds
+    ceil(cells / ``tile``). ``extent`` is each triangle's extent along the grid's axes, world
+    units; an extent of L cells touches at most floor(L) + 2 cells a side, never more than
+    ``resolution``."""
+    extent = np.asarray(extent, np.float64)
+    total = 0
+    for size in cell_sizes:
+        side = np.minimum(np.floor(extent / size) + 2.0, float(resolution))
+        cells = side * side
+        big = cells > small
+        total += int(np.sum(np.ceil(cells[big] / tile)))
+    return total
+
+
+def dispatch_triangles(kernel, ranges) -> None:
+    """Run a triangle kernel over index ranges ``(first index, index count)``: one invocation a
+    triangle, in 2D past :data:`MAX_GROUPS` workgroups."""
+    from .program import set_uniforms
+
+    for first, count in ranges:
+        n = count // 3
+        groups = (n + GROUP - 1) // GROUP
+        set_uniforms(kernel, first_triangle=first // 3, triangle_count=n)
+        kernel.run(min(groups, MAX_GROUPS), (groups + MAX_GROUPS - 1) // MAX_GROUPS)

@@ -664,6 +664,36 @@ def _loglog_slope(rows: Sequence[Mapping], x_col: str, y_col: str,
     return float(np.dot(dx, dy)) / den, used, sorted(xs)
 
 
+def _linear_slope(rows: Sequence[Mapping], x_col: str, y_col: str,
+                  series_key) -> tuple[float, float] | None:
+    """A common straight-line slope of ``y`` against ``x`` over series as in
+    :func:`_loglog_slope` (each series its own intercept), and the fit's R² over the series'
+    deviations from their means; None below two distinct x in any series."""
+    import numpy as np
+
+    groups: dict[str, dict[float, list[float]]] = {}
+    for r in rows:
+        x, y = _positive(r, x_col), _positive(r, y_col)
+        if x is not None and y is not None:
+            groups.setdefault(series_key(r), {}).setdefault(x, []).append(y)
+    dx, dy = [], []
+    for points in groups.values():
+        if len(points) < 2:
+            continue
+        xs = np.array(list(points), np.float64)
+        ys = np.array([float(np.mean(v)) for v in points.values()])
+        dx += list(xs - xs.mean())
+        dy += list(ys - ys.mean())
+    dx, dy = np.asarray(dx), np.asarray(dy)
+    den = float(np.dot(dx, dx)) if len(dx) else 0.0
+    if den <= 0:
+        return None
+    slope = float(np.dot(dx, dy)) / den
+    total = float(np.dot(dy, dy))
+    r2 = 1.0 - float(np.sum((dy - slope * dx) ** 2)) / total if total > 0 else 1.0
+    return slope, r2
+
+
 def _series_key(row: Mapping, x_col: str, rows: Sequence[Mapping]) -> str:
     """What must be equal for two points to lie on one scaling series against ``x_col``: the
     grid, render size and the point's own overrides other than ``x_col`` (from ``point``; for
@@ -712,12 +742,22 @@ def _scaling_findings(ok_rows: Sequence[Mapping]) -> list[dict]:
                 for figure in figures:
                     fit = _loglog_slope(rows, x_col, f"{figure}_mean",
                                         lambda r, x=x_col: _series_key(r, x, rows))
-                    if fit is not None:
-                        out.append(_finding(
-                            "scaling", _scaling_sentence(_label(rows[0]), renderer, figure, x_col,
-                                                         fit),
-                            method=method, renderer=renderer, figure=figure, variable=x_col,
-                            slope=fit[0] / _scaling_powers().get(x_col, (1,))[0]))
+                    if fit is None:
+                        continue
+                    text = _scaling_sentence(_label(rows[0]), renderer, figure, x_col, fit)
+                    extra = {}
+                    line = (_linear_slope(rows, x_col, f"{figure}_mean",
+                                          lambda r, x=x_col: _series_key(r, x, rows))
+                            if x_col == "triangles" else None)
+                    if line is not None:
+                        per_million = line[0] * 1e6
+                        text += (f" A straight line through the same points: {per_million:.3g} "
+                                 f"ms per million triangles (R² {line[1]:.3f}).")
+                        extra = {"ms_per_million_triangles": per_million, "linear_r2": line[1]}
+                    out.append(_finding(
+                        "scaling", text, method=method, renderer=renderer, figure=figure,
+                        variable=x_col, slope=fit[0] / _scaling_powers().get(x_col, (1,))[0],
+                        **extra))
     if len(timed) < len(ok_rows):
         out.append(_finding("note", f"{len(ok_rows) - len(timed)} records from software renderers"
                             f" are left out of the scaling sentences; {SOFTWARE_WHY}."))

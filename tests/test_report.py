@@ -415,6 +415,13 @@ def test_scaling_sentences_fit_the_slopes_of_the_data():
     assert 0.5 < vox["slope"] < 1.0 and "cascade_resolution³" in vox["text"]
     tri = [f for f in scaling if f["variable"] == "triangles"]
     assert any(f["figure"] == "deferred_rendering_ms" for f in tri)
+    # time against triangles as a straight line, in ms per million triangles: the model's
+    # G-buffer is 0.4 + triangles / 2e5 ms (5 ms per million) whatever the other settings
+    cvcts_tri = {f["figure"]: f for f in tri if f["method"] == "cvcts"}
+    gbuffer = cvcts_tri["deferred_rendering_ms"]
+    assert gbuffer["ms_per_million_triangles"] == pytest.approx(5.0)
+    assert gbuffer["linear_r2"] == pytest.approx(1.0) and "5 ms per million" in gbuffer["text"]
+    assert 0 < cvcts_tri["voxelization_ms"]["linear_r2"] <= 1.0
     assert all(not f["text"].startswith("On llvmpipe") for f in scaling)
 
 

@@ -668,7 +668,8 @@ def _linear_slope(rows: Sequence[Mapping], x_col: str, y_col: str,
                   series_key) -> tuple[float, float] | None:
     """A common straight-line slope of ``y`` against ``x`` over series as in
     :func:`_loglog_slope` (each series its own intercept), and the fit's R² over the series'
-    deviations from their means; None below two distinct x in any series."""
+    deviations from their means. Series with fewer than two distinct x are left out; None when
+    no series has two."""
     import numpy as np
 
     groups: dict[str, dict[float, list[float]]] = {}
@@ -794,7 +795,8 @@ PATH_TOTALS = ("total_draw_gpu_ms", "shadow_method_gpu_ms")
 
 def path_pairs(rows: Iterable[Mapping]) -> list[tuple[Mapping, Mapping]]:
     """``(thesis record, optimized record)`` pairs of one point measured on both paths: the same
-    scene content, size, renderer and method, equal in every setting outside the keys the
+    scene content, size, method, renderer, driver and host (one machine: times from two
+    machines of one model are not paired), equal in every setting outside the keys the
     presets set (:func:`cvcts_eval.methods.preset_keys`), and each record's preset keys at its
     path's values (:func:`cvcts_eval.methods.path_settings`: a record with a skip switched off
     by hand is on neither path). The first optimized record of a point is its partner."""
@@ -810,8 +812,8 @@ def path_pairs(rows: Iterable[Mapping]) -> list[tuple[Mapping, Mapping]]:
         def ident(r: Mapping) -> tuple:
             rest = sorted((c, json.dumps(r.get(c), sort_keys=True, default=str))
                           for c in _setting_columns([r]) if c not in keys)
-            return (r.get("scene_sha256"), _renderer(r), r.get("width_px"), r.get("height_px"),
-                    tuple(rest))
+            return (r.get("scene_sha256"), _renderer(r), r.get("gl_version"), r.get("host"),
+                    r.get("width_px"), r.get("height_px"), tuple(rest))
 
         def is_on(r: Mapping, path: str) -> bool:
             return all(_same(r.get(k), v) for k, v in on[path].items())

@@ -90,9 +90,11 @@ void main() {
 vec3 window_vertex(uint index, int m) {
     uint i = 9u * index;
     vec3 p = vec3(vertex_data[i], vertex_data[i + 1u], vertex_data[i + 2u]);
-    vec4 q = light_matrix[m] * vec4(p, 1.0);
+    // precise: both kernels must place a vertex on the same bits (no FMA contracted in one only)
+    precise vec4 q = light_matrix[m] * vec4(p, 1.0);
     float R = float(resolution);
-    return vec3((q.xy * 0.5 + 0.5) * R, -q.z * 0.5 + 0.5);
+    precise vec3 w = vec3((q.xy * 0.5 + 0.5) * R, -q.z * 0.5 + 0.5);
+    return w;
 }
 
 bool setup(uint triangle, int m, out vec3 a, out vec3 b, out vec3 c, out ivec2 lo, out ivec2 hi) {
@@ -110,9 +112,15 @@ bool setup(uint triangle, int m, out vec3 a, out vec3 b, out vec3 c, out ivec2 l
 }
 
 // Edge function of p against the directed edge u -> v (positive inside a counter-clockwise
-// triangle), and the top-left rule for points exactly on it.
+// triangle), and the top-left rule for points exactly on it. Watertight: it is evaluated from
+// the edge's lexicographically smaller end and negated for the other direction, so the two
+// triangles sharing an edge get exactly opposite values and a texel centre near it is never
+// rejected by both.
 bool inside_edge(vec2 u, vec2 v, vec2 p, out float e) {
-    e = (v.x - u.x) * (p.y - u.y) - (v.y - u.y) * (p.x - u.x);
+    bool forward = u.x < v.x || (u.x == v.x && u.y < v.y);
+    vec2 s = forward ? u : v, t = forward ? v : u;
+    precise float f = (t.x - s.x) * (p.y - s.y) - (t.y - s.y) * (p.x - s.x);
+    e = forward ? f : -f;
     if (e != 0.0) return e > 0.0;
     vec2 d = v - u;
     // counter-clockwise with y up: a "left" edge goes down, a "top" edge is horizontal going left

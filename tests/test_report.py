@@ -598,3 +598,9 @@ def test_paths_pair_one_point_measured_on_both_paths_and_show_their_ratio(tmp_pa
     html = index.read_text()
     assert 'id="paths"' in html and "3.00×" in html
     assert "3.00×" in (tmp_path / "out" / "index.md").read_text()
+
+
+def test_paths_pair_only_records_from_one_machine():
+    thesis, optimized = _on_path("thesis", 3.0), _on_path("optimized")
+    optimized["host"] = "another-gpu-node"
+    assert report.path_pairs([thesis, optimized]) == []

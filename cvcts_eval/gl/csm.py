@@ -118,8 +118,10 @@ class CsmMethod:
             for m in self.maps:
                 m.filter = (moderngl.NEAREST, moderngl.NEAREST)   # integer texels
                 m.repeat_x = m.repeat_y = False
-            self.kernels = tuple(load_compute(self.ctx, "csm_depth_comp.glsl", {"KERNEL": k})
-                                 for k in (0, 1, 2))
+            kernels = self.kernels = []   # appended one by one: a failed compile releases the rest
+            for k in (0, 1, 2):
+                kernels.append(load_compute(self.ctx, "csm_depth_comp.glsl", {"KERNEL": k}))
+            self.kernels = tuple(kernels)
             for k in self.kernels:
                 set_uniforms(k, resolution=c.resolution, **{f"map{i}": i for i in range(8)})
         else:
@@ -165,6 +167,8 @@ class CsmMethod:
         draws = [self._draws(c) for c in cascades]
         if self.compute:
             self._reserve_queue(cascades)
+            # the compute pass's light matrices, one block of _MAX (unused ones zero)
+            self._light_block = b"".join(matrices).ljust(64 * _MAX, b"\0")
         self._prepared = (cascades, matrices, self._shade_uniforms(cascades, light), draws)
 
     def _reserve_queue(self, cascades) -> None:
@@ -179,6 +183,7 @@ class CsmMethod:
         self.capacity = need
         self.queue = self.ctx.buffer(reserve=8 + 8 * max(need, 1))
         check_error(self.ctx, f"CSM depth queue of {need} tiles")
+        self.queue.write(bytes(8))   # both counters defined (reserve leaves them undefined)
         for k in self.kernels:
             set_uniforms(k, queue_capacity=need)
 
@@ -234,11 +239,8 @@ class CsmMethod:
         ctx = self.ctx
         clear, triangles, tiles = self.kernels[2], self.kernels[0], self.kernels[1]
         r = self.settings.resolution
-        mats = bytearray(64 * _MAX)
-        for i, m in enumerate(matrices):
-            mats[64 * i:64 * (i + 1)] = m
         for k in self.kernels:
-            set_uniforms(k, light_matrix=bytes(mats))
+            set_uniforms(k, light_matrix=self._light_block)
         for i, tex in enumerate(self.maps):
             tex.bind_to_image(i, read=True, write=True, format=_GL_R32UI)
         for i in stale:
@@ -266,6 +268,9 @@ class CsmMethod:
         would be missing). Reads 8 bytes back: call it outside the timed passes."""
         if not self.compute or self.queue is None:
             return
+        import moderngl
+
+        self.ctx.memory_barrier(moderngl.BUFFER_UPDATE_BARRIER_BIT)   # the shaders' atomics
         asked = int(np.frombuffer(self.queue.read(size=8), np.uint32)[1])
         if asked > self.capacity:
             raise GLResourceError("<gl>", "csm.depth_pass", f"the compute depth pass queued "

@@ -28,7 +28,8 @@ def tile_bound(extent, cell_sizes, resolution: int, small: int, tile: int) -> in
     extent = np.asarray(extent, np.float64)
     total = 0
     for size in cell_sizes:
-        side = np.minimum(np.floor(extent / size) + 2.0, float(resolution))
+        # (1 + 1e-5): the shaders measure the extent in float32, which may round it up
+        side = np.minimum(np.floor(extent / size * (1.0 + 1e-5)) + 2.0, float(resolution))
         cells = side * side
         big = cells > small
         total += int(np.sum(np.ceil(cells[big] / tile)))

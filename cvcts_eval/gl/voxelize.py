@@ -84,12 +84,15 @@ class VoxelizePass:
             tex.repeat_x = tex.repeat_y = tex.repeat_z = False
             self.textures.append(tex)
         if self.compute:
-            self.kernels = tuple(load_compute(ctx, "voxelize_comp.glsl", {"KERNEL": k})
-                                 for k in (0, 1))
+            kernels = self.kernels = []   # appended one by one: a failed compile releases the rest
+            for k in (0, 1):
+                kernels.append(load_compute(ctx, "voxelize_comp.glsl", {"KERNEL": k}))
+            self.kernels = tuple(kernels)
             voxels = [settings.cascade_size * 2.0 ** i / r for i in range(settings.cascade_count)]
             self.capacity = tile_capacity(buffers.triangle_extent, r, voxels)
             self.queue = ctx.buffer(reserve=8 + 8 * max(self.capacity, 1))
             check_error(ctx, f"voxelization queue of {self.capacity} tiles")
+            self.queue.write(bytes(8))   # both counters defined (reserve leaves them undefined)
             for k in self.kernels:
                 set_uniforms(k, resolution=r, queue_capacity=self.capacity,
                              **{f"cascade{i}": i for i in range(8)})
@@ -119,7 +122,10 @@ class VoxelizePass:
         origin = np.asarray(origin, dtype=np.float64)
         plan = []
         for cascade in cascades:
-            lo, hi = cascade.box_min, cascade.box_max
+            # a voxel's margin: the GPU tests in float32 grid units what this tests in float64
+            # world units, so a triangle touching the box from a hair outside may still mark
+            # its edge voxels; culling must never drop one
+            lo, hi = cascade.box_min - cascade.voxel_size, cascade.box_max + cascade.voxel_size
             ranges, objects, chunks = self.buffers.ranges_touching(
                 lambda a, b: not (np.any(a > hi) or np.any(b < lo)), self.settings.cull_objects)
             self.culled[cascade.index] = objects
@@ -222,6 +228,9 @@ class VoxelizePass:
         voxels would be missing). Reads 8 bytes back: call it outside the timed passes."""
         if not self.compute:
             return
+        import moderngl
+
+        self.ctx.memory_barrier(moderngl.BUFFER_UPDATE_BARRIER_BIT)   # the shaders' atomics
         asked = int(np.frombuffer(self.queue.read(size=8), np.uint32)[1])
         if asked > self.capacity:
             raise GLResourceError("<gl>", "voxelization", f"the compute voxelizer queued {asked} "

@@ -54,18 +54,17 @@ uniform uint triangle_count;
 
 int g_map;
 
+// OP(map) on the map numbered m: images may not be indexed by a non-constant
+#define ON_MAP(m, OP) switch (m) { \
+    case 0: OP(map0); break; case 1: OP(map1); break; case 2: OP(map2); break; \
+    case 3: OP(map3); break; case 4: OP(map4); break; case 5: OP(map5); break; \
+    case 6: OP(map6); break; default: OP(map7); break; }
+
 void store(ivec2 t, float depth) {
     uint bits = floatBitsToUint(depth);
-    switch (g_map) {   // images may not be indexed by a non-constant
-        case 0: imageAtomicMin(map0, t, bits); break;
-        case 1: imageAtomicMin(map1, t, bits); break;
-        case 2: imageAtomicMin(map2, t, bits); break;
-        case 3: imageAtomicMin(map3, t, bits); break;
-        case 4: imageAtomicMin(map4, t, bits); break;
-        case 5: imageAtomicMin(map5, t, bits); break;
-        case 6: imageAtomicMin(map6, t, bits); break;
-        default: imageAtomicMin(map7, t, bits); break;
-    }
+#define NEAREST(image) imageAtomicMin(image, t, bits)
+    ON_MAP(g_map, NEAREST)
+#undef NEAREST
 }
 
 #if KERNEL == 2
@@ -73,16 +72,9 @@ void main() {
     ivec2 t = ivec2(gl_GlobalInvocationID.xy);
     if (any(greaterThanEqual(t, ivec2(resolution)))) return;
     uvec4 one = uvec4(floatBitsToUint(1.0));
-    switch (map) {
-        case 0: imageStore(map0, t, one); break;
-        case 1: imageStore(map1, t, one); break;
-        case 2: imageStore(map2, t, one); break;
-        case 3: imageStore(map3, t, one); break;
-        case 4: imageStore(map4, t, one); break;
-        case 5: imageStore(map5, t, one); break;
-        case 6: imageStore(map6, t, one); break;
-        default: imageStore(map7, t, one); break;
-    }
+#define CLEAR(image) imageStore(image, t, one)
+    ON_MAP(map, CLEAR)
+#undef CLEAR
 }
 #else
 

@@ -21,7 +21,7 @@ from .context import check_error, gl_info, park
 from .frame import SingleMethodRenderer
 from .gbuffer import BACKGROUND, GBUFFER_UNITS
 from .program import load_compute, load_program, set_uniforms
-from .tile_queue import TILE_GROUPS, dispatch_triangles, tile_bound
+from .tile_queue import TileQueue, dispatch_triangles, tile_bound
 
 __all__ = ["CsmMethod", "CsmRenderer", "csm_applies", "depth_tile_capacity"]
 _MAX = 8
@@ -109,6 +109,8 @@ class CsmMethod:
         import moderngl
 
         self.compute = c.depth_pass == "compute"
+        #: tiles the compute depth pass's queue holds (0 before its first frame; kept after
+        #: release, for the record)
         self.kernels, self.queue, self.capacity, self.fbos = (), None, 0, []
         self.depth_program = self.depth_vao = None
         if self.compute:
@@ -176,14 +178,12 @@ class CsmMethod:
         (reallocated, outside the timed passes, only when a frame needs more)."""
         need = depth_tile_capacity(self.buffers.triangle_extent, self.settings.resolution,
                                    [c.texel_size for c in cascades])
-        if self.queue is not None and need <= self.capacity:
+        if self.queue is not None and need <= self.queue.capacity:
             return
         if self.queue is not None:
             self.queue.release()
+        self.queue = TileQueue(self.ctx, need, "CSM depth")
         self.capacity = need
-        self.queue = self.ctx.buffer(reserve=8 + 8 * max(need, 1))
-        check_error(self.ctx, f"CSM depth queue of {need} tiles")
-        self.queue.write(bytes(8))   # both counters defined (reserve leaves them undefined)
         for k in self.kernels:
             set_uniforms(k, queue_capacity=need)
 
@@ -220,7 +220,7 @@ class CsmMethod:
                 self._holds[i] = holds
             self.drawn_last_frame = len(stale)
             if stale and self.compute:
-                self._draw_compute(stale, matrices, draws)
+                self._draw_compute(stale, draws)
             elif stale:
                 ctx.enable(moderngl.DEPTH_TEST)
                 ctx.disable(moderngl.CULL_FACE)
@@ -233,7 +233,7 @@ class CsmMethod:
                 ctx.disable(moderngl.DEPTH_TEST)
         self.cascades = cascades
 
-    def _draw_compute(self, stale, matrices, draws) -> None:
+    def _draw_compute(self, stale, draws) -> None:
         import moderngl
 
         ctx = self.ctx
@@ -246,20 +246,12 @@ class CsmMethod:
         for i in stale:
             clear["map"].value = i
             clear.run((r + 7) // 8, (r + 7) // 8, 1)
-        # the last frame's reads of the queue end before its counter is reset
-        ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT
-                           | moderngl.SHADER_STORAGE_BARRIER_BIT
-                           | moderngl.BUFFER_UPDATE_BARRIER_BIT)
-        self.queue.write(b"\0\0\0\0", offset=0)
-        self.buffers.vbo.bind_to_storage_buffer(0)
-        self.buffers.ibo.bind_to_storage_buffer(1)
-        self.queue.bind_to_storage_buffer(2)
+        ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)   # cleared before the minima
+        self.queue.begin(self.buffers)
         for i in stale:
             triangles["map"].value = i
             dispatch_triangles(triangles, draws[i])
-        if self.capacity:
-            ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
-            tiles.run(min(self.capacity, TILE_GROUPS))
+        self.queue.run_tiles(tiles)
         ctx.memory_barrier(moderngl.TEXTURE_FETCH_BARRIER_BIT
                            | moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
 
@@ -268,10 +260,7 @@ class CsmMethod:
         would be missing). Reads 8 bytes back: call it outside the timed passes."""
         if not self.compute or self.queue is None:
             return
-        import moderngl
-
-        self.ctx.memory_barrier(moderngl.BUFFER_UPDATE_BARRIER_BIT)   # the shaders' atomics
-        asked = int(np.frombuffer(self.queue.read(size=8), np.uint32)[1])
+        asked = self.queue.most_asked()
         if asked > self.capacity:
             raise GLResourceError("<gl>", "csm.depth_pass", f"the compute depth pass queued "
                                   f"{asked} tiles, over its capacity of {self.capacity}: shadow "

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["tile_bound", "dispatch_triangles", "GROUP", "MAX_GROUPS", "TILE_GROUPS"]
+__all__ = ["tile_bound", "dispatch_triangles", "TileQueue", "GROUP", "MAX_GROUPS", "TILE_GROUPS"]
 
 #: invocations of a triangle kernel's workgroup; workgroups a dispatch row may hold (llvmpipe's
 #: limit, NVIDIA's is far larger); workgroups of the tile kernel
@@ -46,3 +46,47 @@ def dispatch_triangles(kernel, ranges) -> None:
         groups = (n + GROUP - 1) // GROUP
         set_uniforms(kernel, first_triangle=first // 3, triangle_count=n)
         kernel.run(min(groups, MAX_GROUPS), (groups + MAX_GROUPS - 1) // MAX_GROUPS)
+
+
+class TileQueue:
+    """The queue buffer of one pass (``include/tile_queue.glsl``, binding 2): two counters, then
+    ``capacity`` (triangle, tag | tile << 3) pairs."""
+
+    def __init__(self, ctx, capacity: int, what: str):
+        from .context import check_error
+
+        self.ctx, self.capacity = ctx, int(capacity)
+        self.buffer = ctx.buffer(reserve=8 + 8 * max(self.capacity, 1))
+        check_error(ctx, f"{what} queue of {self.capacity} tiles")
+        self.buffer.write(bytes(8))   # both counters defined (reserve leaves them undefined)
+
+    def begin(self, geometry) -> None:
+        """Before a pass's triangle kernels: reset the tile counter (after the last pass's reads
+        of the queue) and bind the scene's vertex and index buffers and the queue."""
+        import moderngl
+
+        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT
+                                | moderngl.BUFFER_UPDATE_BARRIER_BIT)
+        self.buffer.write(bytes(4), offset=0)
+        geometry.vbo.bind_to_storage_buffer(0)
+        geometry.ibo.bind_to_storage_buffer(1)
+        self.buffer.bind_to_storage_buffer(2)
+
+    def run_tiles(self, kernel) -> None:
+        """The tile kernel over what the triangle kernels queued."""
+        import moderngl
+
+        if self.capacity:
+            self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
+            kernel.run(min(self.capacity, TILE_GROUPS))
+
+    def most_asked(self) -> int:
+        """The most tiles any pass asked for since allocation (8 bytes read back: outside the
+        timed passes)."""
+        import moderngl
+
+        self.ctx.memory_barrier(moderngl.BUFFER_UPDATE_BARRIER_BIT)   # the shaders' atomics
+        return int(np.frombuffer(self.buffer.read(size=8), np.uint32)[1])
+
+    def release(self) -> None:
+        self.buffer.release()

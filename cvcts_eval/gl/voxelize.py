@@ -22,7 +22,7 @@ from ..errors import GLResourceError
 from .context import check_error, park
 from .program import load_compute, load_program, set_uniforms
 from .raw import GL_CONSERVATIVE_RASTERIZATION_NV, clear_texture, set_capability
-from .tile_queue import TILE_GROUPS, dispatch_triangles, tile_bound
+from .tile_queue import TileQueue, dispatch_triangles, tile_bound
 
 __all__ = ["VoxelizeSettings", "VoxelizePass"]
 
@@ -90,9 +90,7 @@ class VoxelizePass:
             self.kernels = tuple(kernels)
             voxels = [settings.cascade_size * 2.0 ** i / r for i in range(settings.cascade_count)]
             self.capacity = tile_capacity(buffers.triangle_extent, r, voxels)
-            self.queue = ctx.buffer(reserve=8 + 8 * max(self.capacity, 1))
-            check_error(ctx, f"voxelization queue of {self.capacity} tiles")
-            self.queue.write(bytes(8))   # both counters defined (reserve leaves them undefined)
+            self.queue = TileQueue(ctx, self.capacity, "voxelization")
             for k in self.kernels:
                 set_uniforms(k, resolution=r, queue_capacity=self.capacity,
                              **{f"cascade{i}": i for i in range(8)})
@@ -197,16 +195,8 @@ class VoxelizePass:
                 set_capability(GL_CONSERVATIVE_RASTERIZATION_NV, False)
 
     def _voxelize_compute(self, work, value: float) -> None:
-        import moderngl
-
-        ctx = self.ctx
         triangles, tiles = self.kernels
-        # the last pass's reads of the queue end before its counter is reset
-        ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.BUFFER_UPDATE_BARRIER_BIT)
-        self.queue.write(b"\0\0\0\0", offset=0)
-        self.buffers.vbo.bind_to_storage_buffer(0)
-        self.buffers.ibo.bind_to_storage_buffer(1)
-        self.queue.bind_to_storage_buffer(2)
+        self.queue.begin(self.buffers)
         offsets = np.zeros((8, 3), np.float32)
         scales = np.ones(8, np.float32)
         for index, (offset, scale, _) in work:
@@ -219,19 +209,14 @@ class VoxelizePass:
         for index, (_, _, ranges) in work:
             triangles["cascade"].value = index
             dispatch_triangles(triangles, ranges)
-        if self.capacity:
-            ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
-            tiles.run(min(self.capacity, TILE_GROUPS))
+        self.queue.run_tiles(tiles)
 
     def check(self) -> None:
         """Raise if a frame queued more tiles than the compute voxelizer's queue holds (its
         voxels would be missing). Reads 8 bytes back: call it outside the timed passes."""
         if not self.compute:
             return
-        import moderngl
-
-        self.ctx.memory_barrier(moderngl.BUFFER_UPDATE_BARRIER_BIT)   # the shaders' atomics
-        asked = int(np.frombuffer(self.queue.read(size=8), np.uint32)[1])
+        asked = self.queue.most_asked()
         if asked > self.capacity:
             raise GLResourceError("<gl>", "voxelization", f"the compute voxelizer queued {asked} "
                                   f"tiles, over its capacity of {self.capacity}: voxels are missing")

@@ -165,11 +165,14 @@ def _cmd_compare(args) -> int:
 
 
 def format_metrics(metrics: dict) -> str:
-    keys = ("mismatch", "false_shadow", "false_lit", "iou", "mismatch_away_from_edges",
-            "boundary_mean_px", "boundary_p95_px", "ssim")
+    columns = {"mismatch": "mismatch", "false_shadow": "false shadow", "false_lit": "false lit",
+               "iou": "IoU", "mismatch_away_from_edges": "off-edge mism.",
+               "boundary_mean_px": "edge mean px", "boundary_p95_px": "edge p95 px",
+               "boundary_signed_mean_voxels": "edge signed vx", "ssim": "SSIM"}
+    keys = tuple(columns)
     from .methods import method_names
 
-    lines = [f"{'method':<8}" + "".join(f"{k[:14]:>15}" for k in keys)]
+    lines = [f"{'method':<8}" + "".join(f"{h:>15}" for h in columns.values())]
     for method in method_names():
         m = metrics.get(method, {})
         if m.get("applies") is False:

@@ -38,6 +38,19 @@ boundary_mean_px, boundary_p95_px
     mask. A *contour* pixel is a shadowed evaluated pixel 4-adjacent to a lit evaluated pixel (the
     shadow side only, so that an edge displaced by one pixel reads as exactly 1 px; a two-sided
     band would read 0.5). ``None`` when either contour is empty.
+boundary_signed_mean_px, boundary_signed_mean_voxels, boundary_p95_voxels, boundary_outward_fraction
+    The same contour distances with a sign: ``+`` where the method's contour pixel lies outside
+    the reference's shadow (lit there: the method's shadow reaches past the truth's), ``-`` where
+    it lies inside. A grown shadow reads ``+``, a shrunk one ``-``, a shifted one about 0 (one
+    side out, the other in). The ``_voxels`` figures measure in world space instead, from each
+    method contour pixel's world position to the nearest reference contour pixel's, in
+    ``finest_voxel_size`` units; ``boundary_outward_fraction`` is the fraction of method contour
+    pixels outside the truth's shadow.
+boundary_shift_world, boundary_shift_voxels
+    The mean of those world-space vectors (from the method's contour to the nearest reference
+    contour point), and its length in ``finest_voxel_size`` units. A shifted shadow has every
+    vector pointing one way (a long mean); a grown or shrunk one has them cancel around the shape.
+    Together with the signed mean they tell a displacement from a growth, which IoU cannot.
 """
 
 from __future__ import annotations
@@ -55,6 +68,7 @@ __all__ = [
     "evaluated_mask",
     "shadow_boundary",
     "mask_rates",
+    "signed_boundary_displacement",
     "ssim_rgb",
     "flip_mean",
     "shadow_metrics",
@@ -203,6 +217,51 @@ def shadow_boundary(mask, evaluated, *, two_sided: bool = True) -> np.ndarray:
             out[lo] |= pair & m[lo]
             out[hi] |= pair & m[hi]
     return out
+
+
+def signed_boundary_displacement(method_contour, reference_contour, reference_mask, position,
+                                 voxel_size: float) -> dict:
+    """Signed distances from the method's shadow contour to the reference's (module docstring).
+
+    Parameters
+    ----------
+    method_contour, reference_contour : (H, W) bool
+        One-sided shadow contours (:func:`shadow_boundary` with ``two_sided=False``).
+    reference_mask : (H, W) bool
+        The reference's shadow; a method contour pixel outside it counts ``+``.
+    position : (H, W, 3) float
+        World positions (finite on every contour pixel).
+    voxel_size : float
+        The world length of one voxel, the unit of the ``_voxels`` figures.
+
+    Returns
+    -------
+    dict
+        ``boundary_signed_mean_px``, ``boundary_signed_mean_voxels``, ``boundary_p95_voxels``,
+        ``boundary_outward_fraction``, ``boundary_shift_voxels`` (floats) and
+        ``boundary_shift_world`` (a list of 3 floats); all ``None`` when either contour is empty.
+    """
+    keys = ("boundary_signed_mean_px", "boundary_signed_mean_voxels", "boundary_p95_voxels",
+            "boundary_outward_fraction", "boundary_shift_voxels", "boundary_shift_world")
+    mc = np.asarray(method_contour, dtype=bool)
+    rc = np.asarray(reference_contour, dtype=bool)
+    if not (mc.any() and rc.any()):
+        return dict.fromkeys(keys)
+    outward = ~np.asarray(reference_mask, dtype=bool)[mc]
+    sign = np.where(outward, 1.0, -1.0)
+    d_px = ndimage.distance_transform_edt(~rc)[mc]
+    p = np.asarray(position, dtype=np.float64)
+    targets = p[rc]
+    dist, nearest = cKDTree(targets).query(p[mc], k=1)
+    shift = np.mean(targets[nearest] - p[mc], axis=0)
+    return {
+        "boundary_signed_mean_px": float(np.mean(sign * d_px)),
+        "boundary_signed_mean_voxels": float(np.mean(sign * dist)) / voxel_size,
+        "boundary_p95_voxels": float(np.percentile(dist, 95)) / voxel_size,
+        "boundary_outward_fraction": float(np.mean(outward)),
+        "boundary_shift_voxels": float(np.linalg.norm(shift)) / voxel_size,
+        "boundary_shift_world": [float(c) for c in shift],
+    }
 
 
 def mask_rates(method_mask, reference_mask, selection) -> dict:
@@ -367,7 +426,8 @@ def shadow_metrics(shadow_method, shadow_reference, *, position, normal, to_ligh
         ``false_shadow``, ``false_lit``, ``iou``, ``reference_shadowed``, ``method_shadowed``,
         ``edge_band_world``, ``evaluated_away_from_edges``, ``mismatch_away_from_edges``,
         ``boundary_pixels_method``, ``boundary_pixels_reference``, ``boundary_mean_px``,
-        ``boundary_p95_px``, ``boundary_max_px``, ``mae_hard`` (mean ``|method - reference|`` of
+        ``boundary_p95_px``, ``boundary_max_px``, the signed figures of
+        :func:`signed_boundary_displacement`, ``mae_hard`` (mean ``|method - reference|`` of
         the unthresholded values), ``mae_soft``, ``soft_pixels``, ``per_cascade`` (list of
         ``{"cascade": i, <basic rates>}`` for each index present among evaluated pixels, -1
         included), ``per_distance_band`` (list of ``{"distance_min_world", "distance_max_world"
@@ -426,6 +486,8 @@ def shadow_metrics(shadow_method, shadow_reference, *, position, normal, to_ligh
         out["boundary_max_px"] = float(np.max(d))
     else:
         out["boundary_mean_px"] = out["boundary_p95_px"] = out["boundary_max_px"] = None
+    out.update(signed_boundary_displacement(method_contour, reference_contour, reference_mask,
+                                            p, finest_voxel_size))
 
     # --- unthresholded errors
     n_eval = int(np.count_nonzero(evaluated))

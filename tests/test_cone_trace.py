@@ -133,3 +133,53 @@ def test_point_light_shadow_and_lit_ground(ctx):
     # the ground spans about 0.5 * 6 / 2.75 = 1.09 units (half-width)
     assert np.all(shadow[ground & (r < 0.8)] > 0.5)
     assert np.all(shadow[ground & (r > 1.5)] < 0.5)
+
+
+# --- the start rule: the normal offset (the thesis's) against the offset along the light
+
+def lone_plane(elevation_deg, **cvcts):
+    """An unoccluded plane under a sun ``elevation_deg`` above the horizon."""
+    e = math.radians(elevation_deg)
+    return scene(camera={"position": [0.0, 6.0, 9.0], "target": [0.0, 0.0, 0.0]},
+                 light={"type": "directional", "direction": [math.cos(e), math.sin(e), 0.0]},
+                 render={"width": 96, "height": 96},
+                 objects=[{"primitive": "plane", "size": [60.0, 60.0]}],
+                 cvcts={"cascade_count": 2, "cascade_size": 16.0, "cascade_resolution": 64,
+                        **cvcts})
+
+
+@pytest.mark.parametrize("voxelization", ["msaa", "conservative"])
+@pytest.mark.parametrize("elevation", [5.0, 20.0, 60.0])
+def test_light_offset_leaves_an_unoccluded_plane_lit(ctx, elevation, voxelization):
+    out, _ = render(ctx, lone_plane(elevation, voxelization=voxelization,
+                                    start_bias_voxels=0.0, light_bias_voxels=2.0))
+    shadow, traced = out["shadow"], out["cascade_index"] >= 0   # pixels with voxels to read
+    assert traced.sum() > 5000
+    assert np.count_nonzero(shadow[traced] > 0.5) == 0   # no acne: every pixel is lit
+
+
+def test_plane_shadows_itself_without_either_offset(ctx):
+    """The twin: with neither offset, the receiver's own voxels occlude it."""
+    out, _ = render(ctx, lone_plane(20.0, start_bias_voxels=0.0, light_bias_voxels=0.0))
+    shadow, traced = out["shadow"], out["cascade_index"] >= 0
+    assert traced.sum() > 5000
+    assert np.count_nonzero(shadow[traced] > 0.5) > 0.9 * traced.sum()
+
+
+def test_light_offset_does_not_move_the_shadow(ctx):
+    """The normal offset lifts every ray by its height and moves an oblique shadow by height x
+    tan(tilt); the light offset clears the receiver's voxels by the same height and leaves the
+    shadow at the footprint the geometry gives. The check at that footprint passes for the one
+    and fails for the other."""
+    tilt = math.radians(30.0)
+    light = (math.sin(tilt), math.cos(tilt), 0.0)
+    shift_bottom, shift_top = GAP * math.tan(tilt), (GAP + 0.5) * math.tan(tilt)
+    geometric = dict(x_range=(-HALF - shift_top, HALF - shift_bottom),
+                     reach=(GAP + 0.5) / math.cos(tilt))
+    along, cascades = render(ctx, floating_box(light=light, start_bias_voxels=0.0,
+                                               light_bias_voxels=4.0))
+    dark, lit, inside = footprint_errors(along, cascades, **geometric)
+    assert inside > 200 and (dark, lit) == (0, 0)
+    lifted, cascades = render(ctx, floating_box(light=light, start_bias_voxels=4.0))
+    dark, lit, _ = footprint_errors(lifted, cascades, **geometric)
+    assert dark + lit > 50

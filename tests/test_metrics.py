@@ -469,3 +469,40 @@ def test_modules_import_no_gl_or_pyplot():
             "'cvcts_eval.gl', 'cvcts_eval.render') if m in sys.modules]; print(bad)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_signed_displacement_tells_growth_from_shift_from_shrinkage():
+    ref = stripe(10, 20)
+    grown = metrics(stripe(9, 21), ref)
+    shifted = metrics(stripe(11, 21), ref)
+    shrunk = metrics(stripe(11, 19), ref)
+    # IoU and the unsigned distance cannot tell growth from a shift
+    assert grown["boundary_mean_px"] == shifted["boundary_mean_px"] == shrunk["boundary_mean_px"]
+    assert grown["boundary_signed_mean_px"] == 1.0 and grown["boundary_outward_fraction"] == 1.0
+    assert shrunk["boundary_signed_mean_px"] == -1.0 and shrunk["boundary_outward_fraction"] == 0.0
+    assert shifted["boundary_signed_mean_px"] == 0.0
+    assert shifted["boundary_outward_fraction"] == 0.5
+    # world space: one pixel is PITCH world units = one voxel here
+    assert grown["boundary_signed_mean_voxels"] == 1.0 and grown["boundary_p95_voxels"] == 1.0
+    assert shrunk["boundary_signed_mean_voxels"] == -1.0
+    # the mean vector: the shift's vectors all point back up (-z), growth's cancel
+    assert shifted["boundary_shift_voxels"] == 1.0
+    assert shifted["boundary_shift_world"] == [0.0, 0.0, -PITCH]
+    assert grown["boundary_shift_voxels"] == 0.0 and shrunk["boundary_shift_voxels"] == 0.0
+    json.dumps(shifted, allow_nan=False)
+
+
+def test_signed_displacement_counts_voxels_in_world_units():
+    ref = square(10, 10, 12)
+    m = metrics(square(10, 13, 12), ref, finest_voxel_size=3 * PITCH)   # moved 3 px = 1 voxel
+    dx, _, dz = m["boundary_shift_world"]
+    assert dx < -PITCH and abs(dz) < 0.1 * abs(dx)   # back along -x (corner ties break one way)
+    assert m["boundary_p95_voxels"] == pytest.approx(1.0)
+    same = metrics(ref, ref)
+    assert same["boundary_signed_mean_voxels"] == 0.0 and same["boundary_shift_voxels"] == 0.0
+
+
+def test_signed_displacement_is_none_without_both_contours():
+    empty = np.zeros((H, W), np.uint8)
+    m = metrics(empty, stripe(10, 20))
+    assert m["boundary_signed_mean_px"] is None and m["boundary_shift_world"] is None

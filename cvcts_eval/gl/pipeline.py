@@ -53,8 +53,11 @@ class CvctsMethod:
                                            else (free_before - free_after) * 1024)
             w, h = cfg.render.width, cfg.render.height
             self.cone_trace = ConeTracePass(ctx, ConeTraceSettings(
-                w, h, cv.cone_aperture_deg, cv.resolved_max_distance(), cv.step_factor,
-                cv.start_bias_voxels, cv.occlusion_gain, cv.cone_trace_shader, cv.skip_unlit))
+                w, h, cone_aperture_deg=cv.cone_aperture_deg,
+                max_distance=cv.resolved_max_distance(), step_factor=cv.step_factor,
+                start_bias_voxels=cv.start_bias_voxels, light_bias_voxels=cv.light_bias_voxels,
+                occlusion_gain=cv.occlusion_gain, shader=cv.cone_trace_shader,
+                skip_unlit=cv.skip_unlit))
             check_error(ctx, "CVCTS allocation")
         except BaseException:
             self.release()

@@ -1,7 +1,8 @@
 // Cone-traced shadows through voxel cascades (thesis 3.3, 3.4; after Villegas et al. 2016).
 //
 // From a surface point, offset along its normal by START_BIAS voxels (of the coarsest cascade
-// sampled so far), march toward the light. The step grows with the cone's diameter (its aperture), never below one
+// sampled so far), march toward the light, starting where the ray has risen LIGHT_BIAS voxels
+// (of the same cascade) above the surface's tangent plane. The step grows with the cone's diameter (its aperture), never below one
 // voxel of the cascade being sampled, times STEP_FACTOR. Each sample reads the lowest cascade
 // whose box contains it, with hardware trilinear filtering, and accumulates occlusion as Villegas
 // does, occlusion += (1 - occlusion) * a * gain. The march stops at occlusion 1, at the maximum
@@ -35,7 +36,8 @@ uniform vec3 light_vector;       // directional: unit vector toward the light; p
 uniform float cone_tan_half;     // tan(aperture / 2)
 uniform float max_distance;
 uniform float step_factor;
-uniform float start_bias;        // in voxels of the cascade holding the surface point
+uniform float start_bias;        // normal offset, in voxels of the coarsest cascade sampled
+uniform float light_bias;        // start along the ray, in voxels of height above the tangent plane
 uniform float occlusion_gain;
 uniform int skip_unlit;          // 1: no cone where the surface faces away from the light
 
@@ -89,21 +91,28 @@ ConeResult trace_shadow_cone(vec3 position, vec3 normal) {
     vec3 to_light = light_is_point != 0 ? light_vector - position : light_vector;
     float limit = light_is_point != 0 ? min(max_distance, length(to_light)) : max_distance;
     vec3 dir = normalize(to_light);
+    // Height gained above the tangent plane per unit of ray length, kept from 0 so that a ray
+    // grazing the surface starts at most 64 x LIGHT_BIAS voxels out.
+    float rise = max(dot(normal, dir), 1.0 / 64.0);
     float dist = 0.0;
     int brick = -1;
     uint marked = 0u;
     while (r.occlusion < 1.0 && dist <= limit) {
-        // The normal offset is START_BIAS voxels of the coarsest cascade sampled so far: a ray
-        // that leaves a fine cascade near the surface would otherwise read the surface's own
-        // (coarser) voxels in the next one.
+        // Both offsets are in voxels of the coarsest cascade sampled so far: a ray that leaves a
+        // fine cascade near the surface would otherwise read the surface's own (coarser) voxels
+        // in the next one. The normal offset lifts the ray (and moves the shadow by its height
+        // over the light's slope); the light offset moves the start along the ray, which stays
+        // the true shadow ray, so the shadow does not move.
+        dist = max(dist, light_bias * cascade_voxel[level] / rise);
         vec3 p = position + normal * (start_bias * cascade_voxel[level]) + dir * dist;
         int c = select_cascade(p);
         while (c > level) {
             level = c;
+            dist = max(dist, light_bias * cascade_voxel[level] / rise);
             p = position + normal * (start_bias * cascade_voxel[level]) + dir * dist;
             c = select_cascade(p);
         }
-        if (c < 0) break;
+        if (c < 0 || dist > limit) break;
         if (r.first_cascade < 0) r.first_cascade = c;
         float a = sample_cascade(c, p, brick, marked);
         r.occlusion += (1.0 - r.occlusion) * a * occlusion_gain;

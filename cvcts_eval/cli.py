@@ -73,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
                        "metrics.json and diff images. Outputs are written whole or not at all.")
     p.add_argument("--soft-rays", type=int, default=16, metavar="N",
                    help="rays per pixel of the soft (cone) reference; 0 skips it (default 16)")
+    p.add_argument("--no-voxel-truth", dest="voxel_truth", action="store_false",
+                   help="do not trace CVCTS's voxel truth (Embree through its own voxels, which "
+                        "splits its error into the voxels' part and the tracer's)")
     p.set_defaults(func=_cmd_compare)
 
     p = _scene_command(sub, "bench", "time CVCTS settings by the thesis's protocol",
@@ -157,7 +160,8 @@ def _cmd_compare(args) -> int:
     if args.soft_rays < 0:
         raise CvctsError("--soft-rays", "-", f"must be >= 0, got {args.soft_rays}")
     scene = load_scene(args.file, args.overrides)
-    result = compare_to_folder(scene, args.out, soft_rays=args.soft_rays, progress=not args.quiet)
+    result = compare_to_folder(scene, args.out, soft_rays=args.soft_rays, progress=not args.quiet,
+                               voxel_truth=args.voxel_truth)
     if not args.quiet:
         print(format_metrics(result["metrics"]))
         print(f"wrote {args.out}: {', '.join(result['outputs'])}")

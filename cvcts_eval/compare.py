@@ -7,7 +7,10 @@ G-buffer (``position.npy``, ``normal.npy``), per method ``shadow_<m>.npy``, ``im
 ``diff_<m>.png``, ``timings_<m>.json`` and its own views, plus ``shadow_reference.npy`` (uint8:
 1 occluded, 0 lit or no geometry), ``shadow_soft_reference.npy``, ``image_reference.png``,
 ``metrics.json``, ``diff_legend.png``, ``side_by_side.png`` and ``records.jsonl``/``records.csv``
-(one :class:`~cvcts_eval.records.RunRecord` per method).
+(one :class:`~cvcts_eval.records.RunRecord` per method). For a method with voxels (CVCTS), also
+its voxel truth (:mod:`cvcts_eval.voxel_truth`): ``shadow_voxel_truth_<m>.npy``,
+``diff_voxel_truth_<m>.png`` (the voxels' own error against the mesh truth) and the
+``representation_*`` / ``tracing_*`` figures in its metrics.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from .render import (check_out_folder, gbuffer_writers, json_writer, method_writ
                      write_outputs_atomically)
 
 __all__ = ["compare_to_folder", "compare_scene", "shade_reference", "Reference",
-           "trace_reference", "score_run", "Comparison", "reference_inputs",
+           "trace_reference", "score_run", "score_voxel_truth", "Comparison", "reference_inputs",
            "EVALUATION_VOXEL_WORLD"]
 
 
@@ -122,6 +125,34 @@ def score_run(scene, run, reference: Reference) -> dict:
                           image_method=b["image"], cascades=run.cascades or None)
 
 
+def score_voxel_truth(scene, run, reference: Reference, origin, *, threshold: float) -> dict:
+    """Split a voxel method's error (:mod:`cvcts_eval.voxel_truth`): ``representation_<rate>``
+    of the voxel truth against the mesh truth, ``tracing_<rate>`` of the method against the
+    voxel truth, for the rates of :func:`cvcts_eval.metrics.mask_rates` over the evaluated
+    pixels. Sets ``run.buffers["shadow_voxel_truth"]`` (uint8) and frees ``run.voxels``."""
+    from .metrics import evaluated_mask, mask_rates
+    from .voxel_truth import voxel_truth_shadows
+
+    b = run.buffers
+    start = time.perf_counter()
+    evaluated = evaluated_mask(b["shadow"], position=b["position"], normal=b["normal"],
+                               to_light=reference.to_light)
+    cascades, occupancies = run.voxels
+    truth = voxel_truth_shadows(scene, b["position"], b["normal"], reference.to_light, cascades,
+                                occupancies, evaluated=evaluated, origin=origin)
+    run.voxels = None
+    b["shadow_voxel_truth"] = truth
+    with np.errstate(invalid="ignore"):
+        method_mask = b["shadow"] > threshold
+    out = {"voxel_truth_seconds": time.perf_counter() - start}
+    for prefix, mine, against in (("representation", truth > 0, reference.hard > 0),
+                                  ("tracing", method_mask, truth > 0)):
+        rates = mask_rates(mine, against, evaluated)
+        for key in ("iou", "mismatch", "false_shadow", "false_lit"):
+            out[f"{prefix}_{key}"] = rates[key]
+    return out
+
+
 def reference_columns(reference: Reference) -> dict:
     """The reference's scalars for a run record (``reference.*`` columns)."""
     check = reference.summary["gbuffer_check"]
@@ -146,16 +177,18 @@ class Comparison:
 
 
 def compare_scene(scene, *, soft_rays: int = 16, progress: bool = False,
-                  methods=None, command: str = "compare") -> Comparison:
+                  methods=None, command: str = "compare", voxel_truth: bool = True) -> Comparison:
     """Run every registered method (or ``methods``) that applies in the same frames, trace the
-    reference, score each; methods that do not apply are reported with their reason."""
+    reference, score each; methods that do not apply are reported with their reason.
+    ``voxel_truth``: also trace the voxel truth of each method that has voxels and split its
+    error into the voxels' part and the tracer's (:func:`score_voxel_truth`)."""
     from .methods import applies, method_names
 
     names = tuple(methods or method_names())
     verdicts = {name: applies(name, scene) for name in names}
     running = [name for name in names if verdicts[name][0]]
     not_applicable = {name: why for name, (ok, why) in verdicts.items() if not ok}
-    result = run_methods(scene, running, progress=progress)
+    result = run_methods(scene, running, progress=progress, voxels=voxel_truth)
     reference = trace_reference(scene, result.gbuffer, soft_rays=soft_rays)
     metrics = {}
     records = []
@@ -171,6 +204,9 @@ def compare_scene(scene, *, soft_rays: int = 16, progress: bool = False,
             continue
         run = result.runs[name]
         metrics[name] = score_run(scene, run, reference)
+        if run.voxels is not None:
+            metrics[name].update(score_voxel_truth(scene, run, reference, result.origin,
+                                                   threshold=metrics[name]["threshold"]))
         records.append(run_record(scene, run, result.info, method=name, command=command,
                                   metrics=metrics[name], reference=ref_columns,
                                   reference_inputs=inputs, extras=frame))
@@ -191,19 +227,23 @@ def diff_writers(comparison: Comparison) -> tuple[dict, dict]:
         evaluated = evaluated_mask(run.buffers["shadow"], position=g["position"],
                                    normal=g["normal"], to_light=ref.to_light)
         diffs[name] = diff_image(run.buffers["shadow"], ref.hard, evaluated)
+        if "shadow_voxel_truth" in run.buffers:   # the voxels' own error: voxel truth vs mesh
+            diffs[f"voxel_truth_{name}"] = diff_image(
+                run.buffers["shadow_voxel_truth"].astype(np.float32), ref.hard, evaluated)
     writers = {f"diff_{name}.png": (lambda d: lambda p: write_png(p, d))(d)
                for name, d in diffs.items()}
     writers["diff_legend.png"] = lambda p: save_diff_legend(p)
     return writers, diffs
 
 
-def compare_to_folder(scene, out, *, soft_rays: int = 16, progress: bool = False) -> dict:
+def compare_to_folder(scene, out, *, soft_rays: int = 16, progress: bool = False,
+                      voxel_truth: bool = True) -> dict:
     """Run :func:`compare_scene` and write every output, whole or not at all."""
     from .images import side_by_side, write_png
     from .methods import method_label
 
     out = check_out_folder(out)
-    c = compare_scene(scene, soft_rays=soft_rays, progress=progress)
+    c = compare_scene(scene, soft_rays=soft_rays, progress=progress, voxel_truth=voxel_truth)
     ref = c.reference
     writers = {**gbuffer_writers(c.gbuffer),
                "shadow_reference.npy": lambda p: np.save(p, ref.hard.astype(np.uint8)),
@@ -213,6 +253,9 @@ def compare_to_folder(scene, out, *, soft_rays: int = 16, progress: bool = False
         writers["shadow_soft_reference.npy"] = lambda p: np.save(p, ref.soft.astype(np.float32))
     for name, run in c.runs.items():
         writers.update(method_writers(run))
+        if "shadow_voxel_truth" in run.buffers:
+            writers[f"shadow_voxel_truth_{name}.npy"] = (
+                lambda t: lambda p: np.save(p, t))(run.buffers["shadow_voxel_truth"])
         writers[f"timings_{name}.json"] = json_writer(
             timings_document(scene, run, c.info, c.origin))
     first = next(iter(c.runs.values()), None)
@@ -223,7 +266,9 @@ def compare_to_folder(scene, out, *, soft_rays: int = 16, progress: bool = False
     writers.update(records_writers(c.records))
     panels = {method_label(n): run.buffers["image"] for n, run in c.runs.items()}
     panels["Embree (hard)"] = ref.image
-    panels.update({f"diff {method_label(n)}": d for n, d in diffs.items()})
+    panels.update({f"diff {method_label(n)}": diffs[n] for n in c.runs})
+    panels.update({f"diff voxel truth ({method_label(n)})": diffs[f"voxel_truth_{n}"]
+                   for n in c.runs if f"voxel_truth_{n}" in diffs})
     writers["side_by_side.png"] = lambda p: side_by_side(
         panels, p, title=f"{scene.config.name}: {c.info['renderer']}")
     names = write_outputs_atomically(out, writers)

@@ -24,6 +24,9 @@ false_lit
     Method lit where the reference is shadowed (light leaking), as a fraction of evaluated pixels.
 iou
     ``|M & R| / |M | R|`` of the two shadow regions over evaluated pixels; 1.0 when both are empty.
+false_lit_of_shadow, false_shadow_of_shadow
+    The same two errors as fractions of the reference's shadow area (``|R|``): how much of the
+    true shadow leaks, and how much the shadow grows. ``None`` when the reference has no shadow.
 reference boundary (edge band)
     Two-sided: evaluated reference pixels 4-adjacent to an evaluated pixel of the other state
     (both the shadowed and the lit side of every edge).
@@ -272,8 +275,9 @@ def mask_rates(method_mask, reference_mask, selection) -> dict:
     dict
         ``evaluated_pixels`` (int), and ``mismatch``, ``false_shadow``, ``false_lit`` (fractions of
         the selected pixels), ``iou`` (1.0 when both shadow regions are empty),
-        ``reference_shadowed`` and ``method_shadowed`` (fractions); all ``None`` when nothing is
-        selected.
+        ``reference_shadowed`` and ``method_shadowed`` (fractions), ``false_lit_of_shadow`` and
+        ``false_shadow_of_shadow`` (fractions of the reference's shadowed pixels, ``None`` when
+        there are none); all ``None`` when nothing is selected.
     """
     sel = np.asarray(selection, dtype=bool)
     m = np.asarray(method_mask, dtype=bool)[sel]
@@ -281,19 +285,23 @@ def mask_rates(method_mask, reference_mask, selection) -> dict:
     n = int(m.size)
     if n == 0:
         return {"evaluated_pixels": 0, "mismatch": None, "false_shadow": None, "false_lit": None,
-                "iou": None, "reference_shadowed": None, "method_shadowed": None}
+                "iou": None, "reference_shadowed": None, "method_shadowed": None,
+                "false_lit_of_shadow": None, "false_shadow_of_shadow": None}
     false_shadow = int(np.count_nonzero(m & ~r))
     false_lit = int(np.count_nonzero(~m & r))
     inter = int(np.count_nonzero(m & r))
     union = int(np.count_nonzero(m | r))
+    shadow = int(np.count_nonzero(r))
     return {
         "evaluated_pixels": n,
         "mismatch": (false_shadow + false_lit) / n,
         "false_shadow": false_shadow / n,
         "false_lit": false_lit / n,
         "iou": inter / union if union else 1.0,
-        "reference_shadowed": int(np.count_nonzero(r)) / n,
+        "reference_shadowed": shadow / n,
         "method_shadowed": int(np.count_nonzero(m)) / n,
+        "false_lit_of_shadow": false_lit / shadow if shadow else None,
+        "false_shadow_of_shadow": false_shadow / shadow if shadow else None,
     }
 
 

@@ -68,13 +68,16 @@ def _write_images(folder: Path, comparison, name: str) -> None:
                "diff_legend.png": lambda p: save_diff_legend(p),
                **run.writers}
     diffs, _ = diff_writers(comparison)
-    writers[f"diff_{name}.png"] = diffs[f"diff_{name}.png"]
+    for key in (f"diff_{name}.png", f"diff_voxel_truth_{name}.png"):
+        if key in diffs:   # the method's error, and its voxels' (voxel truth against the mesh)
+            writers[key] = diffs[key]
     for file_name, write in writers.items():
         write(folder / file_name)
 
 
 def run_point(spec: PointSpec, *, soft_rays: int = 16, images_dir=None,
-              extras: Mapping | None = None, command: str = "sweep") -> dict:
+              extras: Mapping | None = None, command: str = "sweep",
+              voxel_truth: bool = True) -> dict:
     """Render, score and record one point; returns its row (status ``ok``, or
     ``not_applicable`` when the method cannot render the scene). Raises CvctsError for a setting
     the driver refuses (the caller records it as a failed row)."""
@@ -83,7 +86,7 @@ def run_point(spec: PointSpec, *, soft_rays: int = 16, images_dir=None,
     scene = _load(spec.scene_path, spec.overrides)
     extras = dict(extras or {})
     comparison = compare_scene(scene, soft_rays=soft_rays, methods=[spec.method],
-                               command=command)
+                               command=command, voxel_truth=voxel_truth)
     record = comparison.records[0]
     if images_dir is not None and spec.method in comparison.runs:
         _write_images(Path(images_dir), comparison, spec.method)

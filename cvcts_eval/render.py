@@ -98,6 +98,9 @@ class MethodRun:
     cascades: list
     extras: dict
     writers: dict = field(default_factory=dict)
+    #: ``(cascades, occupancies)`` of the last frame (``Cascade`` objects and (R, R, R) bool
+    #: arrays) for a method that has voxels, when :func:`run_methods` was asked for them.
+    voxels: tuple | None = None
 
 
 @dataclass
@@ -110,9 +113,11 @@ class FrameResult:
     origin: np.ndarray
 
 
-def run_methods(scene, names: Sequence[str], *, progress: bool = False) -> FrameResult:
+def run_methods(scene, names: Sequence[str], *, progress: bool = False,
+                voxels: bool = False) -> FrameResult:
     """Render ``scene`` with the methods ``names`` in the same frames (one shared G-buffer) by
-    its ``[timing]`` protocol; read every buffer back once, after the last frame."""
+    its ``[timing]`` protocol; read every buffer back once, after the last frame. ``voxels``:
+    also read back the cascades' occupancy of the methods that have one (``MethodRun.voxels``)."""
     from .gl.frame import FrameRenderer
 
     renderer = FrameRenderer(scene, names)
@@ -128,9 +133,13 @@ def run_methods(scene, names: Sequence[str], *, progress: bool = False) -> Frame
             raw = [f"{name}.{p}_ms" for p in method.passes] + ["deferred_rendering_ms"]
             timings["rejected_results"] = sum(f[k] is None for frames in repeats for f in frames
                                               for k in raw)
+            occupancy = None
+            if voxels and hasattr(method, "voxels") and method.cascades:
+                occupancy = (list(method.cascades),
+                             [method.voxels(c.index) for c in method.cascades])
             runs[name] = MethodRun(name, buffers, timings, method.memory(),
                                    method.cascade_summaries(), method.record_extras(),
-                                   method.writers(buffers))
+                                   method.writers(buffers), occupancy)
     finally:
         renderer.release()
     return FrameResult(gbuffer, runs, renderer.info, renderer.origin)

@@ -506,3 +506,12 @@ def test_signed_displacement_is_none_without_both_contours():
     empty = np.zeros((H, W), np.uint8)
     m = metrics(empty, stripe(10, 20))
     assert m["boundary_signed_mean_px"] is None and m["boundary_shift_world"] is None
+
+
+def test_errors_as_fractions_of_the_true_shadow():
+    ref = stripe(10, 20)                       # 10 rows of shadow
+    m = metrics(stripe(12, 23), ref)           # 2 rows leak, 3 rows too many
+    assert m["false_lit_of_shadow"] == pytest.approx(0.2)
+    assert m["false_shadow_of_shadow"] == pytest.approx(0.3)
+    assert m["false_lit_of_shadow"] == pytest.approx(m["false_lit"] / m["reference_shadowed"])
+    assert metrics(stripe(1, 3), np.zeros((H, W), np.uint8))["false_shadow_of_shadow"] is None

@@ -62,8 +62,10 @@ case $part in
   versus) versus dragon_plane box_plane sphere_plane ;;
   all) versus dragon_plane; thesis; versus box_plane sphere_plane ;;
   perf)
-    sweep scenes/dragon_plane.toml perf
+    # timing only: no voxel truth (CPU work that would spend the lease)
+    sweep scenes/dragon_plane.toml perf "" --no-voxel-truth
     sweep scenes/dragon_plane.toml thesis-vertices dragon_plane-thesis-vertices-compute \
+      --no-voxel-truth \
       --set cvcts.voxelization=compute --set cvcts.clear=written --set render.gbuffer=compute
     table "$out/sweeps/dragon_plane-perf" "$out/sweeps/dragon_plane-thesis-vertices-compute" ;;
   smoke)

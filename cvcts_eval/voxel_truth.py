@@ -1,0 +1,299 @@
+"""The voxel truth: hard shadows traced exactly through CVCTS's own voxels. No GL.
+
+Against the mesh truth (Embree on the triangles), CVCTS's error has two sources: the voxels
+(resolution, voxelization variant, the cascades' reach) and the tracer (cone aperture, steps,
+trilinear reads, the occlusion accumulation). The voxel truth separates them. It traces, with
+Embree, the ray the cone tracer follows (the same start rule: the normal offset and the light
+offset, in voxels of the coarsest cascade reached so far, as ``shaders/include/cone_trace.glsl``)
+through the occupied voxels as solid boxes, each stretch of the ray against the cascade the cone
+would sample there (the finest whose box contains it), up to the same maximum distance. That is
+the best any tracer over these voxels and this start rule can do, so
+
+* the *representation error* is the voxel truth against the mesh truth, and
+* the *tracing error* is CVCTS against the voxel truth.
+
+A user who sees the first dominate raises the resolution or changes the voxelization; the second,
+the tracer. The boxes are the faces between occupied and empty voxels, merged into strips along
+one axis (a ground plane's layer is a few hundred quads, not 2 x 512^2), in world coordinates in
+float64 and recentred on the render origin before Embree sees float32 (:class:`EmbreeScene`).
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+
+__all__ = ["occupancy_faces", "VoxelOccluder", "voxel_truth_shadows", "ray_pieces",
+           "TANGENT_RISE_MIN"]
+
+#: The least height gained per unit of ray length in the light offset (``max(N.L, 1/64)``), as
+#: the shader.
+TANGENT_RISE_MIN = 1.0 / 64.0
+
+
+def occupancy_faces(occupancy, box_min, voxel_size) -> tuple[np.ndarray, np.ndarray]:
+    """The boundary of the occupied voxels as triangles.
+
+    Parameters
+    ----------
+    occupancy : (R, R, R) bool, indexed ``[x, y, z]``
+        Voxel ``(i, j, k)`` spans ``box_min + [i, i + 1] * voxel_size`` (and so on).
+    box_min : (3,) float
+        World position of the grid's corner.
+    voxel_size : float
+
+    Returns
+    -------
+    vertices : (4q, 3) float64, world units
+    faces : (2q, 3) int32
+        Two triangles per quad; a quad is a run of unit faces, along one axis, that lie between
+        an occupied and an empty voxel (or the grid's border). Closed: every occupied voxel's
+        exposed sides are covered exactly once.
+    """
+    occ = np.asarray(occupancy, dtype=bool)
+    if occ.ndim != 3 or len(set(occ.shape)) != 1:
+        raise ValueError(f"occupancy must be a cube (R, R, R), got shape {occ.shape}")
+    box_min = np.asarray(box_min, dtype=np.float64).reshape(3)
+    quads = []
+    for axis in range(3):
+        # planes between voxel i - 1 and i along `axis`: (R + 1) of them
+        o = np.moveaxis(occ, axis, 0)
+        padded = np.zeros((o.shape[0] + 2,) + o.shape[1:], bool)
+        padded[1:-1] = o
+        boundary = padded[1:] != padded[:-1]            # (R + 1, R, R): plane, u, v
+        # runs along v
+        run = np.zeros(boundary.shape[:2] + (boundary.shape[2] + 2,), bool)
+        run[..., 1:-1] = boundary
+        starts = np.argwhere(run[..., 1:-1] & ~run[..., :-2])
+        ends = np.argwhere(run[..., 1:-1] & ~run[..., 2:])
+        if not len(starts):
+            continue
+        # argwhere is row-major: within a (plane, u) row, starts and ends alternate in order
+        plane, u, v0 = starts.T.astype(np.float64)
+        v1 = ends[:, 2].astype(np.float64) + 1.0
+        corners = np.empty((len(plane), 4, 3))
+        for c, (uu, vv) in enumerate(((u, v0), (u + 1.0, v0), (u + 1.0, v1), (u, v1))):
+            corners[:, c] = np.stack([plane, uu, vv], axis=-1)   # (plane, u, v) in voxels
+        # back to (x, y, z): `axis` was moved to the front, the others keep their order
+        order = [a for a in range(3) if a != axis]
+        xyz = np.empty_like(corners)
+        xyz[..., axis] = corners[..., 0]
+        xyz[..., order[0]] = corners[..., 1]
+        xyz[..., order[1]] = corners[..., 2]
+        quads.append(xyz)
+    if not quads:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int32)
+    q = np.concatenate(quads)
+    vertices = box_min + q.reshape(-1, 3) * float(voxel_size)
+    base = (np.arange(len(q)) * 4)[:, None]
+    faces = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]]).astype(np.int32)
+    return vertices, faces
+
+
+class VoxelOccluder:
+    """The occupied voxels of one grid as solid boxes, for occlusion queries.
+
+    A segment is occluded where it crosses a boundary face (Embree over :func:`occupancy_faces`)
+    or starts inside an occupied voxel (a lookup: a segment wholly inside the solid crosses no
+    face). Parameters as :func:`occupancy_faces`; ``origin`` is the render origin Embree recentres
+    on.
+    """
+
+    def __init__(self, occupancy, box_min, voxel_size, origin):
+        from .raytrace import EmbreeScene
+
+        self.occupancy = np.asarray(occupancy, dtype=bool)
+        self.box_min = np.asarray(box_min, dtype=np.float64).reshape(3)
+        self.voxel_size = float(voxel_size)
+        vertices, faces = occupancy_faces(self.occupancy, self.box_min, self.voxel_size)
+        self.triangle_count = len(faces)
+        self._embree = None
+        if len(faces):
+            mesh = SimpleNamespace(vertices=vertices, faces=faces, render_origin=origin)
+            self._embree = EmbreeScene(mesh, origin)
+
+    def inside(self, points) -> np.ndarray:
+        """Whether each point lies in an occupied voxel (points outside the grid: no)."""
+        r = self.occupancy.shape[0]
+        idx = np.floor((np.asarray(points, np.float64) - self.box_min) / self.voxel_size)
+        ok = np.all((idx >= 0) & (idx < r), axis=1)
+        idx = np.clip(idx, 0, r - 1).astype(np.int64)
+        return ok & self.occupancy[idx[:, 0], idx[:, 1], idx[:, 2]]
+
+    def occluded(self, origins, directions, lengths) -> np.ndarray:
+        """Whether each segment ``origin + [0, length] * direction`` meets an occupied voxel."""
+        hit = self.inside(origins)
+        if self._embree is not None and (~hit).any():
+            rest = ~hit
+            hit[rest] = self._embree.occluded(np.asarray(origins)[rest],
+                                              np.asarray(directions)[rest],
+                                              np.asarray(lengths)[rest])
+        return hit
+
+
+def _slab(origin, direction, lo, hi):
+    """Entry and exit ray parameters of the boxes [lo, hi] (closed), per ray; entry > exit: miss."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / direction
+        t0 = (lo - origin) * inv
+        t1 = (hi - origin) * inv
+    # a direction component of 0: inside the slab -> (-inf, inf), outside -> empty
+    zero = direction == 0.0
+    inside = (origin >= lo) & (origin <= hi)
+    t0 = np.where(zero, np.where(inside, -np.inf, np.inf), t0)
+    t1 = np.where(zero, np.where(inside, np.inf, -np.inf), t1)
+    near = np.max(np.minimum(t0, t1), axis=1)
+    far = np.min(np.maximum(t0, t1), axis=1)
+    return near, far
+
+
+def _select(points, lows, highs) -> np.ndarray:
+    """The finest cascade whose closed box contains each point, -1 for none (as the shader)."""
+    out = np.full(len(points), -1, np.int64)
+    for i in range(len(lows) - 1, -1, -1):
+        inside = np.all((points >= lows[i]) & (points <= highs[i]), axis=1)
+        out[inside] = i
+    return out
+
+
+def ray_pieces(position, normal, direction, limit, cascades, *, start_bias_voxels: float,
+               light_bias_voxels: float):
+    """The stretches of each shadow ray the cone tracer samples, and the cascade of each.
+
+    Follows ``trace_shadow_cone``: the ray of level L starts at ``x + n * start_bias * v_L`` and
+    its march at ``max(t, light_bias * v_L / max(N.L, 1/64))``; L is the coarsest cascade the
+    ray has entered, raised whenever the ray leaves L's box (the offsets then grow and the ray
+    moves to the new level's line); each point is read from the finest cascade containing it.
+
+    Parameters
+    ----------
+    position, normal, direction : (m, 3) float64
+        Surface points, unit normals, unit directions toward the light.
+    limit : (m,) float64
+        Longest ray distance (the cone's ``max_distance``, or the distance to a point light).
+    cascades : sequence of :class:`cvcts_eval.cascades.Cascade`, finest first, nested.
+
+    Returns
+    -------
+    list of (ray index (p,) int64, cascade (p,) int64, origin (p, 3) float64, length (p,))
+        Each piece: the ray it belongs to, the cascade to test it against, and the segment
+        ``origin + [0, length] * direction`` (length > 0).
+    """
+    x = np.asarray(position, np.float64)
+    n = np.asarray(normal, np.float64)
+    d = np.asarray(direction, np.float64)
+    limit = np.asarray(limit, np.float64)
+    lows = np.array([c.box_min for c in cascades])
+    highs = np.array([c.box_max for c in cascades])
+    voxels = np.array([c.voxel_size for c in cascades])
+    rise = np.maximum(np.einsum("ij,ij->i", n, d), TANGENT_RISE_MIN)
+    ray = np.arange(len(x))
+    level = _select(x, lows, highs)
+    t = np.zeros(len(x))
+    keep = level >= 0
+    ray, level, t = ray[keep], level[keep], t[keep]
+    pieces = []
+    for _ in range(4 * len(cascades) + 4):   # each pass raises the level or ends the ray
+        if not len(ray):
+            break
+        # move to the line of the current level and raise it while the start lies outside it
+        for _ in range(len(cascades)):
+            t = np.maximum(t, light_bias_voxels * voxels[level] / rise[ray])
+            origin = x[ray] + n[ray] * (start_bias_voxels * voxels[level])[:, None]
+            c = _select(origin + d[ray] * t[:, None], lows, highs)
+            up = c > level
+            if not up.any():
+                break
+            level = np.where(up, c, level)
+        out = (c < 0) | (t > limit[ray])
+        ray, level, t, origin = ray[~out], level[~out], t[~out], origin[~out]
+        if not len(ray):
+            break
+        # this line until it leaves the level's box (or reaches the limit) ...
+        _, exit_ = _slab(origin, d[ray], lows[level], highs[level])
+        end = np.minimum(exit_, limit[ray])
+        # ... read from the finest box containing each point: [t, end] less the finer boxes
+        covered_lo = np.full(len(ray), np.inf)   # the part inside box k - 1, growing with k
+        covered_hi = np.full(len(ray), -np.inf)
+        for k in range(int(level.max()) + 1):
+            near, far = _slab(origin, d[ray], lows[k], highs[k])
+            lo, hi = np.maximum(near, t), np.minimum(far, end)
+            has = (k <= level) & (hi > lo)
+            # the box-k stretch minus the finer boxes' stretch (nested: one interval inside it,
+            # so at most two pieces; none covered yet: the whole stretch, once)
+            none = covered_hi < covered_lo
+            for a, b, only in ((lo, np.minimum(hi, covered_lo), True),
+                               (np.maximum(lo, covered_hi), hi, False)):
+                sel = has & (b > a) & (only | ~none)
+                if sel.any():
+                    pieces.append((ray[sel], np.full(int(sel.sum()), k),
+                                   origin[sel] + d[ray][sel] * a[sel, None], (b - a)[sel]))
+            covered_lo = np.where(has, np.minimum(covered_lo, lo), covered_lo)
+            covered_hi = np.where(has, np.maximum(covered_hi, hi), covered_hi)
+        # past the box: the next level, on its own line
+        go_on = (exit_ < limit[ray]) & (level < len(cascades) - 1)
+        ray, t = ray[go_on], exit_[go_on]
+        level = level[go_on] + 1
+    return pieces
+
+
+def voxel_truth_shadows(scene, position, normal, to_light, cascades, occupancies, *,
+                        evaluated, origin=None) -> np.ndarray:
+    """Hard shadows traced through the voxels (module docstring).
+
+    Parameters
+    ----------
+    scene : Scene
+        For the light and the ``[cvcts]`` start rule and maximum distance.
+    position, normal : (H, W, 3) float
+        The G-buffer.
+    to_light : (H, W, 3) float
+        Unit directions toward the light (:func:`cvcts_eval.metrics.light_directions`).
+    cascades : sequence of Cascade
+        The frame's cascades, finest first.
+    occupancies : sequence of (R, R, R) bool
+        Each cascade's voxels, indexed ``[x, y, z]`` (``CvctsMethod.voxels``).
+    evaluated : (H, W) bool
+        The pixels to trace (the metrics' evaluated pixels); the others are 0.
+    origin : (3,) float, optional
+        Render origin (default ``scene.render_origin``).
+
+    Returns
+    -------
+    (H, W) uint8
+        1 where the voxels occlude the ray, 0 elsewhere.
+    """
+    cv = scene.config.cvcts
+    sel = np.asarray(evaluated, bool)
+    out = np.zeros(sel.shape, np.uint8)
+    if not sel.any():
+        return out
+    x = np.asarray(position, np.float64)[sel]
+    n = np.asarray(normal, np.float64)[sel]
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    d = np.asarray(to_light, np.float64)[sel]
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    limit = np.full(len(x), float(cv.resolved_max_distance()))
+    light = scene.config.light
+    if light.type == "point":
+        limit = np.minimum(limit, np.linalg.norm(np.asarray(light.position) - x, axis=1))
+    pieces = ray_pieces(x, n, d, limit, cascades, start_bias_voxels=cv.start_bias_voxels,
+                        light_bias_voxels=cv.light_bias_voxels)
+    origin = scene.render_origin if origin is None else origin
+    hit = np.zeros(len(x), bool)
+    for k, (cascade, occ) in enumerate(zip(cascades, occupancies)):
+        mine = [(r, o, s) for r, c, o, s in pieces if c[0] == k]
+        if not mine or not np.any(occ):
+            continue
+        rays = np.concatenate([r for r, _, _ in mine])
+        todo = ~hit[rays]
+        if not todo.any():
+            continue
+        grid = VoxelOccluder(occ, cascade.box_min, cascade.voxel_size, origin)
+        o = np.concatenate([o for _, o, _ in mine])[todo]
+        s = np.concatenate([s for _, _, s in mine])[todo]
+        rays = rays[todo]
+        hit[rays[grid.occluded(o, d[rays], s)]] = True
+    out[sel] = hit
+    return out

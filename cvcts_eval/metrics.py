@@ -41,13 +41,14 @@ boundary_mean_px, boundary_p95_px
     mask. A *contour* pixel is a shadowed evaluated pixel 4-adjacent to a lit evaluated pixel (the
     shadow side only, so that an edge displaced by one pixel reads as exactly 1 px; a two-sided
     band would read 0.5). ``None`` when either contour is empty.
-boundary_signed_mean_px, boundary_signed_mean_voxels, boundary_p95_voxels, boundary_outward_fraction
+boundary_signed_mean_px, boundary_signed_mean_voxels, boundary_signed_median_voxels, boundary_p95_voxels, boundary_outward_fraction
     The same contour distances with a sign: ``+`` where the method's contour pixel lies outside
     the reference's shadow (lit there: the method's shadow reaches past the truth's), ``-`` where
     it lies inside. A grown shadow reads ``+``, a shrunk one ``-``, a shifted one about 0 (one
     side out, the other in). The ``_voxels`` figures measure in world space instead, from each
     method contour pixel's world position to the nearest reference contour pixel's, in
-    ``finest_voxel_size`` units; ``boundary_outward_fraction`` is the fraction of method contour
+    ``finest_voxel_size`` units (the median as well: a few far contours, such as small holes in
+    the shadow, pull the mean); ``boundary_outward_fraction`` is the fraction of method contour
     pixels outside the truth's shadow.
 boundary_shift_world, boundary_shift_voxels
     The mean of those world-space vectors (from the method's contour to the nearest reference
@@ -240,11 +241,13 @@ def signed_boundary_displacement(method_contour, reference_contour, reference_ma
     Returns
     -------
     dict
-        ``boundary_signed_mean_px``, ``boundary_signed_mean_voxels``, ``boundary_p95_voxels``,
-        ``boundary_outward_fraction``, ``boundary_shift_voxels`` (floats) and
+        ``boundary_signed_mean_px``, ``boundary_signed_mean_voxels``,
+        ``boundary_signed_median_voxels`` (robust to a few far contours, such as small holes),
+        ``boundary_p95_voxels``, ``boundary_outward_fraction``, ``boundary_shift_voxels`` (floats) and
         ``boundary_shift_world`` (a list of 3 floats); all ``None`` when either contour is empty.
     """
-    keys = ("boundary_signed_mean_px", "boundary_signed_mean_voxels", "boundary_p95_voxels",
+    keys = ("boundary_signed_mean_px", "boundary_signed_mean_voxels",
+            "boundary_signed_median_voxels", "boundary_p95_voxels",
             "boundary_outward_fraction", "boundary_shift_voxels", "boundary_shift_world")
     mc = np.asarray(method_contour, dtype=bool)
     rc = np.asarray(reference_contour, dtype=bool)
@@ -260,6 +263,7 @@ def signed_boundary_displacement(method_contour, reference_contour, reference_ma
     return {
         "boundary_signed_mean_px": float(np.mean(sign * d_px)),
         "boundary_signed_mean_voxels": float(np.mean(sign * dist)) / voxel_size,
+        "boundary_signed_median_voxels": float(np.median(sign * dist)) / voxel_size,
         "boundary_p95_voxels": float(np.percentile(dist, 95)) / voxel_size,
         "boundary_outward_fraction": float(np.mean(outward)),
         "boundary_shift_voxels": float(np.linalg.norm(shift)) / voxel_size,

@@ -1179,6 +1179,66 @@ def _pass_bars(rows: Sequence[Mapping], method_label: str, color_cycle: Sequence
     return _save(fig, name, f"{method_label}: mean GPU time per pass")
 
 
+# ---------------------------------------------------------------------------------------------
+# Where the error comes from: the voxel truth's split, the boundary's sign
+
+SPLIT_COLUMNS = ("metric.representation_iou", "metric.tracing_iou")
+
+
+def _error_source_rows(ok_rows: Sequence[Mapping]) -> list[Mapping]:
+    return [r for r in ok_rows if all(_num(r, c) is not None for c in SPLIT_COLUMNS)]
+
+
+def _split_bars(rows: Sequence[Mapping], group_rows: Sequence[Mapping], title: str,
+                name: str) -> Plot:
+    """Per point: 1 - IoU against the mesh, split into the voxels' part (the voxel truth against
+    the mesh) and the tracer's (CVCTS against the voxel truth)."""
+    plt = _pyplot()
+    labels = [_mpl(_point_label(r, group_rows)) for r in rows]
+    y = range(len(rows))
+    fig, ax = plt.subplots(figsize=(10.0, 1.8 + 0.32 * len(rows)), layout="constrained")
+    h = 0.27
+    series = (("metric.iou", "CVCTS against the mesh truth (1 - IoU)", "#555555"),
+              ("metric.representation_iou", "voxels: voxel truth against the mesh", COLORS[0]),
+              ("metric.tracing_iou", "tracer: CVCTS against the voxel truth", COLORS[3]))
+    for i, (column, text, color) in enumerate(series):
+        ax.barh([v + (i - 1) * h for v in y], [1.0 - (_num(r, column) or 0.0) for r in rows],
+                height=h, color=color, label=text)
+    ax.set_yticks(list(y), labels, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("1 - IoU (lower is better)")
+    fig.suptitle(_mpl(title), fontsize=11)
+    fig.legend(loc="outside lower center", ncol=3, fontsize=8, frameon=False)
+    ax.grid(True, axis="x", alpha=0.3)
+    return _save(fig, name, title)
+
+
+def _error_sources_section(groups: Sequence[SceneGroup]) -> dict:
+    """Per scene, the points with a voxel truth: the error split and the boundary's sign."""
+    def pct(r: Mapping, column: str) -> str:
+        return _fmt_pct(_num(r, column))
+
+    scenes = []
+    for group in groups:
+        rows = _error_source_rows(group.rows)
+        if not rows:
+            continue
+        rows = sorted(rows, key=lambda r: -(_num(r, IOU.column) or 0.0))[:MAX_BARS]
+        lines = [{"method": _label(r), "point": _point_label(r, group.rows),
+                  "iou": _fmt(_num(r, IOU.column)),
+                  "representation_iou": _fmt(_num(r, "metric.representation_iou")),
+                  "tracing_iou": _fmt(_num(r, "metric.tracing_iou")),
+                  "false_lit": pct(r, "metric.false_lit_of_shadow"),
+                  "false_shadow": pct(r, "metric.false_shadow_of_shadow"),
+                  "signed": _fmt(_num(r, "metric.boundary_signed_median_voxels"), 2),
+                  "shift": _fmt(_num(r, "metric.boundary_shift_voxels"), 2),
+                  "p95": _fmt(_num(r, "metric.boundary_p95_voxels"), 2)} for r in rows]
+        scenes.append({"heading": group.heading, "lines": lines,
+                       "plot": _split_bars(rows, group.rows, f"{group.heading}: where the "
+                                           "error comes from", f"error_split_{group.slug}.png")})
+    return {"present": bool(scenes), "scenes": scenes}
+
+
 def _thesis_x(row: Mapping, exp: ThesisExperiment, ranks: Mapping[float, int]) -> float | None:
     if exp.name == "vertices":
         rank = _dragons(row, ranks)
@@ -1373,6 +1433,8 @@ def _gallery_files(folder: Path, method: str, label: str) -> list[tuple[str, str
     order += sorted(n for n in names if n.startswith("diff_") and n not in order)
     order += ["cascade_samples.png", "ray_distance.png"]
     captions = {"diff_legend.png": "diff legend",
+                f"diff_voxel_truth_{method}.png": "difference: the voxel truth (these voxels "
+                                                   "traced exactly) vs reference: the voxels' error",
                 "cascade_samples.png": "samples per cascade (RGB: cascades 1-3; thesis Fig. 5.1)",
                 "ray_distance.png": "shadow-ray distance (thesis Fig. 5.2)"}
     out = []
@@ -1501,6 +1563,7 @@ def _context(sets: Sequence[RecordSet], title: str | None) -> dict:
         "passes": _pass_section(ok_rows, palette),
         "paths": _paths_section(ok_rows),
         "thesis": _thesis_section(ok_rows),
+        "error_sources": _error_sources_section(groups),
         "gallery": _gallery(ok_rows),
         "software_why": SOFTWARE_WHY,
     }
@@ -1510,6 +1573,7 @@ def _plots(ctx: Mapping) -> list[Plot]:
     plots = [p for s in ctx["scenes"] for p in (s["memory_plot"], s["time_plot"]) if p]
     plots += ctx["passes"]["plots"]
     plots += ctx["thesis"].get("figures", [])
+    plots += [sc["plot"] for sc in ctx["error_sources"]["scenes"]]
     return plots
 
 

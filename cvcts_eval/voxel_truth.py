@@ -50,40 +50,56 @@ def occupancy_faces(occupancy, box_min, voxel_size) -> tuple[np.ndarray, np.ndar
         Two triangles per quad; a quad is a run of unit faces, along one axis, that lie between
         an occupied and an empty voxel (or the grid's border). Closed: every occupied voxel's
         exposed sides are covered exactly once.
+
+    Notes
+    -----
+    Works on the occupied voxels' indices, not the whole grid: one pass over the grid finds the
+    occupied box, one ``argwhere`` inside it lists them, and each side's neighbour is a gather
+    (3 x 512^3 of a scene like ours: a second a cascade, not ten).
     """
     occ = np.asarray(occupancy, dtype=bool)
     if occ.ndim != 3 or len(set(occ.shape)) != 1:
         raise ValueError(f"occupancy must be a cube (R, R, R), got shape {occ.shape}")
     box_min = np.asarray(box_min, dtype=np.float64).reshape(3)
+    r = occ.shape[0]
+    # the occupied box, then the occupied voxels inside it
+    spans = []
+    for axis in range(3):
+        hit = np.flatnonzero(occ.any(axis=tuple(a for a in range(3) if a != axis)))
+        if not len(hit):
+            return np.zeros((0, 3)), np.zeros((0, 3), np.int32)
+        spans.append((int(hit[0]), int(hit[-1]) + 1))
+    lo = np.array([a for a, _ in spans])
+    crop = occ[tuple(slice(a, b) for a, b in spans)]
+    idx = np.argwhere(crop) + lo                              # (N, 3) int64
     quads = []
     for axis in range(3):
-        # planes between voxel i - 1 and i along `axis`: (R + 1) of them
-        o = np.moveaxis(occ, axis, 0)
-        padded = np.zeros((o.shape[0] + 2,) + o.shape[1:], bool)
-        padded[1:-1] = o
-        boundary = padded[1:] != padded[:-1]            # (R + 1, R, R): plane, u, v
-        # runs along v
-        run = np.zeros(boundary.shape[:2] + (boundary.shape[2] + 2,), bool)
-        run[..., 1:-1] = boundary
-        starts = np.argwhere(run[..., 1:-1] & ~run[..., :-2])
-        ends = np.argwhere(run[..., 1:-1] & ~run[..., 2:])
-        if not len(starts):
-            continue
-        # argwhere is row-major: within a (plane, u) row, starts and ends alternate in order
-        plane, u, v0 = starts.T.astype(np.float64)
-        v1 = ends[:, 2].astype(np.float64) + 1.0
-        corners = np.empty((len(plane), 4, 3))
-        for c, (uu, vv) in enumerate(((u, v0), (u + 1.0, v0), (u + 1.0, v1), (u, v1))):
-            corners[:, c] = np.stack([plane, uu, vv], axis=-1)   # (plane, u, v) in voxels
-        # back to (x, y, z): `axis` was moved to the front, the others keep their order
-        order = [a for a in range(3) if a != axis]
-        xyz = np.empty_like(corners)
-        xyz[..., axis] = corners[..., 0]
-        xyz[..., order[0]] = corners[..., 1]
-        xyz[..., order[1]] = corners[..., 2]
-        quads.append(xyz)
-    if not quads:
-        return np.zeros((0, 3)), np.zeros((0, 3), np.int32)
+        u_axis, v_axis = (a for a in range(3) if a != axis)
+        for step in (-1, 1):
+            nb = idx.copy()
+            nb[:, axis] += step
+            inside = (nb[:, axis] >= 0) & (nb[:, axis] < r)
+            exposed = ~inside
+            exposed[inside] = ~occ[nb[inside, 0], nb[inside, 1], nb[inside, 2]]
+            f = idx[exposed]
+            if not len(f):
+                continue
+            plane = f[:, axis] + (step > 0)
+            u, v = f[:, u_axis], f[:, v_axis]
+            order = np.lexsort((v, u, plane))
+            plane, u, v = plane[order], u[order], v[order]
+            # a run breaks where the plane or u changes or v skips
+            new_run = np.ones(len(v), bool)
+            new_run[1:] = (plane[1:] != plane[:-1]) | (u[1:] != u[:-1]) | (v[1:] != v[:-1] + 1)
+            first = np.flatnonzero(new_run)
+            last = np.append(first[1:], len(v)) - 1
+            p = plane[first].astype(np.float64)
+            uu = u[first].astype(np.float64)
+            v0, v1 = v[first].astype(np.float64), v[last].astype(np.float64) + 1.0
+            corners = np.empty((len(first), 4, 3))
+            for c, (cu, cv) in enumerate(((uu, v0), (uu + 1.0, v0), (uu + 1.0, v1), (uu, v1))):
+                corners[:, c, axis], corners[:, c, u_axis], corners[:, c, v_axis] = p, cu, cv
+            quads.append(corners)
     q = np.concatenate(quads)
     vertices = box_min + q.reshape(-1, 3) * float(voxel_size)
     base = (np.arange(len(q)) * 4)[:, None]

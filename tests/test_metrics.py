@@ -485,6 +485,7 @@ def test_signed_displacement_tells_growth_from_shift_from_shrinkage():
     # world space: one pixel is PITCH world units = one voxel here
     assert grown["boundary_signed_mean_voxels"] == 1.0 and grown["boundary_p95_voxels"] == 1.0
     assert shrunk["boundary_signed_mean_voxels"] == -1.0
+    assert grown["boundary_signed_median_voxels"] == 1.0
     # the mean vector: the shift's vectors all point back up (-z), growth's cancel
     assert shifted["boundary_shift_voxels"] == 1.0
     assert shifted["boundary_shift_world"] == [0.0, 0.0, -PITCH]

@@ -604,3 +604,29 @@ def test_paths_pair_only_records_from_one_machine():
     thesis, optimized = _on_path("thesis", 3.0), _on_path("optimized")
     optimized["host"] = "another-gpu-node"
     assert report.path_pairs([thesis, optimized]) == []
+
+
+def test_error_sources_section_shows_the_voxel_truth_split(tmp_path):
+    rows = cost_sweep("dragon_plane")
+    for r in rows:
+        if r["method"] == "cvcts":
+            res = r["cvcts.cascade_resolution"]
+            r |= {"metric.representation_iou": 0.6 + 0.05 * math.log2(res / 64),
+                  "metric.tracing_iou": 0.97, "metric.false_lit_of_shadow": 0.084,
+                  "metric.false_shadow_of_shadow": 0.07,
+                  "metric.boundary_signed_median_voxels": 0.75,
+                  "metric.boundary_shift_voxels": 0.35, "metric.boundary_p95_voxels": 3.4}
+    out = tmp_path / "report"
+    report.build_report(write_sweep(tmp_path / "sweep", rows), out)
+    md = (out / "index.md").read_text()
+    assert "## Where CVCTS's error comes from" in md
+    section = md.split("## Where CVCTS's error comes from")[1]
+    assert section.count("| CVCTS |") == 8      # every CVCTS point with a split, none of CSM's
+    assert "| 0.97 | 8.40% | 7.00% | 0.75 | 0.35 | 3.4 |" in section
+    assert "8.40%" in section                     # false-lit as a share of the true shadow
+    assert (out / "error_split_dragon_plane.png").is_file()
+    assert 'id="error-sources"' in (out / "index.html").read_text()
+    # records without a voxel truth (older sweeps, CSM alone): no section
+    bare = tmp_path / "bare"
+    report.build_report(write_sweep(tmp_path / "sweep2", cost_sweep("dragon_plane")), bare)
+    assert "Where CVCTS's error comes from" not in (bare / "index.md").read_text()

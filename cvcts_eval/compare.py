@@ -57,6 +57,8 @@ class Reference:
     to_light: np.ndarray
     gbuffer_check: dict
     summary: dict
+    #: receiver kind -> (H, W) bool: the pixels whose surface is that kind (:func:`receivers`)
+    receivers: dict = field(default_factory=dict)
 
 
 def trace_reference(scene, gbuffer: dict, *, soft_rays: int = 16) -> Reference:
@@ -95,7 +97,27 @@ def trace_reference(scene, gbuffer: dict, *, soft_rays: int = 16) -> Reference:
         # the scalars only: per-pixel arrays (masks, errors) stay out of the JSON
         "gbuffer_check": {k: v for k, v in check.items() if np.ndim(v) == 0},
     }
-    return Reference(hard, soft, image, to_light, check, summary)
+    return Reference(hard, soft, image, to_light, check, summary,
+                     receivers(scene, check["prim_id"], ~check["disagree_mask"]))
+
+
+#: What each receiver kind of :func:`receivers` holds.
+RECEIVER_KINDS = {"ground": "the plane primitives (the ground the shadows fall on)",
+                  "occluder": "every other object's surface (the occluders' own shadows)"}
+
+
+def receivers(scene, prim_id, agree) -> dict:
+    """The pixels of each receiver kind (:data:`RECEIVER_KINDS`), by the ray tracer's primary
+    hit where it agrees with the G-buffer: ``{"ground": (H, W) bool, "occluder": ...}``."""
+    prim = np.asarray(prim_id)
+    counts = [len(o.faces) for o in scene.objects]
+    first = np.cumsum([0] + counts[:-1])
+    hit = (prim >= 0) & np.asarray(agree, bool)
+    index = np.full(prim.shape, -1)
+    index[hit] = np.searchsorted(first, prim[hit], side="right") - 1
+    ground = [i for i, o in enumerate(scene.objects) if o.label == "plane"]
+    is_ground = np.isin(index, ground) & hit
+    return {"ground": is_ground, "occluder": hit & ~is_ground}
 
 
 #: The voxel the evaluation's edge band is measured in (``metrics.EDGE_BAND_VOXELS`` of them):
@@ -122,7 +144,8 @@ def score_run(scene, run, reference: Reference) -> dict:
                           finest_voxel_size=EVALUATION_VOXEL_WORLD,
                           camera_position=cfg.camera.position, soft_reference=reference.soft,
                           image_reference=reference.image, cascade_index=b["cascade_index"],
-                          image_method=b["image"], cascades=run.cascades or None)
+                          image_method=b["image"], cascades=run.cascades or None,
+                          receivers=reference.receivers)
 
 
 def score_voxel_truth(scene, run, reference: Reference, origin, *, threshold: float) -> dict:

@@ -165,9 +165,13 @@ class CvctsConfig:
     start_bias_voxels: float = 2.0
     #: The march starts where the ray has risen this many voxels (of the coarsest cascade it has
     #: sampled) above the receiver's tangent plane: an offset along the light direction, of
-    #: ``light_bias_voxels / max(N.L, 1/64)`` voxels, that keeps the ray on the true shadow ray
-    #: and so does not move the shadow. 0: the thesis's rule.
+    #: ``light_bias_voxels / N.L`` voxels, that keeps the ray on the true shadow ray and so does
+    #: not move the shadow. 0: the thesis's rule.
     light_bias_voxels: float = 0.0
+    #: The longest light offset, in voxels along the ray: where the light grazes the surface
+    #: (N.L below ``light_bias_voxels / light_bias_max_voxels``) a longer skip would step over
+    #: real occluders beside it.
+    light_bias_max_voxels: float = 64.0
     #: Villegas's k: occlusion += (1 - occlusion) * sample * gain.
     occlusion_gain: float = 1.0
     #: "raster", "msaa" (the thesis's choice), "conservative" or "conservative_nv".
@@ -561,6 +565,8 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
     step = r.number("step_factor", 0.5, exclusive_minimum=0.0, maximum=4.0)
     bias = r.number("start_bias_voxels", 2.0, minimum=0.0, maximum=64.0)
     light_bias = r.number("light_bias_voxels", 0.0, minimum=0.0, maximum=64.0)
+    light_bias_max = r.number("light_bias_max_voxels", 64.0, exclusive_minimum=0.0,
+                              maximum=4096.0)
     gain = r.number("occlusion_gain", 1.0, exclusive_minimum=0.0, maximum=128.0)
     variant = r.string("voxelization", "msaa", choices=VOXELIZATION_VARIANTS)
     samples = r.integer("msaa_samples", 4, minimum=2, maximum=32, power_of_two=True)
@@ -585,7 +591,8 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
     return CvctsConfig(
         cascade_count=count, cascade_size=size, cascade_resolution=resolution,
         cone_aperture_deg=aperture, max_distance=max_distance, step_factor=step,
-        start_bias_voxels=bias, light_bias_voxels=light_bias, occlusion_gain=gain, voxelization=variant, msaa_samples=samples,
+        start_bias_voxels=bias, light_bias_voxels=light_bias,
+        light_bias_max_voxels=light_bias_max, occlusion_gain=gain, voxelization=variant, msaa_samples=samples,
         voxel_format=fmt, snap=snap, cone_trace_shader=shader, memory_budget_mb=budget,
         clear=clear, cull_objects=cull_objects, skip_unlit=skip_unlit,
         reuse=reuse, empty_skip=empty_skip)

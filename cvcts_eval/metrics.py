@@ -396,7 +396,7 @@ def shadow_metrics(shadow_method, shadow_reference, *, position, normal, to_ligh
                    cascade_index=None, finest_voxel_size, camera_position,
                    distance_bands=DEFAULT_DISTANCE_BANDS_WORLD, soft_reference=None,
                    image_method=None, image_reference=None, threshold=0.5,
-                   cascades=None) -> dict:
+                   cascades=None, receivers=None) -> dict:
     """Compare one shadow buffer with the ray-traced reference.
 
     Parameters
@@ -430,6 +430,10 @@ def shadow_metrics(shadow_method, shadow_reference, *, position, normal, to_ligh
     cascades : sequence of dict, optional, keyword-only
         Cascade summaries (``index``, ``size``, ``voxel_size``, ...); their ``size`` and
         ``voxel_size`` are copied into the matching ``per_cascade`` entries.
+    receivers : mapping of str to (H, W) bool, optional, keyword-only
+        Pixels of each receiver kind (``compare.receivers``: ``ground``, ``occluder``). Gives
+        ``per_receiver`` and, for each kind, ``receiver_<kind>_iou``,
+        ``receiver_<kind>_false_lit_of_shadow`` and ``receiver_<kind>_false_shadow_of_shadow``.
 
     Returns
     -------
@@ -443,8 +447,9 @@ def shadow_metrics(shadow_method, shadow_reference, *, position, normal, to_ligh
         the unthresholded values), ``mae_soft``, ``soft_pixels``, ``per_cascade`` (list of
         ``{"cascade": i, <basic rates>}`` for each index present among evaluated pixels, -1
         included), ``per_distance_band`` (list of ``{"distance_min_world", "distance_max_world"
-        (None for inf), <basic rates>}`` for every band), ``ssim``, ``flip``, ``flip_note``,
-        ``flip_ppd``. Rates are fractions of the evaluated pixels (of the subset, for the
+        (None for inf), <basic rates>}`` for every band), ``per_receiver`` (list of
+        ``{"receiver": kind, <basic rates>}``, empty without ``receivers``) and its
+        ``receiver_*`` scalars, ``ssim``, ``flip``, ``flip_note``, ``flip_ppd``. Rates are fractions of the evaluated pixels (of the subset, for the
         per-cascade and per-band entries); see the module docstring for the definitions.
     """
     shape = _image_shape(shadow_method)
@@ -540,6 +545,16 @@ def shadow_metrics(shadow_method, shadow_reference, *, position, normal, to_ligh
         entry.update(mask_rates(method_mask, reference_mask, sel))
         per_band.append(entry)
     out["per_distance_band"] = per_band
+
+    # --- per receiver kind
+    per_receiver = []
+    for kind, pixels in (receivers or {}).items():
+        sel = evaluated & _same_shape(f"receivers[{kind}]", pixels, shape).astype(bool)
+        entry = {"receiver": kind, **mask_rates(method_mask, reference_mask, sel)}
+        per_receiver.append(entry)
+        for key in ("iou", "false_lit_of_shadow", "false_shadow_of_shadow"):
+            out[f"receiver_{kind}_{key}"] = entry[key]
+    out["per_receiver"] = per_receiver
 
     # --- shaded images
     if image_method is None:

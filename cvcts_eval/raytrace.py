@@ -668,7 +668,8 @@ def check_gbuffer(scene, position, *, rel_tol: float = 1e-3, camera=None,
     dict
         ``agree_fraction`` float; ``disagree_count`` int; ``disagree_mask`` (H, W) bool;
         ``max_rel_error`` float (over pixels both hit; NaN if none); ``rel_error`` (H, W)
-        float64 (NaN unless both hit); ``gpu_only_hits`` and ``reference_only_hits`` int.
+        float64 (NaN unless both hit); ``gpu_only_hits`` and ``reference_only_hits`` int;
+        ``prim_id`` (H, W) int64, the ray tracer's face at each pixel (-1 on a miss).
     """
     p = _as_float64(position, "position")
     if p.ndim != 3 or p.shape[2] != 3:
@@ -693,7 +694,8 @@ def check_gbuffer(scene, position, *, rel_tol: float = 1e-3, camera=None,
             "max_rel_error": float(np.max(rel[both])) if both.any() else float("nan"),
             "rel_error": rel,
             "gpu_only_hits": int((gpu_hit & ~ref_hit).sum()),
-            "reference_only_hits": int((ref_hit & ~gpu_hit).sum())}
+            "reference_only_hits": int((ref_hit & ~gpu_hit).sum()),
+            "prim_id": ref["prim_id"]}
 
 
 # --------------------------------------------------------------------------------------------

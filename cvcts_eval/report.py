@@ -1239,6 +1239,76 @@ def _error_sources_section(groups: Sequence[SceneGroup]) -> dict:
     return {"present": bool(scenes), "scenes": scenes}
 
 
+LIGHT_DIRECTION = "light.direction"
+
+
+def sun_elevation_deg(row: Mapping) -> float | None:
+    """The directional light's elevation above the ground (y up), degrees; None otherwise."""
+    d = row.get(LIGHT_DIRECTION)
+    if row.get("light.type") != "directional" or not isinstance(d, (list, tuple)) or len(d) != 3:
+        return None
+    try:
+        x, y, z = (float(c) for c in d)
+    except (TypeError, ValueError):
+        return None
+    length = math.sqrt(x * x + y * y + z * z)
+    return math.degrees(math.asin(max(-1.0, min(1.0, y / length)))) if length > 0 else None
+
+
+def _elevation_series(ok_rows: Sequence[Mapping]) -> dict[str, list[list[Mapping]]]:
+    """Per scene name, the series of records equal in everything but the sun's direction, with
+    three elevations or more, each sorted by elevation."""
+    out: dict[str, list[list[Mapping]]] = {}
+    for scene in _unique(r.get("scene") for r in ok_rows):
+        rows = [r for r in ok_rows if r.get("scene") == scene and sun_elevation_deg(r) is not None]
+        series: dict[tuple, list[Mapping]] = {}
+        for r in rows:
+            key = (r.get("method"), _renderer(r), r.get("triangles"), tuple(sorted(
+                (c, json.dumps(r.get(c), sort_keys=True, default=str))
+                for c in _setting_columns([r]) if c != LIGHT_DIRECTION)))
+            series.setdefault(key, []).append(r)
+        kept = [sorted(v, key=sun_elevation_deg) for v in series.values()
+                if len({round(sun_elevation_deg(r), 6) for r in v}) >= 3]
+        if kept:
+            out[str(scene)] = kept
+    return out
+
+
+def _series_text(row: Mapping) -> str:
+    own = {k: v for k, v in _point_overrides(row).items() if k != LIGHT_DIRECTION}
+    return _label(row) + (": " + ", ".join(f"{k.split('.', 1)[-1]}={_value_text(v)}"
+                                           for k, v in own.items()) if own else "")
+
+
+def _elevation_section(ok_rows: Sequence[Mapping]) -> dict:
+    """IoU and the false-lit share of the true shadow against the sun's elevation."""
+    plt = _pyplot()
+    plots = []
+    for scene, series in _elevation_series(ok_rows).items():
+        fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.2), layout="constrained")
+        for i, rows in enumerate(series):
+            x = [sun_elevation_deg(r) for r in rows]
+            style = dict(color=COLORS[i % len(COLORS)], marker=MARKERS[i % len(MARKERS)])
+            axes[0].plot(x, [_num(r, IOU.column) for r in rows], "-", label=_mpl(
+                _series_text(rows[0])), **style)
+            if any(_num(r, "metric.representation_iou") is not None for r in rows):
+                axes[0].plot(x, [_num(r, "metric.representation_iou") for r in rows], ":",
+                             alpha=0.7, **style)
+            axes[1].plot(x, [100.0 * (_num(r, "metric.false_lit_of_shadow") or 0.0)
+                             for r in rows], "-", **style)
+        axes[0].set_ylabel("IoU against Embree (dotted: the voxel truth's)")
+        axes[1].set_ylabel("false-lit (% of the true shadow's area)")
+        for ax in axes:
+            ax.set_xlabel("sun elevation (degrees above the ground)")
+            ax.grid(True, alpha=0.3)
+        fig.legend(loc="outside lower center", ncol=min(3, len(series)), fontsize=8,
+                   frameon=False)
+        title = f"{scene}: error against the sun's elevation"
+        fig.suptitle(_mpl(title), fontsize=11)
+        plots.append(_save(fig, f"sun_elevation_{_slug(scene)}.png", title))
+    return {"present": bool(plots), "plots": plots}
+
+
 def _thesis_x(row: Mapping, exp: ThesisExperiment, ranks: Mapping[float, int]) -> float | None:
     if exp.name == "vertices":
         rank = _dragons(row, ranks)
@@ -1564,6 +1634,7 @@ def _context(sets: Sequence[RecordSet], title: str | None) -> dict:
         "paths": _paths_section(ok_rows),
         "thesis": _thesis_section(ok_rows),
         "error_sources": _error_sources_section(groups),
+        "elevation": _elevation_section(ok_rows),
         "gallery": _gallery(ok_rows),
         "software_why": SOFTWARE_WHY,
     }
@@ -1574,6 +1645,7 @@ def _plots(ctx: Mapping) -> list[Plot]:
     plots += ctx["passes"]["plots"]
     plots += ctx["thesis"].get("figures", [])
     plots += [sc["plot"] for sc in ctx["error_sources"]["scenes"]]
+    plots += ctx["elevation"]["plots"]
     return plots
 
 

@@ -25,11 +25,11 @@ from types import SimpleNamespace
 import numpy as np
 
 __all__ = ["occupancy_faces", "VoxelOccluder", "voxel_truth_shadows", "ray_pieces",
-           "TANGENT_RISE_MIN"]
+           "RISE_MIN"]
 
-#: The least height gained per unit of ray length in the light offset (``max(N.L, 1/64)``), as
-#: the shader.
-TANGENT_RISE_MIN = 1.0 / 64.0
+#: The least height gained per unit of ray length in the light offset, as the shader (it keeps
+#: ``0 / rise`` at 0 where the light is behind the surface).
+RISE_MIN = 1e-6
 
 
 def occupancy_faces(occupancy, box_min, voxel_size) -> tuple[np.ndarray, np.ndarray]:
@@ -174,11 +174,11 @@ def _select(points, lows, highs) -> np.ndarray:
 
 
 def ray_pieces(position, normal, direction, limit, cascades, *, start_bias_voxels: float,
-               light_bias_voxels: float):
+               light_bias_voxels: float, light_bias_max_voxels: float = 64.0):
     """The stretches of each shadow ray the cone tracer samples, and the cascade of each.
 
     Follows ``trace_shadow_cone``: the ray of level L starts at ``x + n * start_bias * v_L`` and
-    its march at ``max(t, light_bias * v_L / max(N.L, 1/64))``; L is the coarsest cascade the
+    its march at ``max(t, light_bias * v_L / max(N.L, light_bias / light_bias_max))``; L is the coarsest cascade the
     ray has entered, raised whenever the ray leaves L's box (the offsets then grow and the ray
     moves to the new level's line); each point is read from the finest cascade containing it.
 
@@ -203,7 +203,8 @@ def ray_pieces(position, normal, direction, limit, cascades, *, start_bias_voxel
     lows = np.array([c.box_min for c in cascades])
     highs = np.array([c.box_max for c in cascades])
     voxels = np.array([c.voxel_size for c in cascades])
-    rise = np.maximum(np.einsum("ij,ij->i", n, d), TANGENT_RISE_MIN)
+    rise = np.maximum(np.maximum(np.einsum("ij,ij->i", n, d),
+                                 light_bias_voxels / light_bias_max_voxels), RISE_MIN)
     ray = np.arange(len(x))
     level = _select(x, lows, highs)
     t = np.zeros(len(x))
@@ -295,7 +296,8 @@ def voxel_truth_shadows(scene, position, normal, to_light, cascades, occupancies
     if light.type == "point":
         limit = np.minimum(limit, np.linalg.norm(np.asarray(light.position) - x, axis=1))
     pieces = ray_pieces(x, n, d, limit, cascades, start_bias_voxels=cv.start_bias_voxels,
-                        light_bias_voxels=cv.light_bias_voxels)
+                        light_bias_voxels=cv.light_bias_voxels,
+                        light_bias_max_voxels=cv.light_bias_max_voxels)
     origin = scene.render_origin if origin is None else origin
     hit = np.zeros(len(x), bool)
     for k, (cascade, occ) in enumerate(zip(cascades, occupancies)):

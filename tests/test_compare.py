@@ -28,7 +28,9 @@ def test_compare_writes_every_output(ctx, tmp_path):
                      "image_cvcts.png", "cascade_samples.png", "ray_distance.png",
                      "timings_cvcts.json", "timings_csm.json", "records.jsonl", "records.csv",
                      "shadow_csm.npy", "shadow_reference.npy", "metrics.json", "diff_cvcts.png",
-                     "diff_csm.png", "side_by_side.png", "diff_legend.png"}
+                     "diff_csm.png", "side_by_side.png", "diff_legend.png",
+                     "shadow_voxel_truth_cvcts.npy", "diff_voxel_truth_cvcts.png"}
+    assert "shadow_voxel_truth_csm.npy" not in names   # CSM has no voxels
     ref = np.load(out / "shadow_reference.npy")
     pos = np.load(out / "position.npy")
     assert ref.dtype == np.uint8 and ref.shape == (160, 160) and set(np.unique(ref)) <= {0, 1}
@@ -42,6 +44,15 @@ def test_compare_writes_every_output(ctx, tmp_path):
             assert key in metrics[method], (method, key)
         m = metrics[method]
         assert m["mismatch"] == pytest.approx(m["false_shadow"] + m["false_lit"])
+        # receivers: the dragon's own surface and the plane, together every evaluated pixel
+        kinds = {e["receiver"]: e["evaluated_pixels"] for e in m["per_receiver"]}
+        assert set(kinds) == {"ground", "occluder"} and min(kinds.values()) > 500
+        assert sum(kinds.values()) >= 0.99 * m["evaluated_pixels"]
+    split = metrics["cvcts"]
+    for key in ("representation_iou", "tracing_iou", "representation_false_lit",
+                "tracing_false_shadow"):
+        assert 0.0 <= split[key] <= 1.0, key
+    assert "representation_iou" not in metrics["csm"]
     assert metrics["reference"]["gbuffer_check"]["agree_fraction"] >= 0.995
     # one record per method, time and error in the same row
     rows = [json.loads(line) for line in (out / "records.jsonl").read_text().splitlines()]

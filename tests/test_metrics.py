@@ -516,3 +516,21 @@ def test_errors_as_fractions_of_the_true_shadow():
     assert m["false_shadow_of_shadow"] == pytest.approx(0.3)
     assert m["false_lit_of_shadow"] == pytest.approx(m["false_lit"] / m["reference_shadowed"])
     assert metrics(stripe(1, 3), np.zeros((H, W), np.uint8))["false_shadow_of_shadow"] is None
+
+
+def test_per_receiver_rates_split_the_evaluated_pixels():
+    ref = stripe(10, 20)
+    method = stripe(12, 20)                     # rows 10, 11 leak
+    left = np.zeros((H, W), bool)
+    left[:, : W // 2] = True
+    m = metrics(method, ref, receivers={"ground": left, "occluder": ~left})
+    kinds = {e["receiver"]: e for e in m["per_receiver"]}
+    assert set(kinds) == {"ground", "occluder"}
+    assert kinds["ground"]["evaluated_pixels"] + kinds["occluder"]["evaluated_pixels"] == H * W
+    assert m["receiver_ground_false_lit_of_shadow"] == pytest.approx(0.2)
+    assert m["receiver_ground_iou"] == pytest.approx(0.8) == m["receiver_occluder_iou"]
+    # a leak on one kind only shows on that kind
+    only_left = np.where(left, method, ref)
+    m = metrics(only_left, ref, receivers={"ground": left, "occluder": ~left})
+    assert m["receiver_ground_iou"] == pytest.approx(0.8) and m["receiver_occluder_iou"] == 1.0
+    assert metrics(ref, ref)["per_receiver"] == []

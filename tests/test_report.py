@@ -630,3 +630,26 @@ def test_error_sources_section_shows_the_voxel_truth_split(tmp_path):
     bare = tmp_path / "bare"
     report.build_report(write_sweep(tmp_path / "sweep2", cost_sweep("dragon_plane")), bare)
     assert "Where CVCTS's error comes from" not in (bare / "index.md").read_text()
+
+
+def test_sun_elevation_series(tmp_path):
+    rows = []
+    for minute, elevation in enumerate((10.0, 20.0, 36.0, 60.0)):
+        e = math.radians(elevation)
+        direction = [-math.cos(e), math.sin(e), 0.0]
+        for method, settings in (("cvcts", {}), ("csm", {})):
+            r = record(method, settings, minute=minute, scene_sha256=f"light{minute}",
+                       point=f"light.direction={direction}")
+            r["light.direction"] = direction
+            r["metric.false_lit_of_shadow"] = 0.1 - elevation / 1000
+            rows.append(r)
+    assert report.sun_elevation_deg(rows[0]) == pytest.approx(10.0)
+    assert report.sun_elevation_deg({"light.type": "point", "light.direction": [0, 1, 0]}) is None
+    series = report._elevation_series(rows)
+    assert [len(s) for s in series["dragon_plane"]] == [4, 4]
+    out = tmp_path / "report"
+    report.build_report(write_sweep(tmp_path / "sweep", rows), out)
+    assert (out / "sun_elevation_dragon_plane.png").is_file()
+    assert "## Error against the sun's elevation" in (out / "index.md").read_text()
+    # two elevations are no series
+    assert report._elevation_series(rows[:4]) == {}

@@ -93,7 +93,7 @@ def test_segments_are_occluded_exactly_where_they_cross_an_occupied_voxel(seed):
     assert solid.triangle_count > 0 and solid.occluded(start, d, length).all()
 
 
-def _march(x, n, d, limit, cascades, start_bias, light_bias, dt):
+def _march(x, n, d, limit, cascades, start_bias, light_bias, dt, light_bias_max=64.0):
     """The shader's loop with tiny steps: (cascade, point) of every sample."""
     voxels = [c.voxel_size for c in cascades]
     lows = np.array([c.box_min for c in cascades])
@@ -105,7 +105,7 @@ def _march(x, n, d, limit, cascades, start_bias, light_bias, dt):
     level = select(x)
     if level < 0:
         return []
-    rise = max(float(n @ d), 1.0 / 64.0)
+    rise = max(float(n @ d), light_bias / light_bias_max, 1e-6)
     dist, out = 0.0, []
     while dist <= limit:
         dist = max(dist, light_bias * voxels[level] / rise)

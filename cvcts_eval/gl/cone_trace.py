@@ -37,8 +37,10 @@ class ConeTraceSettings:
     shader: str = "compute"
     #: No cone from pixels facing away from the light (see ``shadow_at`` in the shader).
     skip_unlit: bool = True
-    #: The march starts where the ray is this many voxels above the tangent plane.
+    #: The march starts where the ray is this many voxels above the tangent plane ...
     light_bias_voxels: float = 0.0
+    #: ... or this many voxels along the ray, whichever is less.
+    light_bias_max_voxels: float = 64.0
 
 
 class ConeTracePass:
@@ -72,6 +74,7 @@ class ConeTracePass:
                      max_distance=settings.max_distance, step_factor=settings.step_factor,
                      start_bias=settings.start_bias_voxels,
                      light_bias=settings.light_bias_voxels,
+                     light_bias_max=settings.light_bias_max_voxels,
                      occlusion_gain=settings.occlusion_gain, background=BACKGROUND,
                      skip_unlit=int(settings.skip_unlit),
                      brick_side=0, **GBUFFER_UNITS,

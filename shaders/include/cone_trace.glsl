@@ -38,6 +38,7 @@ uniform float max_distance;
 uniform float step_factor;
 uniform float start_bias;        // normal offset, in voxels of the coarsest cascade sampled
 uniform float light_bias;        // start along the ray, in voxels of height above the tangent plane
+uniform float light_bias_max;    // ... but at most this many voxels along the ray
 uniform float occlusion_gain;
 uniform int skip_unlit;          // 1: no cone where the surface faces away from the light
 
@@ -92,8 +93,10 @@ ConeResult trace_shadow_cone(vec3 position, vec3 normal) {
     float limit = light_is_point != 0 ? min(max_distance, length(to_light)) : max_distance;
     vec3 dir = normalize(to_light);
     // Height gained above the tangent plane per unit of ray length, kept from 0 so that a ray
-    // grazing the surface starts at most 64 x LIGHT_BIAS voxels out.
-    float rise = max(dot(normal, dir), 1.0 / 64.0);
+    // grazing the surface starts at most LIGHT_BIAS_MAX voxels out (a long skip would step over
+    // real occluders next to a surface the light grazes).
+    // (Never 0: with no light offset, 0 / rise must stay 0 where the light is behind.)
+    float rise = max(max(dot(normal, dir), light_bias / light_bias_max), 1e-6);
     float dist = 0.0;
     int brick = -1;
     uint marked = 0u;

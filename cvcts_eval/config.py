@@ -147,7 +147,10 @@ class ObjectConfig:
 
 @dataclass(frozen=True)
 class CvctsConfig:
-    """CVCTS settings; the defaults are the thesis's main setting (Table 4.2)."""
+    """CVCTS settings. The cascades' defaults are the thesis's main setting (Table 4.2: 3 of side
+    32 at 512^3); the tracer's (voxelization, aperture, gain, start rule) are the most accurate
+    point measured at that memory (``reports/accuracy/``); ``[render] preset = "thesis"`` gives
+    the thesis's own (methods/cvcts.py ``PRESETS``)."""
 
     cascade_count: int = 3
     #: Side of Cascade_1 in world units; Cascade_i has side cascade_size * 2^(i-1).
@@ -155,27 +158,32 @@ class CvctsConfig:
     #: Voxels per side, the same for every cascade.
     cascade_resolution: int = 512
     #: Full apex angle of the shadow cone. The step and the penumbra grow with it.
-    cone_aperture_deg: float = 3.0
+    cone_aperture_deg: float = 1.0
     #: Longest shadow ray in world units; None ("auto") = the side of the largest cascade.
     max_distance: float | None = None
     #: Step = step_factor * max(cone diameter, voxel size of the sampled cascade).
     step_factor: float = 0.5
     #: Offset of the ray origin along the surface normal, in voxels of the coarsest cascade the
     #: ray has sampled (the thesis's start rule). It lifts the ray, so it moves the shadow.
-    start_bias_voxels: float = 2.0
+    start_bias_voxels: float = 1.0
     #: The march starts where the ray has risen this many voxels (of the coarsest cascade it has
     #: sampled) above the receiver's tangent plane: an offset along the light direction, of
     #: ``light_bias_voxels / N.L`` voxels, that keeps the ray on the true shadow ray and so does
     #: not move the shadow. 0: the thesis's rule.
-    light_bias_voxels: float = 0.0
+    light_bias_voxels: float = 1.0
     #: The longest light offset, in voxels along the ray: where the light grazes the surface
     #: (N.L below ``light_bias_voxels / light_bias_max_voxels``) a longer skip would step over
     #: real occluders beside it.
-    light_bias_max_voxels: float = 64.0
+    light_bias_max_voxels: float = 2.0
+    #: Cone samples closer to the surface point than this many voxels (of the cascade sampled,
+    #: along the ray) read their voxel unfiltered: trilinear filtering spreads the receiver's
+    #: own voxels half a voxel toward the ray, which self-shadows a surface the light grazes.
+    #: 0: every sample filtered (the thesis's).
+    nearest_voxels: float = 4.0
     #: Villegas's k: occlusion += (1 - occlusion) * sample * gain.
-    occlusion_gain: float = 1.0
-    #: "raster", "msaa" (the thesis's choice), "conservative" or "conservative_nv".
-    voxelization: str = "msaa"
+    occlusion_gain: float = 0.5
+    #: "raster", "msaa" (the thesis's choice), "conservative", "conservative_nv" or "compute".
+    voxelization: str = "raster"
     #: Samples per pixel of the "msaa" variant.
     msaa_samples: int = 4
     #: 3D texture format of the cascades.
@@ -556,19 +564,22 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
     count = r.integer("cascade_count", 3, minimum=1, maximum=MAX_CASCADE_COUNT)
     size = r.number("cascade_size", 32.0, positive=True)
     resolution = r.integer("cascade_resolution", 512, minimum=4, maximum=65536, power_of_two=True)
-    aperture = r.number("cone_aperture_deg", 3.0, exclusive_minimum=0.0, maximum=90.0)
+    d = CvctsConfig()   # the defaults (a preset's replace them through the reader)
+    aperture = r.number("cone_aperture_deg", d.cone_aperture_deg, exclusive_minimum=0.0,
+                        maximum=90.0)
     max_distance = r.raw("max_distance", "auto")
     if max_distance == "auto":
         max_distance = None
     else:
         max_distance = r.number("max_distance", positive=True)
     step = r.number("step_factor", 0.5, exclusive_minimum=0.0, maximum=4.0)
-    bias = r.number("start_bias_voxels", 2.0, minimum=0.0, maximum=64.0)
-    light_bias = r.number("light_bias_voxels", 0.0, minimum=0.0, maximum=64.0)
-    light_bias_max = r.number("light_bias_max_voxels", 64.0, exclusive_minimum=0.0,
-                              maximum=4096.0)
-    gain = r.number("occlusion_gain", 1.0, exclusive_minimum=0.0, maximum=128.0)
-    variant = r.string("voxelization", "msaa", choices=VOXELIZATION_VARIANTS)
+    bias = r.number("start_bias_voxels", d.start_bias_voxels, minimum=0.0, maximum=64.0)
+    light_bias = r.number("light_bias_voxels", d.light_bias_voxels, minimum=0.0, maximum=64.0)
+    light_bias_max = r.number("light_bias_max_voxels", d.light_bias_max_voxels,
+                              exclusive_minimum=0.0, maximum=4096.0)
+    nearest = r.number("nearest_voxels", d.nearest_voxels, minimum=0.0, maximum=4096.0)
+    gain = r.number("occlusion_gain", d.occlusion_gain, exclusive_minimum=0.0, maximum=128.0)
+    variant = r.string("voxelization", d.voxelization, choices=VOXELIZATION_VARIANTS)
     samples = r.integer("msaa_samples", 4, minimum=2, maximum=32, power_of_two=True)
     fmt = r.string("voxel_format", "r8", choices=tuple(VOXEL_FORMATS))
     snap = r.boolean("snap", True)
@@ -592,7 +603,7 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
         cascade_count=count, cascade_size=size, cascade_resolution=resolution,
         cone_aperture_deg=aperture, max_distance=max_distance, step_factor=step,
         start_bias_voxels=bias, light_bias_voxels=light_bias,
-        light_bias_max_voxels=light_bias_max, occlusion_gain=gain, voxelization=variant, msaa_samples=samples,
+        light_bias_max_voxels=light_bias_max, nearest_voxels=nearest, occlusion_gain=gain, voxelization=variant, msaa_samples=samples,
         voxel_format=fmt, snap=snap, cone_trace_shader=shader, memory_budget_mb=budget,
         clear=clear, cull_objects=cull_objects, skip_unlit=skip_unlit,
         reuse=reuse, empty_skip=empty_skip)

@@ -178,9 +178,11 @@ def ray_pieces(position, normal, direction, limit, cascades, *, start_bias_voxel
     """The stretches of each shadow ray the cone tracer samples, and the cascade of each.
 
     Follows ``trace_shadow_cone``: the ray of level L starts at ``x + n * start_bias * v_L`` and
-    its march at ``max(t, light_bias * v_L / max(N.L, light_bias / light_bias_max))``; L is the coarsest cascade the
-    ray has entered, raised whenever the ray leaves L's box (the offsets then grow and the ray
-    moves to the new level's line); each point is read from the finest cascade containing it.
+    its march at ``max(t, light_bias * v_L / max(N.L, light_bias / light_bias_max))``; L is the
+    coarsest cascade the ray has entered, raised whenever the ray leaves L's box (the offsets then
+    grow and the ray moves to the new level's line); each point is read from the finest cascade
+    containing it. (The voxel truth reads every voxel unfiltered, as boxes: the tracer's
+    ``nearest_voxels`` is what it does everywhere.)
 
     Parameters
     ----------

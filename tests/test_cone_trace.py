@@ -137,25 +137,44 @@ def test_point_light_shadow_and_lit_ground(ctx):
 
 # --- the start rule: the normal offset (the thesis's) against the offset along the light
 
-def lone_plane(elevation_deg, **cvcts):
+def lone_plane(elevation_deg, render_preset="optimized", **cvcts):
     """An unoccluded plane under a sun ``elevation_deg`` above the horizon."""
     e = math.radians(elevation_deg)
     return scene(camera={"position": [0.0, 6.0, 9.0], "target": [0.0, 0.0, 0.0]},
                  light={"type": "directional", "direction": [math.cos(e), math.sin(e), 0.0]},
-                 render={"width": 96, "height": 96},
+                 render={"width": 96, "height": 96, "preset": render_preset},
                  objects=[{"primitive": "plane", "size": [60.0, 60.0]}],
                  cvcts={"cascade_count": 2, "cascade_size": 16.0, "cascade_resolution": 64,
                         **cvcts})
 
 
-@pytest.mark.parametrize("voxelization", ["msaa", "conservative"])
+@pytest.mark.parametrize("voxelization", ["raster", "msaa", "conservative", "compute"])
 @pytest.mark.parametrize("elevation", [5.0, 20.0, 60.0])
-def test_light_offset_leaves_an_unoccluded_plane_lit(ctx, elevation, voxelization):
-    out, _ = render(ctx, lone_plane(elevation, voxelization=voxelization,
-                                    start_bias_voxels=0.0, light_bias_voxels=2.0))
+def test_the_default_start_rule_leaves_an_unoccluded_plane_lit(ctx, elevation, voxelization):
+    """The acne case: at the defaults' start rule (no bias given here), every voxelization."""
+    out, _ = render(ctx, lone_plane(elevation, voxelization=voxelization))
     shadow, traced = out["shadow"], out["cascade_index"] >= 0   # pixels with voxels to read
     assert traced.sum() > 5000
     assert np.count_nonzero(shadow[traced] > 0.5) == 0   # no acne: every pixel is lit
+
+
+@pytest.mark.parametrize("elevation", [5.0, 20.0, 60.0])
+def test_the_light_offset_alone_and_the_thesis_rule_leave_it_lit(ctx, elevation):
+    for sc in (lone_plane(elevation, start_bias_voxels=0.0, light_bias_voxels=2.0,
+                          light_bias_max_voxels=64.0),
+               lone_plane(elevation, render_preset="thesis")):
+        out, _ = render(ctx, sc)
+        shadow, traced = out["shadow"], out["cascade_index"] >= 0
+        assert traced.sum() > 5000
+        assert np.count_nonzero(shadow[traced] > 0.5) == 0
+
+
+def test_unfiltered_near_samples_keep_a_low_sun_plane_lit(ctx):
+    """The twin of the acne test at 5 degrees: with every sample filtered, the capped light
+    offset leaves the first samples within the trilinear reach of the plane's own voxels."""
+    out, _ = render(ctx, lone_plane(5.0, nearest_voxels=0.0))
+    shadow, traced = out["shadow"], out["cascade_index"] >= 0
+    assert np.count_nonzero(shadow[traced] > 0.5) > 0.9 * traced.sum()
 
 
 def test_plane_shadows_itself_without_either_offset(ctx):
@@ -183,3 +202,38 @@ def test_light_offset_does_not_move_the_shadow(ctx):
     lifted, cascades = render(ctx, floating_box(light=light, start_bias_voxels=4.0))
     dark, lit, _ = footprint_errors(lifted, cascades, **geometric)
     assert dark + lit > 50
+
+
+def test_capped_light_offset_keeps_contact_shadows(ctx):
+    """Under a low sun the light offset light_bias / N.L is long (1 / sin 10 deg = 5.8 voxels)
+    and steps over a thin wall beside the receiver: the ground just behind the wall leaks light.
+    light_bias_max_voxels = 2 caps the skip and keeps the contact shadow; the twin, uncapped,
+    leaks there."""
+    from cvcts_eval.compare import compare_scene
+
+    e = math.radians(10.0)
+
+    def leaks(cap):
+        sc = scene(camera={"position": [-2.5, 4.0, 0.0], "target": [-0.6, 0.0, 0.0],
+                           "fov_y_deg": 50.0},
+                   light={"type": "directional", "direction": [math.cos(e), math.sin(e), 0.0]},
+                   render={"width": 128, "height": 128},
+                   objects=[{"primitive": "plane", "size": [40.0, 40.0]},
+                            {"primitive": "box", "extents": [0.1, 3.0, 6.0],
+                             "translate": [0.0, 1.5, 0.0]}],
+                   cvcts={"cascade_count": 1, "cascade_size": 8.0, "cascade_resolution": 64,
+                          "voxelization": "raster", "start_bias_voxels": 1.0,
+                          "light_bias_voxels": 1.0, "light_bias_max_voxels": cap})
+        c = compare_scene(sc, soft_rays=0, methods=["cvcts"], voxel_truth=False)
+        pos = c.runs["cvcts"].buffers["position"].astype(np.float64)
+        shadow = c.runs["cvcts"].buffers["shadow"]
+        # the ground 0.3 to 0.7 units behind the wall: in the wall's shadow (Embree says so)
+        band = (np.abs(pos[..., 1]) < 1e-3) & (pos[..., 0] > -0.7) & (pos[..., 0] < -0.3)
+        truth = c.reference.hard > 0
+        assert band.sum() > 300 and truth[band].all()
+        return int(np.count_nonzero(band & ~(shadow > 0.5))), int(band.sum())
+
+    capped, n = leaks(2.0)
+    assert capped <= 0.02 * n
+    uncapped, n = leaks(64.0)
+    assert uncapped > 0.5 * n

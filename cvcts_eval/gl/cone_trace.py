@@ -41,6 +41,8 @@ class ConeTraceSettings:
     light_bias_voxels: float = 0.0
     #: ... or this many voxels along the ray, whichever is less.
     light_bias_max_voxels: float = 64.0
+    #: Samples closer than this many voxels (along the ray) read their voxel unfiltered.
+    nearest_voxels: float = 0.0
 
 
 class ConeTracePass:
@@ -75,6 +77,7 @@ class ConeTracePass:
                      start_bias=settings.start_bias_voxels,
                      light_bias=settings.light_bias_voxels,
                      light_bias_max=settings.light_bias_max_voxels,
+                     nearest_voxels=settings.nearest_voxels,
                      occlusion_gain=settings.occlusion_gain, background=BACKGROUND,
                      skip_unlit=int(settings.skip_unlit),
                      brick_side=0, **GBUFFER_UNITS,

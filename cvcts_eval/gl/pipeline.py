@@ -56,7 +56,7 @@ class CvctsMethod:
                 w, h, cone_aperture_deg=cv.cone_aperture_deg,
                 max_distance=cv.resolved_max_distance(), step_factor=cv.step_factor,
                 start_bias_voxels=cv.start_bias_voxels, light_bias_voxels=cv.light_bias_voxels,
-                light_bias_max_voxels=cv.light_bias_max_voxels,
+                light_bias_max_voxels=cv.light_bias_max_voxels, nearest_voxels=cv.nearest_voxels,
                 occlusion_gain=cv.occlusion_gain, shader=cv.cone_trace_shader,
                 skip_unlit=cv.skip_unlit))
             check_error(ctx, "CVCTS allocation")

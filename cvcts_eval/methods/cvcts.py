@@ -25,11 +25,15 @@ DEFAULT_POINT = {k: getattr(DEFAULTS, k) for k in ("cascade_count", "cascade_siz
 #: Voxelization writes resolution^3 texels a cascade: its time is fitted against that.
 SCALING = ("cascade_resolution", 3, "cascade_resolution³ (voxels per cascade)")
 #: ``[render] preset`` -> the defaults it gives this section ("optimized" = the dataclass's).
-#: "thesis": the thesis's passes on the raster pipeline (MSAA voxelization, cone tracing in the
-#: light pass's fragment shader), no work skipped, and the compute clear (see config.PRESETS).
+#: "thesis": the thesis's algorithm (MSAA voxelization, a 3 degree cone, Villegas's gain 1, the
+#: ray origin 2 voxels along the normal, no light offset, every sample filtered) on its passes on the raster pipeline
+#: (cone tracing in the light pass's fragment shader), no work skipped, and the compute clear
+#: (see config.PRESETS).
+THESIS_ALGORITHM = {"voxelization": "msaa", "cone_aperture_deg": 3.0, "occlusion_gain": 1.0,
+                    "start_bias_voxels": 2.0, "light_bias_voxels": 0.0, "nearest_voxels": 0.0}
 PRESETS = {
     "optimized": {},
-    "thesis": {"voxelization": "msaa", "cone_trace_shader": "fragment", "clear": "compute",
+    "thesis": {**THESIS_ALGORITHM, "cone_trace_shader": "fragment", "clear": "compute",
                "cull_objects": False, "skip_unlit": False, "reuse": False, "empty_skip": False},
 }
 

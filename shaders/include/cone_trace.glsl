@@ -2,7 +2,9 @@
 //
 // From a surface point, offset along its normal by START_BIAS voxels (of the coarsest cascade
 // sampled so far), march toward the light, starting where the ray has risen LIGHT_BIAS voxels
-// (of the same cascade) above the surface's tangent plane. The step grows with the cone's diameter (its aperture), never below one
+// (of the same cascade) above the surface's tangent plane. Samples within NEAREST_VOXELS (of the
+// cascade sampled) of the surface point along the ray read their voxel unfiltered: trilinear
+// filtering would spread the receiver's own voxels half a voxel further toward the ray. The step grows with the cone's diameter (its aperture), never below one
 // voxel of the cascade being sampled, times STEP_FACTOR. Each sample reads the lowest cascade
 // whose box contains it, with hardware trilinear filtering, and accumulates occlusion as Villegas
 // does, occlusion += (1 - occlusion) * a * gain. The march stops at occlusion 1, at the maximum
@@ -39,6 +41,7 @@ uniform float step_factor;
 uniform float start_bias;        // normal offset, in voxels of the coarsest cascade sampled
 uniform float light_bias;        // start along the ray, in voxels of height above the tangent plane
 uniform float light_bias_max;    // ... but at most this many voxels along the ray
+uniform float nearest_voxels;    // samples closer than this (voxels, along the ray) are unfiltered
 uniform float occlusion_gain;
 uniform int skip_unlit;          // 1: no cone where the surface faces away from the light
 
@@ -54,7 +57,7 @@ int select_cascade(vec3 p) {
 // Non-uniform sampler indexing is not allowed in GLSL 4.5: branch on the index instead.
 // brick: the last brick read (-1: none) and its mark, carried along one cone (consecutive
 // samples mostly share a brick: a step is half a voxel or more, a brick 8 voxels).
-float sample_cascade(int i, vec3 p, inout int brick, inout uint marked) {
+float sample_cascade(int i, vec3 p, bool nearest, inout int brick, inout uint marked) {
     vec3 uvw = (p - cascade_min[i]) / cascade_size[i];
     if (brick_side > 0) {
         int R = cascade_resolution;
@@ -65,6 +68,21 @@ float sample_cascade(int i, vec3 p, inout int brick, inout uint marked) {
             marked = brick_data[b];
         }
         if (marked == 0u) return 0.0;
+    }
+    if (nearest) {
+        // the voxel itself (GL_NEAREST's choice): the same texel, no filter footprint
+        ivec3 v = clamp(ivec3(floor(uvw * float(textureSize(cascade0, 0).x))),
+                        ivec3(0), ivec3(textureSize(cascade0, 0).x - 1));
+        switch (i) {
+            case 0: return texelFetch(cascade0, v, 0).r;
+            case 1: return texelFetch(cascade1, v, 0).r;
+            case 2: return texelFetch(cascade2, v, 0).r;
+            case 3: return texelFetch(cascade3, v, 0).r;
+            case 4: return texelFetch(cascade4, v, 0).r;
+            case 5: return texelFetch(cascade5, v, 0).r;
+            case 6: return texelFetch(cascade6, v, 0).r;
+            default: return texelFetch(cascade7, v, 0).r;
+        }
     }
     switch (i) {
         case 0: return textureLod(cascade0, uvw, 0.0).r;
@@ -117,7 +135,7 @@ ConeResult trace_shadow_cone(vec3 position, vec3 normal) {
         }
         if (c < 0 || dist > limit) break;
         if (r.first_cascade < 0) r.first_cascade = c;
-        float a = sample_cascade(c, p, brick, marked);
+        float a = sample_cascade(c, p, dist < nearest_voxels * cascade_voxel[c], brick, marked);
         r.occlusion += (1.0 - r.occlusion) * a * occlusion_gain;
         if (c < 3) r.samples[c] += 1.0;
         r.samples.w += 1.0;

@@ -27,6 +27,7 @@ from .render import (check_out_folder, gbuffer_writers, json_writer, method_writ
 
 __all__ = ["compare_to_folder", "compare_scene", "shade_reference", "Reference",
            "trace_reference", "score_run", "score_voxel_truth", "Comparison", "reference_inputs",
+           "diff_images", "diff_writers", "receivers", "RECEIVER_KINDS",
            "EVALUATION_VOXEL_WORLD"]
 
 
@@ -239,24 +240,34 @@ def compare_scene(scene, *, soft_rays: int = 16, progress: bool = False,
                       result.info, result.origin, records)
 
 
-def diff_writers(comparison: Comparison) -> tuple[dict, dict]:
-    """``diff_<m>.png`` per method and ``diff_legend.png``; also the diff images by name."""
-    from .images import diff_image, save_diff_legend, write_png
+def diff_images(comparison: Comparison) -> dict:
+    """File name -> diff image: ``diff_<m>.png`` per method against the mesh truth, and
+    ``diff_voxel_truth_<m>.png`` per method with a voxel truth (its voxels' own error: the voxel
+    truth against the mesh truth)."""
+    from .images import diff_image
     from .metrics import evaluated_mask
 
     g, ref = comparison.gbuffer, comparison.reference
-    diffs = {}
+    images = {}
     for name, run in comparison.runs.items():
         evaluated = evaluated_mask(run.buffers["shadow"], position=g["position"],
                                    normal=g["normal"], to_light=ref.to_light)
-        diffs[name] = diff_image(run.buffers["shadow"], ref.hard, evaluated)
-        if "shadow_voxel_truth" in run.buffers:   # the voxels' own error: voxel truth vs mesh
-            diffs[f"voxel_truth_{name}"] = diff_image(
+        images[f"diff_{name}.png"] = diff_image(run.buffers["shadow"], ref.hard, evaluated)
+        if "shadow_voxel_truth" in run.buffers:
+            images[f"diff_voxel_truth_{name}.png"] = diff_image(
                 run.buffers["shadow_voxel_truth"].astype(np.float32), ref.hard, evaluated)
-    writers = {f"diff_{name}.png": (lambda d: lambda p: write_png(p, d))(d)
-               for name, d in diffs.items()}
+    return images
+
+
+def diff_writers(comparison: Comparison, images: dict | None = None) -> tuple[dict, dict]:
+    """Writers of :func:`diff_images` (``images``, computed when omitted) and
+    ``diff_legend.png``; also each method's diff image by method name."""
+    from .images import save_diff_legend, write_png
+
+    images = diff_images(comparison) if images is None else images
+    writers = {file: (lambda d: lambda p: write_png(p, d))(d) for file, d in images.items()}
     writers["diff_legend.png"] = lambda p: save_diff_legend(p)
-    return writers, diffs
+    return writers, {name: images[f"diff_{name}.png"] for name in comparison.runs}
 
 
 def compare_to_folder(scene, out, *, soft_rays: int = 16, progress: bool = False,
@@ -284,14 +295,15 @@ def compare_to_folder(scene, out, *, soft_rays: int = 16, progress: bool = False
     first = next(iter(c.runs.values()), None)
     if first is not None:   # the cascade index of the first method (CVCTS's), as `render` writes
         writers["cascade_index.npy"] = lambda p: np.save(p, first.buffers["cascade_index"])
-    diff, diffs = diff_writers(c)
+    images = diff_images(c)
+    diff, diffs = diff_writers(c, images)
     writers.update(diff)
     writers.update(records_writers(c.records))
     panels = {method_label(n): run.buffers["image"] for n, run in c.runs.items()}
     panels["Embree (hard)"] = ref.image
-    panels.update({f"diff {method_label(n)}": diffs[n] for n in c.runs})
-    panels.update({f"diff voxel truth ({method_label(n)})": diffs[f"voxel_truth_{n}"]
-                   for n in c.runs if f"voxel_truth_{n}" in diffs})
+    panels.update({f"diff {method_label(n)}": d for n, d in diffs.items()})
+    panels.update({f"diff voxel truth ({method_label(n)})": images[f"diff_voxel_truth_{n}.png"]
+                   for n in c.runs if f"diff_voxel_truth_{n}.png" in images})
     writers["side_by_side.png"] = lambda p: side_by_side(
         panels, p, title=f"{scene.config.name}: {c.info['renderer']}")
     names = write_outputs_atomically(out, writers)

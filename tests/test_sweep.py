@@ -775,7 +775,9 @@ def test_dask_missing_is_one_line(tmp_path, scene, fake, monkeypatch):
 
 SHIPPED_POINTS = {"thesis-count": 3, "thesis-defaults": 1, "thesis-size": 5,
                   "thesis-resolution": 4, "thesis-vertices": 9, "thesis-texture-size": 4,
-                  "cvcts-vs-csm": 37, "quick": 6}
+                  "cvcts-vs-csm": 41, "quick": 6, "accuracy": 8, "start-rule": 15,
+                  "sun-elevation": 10, "perf": 39,
+                  "defaults-vs-thesis": 3}
 
 
 def _memory_mb(cfg, method) -> float:
@@ -803,9 +805,15 @@ def test_shipped_grid_expands_on_the_default_scene(name, fake):
             memory = [_memory_mb(c, method) for p, c in configs if p.method == method]
             assert min(memory) <= 4 and 200 <= max(memory) <= 400
         assert sorted(p.preset for p in points if p.preset) == ["csm_default", "csm_poisson",
-                                                              "cvcts_thesis"]
+                                                              "cvcts_default", "cvcts_thesis"]
         variants = {c.cvcts.voxelization for p, c in configs if p.method == "cvcts"}
         assert variants == {"raster", "msaa", "conservative"}
+    if name in ("cvcts-vs-csm", "accuracy"):
+        # the thesis's algorithm is one of the points, with every one of its settings
+        from cvcts_eval.methods.cvcts import THESIS_ALGORITHM
+
+        assert any(all(getattr(c.cvcts, k) == v for k, v in THESIS_ALGORITHM.items())
+                   for p, c in configs if p.method == "cvcts")
     if name == "quick":
         assert all((c.render.width, c.timing.frames) == (128, 2) for _, c in configs)
 

@@ -182,24 +182,31 @@ def _split(sc):
 
 
 def test_voxel_truth_takes_the_blame_for_coarse_voxels(ctx):
-    """At 32^3 a voxel is 0.375 units: the voxels' shadow is far from the mesh's, and CVCTS's
-    follows its voxels (tracing IoU far above IoU against the mesh). At 128^3 the voxels' shadow
+    """With the thesis's tracer. At 32^3 a voxel is 0.375 units: the voxels' shadow is far from
+    the mesh's, and CVCTS's follows its voxels (tracing IoU far above IoU against the mesh). At 128^3 the voxels' shadow
     comes much closer to the mesh's (measured here: representation IoU 0.35 and 0.67, tracing
     IoU 0.89 and 0.98, IoU 0.32 and 0.67)."""
-    coarse, truth = _split(_box_over_plane(32))
+    from cvcts_eval.methods.cvcts import THESIS_ALGORITHM as THESIS
+
+    coarse, truth = _split(_box_over_plane(32, **THESIS))
     assert truth.any()
     assert coarse["tracing_iou"] > coarse["iou"] + 0.3
     assert coarse["representation_iou"] < 0.5
-    fine, _ = _split(_box_over_plane(128))
+    fine, _ = _split(_box_over_plane(128, **THESIS))
     assert fine["representation_iou"] > coarse["representation_iou"] + 0.2
     assert fine["tracing_iou"] > 0.95
 
 
 def test_voxel_truth_follows_the_start_rule(ctx):
     """With no offset at all every receiver lies in its own voxels: the voxel truth is shadow
-    everywhere it traces (the representation is at fault, and CVCTS agrees with it)."""
-    m, truth = _split(_box_over_plane(64, start_bias_voxels=0.0, light_bias_voxels=0.0))
+    everywhere it traces (the representation is at fault, and CVCTS, the thesis's tracer here,
+    agrees with it). The light offset clears them."""
+    from cvcts_eval.methods.cvcts import THESIS_ALGORITHM as THESIS
+
+    m, truth = _split(_box_over_plane(64, **{**THESIS, "start_bias_voxels": 0.0}))
     assert m["representation_false_shadow"] > 0.5          # measured 0.90
     assert m["tracing_mismatch"] < 0.01                    # 0.001
-    lifted, _ = _split(_box_over_plane(64, start_bias_voxels=0.0, light_bias_voxels=2.0))
+    lifted, _ = _split(_box_over_plane(64, **{**THESIS, "start_bias_voxels": 0.0,
+                                              "light_bias_voxels": 2.0,
+                                              "light_bias_max_voxels": 64.0}))
     assert lifted["representation_false_shadow"] < 0.03    # 0.016

@@ -161,9 +161,11 @@ def select_cascade(points, cascades) -> np.ndarray:
     return out
 
 
-def cascade_memory_bytes(resolution: int, bytes_per_voxel: int = 1) -> int:
-    """Theoretical texture bytes of one cascade: ``resolution**3 * bytes_per_voxel`` (thesis 4)."""
-    return int(resolution) ** 3 * int(bytes_per_voxel)
+def cascade_memory_bytes(resolution: int, bytes_per_voxel=1) -> int:
+    """Theoretical texture bytes of one cascade: ``resolution**3 * bytes_per_voxel`` (thesis 4),
+    rounded up to a whole byte (``bytes_per_voxel`` may be a fraction: 1/8 for one bit)."""
+    bits = int(resolution) ** 3 * Fraction(bytes_per_voxel) * 8
+    return int(-(-bits // 8))
 
 
 def total_memory_bytes(count: int, resolution: int, bytes_per_voxel: int = 1) -> int:

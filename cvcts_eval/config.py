@@ -18,6 +18,8 @@ contract asks for.
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import math
 import tomllib
 from collections.abc import Iterable, Mapping, Sequence
@@ -64,7 +66,12 @@ LIGHT_TYPES = ("directional", "point")
 #: conservative rasterization (GL_NV_conservative_raster) where the driver has it.
 VOXELIZATION_VARIANTS = ("raster", "msaa", "conservative", "conservative_nv", "compute")
 #: Bytes per voxel of each supported 3D texture format.
-VOXEL_FORMATS = {"r8": 1}
+#: ``[cvcts] voxel_format`` -> bytes a voxel: "r8" (a byte, the thesis's; hardware trilinear
+#: filtering) or "r1" (a bit, 32 voxels along x in an R32UI texel; 8x less; the cone tracer
+#: filters it itself, with the same weights).
+VOXEL_FORMATS = {"r8": Fraction(1), "r1": Fraction(1, 8)}
+#: The least resolution of each format (an R1 texel holds 32 voxels along x).
+VOXEL_FORMAT_MIN_RESOLUTION = {"r8": 4, "r1": 32}
 #: ``[cvcts] clear``: image stores over the whole volume, stores of 0 where the last frame stored
 #: 1, stores of 0 over the bricks the last frame marked (the coarse level of ``empty_skip``), or
 #: glClearTexImage (the thesis's).
@@ -213,7 +220,7 @@ class CvctsConfig:
     empty_skip: bool = True
 
     @property
-    def bytes_per_voxel(self) -> int:
+    def bytes_per_voxel(self) -> Fraction:
         return VOXEL_FORMATS[self.voxel_format]
 
     def resolved_max_distance(self) -> float:
@@ -582,6 +589,13 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
     variant = r.string("voxelization", d.voxelization, choices=VOXELIZATION_VARIANTS)
     samples = r.integer("msaa_samples", 4, minimum=2, maximum=32, power_of_two=True)
     fmt = r.string("voxel_format", "r8", choices=tuple(VOXEL_FORMATS))
+    if resolution < VOXEL_FORMAT_MIN_RESOLUTION[fmt]:
+        reason = (f"voxel_format {fmt!r} needs cascade_resolution >= "
+                  f"{VOXEL_FORMAT_MIN_RESOLUTION[fmt]} (a texel holds 32 voxels along x), got "
+                  f"{resolution}")
+        if r.key("voxel_format") in r.overridden:
+            raise ConfigError("--set", r.key("voxel_format"), reason)
+        raise r.fail("voxel_format", reason)
     snap = r.boolean("snap", True)
     shader = r.string("cone_trace_shader", "compute", choices=("compute", "fragment"))
     budget = r.number("memory_budget_mb", 4096.0, positive=True)

@@ -1396,6 +1396,8 @@ def _scene_table(group: SceneGroup) -> dict:
               "iou": IOU.fmt(_num(r, IOU.column)),
               "false_lit": FALSE_LIT.fmt(_num(r, FALSE_LIT.column)),
               "mismatch": MISMATCH_AWAY.fmt(_num(r, MISMATCH_AWAY.column)),
+              # the unthresholded shadow against the soft reference of the same cone
+              "mae_soft": _fmt(_num(r, "metric.mae_soft")),
               "front": id(r) in fronts} for r in rows]
     return {"renderers": _unique(_renderer(r) for r in rows), "rows": lines}
 

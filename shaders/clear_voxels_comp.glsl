@@ -14,7 +14,8 @@
 layout(local_size_x = 64) in;
 #define BRICKS_READ
 #include "bricks.glsl"
-layout(r8, binding = 0) writeonly uniform image3D voxels;
+#include "voxel_store.glsl"
+VOXEL_IMAGE(0, voxels);
 uniform int cascade;
 uniform int resolution;
 void main() {
@@ -25,10 +26,12 @@ void main() {
     ivec3 brick = ivec3(i % b, (i / b) % b, i / (b * b));
     if (brick_data[brick_index(brick, cascade)] == 0u) return;
     ivec3 lo = brick * BRICK, hi = min(lo + BRICK, ivec3(resolution));
+    // (R1: a brick's 8 voxels along x lie in one uint, shared with 3 other bricks; zeroing the
+    // whole uint is safe: an unmarked brick holds no 1 to lose, the marks being dilated)
     for (int z = lo.z; z < hi.z; ++z)
         for (int y = lo.y; y < hi.y; ++y)
-            for (int x = lo.x; x < hi.x; ++x)
-                imageStore(voxels, ivec3(x, y, z), vec4(0.0));
+            for (int x = VOXEL_TEXEL_X(lo.x); x <= VOXEL_TEXEL_X(hi.x - 1); ++x)
+                CLEAR_TEXEL(voxels, ivec3(x, y, z));
 }
 #elif defined(CLEAR_BRICKS)
 layout(local_size_x = 256) in;
@@ -42,11 +45,12 @@ void main() {
 }
 #else
 layout(local_size_x = 8, local_size_y = 8, local_size_z = 4) in;
-layout(r8, binding = 0) writeonly uniform image3D voxels;
+#include "voxel_store.glsl"
+VOXEL_IMAGE(0, voxels);
 void main() {
     ivec3 v = ivec3(gl_GlobalInvocationID);
     if (any(greaterThanEqual(v, imageSize(voxels)))) return;
-    imageStore(voxels, v, vec4(0.0));
+    CLEAR_TEXEL(voxels, v);
 }
 #endif
 #endif

@@ -101,7 +101,8 @@ void main() {
 #endif
 
 #ifdef FRAGMENT_SHADER
-layout(r8) writeonly uniform image3D voxels;
+#include "voxel_store.glsl"
+VOXEL_IMAGE(0, voxels);
 uniform int resolution;
 uniform float store_value;   // 1 to voxelize; 0 to clear exactly what the same draw wrote
 #if VARIANT == 1
@@ -122,7 +123,7 @@ uniform int cascade;         // the cascade of this draw (its slab of the bricks
 
 void mark(ivec3 uvw) {
     ivec3 v = from_uvw(uvw, g_axis);
-    imageStore(voxels, v, vec4(store_value));
+    STORE_VOXEL(voxels, v, store_value);
     if (store_value > 0.0) mark_bricks(v, cascade, resolution);
 }
 

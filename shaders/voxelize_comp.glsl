@@ -30,14 +30,15 @@ layout(local_size_x = 64) in;
 #include "scene_buffers.glsl"
 #include "tile_queue.glsl"
 
-layout(r8, binding = 0) writeonly uniform image3D cascade0;
-layout(r8, binding = 1) writeonly uniform image3D cascade1;
-layout(r8, binding = 2) writeonly uniform image3D cascade2;
-layout(r8, binding = 3) writeonly uniform image3D cascade3;
-layout(r8, binding = 4) writeonly uniform image3D cascade4;
-layout(r8, binding = 5) writeonly uniform image3D cascade5;
-layout(r8, binding = 6) writeonly uniform image3D cascade6;
-layout(r8, binding = 7) writeonly uniform image3D cascade7;
+#include "voxel_store.glsl"
+VOXEL_IMAGE(0, cascade0);
+VOXEL_IMAGE(1, cascade1);
+VOXEL_IMAGE(2, cascade2);
+VOXEL_IMAGE(3, cascade3);
+VOXEL_IMAGE(4, cascade4);
+VOXEL_IMAGE(5, cascade5);
+VOXEL_IMAGE(6, cascade6);
+VOXEL_IMAGE(7, cascade7);
 
 uniform int resolution;
 #include "bricks.glsl"
@@ -55,19 +56,18 @@ int g_cascade;
 
 void mark(ivec3 uvw) {
     ivec3 v = from_uvw(uvw, g_axis);
-    vec4 value = vec4(store_value);
     if (store_value > 0.0) mark_bricks(v, g_cascade, resolution);
     // images may not be indexed by a non-constant: branch (the cascade is uniform per dispatch
     // in kernel 0 and per workgroup in kernel 1)
     switch (g_cascade) {
-        case 0: imageStore(cascade0, v, value); break;
-        case 1: imageStore(cascade1, v, value); break;
-        case 2: imageStore(cascade2, v, value); break;
-        case 3: imageStore(cascade3, v, value); break;
-        case 4: imageStore(cascade4, v, value); break;
-        case 5: imageStore(cascade5, v, value); break;
-        case 6: imageStore(cascade6, v, value); break;
-        default: imageStore(cascade7, v, value); break;
+        case 0: STORE_VOXEL(cascade0, v, store_value); break;
+        case 1: STORE_VOXEL(cascade1, v, store_value); break;
+        case 2: STORE_VOXEL(cascade2, v, store_value); break;
+        case 3: STORE_VOXEL(cascade3, v, store_value); break;
+        case 4: STORE_VOXEL(cascade4, v, store_value); break;
+        case 5: STORE_VOXEL(cascade5, v, store_value); break;
+        case 6: STORE_VOXEL(cascade6, v, store_value); break;
+        default: STORE_VOXEL(cascade7, v, store_value); break;
     }
 }
 

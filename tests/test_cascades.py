@@ -147,6 +147,23 @@ def test_memory_matches_the_formula(res, count, bpv):
     assert sum(c.memory_bytes for c in cascades) == total_memory_bytes(count, res, bpv)
 
 
+@given(st.sampled_from([32, 64, 128, 256, 512, 1024, 2048]), counts)
+def test_one_bit_voxels_take_an_eighth(res, count):
+    from fractions import Fraction
+
+    from cvcts_eval.config import VOXEL_FORMATS
+
+    bit = VOXEL_FORMATS["r1"]
+    assert bit == Fraction(1, 8) and VOXEL_FORMATS["r8"] == 1
+    assert cascade_memory_bytes(res, bit) * 8 == cascade_memory_bytes(res, 1) == res**3
+    assert total_memory_bytes(count, res, bit) == count * res**3 // 8
+    cascades = build_cascades((0, 0, 0), 32.0, count, res, bytes_per_voxel=bit)
+    assert sum(c.memory_bytes for c in cascades) == total_memory_bytes(count, res, bit)
+    assert all(isinstance(c.memory_bytes, int) for c in cascades)
+    # 3 x 512^3 bits: the 48 MB of the issue, against 384 MB of bytes
+    assert total_memory_bytes(3, 512, bit) == 48 * MIB
+
+
 def test_memory_per_cascade_matches_thesis_table_4_4():
     # Table 4.4 (cascade resolution experiment, three cascades)
     assert [cascade_memory_bytes(r) / MIB for r in (64, 128, 256, 512)] == [0.25, 2, 16, 128]

@@ -59,6 +59,12 @@ def test_box_shadow_matches_its_footprint(ctx, shader):
     assert (dark, lit) == (0, 0)
 
 
+def test_box_shadow_matches_its_footprint_with_one_bit_voxels(ctx):
+    out, cascades = render(ctx, floating_box(voxel_format="r1"))
+    dark, lit, inside = footprint_errors(out, cascades)
+    assert inside > 200 and (dark, lit) == (0, 0)
+
+
 def test_footprint_check_fails_for_a_tilted_light():
     """The discriminating twin: with the sun 30 degrees off vertical the shadow moves by more
     than a unit, and the same footprint check must report it."""
@@ -82,9 +88,10 @@ def test_footprint_check_fails_for_a_tilted_light():
     assert inside > 200 and (dark, lit) == (0, 0)
 
 
-def test_compute_and_fragment_versions_agree(ctx):
-    a, _ = render(ctx, floating_box(cone_trace_shader="compute"))
-    b, _ = render(ctx, floating_box(cone_trace_shader="fragment"))
+@pytest.mark.parametrize("voxel_format", ["r8", "r1"])
+def test_compute_and_fragment_versions_agree(ctx, voxel_format):
+    a, _ = render(ctx, floating_box(cone_trace_shader="compute", voxel_format=voxel_format))
+    b, _ = render(ctx, floating_box(cone_trace_shader="fragment", voxel_format=voxel_format))
     geometry = ~np.isnan(a["shadow"])
     np.testing.assert_array_equal(geometry, ~np.isnan(b["shadow"]))
     np.testing.assert_allclose(a["shadow"][geometry], b["shadow"][geometry], atol=1e-5)

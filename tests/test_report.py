@@ -625,6 +625,9 @@ def test_error_sources_section_shows_the_voxel_truth_split(tmp_path):
     assert "| 0.97 | 8.40% | 7.00% | 0.75 | 0.35 | 3.4 |" in section
     assert "8.40%" in section                     # false-lit as a share of the true shadow
     assert (out / "error_split_dragon_plane.png").is_file()
+    # the scene table has every method's soft MAE (the records say 0.013)
+    table = md.split("## Accuracy against cost")[1].split("##")[0]
+    assert "soft MAE" in table and table.count("| 0.013 |") == len(rows)
     assert 'id="error-sources"' in (out / "index.html").read_text()
     # records without a voxel truth (older sweeps, CSM alone): no section
     bare = tmp_path / "bare"

@@ -261,3 +261,57 @@ def test_the_brick_clear_builds_its_marks_without_the_empty_skip(ctx):
         assert np.array_equal(moved, fresh.voxels(0))
     finally:
         fresh.release()
+
+
+# --- one bit a voxel ([cvcts] voxel_format = "r1")
+
+def _sphere_over_plane(**cvcts):
+    return scene(camera={"position": [0.0, 3.0, 5.0], "target": [0.0, 0.5, 0.0]},
+                 render={"width": 96, "height": 96},
+                 objects=[{"primitive": "plane", "size": [30.0, 30.0]},
+                          {"primitive": "sphere", "radius": 1.3, "translate": [0.3, 1.7, 0.1]}],
+                 cvcts={"cascade_count": 2, "cascade_size": 8.0, "cascade_resolution": 64,
+                        "reuse": False, **cvcts})
+
+
+def _two_frames(ctx, sc):
+    renderer = CvctsRenderer(sc, ctx)
+    try:
+        renderer.frame()
+        renderer.frame()   # the second frame's clear removes the first's voxels
+        return renderer.read_outputs(), [renderer.voxels(i) for i in range(2)], renderer.memory()
+    finally:
+        renderer.release()
+
+
+@pytest.mark.parametrize("clear", ["compute", "written", "bricks", "glclear"])
+@pytest.mark.parametrize("variant", ["raster", "msaa", "conservative", "compute"])
+def test_one_bit_voxels_hold_exactly_the_byte_voxels(ctx, variant, clear):
+    _, r8, m8 = _two_frames(ctx, _sphere_over_plane(voxelization=variant, clear=clear))
+    _, r1, m1 = _two_frames(ctx, _sphere_over_plane(voxelization=variant, clear=clear,
+                                                    voxel_format="r1"))
+    assert all(v.sum() > 2000 for v in r8)
+    for a, b in zip(r8, r1):
+        np.testing.assert_array_equal(a, b)
+    # 8x less memory, in theory and as allocated
+    assert m1["total_bytes_theoretical"] * 8 == m8["total_bytes_theoretical"]
+    assert m1["allocated_texel_bytes"] * 8 == m8["allocated_texel_bytes"]
+
+
+def test_one_bit_voxels_shadow_as_the_byte_voxels(ctx):
+    """The tracer filters the bits itself with the hardware's trilinear weights: the shadows
+    agree to the hardware's filter precision (llvmpipe: 8-bit weights)."""
+    a, _, _ = _two_frames(ctx, _sphere_over_plane())
+    b, _, _ = _two_frames(ctx, _sphere_over_plane(voxel_format="r1"))
+    g = ~np.isnan(a["shadow"])
+    assert (a["shadow"][g] > 0.5).sum() > 500
+    assert np.abs(a["shadow"][g] - b["shadow"][g]).max() < 0.03
+    assert np.count_nonzero((a["shadow"][g] > 0.5) != (b["shadow"][g] > 0.5)) <= 0.002 * g.sum()
+    np.testing.assert_array_equal(a["cascade_index"], b["cascade_index"])
+
+
+def test_one_bit_voxels_need_32_a_side():
+    from cvcts_eval.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="needs cascade_resolution >= 32"):
+        scene(cvcts={"cascade_resolution": 16, "voxel_format": "r1"})

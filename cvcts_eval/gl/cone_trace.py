@@ -43,6 +43,9 @@ class ConeTraceSettings:
     light_bias_max_voxels: float = 64.0
     #: Samples closer than this many voxels (along the ray) read their voxel unfiltered.
     nearest_voxels: float = 0.0
+    #: Voxels a cascade side, and their format ("r8": hardware trilinear; "r1": bits).
+    resolution: int = 512
+    voxel_format: str = "r8"
 
 
 class ConeTracePass:
@@ -62,12 +65,13 @@ class ConeTracePass:
                         "ray": self.ray}
         for tex in self.outputs.values():
             tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        defines = {"VOXEL_R1": 1} if settings.voxel_format == "r1" else {}
         if settings.shader == "compute":
-            self.program = load_compute(ctx, "cone_trace_comp.glsl")
+            self.program = load_compute(ctx, "cone_trace_comp.glsl", defines)
             self.fbo = None
             self.vao = None
         else:
-            self.program = load_program(ctx, "cone_trace_frag.glsl")
+            self.program = load_program(ctx, "cone_trace_frag.glsl", defines)
             self.fbo = ctx.framebuffer(list(self.outputs.values()))
             self.vao = ctx.vertex_array(self.program, [])
         check_error(ctx, "cone-tracing allocation")
@@ -78,6 +82,7 @@ class ConeTracePass:
                      light_bias=settings.light_bias_voxels,
                      light_bias_max=settings.light_bias_max_voxels,
                      nearest_voxels=settings.nearest_voxels,
+                     cascade_resolution=settings.resolution,
                      occlusion_gain=settings.occlusion_gain, background=BACKGROUND,
                      skip_unlit=int(settings.skip_unlit),
                      brick_side=0, **GBUFFER_UNITS,
@@ -103,7 +108,7 @@ class ConeTracePass:
 
     def run(self, gbuffer, cascade_textures, plan, bricks=None) -> None:
         """Trace and shade every pixel (GL calls only: see :meth:`prepare`). ``bricks``: the
-        voxelizer's coarse occupancy level, ``(buffer, bricks a side, voxels a side)``, or None
+        voxelizer's coarse occupancy level, ``(buffer, bricks a side)``, or None
         (every sample fetches its cascade)."""
         import moderngl
 
@@ -117,7 +122,7 @@ class ConeTracePass:
             set_uniforms(p, brick_side=0)
         else:
             bricks[0].bind_to_storage_buffer(BRICK_BINDING)
-            set_uniforms(p, brick_side=bricks[1], cascade_resolution=bricks[2])
+            set_uniforms(p, brick_side=bricks[1])
         if self.fbo is None:
             for unit, tex in enumerate(self.outputs.values()):
                 tex.bind_to_image(unit, read=False, write=True)

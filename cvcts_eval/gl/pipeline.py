@@ -57,6 +57,7 @@ class CvctsMethod:
                 max_distance=cv.resolved_max_distance(), step_factor=cv.step_factor,
                 start_bias_voxels=cv.start_bias_voxels, light_bias_voxels=cv.light_bias_voxels,
                 light_bias_max_voxels=cv.light_bias_max_voxels, nearest_voxels=cv.nearest_voxels,
+                resolution=cv.cascade_resolution, voxel_format=cv.voxel_format,
                 occlusion_gain=cv.occlusion_gain, shader=cv.cone_trace_shader,
                 skip_unlit=cv.skip_unlit))
             check_error(ctx, "CVCTS allocation")
@@ -88,8 +89,7 @@ class CvctsMethod:
         with timer.measure("cone_tracing"):
             v = self.voxelize
             cv = self.scene.config.cvcts
-            bricks = ((v.bricks, v.brick_side, cv.cascade_resolution) if cv.empty_skip
-                      else None)   # (the coarse level may exist for the "bricks" clear alone)
+            bricks = (v.bricks, v.brick_side) if cv.empty_skip else None   # (the coarse level may exist for the "bricks" clear alone)
             self.cone_trace.run(gbuffer, v.textures, self._plan[2], bricks)
 
     def voxels(self, index: int) -> np.ndarray:
@@ -108,8 +108,9 @@ class CvctsMethod:
         return {"cascade_bytes_theoretical": per, "cascades": cv.cascade_count,
                 "total_bytes_theoretical": per * cv.cascade_count,
                 "texture_format": cv.voxel_format,
+                # texels x components x bytes a component ("f1": 1, "u4": 4)
                 "allocated_texel_bytes": sum(t.width * t.height * t.depth * t.components
-                                             for t in self.voxelize.textures),
+                                             * int(t.dtype[1:]) for t in self.voxelize.textures),
                 # the coarse occupancy level of cvcts.empty_skip: a uint per 8^3 brick
                 "brick_bytes": (0 if self.voxelize.bricks is None else self.voxelize.bricks.size),
                 # the driver's own figure (GL_NVX_gpu_memory_info, NVIDIA), None elsewhere

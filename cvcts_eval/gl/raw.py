@@ -19,6 +19,8 @@ __all__ = ["clear_texture", "set_capability", "GL_CONSERVATIVE_RASTERIZATION_NV"
 
 GL_RED = 0x1903
 GL_UNSIGNED_BYTE = 0x1401
+_GL_RED_INTEGER = 0x8D94
+_GL_UNSIGNED_INT = 0x1405
 GL_CONSERVATIVE_RASTERIZATION_NV = 0x9346
 
 
@@ -34,11 +36,15 @@ def _proc(name: str, restype, *argtypes):
     return ctypes.CFUNCTYPE(restype, *argtypes)(address)
 
 
-def clear_texture(texture, level: int = 0) -> None:
-    """Zero every texel of ``texture`` (a single-channel 8-bit texture) with glClearTexImage."""
+def clear_texture(texture, level: int = 0, *, integer: bool = False) -> None:
+    """Zero every texel of ``texture`` with glClearTexImage: a single-channel 8-bit texture, or
+    with ``integer`` a single-channel 32-bit unsigned integer one (R32UI)."""
     fn = _proc("glClearTexImage", None, ctypes.c_uint, ctypes.c_int, ctypes.c_uint, ctypes.c_uint,
                ctypes.c_void_p)
-    fn(texture.glo, level, GL_RED, GL_UNSIGNED_BYTE, None)  # NULL data: clear to zero
+    if integer:
+        fn(texture.glo, level, _GL_RED_INTEGER, _GL_UNSIGNED_INT, None)
+    else:
+        fn(texture.glo, level, GL_RED, GL_UNSIGNED_BYTE, None)  # NULL data: clear to zero
 
 
 def set_capability(cap: int, enabled: bool) -> None:

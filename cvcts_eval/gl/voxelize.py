@@ -26,6 +26,9 @@ from .tile_queue import TileQueue, dispatch_triangles, tile_bound
 __all__ = ["VoxelizeSettings", "VoxelizePass"]
 
 _GL_R8 = 0x8229
+_GL_R32UI = 0x8236
+#: Voxels along x in one texel of each ``[cvcts] voxel_format`` (``shaders/include/voxel_store.glsl``).
+VOXELS_PER_TEXEL = {"r8": 1, "r1": 32}
 
 
 @dataclass(frozen=True)
@@ -94,10 +97,20 @@ class VoxelizePass:
         self.bricks = self.clear_bricks = self.clear_dirty = None
         self.kernels = ()
         self.textures = []
+        self.r1 = settings.voxel_format == "r1"
+        self.image_format = _GL_R32UI if self.r1 else _GL_R8
+        self.format_defines = {"VOXEL_R1": 1} if self.r1 else {}
+        width = r // VOXELS_PER_TEXEL[settings.voxel_format]
         for _ in range(settings.cascade_count):
-            tex = ctx.texture3d((r, r, r), 1, dtype="f1")
-            check_error(ctx, f"3D texture {r}^3 R8")
-            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)  # hardware trilinear for cone tracing
+            if self.r1:   # bits, 32 voxels along x a texel; the cone tracer filters them itself
+                tex = ctx.texture3d((width, r, r), 1, dtype="u4")
+                check_error(ctx, f"3D texture {width} x {r}^2 R32UI ({r}^3 voxels of one bit)")
+                tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            else:
+                tex = ctx.texture3d((r, r, r), 1, dtype="f1")
+                check_error(ctx, f"3D texture {r}^3 R8")
+                # hardware trilinear for cone tracing
+                tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
             tex.repeat_x = tex.repeat_y = tex.repeat_z = False
             self.textures.append(tex)
         #: bricks a cascade side (0 without the coarse level)
@@ -108,9 +121,10 @@ class VoxelizePass:
             self.bricks = ctx.buffer(reserve=4 * b ** 3 * settings.cascade_count)
             check_error(ctx, f"coarse occupancy of {settings.cascade_count} x {b}^3 bricks")
             self.clear_bricks = load_compute(ctx, "clear_voxels_comp.glsl", {"CLEAR_BRICKS": 1})
-            self.clear_dirty = load_compute(ctx, "clear_voxels_comp.glsl", {"CLEAR_DIRTY": 1})
+            self.clear_dirty = load_compute(ctx, "clear_voxels_comp.glsl",
+                                            {"CLEAR_DIRTY": 1, **self.format_defines})
             set_uniforms(self.clear_dirty, brick_side=b, resolution=r)
-        defines = {"BRICK_DILATE": int(settings.brick_dilate)}
+        defines = {"BRICK_DILATE": int(settings.brick_dilate), **self.format_defines}
         if self.compute:
             kernels = self.kernels = []   # appended one by one: a failed compile releases the rest
             for k in (0, 1):
@@ -133,7 +147,7 @@ class VoxelizePass:
             self.program["resolution"].value = r
             self.program["voxels"].value = 0
             set_uniforms(self.program, brick_side=self.brick_side)
-        self.clear_program = load_compute(ctx, "clear_voxels_comp.glsl")
+        self.clear_program = load_compute(ctx, "clear_voxels_comp.glsl", self.format_defines)
         self.culled = [0] * settings.cascade_count
         self.chunks_culled = [0] * settings.cascade_count
         #: per cascade, what it holds: (plan entry, geometry version), None when unknown
@@ -221,7 +235,8 @@ class VoxelizePass:
             set_capability(GL_CONSERVATIVE_RASTERIZATION_NV, True)
         try:
             for index, (offset, scale, ranges) in work:
-                self.textures[index].bind_to_image(0, read=False, write=True, format=_GL_R8)
+                self.textures[index].bind_to_image(0, read=self.r1, write=True,
+                                                   format=self.image_format)
                 set_uniforms(self.program, cascade=index)
                 self.program["grid_offset"].value = offset
                 self.program["grid_scale"].value = scale
@@ -242,7 +257,8 @@ class VoxelizePass:
             set_uniforms(k, grid_offset=offsets.tobytes(), grid_scale=scales.tobytes(),
                          store_value=value)
         for index in range(len(self.textures)):
-            self.textures[index].bind_to_image(index, read=False, write=True, format=_GL_R8)
+            self.textures[index].bind_to_image(index, read=self.r1, write=True,
+                                               format=self.image_format)
         self._bind_bricks()
         for index, (_, _, ranges) in work:
             triangles["cascade"].value = index
@@ -284,7 +300,7 @@ class VoxelizePass:
         n = self.brick_side ** 3
         groups = (n + 63) // 64
         for i in indices:
-            self.textures[i].bind_to_image(0, read=False, write=True, format=_GL_R8)
+            self.textures[i].bind_to_image(0, read=False, write=True, format=self.image_format)
             set_uniforms(p, cascade=i)
             p.run(min(groups, 65535), (groups + 65534) // 65535)
         ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
@@ -318,12 +334,13 @@ class VoxelizePass:
                     (range(len(self.textures)) if indices is None else indices)]
         if self.settings.clear == "glclear":
             for tex in textures:
-                clear_texture(tex)
+                clear_texture(tex, integer=self.r1)
             return
-        groups = ((self.settings.resolution + 7) // 8, (self.settings.resolution + 7) // 8,
-                  (self.settings.resolution + 3) // 4)
+        r = self.settings.resolution
+        width = r // VOXELS_PER_TEXEL[self.settings.voxel_format]
+        groups = ((width + 7) // 8, (r + 7) // 8, (r + 3) // 4)
         for tex in textures:
-            tex.bind_to_image(0, read=False, write=True, format=_GL_R8)
+            tex.bind_to_image(0, read=False, write=True, format=self.image_format)
             self.clear_program.run(*groups)
         ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
 
@@ -331,6 +348,10 @@ class VoxelizePass:
         """(R, R, R) bool occupancy of one cascade, indexed [x, y, z] (a GPU-to-CPU copy)."""
         self.check()
         r = self.settings.resolution
+        if self.r1:   # [z, y, x / 32] uints, bit x % 32 of each: little-endian bytes, then bits
+            raw = np.frombuffer(self.textures[index].read(), dtype="<u4").reshape(r, r, r // 32)
+            bits = np.unpackbits(raw.view(np.uint8), bitorder="little").reshape(r, r, r)
+            return np.ascontiguousarray(bits.transpose(2, 1, 0) > 0)
         data = np.frombuffer(self.textures[index].read(), dtype=np.uint8).reshape(r, r, r)
         return np.ascontiguousarray(data.transpose(2, 1, 0) > 0)
 

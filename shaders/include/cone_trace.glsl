@@ -18,20 +18,44 @@ uniform int cascade_count;
 uniform vec3 cascade_min[MAX_CASCADES];     // box minimum relative to the render origin
 uniform float cascade_size[MAX_CASCADES];   // side, world units
 uniform float cascade_voxel[MAX_CASCADES];  // voxel size, world units
-uniform sampler3D cascade0;
-uniform sampler3D cascade1;
-uniform sampler3D cascade2;
-uniform sampler3D cascade3;
-uniform sampler3D cascade4;
-uniform sampler3D cascade5;
-uniform sampler3D cascade6;
-uniform sampler3D cascade7;
+// [cvcts] voxel_format: R8 textures read with hardware trilinear filtering, or (VOXEL_R1) bits,
+// 32 voxels along x a uint (include/voxel_store.glsl), filtered here with the same weights.
+#ifdef VOXEL_R1
+#define CASCADE_SAMPLER usampler3D
+#else
+#define CASCADE_SAMPLER sampler3D
+#endif
+uniform CASCADE_SAMPLER cascade0;
+uniform CASCADE_SAMPLER cascade1;
+uniform CASCADE_SAMPLER cascade2;
+uniform CASCADE_SAMPLER cascade3;
+uniform CASCADE_SAMPLER cascade4;
+uniform CASCADE_SAMPLER cascade5;
+uniform CASCADE_SAMPLER cascade6;
+uniform CASCADE_SAMPLER cascade7;
 // The coarse occupancy level ([cvcts] empty_skip, include/bricks.glsl): brick_side bricks a
 // cascade side (0: none), one voxel of dilation, so a sample whose voxel lies in an empty brick
 // reads exactly 0 through its whole trilinear footprint and takes no fetch of the cascade.
 #define BRICKS_READ
 #include "bricks.glsl"
-uniform int cascade_resolution;
+uniform int cascade_resolution;  // voxels a side
+
+// One voxel's value, 0 or 1, at integer voxel coordinates clamped to the grid (as the R8
+// textures' CLAMP_TO_EDGE): texelFetch of the texel that holds it.
+#define FETCH_TEXEL(t) \
+    (i == 0 ? texelFetch(cascade0, t, 0).r : i == 1 ? texelFetch(cascade1, t, 0).r :     \
+     i == 2 ? texelFetch(cascade2, t, 0).r : i == 3 ? texelFetch(cascade3, t, 0).r :     \
+     i == 4 ? texelFetch(cascade4, t, 0).r : i == 5 ? texelFetch(cascade5, t, 0).r :     \
+     i == 6 ? texelFetch(cascade6, t, 0).r : texelFetch(cascade7, t, 0).r)
+float voxel_value(int i, ivec3 v) {
+    v = clamp(v, ivec3(0), ivec3(cascade_resolution - 1));
+#ifdef VOXEL_R1
+    uint bits = FETCH_TEXEL(ivec3(v.x >> 5, v.yz));
+    return float((bits >> uint(v.x & 31)) & 1u);
+#else
+    return FETCH_TEXEL(v);
+#endif
+}
 
 uniform int light_is_point;
 uniform vec3 light_vector;       // directional: unit vector toward the light; point: position
@@ -69,21 +93,22 @@ float sample_cascade(int i, vec3 p, bool nearest, inout int brick, inout uint ma
         }
         if (marked == 0u) return 0.0;
     }
-    if (nearest) {
-        // the voxel itself (GL_NEAREST's choice): the same texel, no filter footprint
-        ivec3 v = clamp(ivec3(floor(uvw * float(textureSize(cascade0, 0).x))),
-                        ivec3(0), ivec3(textureSize(cascade0, 0).x - 1));
-        switch (i) {
-            case 0: return texelFetch(cascade0, v, 0).r;
-            case 1: return texelFetch(cascade1, v, 0).r;
-            case 2: return texelFetch(cascade2, v, 0).r;
-            case 3: return texelFetch(cascade3, v, 0).r;
-            case 4: return texelFetch(cascade4, v, 0).r;
-            case 5: return texelFetch(cascade5, v, 0).r;
-            case 6: return texelFetch(cascade6, v, 0).r;
-            default: return texelFetch(cascade7, v, 0).r;
+    // the voxel itself (GL_NEAREST's choice): no filter footprint
+    if (nearest) return voxel_value(i, ivec3(floor(uvw * float(cascade_resolution))));
+#ifdef VOXEL_R1
+    // trilinear, as the hardware filters the R8 textures: the 8 voxels around p, weighted
+    vec3 f = uvw * float(cascade_resolution) - 0.5;
+    ivec3 b = ivec3(floor(f));
+    vec3 w = f - vec3(b);
+    float s = 0.0;
+    for (int dz = 0; dz < 2; ++dz)
+        for (int dy = 0; dy < 2; ++dy) {
+            float a0 = voxel_value(i, b + ivec3(0, dy, dz));
+            float a1 = voxel_value(i, b + ivec3(1, dy, dz));
+            s += mix(a0, a1, w.x) * (dy == 1 ? w.y : 1.0 - w.y) * (dz == 1 ? w.z : 1.0 - w.z);
         }
-    }
+    return s;
+#else
     switch (i) {
         case 0: return textureLod(cascade0, uvw, 0.0).r;
         case 1: return textureLod(cascade1, uvw, 0.0).r;
@@ -94,6 +119,7 @@ float sample_cascade(int i, vec3 p, bool nearest, inout int brick, inout uint ma
         case 6: return textureLod(cascade6, uvw, 0.0).r;
         default: return textureLod(cascade7, uvw, 0.0).r;
     }
+#endif
 }
 
 struct ConeResult {

@@ -1194,9 +1194,10 @@ def _split_bars(rows: Sequence[Mapping], group_rows: Sequence[Mapping], title: s
     """Per point: 1 - IoU against the mesh, split into the voxels' part (the voxel truth against
     the mesh) and the tracer's (CVCTS against the voxel truth)."""
     plt = _pyplot()
-    labels = [_mpl(_point_label(r, group_rows)) for r in rows]
+    labels = [_point_label(r, group_rows) for r in rows]
+    labels = [_mpl(t if len(t) <= 64 else t[:61] + "...") for t in labels]   # the table: whole
     y = range(len(rows))
-    fig, ax = plt.subplots(figsize=(10.0, 1.8 + 0.32 * len(rows)), layout="constrained")
+    fig, ax = plt.subplots(figsize=(11.0, 1.8 + 0.32 * len(rows)), layout="constrained")
     h = 0.27
     series = (("metric.iou", "CVCTS against the mesh truth (1 - IoU)", "#555555"),
               ("metric.representation_iou", "voxels: voxel truth against the mesh", COLORS[0]),

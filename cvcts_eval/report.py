@@ -1246,6 +1246,11 @@ LIGHT_DIRECTION = "light.direction"
 def sun_elevation_deg(row: Mapping) -> float | None:
     """The directional light's elevation above the ground (y up), degrees; None otherwise."""
     d = row.get(LIGHT_DIRECTION)
+    if isinstance(d, str):   # records hold vectors as JSON text
+        try:
+            d = json.loads(d)
+        except ValueError:
+            return None
     if row.get("light.type") != "directional" or not isinstance(d, (list, tuple)) or len(d) != 3:
         return None
     try:

@@ -643,10 +643,12 @@ def test_sun_elevation_series(tmp_path):
         for method, settings in (("cvcts", {}), ("csm", {})):
             r = record(method, settings, minute=minute, scene_sha256=f"light{minute}",
                        point=f"light.direction={direction}")
-            r["light.direction"] = direction
+            r["light.direction"] = json.dumps(direction)   # as records hold vectors
             r["metric.false_lit_of_shadow"] = 0.1 - elevation / 1000
             rows.append(r)
     assert report.sun_elevation_deg(rows[0]) == pytest.approx(10.0)
+    assert report.sun_elevation_deg({"light.type": "directional",
+                                     "light.direction": [0, 1, 1]}) == pytest.approx(45.0)
     assert report.sun_elevation_deg({"light.type": "point", "light.direction": [0, 1, 0]}) is None
     series = report._elevation_series(rows)
     assert [len(s) for s in series["dragon_plane"]] == [4, 4]

@@ -67,10 +67,10 @@ def _write_images(folder: Path, comparison, name: str) -> None:
                    ref.hard.astype("float32"))),
                "diff_legend.png": lambda p: save_diff_legend(p),
                **run.writers}
-    diffs, _ = diff_writers(comparison)
+    diff_files, _ = diff_writers(comparison)
     for key in (f"diff_{name}.png", f"diff_voxel_truth_{name}.png"):
-        if key in diffs:   # the method's error, and its voxels' (voxel truth against the mesh)
-            writers[key] = diffs[key]
+        if key in diff_files:   # the method's error, and its voxels' (voxel truth vs the mesh)
+            writers[key] = diff_files[key]
     for file_name, write in writers.items():
         write(folder / file_name)
 

@@ -46,6 +46,9 @@ __all__ = [
     "MAX_CASCADE_COUNT",
     "VOXELIZATION_VARIANTS",
     "VOXEL_FORMATS",
+    "SPARSE_FORMATS",
+    "auto_brick_capacity",
+    "bytes_per_voxel",
     "SectionReader",
     "check_against_gl",
     "check_render_against_gl",
@@ -70,8 +73,38 @@ VOXELIZATION_VARIANTS = ("raster", "msaa", "conservative", "conservative_nv", "c
 #: filtering) or "r1" (a bit, 32 voxels along x in an R32UI texel; 8x less; the cone tracer
 #: filters it itself, with the same weights).
 VOXEL_FORMATS = {"r8": Fraction(1), "r1": Fraction(1, 8)}
-#: The least resolution of each format (an R1 texel holds 32 voxels along x).
-VOXEL_FORMAT_MIN_RESOLUTION = {"r8": 4, "r1": 32}
+#: ``voxel_format = "bricks"``: sparse bricks of BRICK_VOXELS^3 one-bit voxels, only occupied
+#: bricks stored, in a hash table of ``brick_capacity`` slots a cascade (the slot is the brick's
+#: address: a key of 4 bytes and 8^3 bits, 68 bytes; ``shaders/include/voxel_store.glsl``).
+#: Its bytes a voxel are those of the table over the cascade: ``capacity * 68 / R^3``.
+SPARSE_FORMATS = ("bricks",)
+BRICK_VOXELS = 8
+BRICK_SLOT_BYTES = 4 + BRICK_VOXELS ** 3 // 8
+#: The least and largest resolution of each format (an R1 texel holds 32 voxels along x; a
+#: brick key holds 9 bits of brick coordinate an axis).
+VOXEL_FORMAT_MIN_RESOLUTION = {"r8": 4, "r1": 32, "bricks": BRICK_VOXELS}
+BRICKS_MAX_RESOLUTION = 4096
+#: The brick table's capacity range (slots a cascade, a power of two).
+BRICK_CAPACITY_RANGE = (64, 2 ** 24)
+
+
+def auto_brick_capacity(resolution: int) -> int:
+    """``brick_capacity = "auto"``: room for four layers of bricks across the cascade (a surface
+    like a ground plane crossing it fills one or two), a power of two, at least 1024."""
+    bricks_a_side = -(-int(resolution) // BRICK_VOXELS)
+    need = max(4 * bricks_a_side ** 2, 1024)
+    return 1 << (need - 1).bit_length()
+
+
+def bytes_per_voxel(voxel_format: str, resolution: int, brick_capacity: int | None = None
+                    ) -> Fraction:
+    """Theoretical bytes a voxel of a cascade in ``voxel_format`` (a fraction; for "bricks" the
+    whole table's bytes over the cascade's voxels)."""
+    if voxel_format in SPARSE_FORMATS:
+        if brick_capacity is None:
+            brick_capacity = auto_brick_capacity(resolution)
+        return Fraction(int(brick_capacity) * BRICK_SLOT_BYTES, int(resolution) ** 3)
+    return VOXEL_FORMATS[voxel_format]
 #: ``[cvcts] clear``: image stores over the whole volume, stores of 0 where the last frame stored
 #: 1, stores of 0 over the bricks the last frame marked (the coarse level of ``empty_skip``), or
 #: glClearTexImage (the thesis's).
@@ -193,8 +226,12 @@ class CvctsConfig:
     voxelization: str = "raster"
     #: Samples per pixel of the "msaa" variant.
     msaa_samples: int = 4
-    #: 3D texture format of the cascades.
+    #: How the cascades store their voxels: "r8" (a 3D texture of bytes, the thesis's), "r1"
+    #: (bits) or "bricks" (sparse bricks of bits; see ``SPARSE_FORMATS``).
     voxel_format: str = "r8"
+    #: Slots of the brick table of each cascade with ``voxel_format = "bricks"`` (a power of two),
+    #: or None for :func:`auto_brick_capacity`. A frame that needs more stops with an error.
+    brick_capacity: int | None = None
     #: Snap cascade centres to their voxel grid (thesis 3.1). Off only to show why it matters.
     snap: bool = True
     #: "compute" or "fragment" implementation of the cone-tracing pass.
@@ -221,7 +258,14 @@ class CvctsConfig:
 
     @property
     def bytes_per_voxel(self) -> Fraction:
-        return VOXEL_FORMATS[self.voxel_format]
+        return bytes_per_voxel(self.voxel_format, self.cascade_resolution, self.brick_capacity)
+
+    @property
+    def resolved_brick_capacity(self) -> int | None:
+        """Slots of each cascade's brick table ("bricks" only, else None)."""
+        if self.voxel_format not in SPARSE_FORMATS:
+            return None
+        return self.brick_capacity or auto_brick_capacity(self.cascade_resolution)
 
     def resolved_max_distance(self) -> float:
         if self.max_distance is not None:
@@ -588,28 +632,47 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
     gain = r.number("occlusion_gain", d.occlusion_gain, exclusive_minimum=0.0, maximum=128.0)
     variant = r.string("voxelization", d.voxelization, choices=VOXELIZATION_VARIANTS)
     samples = r.integer("msaa_samples", 4, minimum=2, maximum=32, power_of_two=True)
-    fmt = r.string("voxel_format", "r8", choices=tuple(VOXEL_FORMATS))
+    fmt = r.string("voxel_format", "r8", choices=tuple(VOXEL_FORMATS) + SPARSE_FORMATS)
+    reason = None
     if resolution < VOXEL_FORMAT_MIN_RESOLUTION[fmt]:
+        unit = "a brick is 8 voxels a side" if fmt == "bricks" else "a texel holds 32 voxels along x"
         reason = (f"voxel_format {fmt!r} needs cascade_resolution >= "
-                  f"{VOXEL_FORMAT_MIN_RESOLUTION[fmt]} (a texel holds 32 voxels along x), got "
-                  f"{resolution}")
+                  f"{VOXEL_FORMAT_MIN_RESOLUTION[fmt]} ({unit}), got {resolution}")
+    elif fmt == "bricks" and resolution > BRICKS_MAX_RESOLUTION:
+        reason = (f"voxel_format 'bricks' holds at most cascade_resolution "
+                  f"{BRICKS_MAX_RESOLUTION} (9 bits of brick coordinate an axis), got {resolution}")
+    if reason is not None:
         if r.key("voxel_format") in r.overridden:
             raise ConfigError("--set", r.key("voxel_format"), reason)
         raise r.fail("voxel_format", reason)
+    capacity = r.raw("brick_capacity", "auto")
+    if capacity == "auto":
+        capacity = None
+    else:
+        lo, hi = BRICK_CAPACITY_RANGE
+        capacity = r.integer("brick_capacity", minimum=lo, maximum=hi, power_of_two=True)
     snap = r.boolean("snap", True)
     shader = r.string("cone_trace_shader", "compute", choices=("compute", "fragment"))
     budget = r.number("memory_budget_mb", 4096.0, positive=True)
     clear = r.string("clear", "compute", choices=CLEAR_MODES)
+    if fmt == "bricks" and clear != "compute":
+        reason = (f"{clear!r} clears a 3D texture; voxel_format 'bricks' is cleared by compute "
+                  "stores over its brick table only (clear = 'compute')")
+        if r.key("voxel_format") in r.overridden and r.key("clear") not in r.overridden:
+            raise ConfigError("--set", r.key("voxel_format"), reason)
+        raise r.fail("clear", reason)
     cull_objects = r.boolean("cull_objects", True)
     skip_unlit = r.boolean("skip_unlit", True)
     reuse = r.boolean("reuse", True)
     empty_skip = r.boolean("empty_skip", True)
-    total_mb = total_memory_bytes(count, resolution, VOXEL_FORMATS[fmt]) / 2**20
+    total_mb = total_memory_bytes(count, resolution,
+                                  bytes_per_voxel(fmt, resolution, capacity)) / 2**20
     if total_mb > budget:
         reason = (f"{count} cascades of {resolution}^3 {fmt} need {total_mb:g} MB, over "
                   f"cvcts.memory_budget_mb = {budget:g}")
         # Name --set when any setting the total depends on came from the command line.
-        if any(r.key(k) in r.overridden for k in ("cascade_count", "voxel_format", "memory_budget_mb")):
+        if any(r.key(k) in r.overridden
+               for k in ("cascade_count", "voxel_format", "brick_capacity", "memory_budget_mb")):
             raise ConfigError("--set", r.key("cascade_resolution"), reason)
         raise r.fail("cascade_resolution", reason)
     r.finish()
@@ -618,7 +681,7 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
         cone_aperture_deg=aperture, max_distance=max_distance, step_factor=step,
         start_bias_voxels=bias, light_bias_voxels=light_bias,
         light_bias_max_voxels=light_bias_max, nearest_voxels=nearest, occlusion_gain=gain, voxelization=variant, msaa_samples=samples,
-        voxel_format=fmt, snap=snap, cone_trace_shader=shader, memory_budget_mb=budget,
+        voxel_format=fmt, brick_capacity=capacity, snap=snap, cone_trace_shader=shader, memory_budget_mb=budget,
         clear=clear, cull_objects=cull_objects, skip_unlit=skip_unlit,
         reuse=reuse, empty_skip=empty_skip)
 
@@ -824,7 +887,8 @@ def check_against_gl(config: SceneConfig, limits: Mapping[str, Any]) -> None:
     key = "cvcts."
     of = _origin_of(config)
     origin = lambda k: of(key + k)  # noqa: E731
-    if cv.cascade_resolution > int(limits["max_3d_texture_size"]):
+    if (cv.voxel_format not in SPARSE_FORMATS
+            and cv.cascade_resolution > int(limits["max_3d_texture_size"])):
         raise ConfigError(origin("cascade_resolution"), key + "cascade_resolution",
                           f"{cv.cascade_resolution} exceeds this driver's GL_MAX_3D_TEXTURE_SIZE "
                           f"{limits['max_3d_texture_size']} ({limits.get('renderer', '?')})")

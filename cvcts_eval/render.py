@@ -134,9 +134,9 @@ def run_methods(scene, names: Sequence[str], *, progress: bool = False,
             timings["rejected_results"] = sum(f[k] is None for frames in repeats for f in frames
                                               for k in raw)
             occupancy = None
-            if voxels and hasattr(method, "voxels") and method.cascades:
+            if voxels and hasattr(method, "occupied") and method.cascades:
                 occupancy = (list(method.cascades),
-                             [method.voxels(c.index) for c in method.cascades])
+                             [method.occupied(c.index) for c in method.cascades])
             runs[name] = MethodRun(name, buffers, timings, method.memory(),
                                    method.cascade_summaries(), method.record_extras(),
                                    method.writers(buffers), occupancy)

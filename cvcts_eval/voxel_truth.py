@@ -24,7 +24,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-__all__ = ["occupancy_faces", "VoxelOccluder", "voxel_truth_shadows", "ray_pieces",
+__all__ = ["Occupancy", "occupancy_faces", "VoxelOccluder", "voxel_truth_shadows", "ray_pieces",
            "RISE_MIN"]
 
 #: The least height gained per unit of ray length in the light offset, as the shader (it keeps
@@ -32,12 +32,61 @@ __all__ = ["occupancy_faces", "VoxelOccluder", "voxel_truth_shadows", "ray_piece
 RISE_MIN = 1e-6
 
 
+class Occupancy:
+    """The occupied voxels of one R^3 grid as sorted indices (no dense grid: a sparse cascade of
+    2048^3 has a few million of its 8.6 billion voxels occupied).
+
+    Parameters
+    ----------
+    occupancy : (R, R, R) bool indexed ``[x, y, z]``, or (N, 3) int indices
+    resolution : int
+        R; needed with indices, checked against a dense grid's shape.
+    """
+
+    def __init__(self, occupancy, resolution: int | None = None):
+        a = np.asarray(occupancy)
+        if a.dtype == bool:
+            if a.ndim != 3 or len(set(a.shape)) != 1:
+                raise ValueError(f"occupancy must be a cube (R, R, R), got shape {a.shape}")
+            if resolution is not None and resolution != a.shape[0]:
+                raise ValueError(f"occupancy of {a.shape[0]}^3 voxels, resolution {resolution}")
+            resolution = a.shape[0]
+            a = np.argwhere(a)
+        elif a.ndim != 2 or a.shape[1] != 3 or not np.issubdtype(a.dtype, np.integer):
+            raise ValueError(f"occupancy must be (R, R, R) bool or (N, 3) integer indices, got "
+                             f"{a.dtype} {a.shape}")
+        if resolution is None:
+            raise ValueError("occupancy given as indices needs its resolution")
+        self.resolution = r = int(resolution)
+        idx = a.astype(np.int64)
+        if len(idx) and (idx.min() < 0 or idx.max() >= r):
+            raise ValueError(f"voxel indices outside the {r}^3 grid")
+        keys = np.unique((idx[:, 0] * r + idx[:, 1]) * r + idx[:, 2])
+        self.keys = keys
+        self.indices = np.stack([keys // (r * r), (keys // r) % r, keys % r], axis=1)
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+    def contains(self, idx) -> np.ndarray:
+        """Whether each (n, 3) index is occupied (indices outside the grid: no)."""
+        idx = np.asarray(idx, np.int64).reshape(-1, 3)
+        r = self.resolution
+        ok = np.all((idx >= 0) & (idx < r), axis=1)
+        keys = (idx[:, 0] * r + idx[:, 1]) * r + idx[:, 2]
+        at = np.searchsorted(self.keys, keys)
+        found = np.zeros(len(keys), bool)
+        inside = at < len(self.keys)
+        found[inside] = self.keys[at[inside]] == keys[inside]
+        return ok & found
+
+
 def occupancy_faces(occupancy, box_min, voxel_size) -> tuple[np.ndarray, np.ndarray]:
     """The boundary of the occupied voxels as triangles.
 
     Parameters
     ----------
-    occupancy : (R, R, R) bool, indexed ``[x, y, z]``
+    occupancy : (R, R, R) bool indexed ``[x, y, z]``, or :class:`Occupancy`
         Voxel ``(i, j, k)`` spans ``box_min + [i, i + 1] * voxel_size`` (and so on).
     box_min : (3,) float
         World position of the grid's corner.
@@ -53,25 +102,15 @@ def occupancy_faces(occupancy, box_min, voxel_size) -> tuple[np.ndarray, np.ndar
 
     Notes
     -----
-    Works on the occupied voxels' indices, not the whole grid: one pass over the grid finds the
-    occupied box, one ``argwhere`` inside it lists them, and each side's neighbour is a gather
-    (3 x 512^3 of a scene like ours: a second a cascade, not ten).
+    Works on the occupied voxels' indices, not the whole grid: each side's neighbour is a
+    lookup in their sorted keys (3 x 512^3 of a scene like ours: a second or two a cascade).
     """
-    occ = np.asarray(occupancy, dtype=bool)
-    if occ.ndim != 3 or len(set(occ.shape)) != 1:
-        raise ValueError(f"occupancy must be a cube (R, R, R), got shape {occ.shape}")
+    occ = occupancy if isinstance(occupancy, Occupancy) else Occupancy(occupancy)
     box_min = np.asarray(box_min, dtype=np.float64).reshape(3)
-    r = occ.shape[0]
-    # the occupied box, then the occupied voxels inside it
-    spans = []
-    for axis in range(3):
-        hit = np.flatnonzero(occ.any(axis=tuple(a for a in range(3) if a != axis)))
-        if not len(hit):
-            return np.zeros((0, 3)), np.zeros((0, 3), np.int32)
-        spans.append((int(hit[0]), int(hit[-1]) + 1))
-    lo = np.array([a for a, _ in spans])
-    crop = occ[tuple(slice(a, b) for a, b in spans)]
-    idx = np.argwhere(crop) + lo                              # (N, 3) int64
+    r = occ.resolution
+    idx = occ.indices                                         # (N, 3) int64
+    if not len(idx):
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int32)
     quads = []
     for axis in range(3):
         u_axis, v_axis = (a for a in range(3) if a != axis)
@@ -80,7 +119,7 @@ def occupancy_faces(occupancy, box_min, voxel_size) -> tuple[np.ndarray, np.ndar
             nb[:, axis] += step
             inside = (nb[:, axis] >= 0) & (nb[:, axis] < r)
             exposed = ~inside
-            exposed[inside] = ~occ[nb[inside, 0], nb[inside, 1], nb[inside, 2]]
+            exposed[inside] = ~occ.contains(nb[inside])
             f = idx[exposed]
             if not len(f):
                 continue
@@ -119,7 +158,8 @@ class VoxelOccluder:
     def __init__(self, occupancy, box_min, voxel_size, origin):
         from .raytrace import EmbreeScene
 
-        self.occupancy = np.asarray(occupancy, dtype=bool)
+        self.occupancy = (occupancy if isinstance(occupancy, Occupancy)
+                          else Occupancy(occupancy))
         self.box_min = np.asarray(box_min, dtype=np.float64).reshape(3)
         self.voxel_size = float(voxel_size)
         vertices, faces = occupancy_faces(self.occupancy, self.box_min, self.voxel_size)
@@ -131,11 +171,11 @@ class VoxelOccluder:
 
     def inside(self, points) -> np.ndarray:
         """Whether each point lies in an occupied voxel (points outside the grid: no)."""
-        r = self.occupancy.shape[0]
+        r = self.occupancy.resolution
         idx = np.floor((np.asarray(points, np.float64) - self.box_min) / self.voxel_size)
         ok = np.all((idx >= 0) & (idx < r), axis=1)
         idx = np.clip(idx, 0, r - 1).astype(np.int64)
-        return ok & self.occupancy[idx[:, 0], idx[:, 1], idx[:, 2]]
+        return ok & self.occupancy.contains(idx)
 
     def occluded(self, origins, directions, lengths) -> np.ndarray:
         """Whether each segment ``origin + [0, length] * direction`` meets an occupied voxel."""
@@ -271,8 +311,8 @@ def voxel_truth_shadows(scene, position, normal, to_light, cascades, occupancies
         Unit directions toward the light (:func:`cvcts_eval.metrics.light_directions`).
     cascades : sequence of Cascade
         The frame's cascades, finest first.
-    occupancies : sequence of (R, R, R) bool
-        Each cascade's voxels, indexed ``[x, y, z]`` (``CvctsMethod.voxels``).
+    occupancies : sequence of (R, R, R) bool, (N, 3) int indices or :class:`Occupancy`
+        Each cascade's voxels, indexed ``[x, y, z]`` (``CvctsMethod.voxels`` or ``.occupied``).
     evaluated : (H, W) bool
         The pixels to trace (the metrics' evaluated pixels); the others are 0.
     origin : (3,) float, optional
@@ -304,7 +344,9 @@ def voxel_truth_shadows(scene, position, normal, to_light, cascades, occupancies
     hit = np.zeros(len(x), bool)
     for k, (cascade, occ) in enumerate(zip(cascades, occupancies)):
         mine = [(r, o, s) for r, c, o, s in pieces if c[0] == k]
-        if not mine or not np.any(occ):
+        if not isinstance(occ, Occupancy):
+            occ = Occupancy(occ, None if np.asarray(occ).dtype == bool else cascade.resolution)
+        if not mine or not len(occ):
             continue
         rays = np.concatenate([r for r, _, _ in mine])
         todo = ~hit[rays]

@@ -123,7 +123,7 @@ uniform int cascade;         // the cascade of this draw (its slab of the bricks
 
 void mark(ivec3 uvw) {
     ivec3 v = from_uvw(uvw, g_axis);
-    STORE_VOXEL(voxels, v, store_value);
+    STORE_VOXEL(voxels, cascade, v, store_value);
     if (store_value > 0.0) mark_bricks(v, cascade, resolution);
 }
 

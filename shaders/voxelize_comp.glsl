@@ -57,18 +57,22 @@ int g_cascade;
 void mark(ivec3 uvw) {
     ivec3 v = from_uvw(uvw, g_axis);
     if (store_value > 0.0) mark_bricks(v, g_cascade, resolution);
+#ifdef VOXEL_BRICKS
+    STORE_VOXEL(cascade0, g_cascade, v, store_value);   // one buffer for all cascades
+#else
     // images may not be indexed by a non-constant: branch (the cascade is uniform per dispatch
     // in kernel 0 and per workgroup in kernel 1)
     switch (g_cascade) {
-        case 0: STORE_VOXEL(cascade0, v, store_value); break;
-        case 1: STORE_VOXEL(cascade1, v, store_value); break;
-        case 2: STORE_VOXEL(cascade2, v, store_value); break;
-        case 3: STORE_VOXEL(cascade3, v, store_value); break;
-        case 4: STORE_VOXEL(cascade4, v, store_value); break;
-        case 5: STORE_VOXEL(cascade5, v, store_value); break;
-        case 6: STORE_VOXEL(cascade6, v, store_value); break;
-        default: STORE_VOXEL(cascade7, v, store_value); break;
+        case 0: STORE_VOXEL(cascade0, 0, v, store_value); break;
+        case 1: STORE_VOXEL(cascade1, 1, v, store_value); break;
+        case 2: STORE_VOXEL(cascade2, 2, v, store_value); break;
+        case 3: STORE_VOXEL(cascade3, 3, v, store_value); break;
+        case 4: STORE_VOXEL(cascade4, 4, v, store_value); break;
+        case 5: STORE_VOXEL(cascade5, 5, v, store_value); break;
+        case 6: STORE_VOXEL(cascade6, 6, v, store_value); break;
+        default: STORE_VOXEL(cascade7, 7, v, store_value); break;
     }
+#endif
 }
 
 vec3 grid_vertex(uint index, int c) {

@@ -164,6 +164,37 @@ def test_one_bit_voxels_take_an_eighth(res, count):
     assert total_memory_bytes(3, 512, bit) == 48 * MIB
 
 
+@given(st.sampled_from([8, 16, 32, 64, 128, 256, 512, 1024, 2048, 4096]), counts,
+       st.one_of(st.none(), st.sampled_from([2 ** k for k in range(6, 25)])))
+def test_sparse_bricks_memory_is_their_table(res, count, capacity):
+    """voxel_format "bricks": capacity slots of a 4-byte key and 8^3 bits a cascade, whatever the
+    resolution; "auto" leaves room for four layers of bricks across the cascade."""
+    from fractions import Fraction
+
+    from cvcts_eval.config import auto_brick_capacity, bytes_per_voxel
+
+    slots = auto_brick_capacity(res) if capacity is None else capacity
+    if capacity is None:
+        assert slots & (slots - 1) == 0 and slots >= max(4 * (res // 8) ** 2, 1024)
+        assert slots < 2 * max(4 * (res // 8) ** 2, 1024)
+    bpv = bytes_per_voxel("bricks", res, capacity)
+    assert bpv == Fraction(slots * 68, res**3)
+    assert cascade_memory_bytes(res, bpv) == slots * 68
+    assert total_memory_bytes(count, res, bpv) == count * slots * 68
+    cascades = build_cascades((0, 0, 0), 32.0, count, res, bytes_per_voxel=bpv)
+    assert sum(c.memory_bytes for c in cascades) == total_memory_bytes(count, res, bpv)
+    assert all(isinstance(c.memory_bytes, int) for c in cascades)
+
+
+def test_sparse_bricks_fit_2048_cubed_in_tens_of_mb():
+    from cvcts_eval.config import bytes_per_voxel
+
+    # 3 cascades of 2048^3 in 2^17 slots each (the compact grid's point): 25.5 MB, where r1
+    # needs 3 GB and r8 24 GB
+    assert total_memory_bytes(3, 2048, bytes_per_voxel("bricks", 2048, 2 ** 17)) == 3 * 2 ** 17 * 68
+    assert total_memory_bytes(3, 2048, bytes_per_voxel("r1", 2048)) == 3 * 2 ** 30
+
+
 def test_memory_per_cascade_matches_thesis_table_4_4():
     # Table 4.4 (cascade resolution experiment, three cascades)
     assert [cascade_memory_bytes(r) / MIB for r in (64, 128, 256, 512)] == [0.25, 2, 16, 128]

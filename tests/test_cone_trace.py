@@ -59,8 +59,9 @@ def test_box_shadow_matches_its_footprint(ctx, shader):
     assert (dark, lit) == (0, 0)
 
 
-def test_box_shadow_matches_its_footprint_with_one_bit_voxels(ctx):
-    out, cascades = render(ctx, floating_box(voxel_format="r1"))
+@pytest.mark.parametrize("voxel_format", ["r1", "bricks"])
+def test_box_shadow_matches_its_footprint_with_one_bit_voxels(ctx, voxel_format):
+    out, cascades = render(ctx, floating_box(voxel_format=voxel_format))
     dark, lit, inside = footprint_errors(out, cascades)
     assert inside > 200 and (dark, lit) == (0, 0)
 
@@ -88,7 +89,7 @@ def test_footprint_check_fails_for_a_tilted_light():
     assert inside > 200 and (dark, lit) == (0, 0)
 
 
-@pytest.mark.parametrize("voxel_format", ["r8", "r1"])
+@pytest.mark.parametrize("voxel_format", ["r8", "r1", "bricks"])
 def test_compute_and_fragment_versions_agree(ctx, voxel_format):
     a, _ = render(ctx, floating_box(cone_trace_shader="compute", voxel_format=voxel_format))
     b, _ = render(ctx, floating_box(cone_trace_shader="fragment", voxel_format=voxel_format))
@@ -174,6 +175,15 @@ def test_the_light_offset_alone_and_the_thesis_rule_leave_it_lit(ctx, elevation)
         shadow, traced = out["shadow"], out["cascade_index"] >= 0
         assert traced.sum() > 5000
         assert np.count_nonzero(shadow[traced] > 0.5) == 0
+
+
+@pytest.mark.parametrize("voxel_format", ["r1", "bricks"])
+def test_the_compact_formats_leave_an_unoccluded_plane_lit(ctx, voxel_format):
+    """The acne case at 5 degrees for the formats whose filter is the tracer's own."""
+    out, _ = render(ctx, lone_plane(5.0, voxel_format=voxel_format))
+    shadow, traced = out["shadow"], out["cascade_index"] >= 0
+    assert traced.sum() > 5000
+    assert np.count_nonzero(shadow[traced] > 0.5) == 0
 
 
 def test_unfiltered_near_samples_keep_a_low_sun_plane_lit(ctx):

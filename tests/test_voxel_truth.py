@@ -210,3 +210,24 @@ def test_voxel_truth_follows_the_start_rule(ctx):
                                               "light_bias_voxels": 2.0,
                                               "light_bias_max_voxels": 64.0}))
     assert lifted["representation_false_shadow"] < 0.03    # 0.016
+
+
+def test_sparse_indices_give_the_dense_grids_boxes():
+    """The voxel truth of a sparse cascade (indices read from its brick table) is that of the
+    same voxels as a dense grid."""
+    from cvcts_eval.voxel_truth import Occupancy
+
+    rng = np.random.default_rng(3)
+    occ = rng.random((12, 12, 12)) < 0.2
+    dense_v, dense_f = occupancy_faces(occ, (0.5, -1.0, 2.0), 0.25)
+    idx = np.argwhere(occ)[rng.permutation(int(occ.sum()))]      # any order
+    sparse_v, sparse_f = occupancy_faces(Occupancy(idx, 12), (0.5, -1.0, 2.0), 0.25)
+    np.testing.assert_array_equal(dense_f, sparse_f)
+    np.testing.assert_allclose(dense_v, sparse_v)
+    points = rng.uniform(0.0, 4.0, (500, 3)) + (0.5, -1.0, 2.0)
+    a = VoxelOccluder(occ, (0.5, -1.0, 2.0), 0.25, origin=np.zeros(3)).inside(points)
+    b = VoxelOccluder(Occupancy(idx, 12), (0.5, -1.0, 2.0), 0.25, origin=np.zeros(3)).inside(points)
+    np.testing.assert_array_equal(a, b)
+    assert a.any() and not a.all()
+    with pytest.raises(ValueError, match="outside the 12"):
+        Occupancy(idx + 12, 12)

@@ -57,9 +57,11 @@ Z = 10.0
     pytest.param(np.concatenate([box_triangles([-1.7, -1.3, Z - 0.9], [1.6, 1.45, Z + 1.2]),
                                  dragon_triangles(2.0, offset=(0.2, -0.1, Z))]), id="mixed"),
 ])
+@pytest.mark.parametrize("voxel_format", ["r8", "r1", "bricks"])
 @pytest.mark.parametrize("variant", ["conservative", "compute"])
-def test_conservative_equals_exact_overlap(ctx, triangles, variant):
-    gpu, grid = voxelize_gpu(ctx, triangles, variant)
+def test_conservative_equals_exact_overlap(ctx, triangles, variant, voxel_format):
+    """The exact CPU voxelizer checks each voxel format (r1 and the sparse bricks store bits)."""
+    gpu, grid = voxelize_gpu(ctx, triangles, variant, voxel_format=voxel_format)
     expected = voxelize_conservative(grid, R)
     assert expected.any()
     diff = np.argwhere(gpu != expected)
@@ -315,3 +317,82 @@ def test_one_bit_voxels_need_32_a_side():
 
     with pytest.raises(ConfigError, match="needs cascade_resolution >= 32"):
         scene(cvcts={"cascade_resolution": 16, "voxel_format": "r1"})
+
+
+# --- sparse bricks ([cvcts] voxel_format = "bricks")
+
+@pytest.mark.parametrize("variant", ["raster", "msaa", "conservative", "compute"])
+def test_sparse_bricks_hold_exactly_the_byte_voxels(ctx, variant):
+    _, r8, _ = _two_frames(ctx, _sphere_over_plane(voxelization=variant))
+    _, sparse, m = _two_frames(ctx, _sphere_over_plane(voxelization=variant,
+                                                       voxel_format="bricks"))
+    assert all(v.sum() > 2000 for v in r8)
+    for a, b in zip(r8, sparse):
+        np.testing.assert_array_equal(a, b)
+    # the table's memory: its slots (a key and 8^3 bits each), and 4 bytes of overflow counter a
+    # cascade beside them as allocated
+    capacity = m["brick_capacity"]
+    assert m["total_bytes_theoretical"] == 2 * capacity * 68
+    assert m["brick_table_bytes"] == m["total_bytes_theoretical"] + 2 * 4
+    assert m["allocated_texel_bytes"] == 0 and m["brick_bytes"] == 0
+
+
+def test_sparse_bricks_store_only_occupied_bricks(ctx):
+    """A brick of the table holds at least one voxel, and the occupied voxels read back sparsely
+    are those of the dense read-back."""
+    renderer = CvctsRenderer(_sphere_over_plane(voxel_format="bricks"), ctx)
+    try:
+        renderer.frame()
+        used = renderer.method.record_extras()["bricks_used_per_cascade"]
+        for i in range(2):
+            dense = renderer.voxels(i)
+            sparse = renderer.method.occupied(i)
+            np.testing.assert_array_equal(sparse, np.argwhere(dense))
+            bricks = {tuple(b) for b in (sparse // 8).tolist()}
+            assert used[i] == len(bricks)
+            # a 64^3 cascade has 512 bricks: the plane and the sphere occupy a part of them
+            assert 64 <= used[i] < 512
+    finally:
+        renderer.release()
+
+
+def test_sparse_bricks_shadow_as_the_one_bit_voxels(ctx):
+    """The same bits, filtered by the same code: the shadows agree to float rounding."""
+    a, _, _ = _two_frames(ctx, _sphere_over_plane(voxel_format="r1"))
+    b, _, _ = _two_frames(ctx, _sphere_over_plane(voxel_format="bricks"))
+    g = ~np.isnan(a["shadow"])
+    assert (a["shadow"][g] > 0.5).sum() > 500
+    np.testing.assert_allclose(a["shadow"][g], b["shadow"][g], atol=1e-5)
+    np.testing.assert_array_equal(a["cascade_index"], b["cascade_index"])
+    np.testing.assert_allclose(a["samples"], b["samples"])
+
+
+def test_a_full_brick_table_refuses_the_frame(ctx):
+    """The twin of the exactness tests: a table too small for the scene loses voxels, and the
+    read-back refuses to return them (a frame is never silently missing voxels)."""
+    from cvcts_eval.errors import GLResourceError
+
+    renderer = CvctsRenderer(_sphere_over_plane(voxel_format="bricks", brick_capacity=64), ctx)
+    try:
+        renderer.frame()
+        with pytest.raises(GLResourceError, match="brick table of 64 slots is full"):
+            renderer.read_outputs()
+        with pytest.raises(GLResourceError, match="raise cvcts.brick_capacity"):
+            renderer.voxels(0)
+    finally:
+        renderer.release()
+
+
+@pytest.mark.parametrize(("cvcts", "message"), [
+    ({"cascade_resolution": 4}, "needs cascade_resolution >= 8"),
+    ({"cascade_resolution": 8192}, "at most cascade_resolution 4096"),
+    ({"clear": "written"}, "cleared by compute stores over its brick table"),
+    ({"clear": "glclear"}, "cleared by compute stores over its brick table"),
+    ({"brick_capacity": 1000}, "power of two"),
+    ({"brick_capacity": 32}, ">= 64"),
+])
+def test_sparse_bricks_refuse_what_they_cannot_hold(cvcts, message):
+    from cvcts_eval.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=message):
+        scene(cvcts={"voxel_format": "bricks", **cvcts})

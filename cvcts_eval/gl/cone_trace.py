@@ -65,7 +65,8 @@ class ConeTracePass:
                         "ray": self.ray}
         for tex in self.outputs.values():
             tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        defines = {"VOXEL_R1": 1} if settings.voxel_format == "r1" else {}
+        defines = {"r1": {"VOXEL_R1": 1}, "bricks": {"VOXEL_BRICKS": 1}}.get(
+            settings.voxel_format, {})
         if settings.shader == "compute":
             self.program = load_compute(ctx, "cone_trace_comp.glsl", defines)
             self.fbo = None
@@ -106,17 +107,22 @@ class ConeTracePass:
                 "cascade_size": sizes.tobytes(), "cascade_voxel": voxels.tobytes(),
                 "light_is_point": int(light.type == "point"), "light_vector": vector}
 
-    def run(self, gbuffer, cascade_textures, plan, bricks=None) -> None:
+    def run(self, gbuffer, cascade_textures, plan, bricks=None, table=None) -> None:
         """Trace and shade every pixel (GL calls only: see :meth:`prepare`). ``bricks``: the
         voxelizer's coarse occupancy level, ``(buffer, bricks a side)``, or None
-        (every sample fetches its cascade)."""
+        (every sample fetches its cascade). ``table``: the voxelizer's
+        :class:`~cvcts_eval.gl.voxelize.BrickTable` (``voxel_format = "bricks"``: no textures)."""
         import moderngl
 
         ctx, p = self.ctx, self.program
         count = plan["cascade_count"]
         set_uniforms(p, **plan)
         gbuffer.use_textures()
-        for i in range(_MAX_CASCADES):  # units past the last cascade repeat it: never sampled
+        if table is not None:
+            table.bind()
+            set_uniforms(p, **table.uniforms())
+        for i in range(_MAX_CASCADES if cascade_textures else 0):
+            # units past the last cascade repeat it: never sampled
             cascade_textures[min(i, count - 1)].use(_CASCADE_UNIT0 + i)
         if bricks is None:
             set_uniforms(p, brick_side=0)

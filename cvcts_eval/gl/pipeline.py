@@ -46,7 +46,7 @@ class CvctsMethod:
             self.voxelize = VoxelizePass(ctx, geometry, VoxelizeSettings(
                 cv.cascade_resolution, cv.cascade_count, cv.voxelization, cv.msaa_samples,
                 cv.voxel_format, cv.cull_objects, cv.clear, cv.reuse, cv.cascade_size,
-                cv.empty_skip, brick_dilate))
+                cv.empty_skip, brick_dilate, cv.resolved_brick_capacity))
             ctx.finish()
             free_after = available_video_memory_kib(ctx)
             self.measured_cascade_bytes = (None if free_before is None or free_after is None
@@ -89,14 +89,21 @@ class CvctsMethod:
         with timer.measure("cone_tracing"):
             v = self.voxelize
             cv = self.scene.config.cvcts
-            bricks = (v.bricks, v.brick_side) if cv.empty_skip else None   # (the coarse level may exist for the "bricks" clear alone)
-            self.cone_trace.run(gbuffer, v.textures, self._plan[2], bricks)
+            # (the coarse level may exist for the "bricks" clear alone)
+            bricks = (v.bricks, v.brick_side) if cv.empty_skip and v.bricks is not None else None
+            self.cone_trace.run(gbuffer, v.textures, self._plan[2], bricks, table=v.table)
 
     def voxels(self, index: int) -> np.ndarray:
         """(R, R, R) bool occupancy of cascade ``index`` after the last frame, [x, y, z]."""
         return self.voxelize.read(index)
 
+    def occupied(self, index: int) -> np.ndarray:
+        """(N, 3) indices of cascade ``index``'s occupied voxels after the last frame (no dense
+        grid for the sparse format)."""
+        return self.voxelize.occupied(index)
+
     def read(self) -> dict[str, np.ndarray]:
+        self.voxelize.check()   # a voxelizer that lost voxels (a full queue or table) fails here
         return self.cone_trace.read()
 
     def cascade_summaries(self) -> list[dict]:
@@ -111,6 +118,10 @@ class CvctsMethod:
                 # texels x components x bytes a component ("f1": 1, "u4": 4)
                 "allocated_texel_bytes": sum(t.width * t.height * t.depth * t.components
                                              * int(t.dtype[1:]) for t in self.voxelize.textures),
+                # voxel_format "bricks": the brick tables' buffer (slots and overflow counters)
+                "brick_table_bytes": (0 if self.voxelize.table is None
+                                      else self.voxelize.table.size),
+                "brick_capacity": cv.resolved_brick_capacity,
                 # the coarse occupancy level of cvcts.empty_skip: a uint per 8^3 brick
                 "brick_bytes": (0 if self.voxelize.bricks is None else self.voxelize.bricks.size),
                 # the driver's own figure (GL_NVX_gpu_memory_info, NVIDIA), None elsewhere
@@ -121,7 +132,10 @@ class CvctsMethod:
         return {"objects_culled_per_cascade": list(self.voxelize.culled),
                 "chunks_culled_per_cascade": list(self.voxelize.chunks_culled),
                 "cascades_voxelized_last_frame": self.voxelize.voxelized_last_frame,
-                "cascade_frames_reused": self.voxelize.reused}
+                "cascade_frames_reused": self.voxelize.reused,
+                # voxel_format "bricks": bricks stored a cascade after the last frame
+                "bricks_used_per_cascade": (None if self.voxelize.table is None
+                                            else self.voxelize.table.used())}
 
     def writers(self, buffers: dict) -> dict:
         """``cascade_samples.png`` (thesis Figure 5.1) and ``ray_distance.png`` (Figure 5.2)."""

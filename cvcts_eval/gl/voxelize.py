@@ -27,8 +27,13 @@ __all__ = ["VoxelizeSettings", "VoxelizePass"]
 
 _GL_R8 = 0x8229
 _GL_R32UI = 0x8236
-#: Voxels along x in one texel of each ``[cvcts] voxel_format`` (``shaders/include/voxel_store.glsl``).
+#: Voxels along x in one texel of each dense ``[cvcts] voxel_format``
+#: (``shaders/include/voxel_store.glsl``).
 VOXELS_PER_TEXEL = {"r8": 1, "r1": 32}
+#: ``voxel_format = "bricks"`` (``shaders/include/voxel_bricks.glsl``): uints a slot of the brick
+#: table (a key and 16 words of 8^3 bits), and the storage-buffer binding of the table.
+BRICK_SLOT_UINTS = 17
+BRICK_TABLE_BINDING = 4
 
 
 @dataclass(frozen=True)
@@ -55,6 +60,8 @@ class VoxelizeSettings:
     bricks: bool = True
     #: Dilate each voxel's brick marks by the trilinear footprint (off only for tests).
     brick_dilate: bool = True
+    #: Slots of each cascade's brick table (``voxel_format = "bricks"`` only; a power of two).
+    brick_capacity: int | None = None
 
 
 #: Voxels a side of one brick of the coarse occupancy level (``include/bricks.glsl``).
@@ -97,11 +104,17 @@ class VoxelizePass:
         self.bricks = self.clear_bricks = self.clear_dirty = None
         self.kernels = ()
         self.textures = []
+        self.table = self.clear_table = None
         self.r1 = settings.voxel_format == "r1"
+        #: sparse bricks: no textures, one storage buffer of brick tables (``BrickTable``)
+        self.sparse = settings.voxel_format == "bricks"
         self.image_format = _GL_R32UI if self.r1 else _GL_R8
-        self.format_defines = {"VOXEL_R1": 1} if self.r1 else {}
-        width = r // VOXELS_PER_TEXEL[settings.voxel_format]
-        for _ in range(settings.cascade_count):
+        self.format_defines = ({"VOXEL_R1": 1} if self.r1 else
+                               {"VOXEL_BRICKS": 1} if self.sparse else {})
+        if self.sparse:
+            self.table = BrickTable(ctx, settings.cascade_count, settings.brick_capacity)
+        width = r // VOXELS_PER_TEXEL.get(settings.voxel_format, 1)
+        for _ in range(0 if self.sparse else settings.cascade_count):
             if self.r1:   # bits, 32 voxels along x a texel; the cone tracer filters them itself
                 tex = ctx.texture3d((width, r, r), 1, dtype="u4")
                 check_error(ctx, f"3D texture {width} x {r}^2 R32UI ({r}^3 voxels of one bit)")
@@ -114,7 +127,8 @@ class VoxelizePass:
             tex.repeat_x = tex.repeat_y = tex.repeat_z = False
             self.textures.append(tex)
         #: bricks a cascade side (0 without the coarse level)
-        with_bricks = settings.bricks or settings.clear == "bricks"
+        # (the sparse format's own table is its coarse level: a missing brick reads 0)
+        with_bricks = (settings.bricks or settings.clear == "bricks") and not self.sparse
         self.brick_side = brick_side(r) if with_bricks else 0
         if with_bricks:
             b = self.brick_side
@@ -136,7 +150,7 @@ class VoxelizePass:
             for k in self.kernels:
                 set_uniforms(k, resolution=r, queue_capacity=self.capacity,
                              brick_side=self.brick_side,
-                             **{f"cascade{i}": i for i in range(8)})
+                             **{f"cascade{i}": i for i in range(8)}, **self.table_uniforms())
         else:
             variant_id = VOXELIZATION_VARIANTS.index(settings.variant)
             self.program = load_program(ctx, "voxelize.glsl", {"VARIANT": variant_id, **defines})
@@ -145,9 +159,10 @@ class VoxelizePass:
             self.fbo = ctx.empty_framebuffer((r, r), samples=samples)
             check_error(ctx, "voxelization framebuffer")
             self.program["resolution"].value = r
-            self.program["voxels"].value = 0
-            set_uniforms(self.program, brick_side=self.brick_side)
-        self.clear_program = load_compute(ctx, "clear_voxels_comp.glsl", self.format_defines)
+            set_uniforms(self.program, voxels=0, brick_side=self.brick_side,
+                         **self.table_uniforms())
+        self.clear_program = (None if self.sparse else   # (the table clears itself)
+                              load_compute(ctx, "clear_voxels_comp.glsl", self.format_defines))
         self.culled = [0] * settings.cascade_count
         self.chunks_culled = [0] * settings.cascade_count
         #: per cascade, what it holds: (plan entry, geometry version), None when unknown
@@ -155,8 +170,14 @@ class VoxelizePass:
         #: cascades voxelized in the last frame, and cascade-frames reused since allocation
         self.voxelized_last_frame = 0
         self.reused = 0
+        if self.sparse:
+            self.table.clear_all()   # overflow counters included, once: they add up over frames
         self.clear()   # defined content from the start (and storage committed)
         self._clear_bricks(range(settings.cascade_count))
+
+    def table_uniforms(self) -> dict:
+        """The brick table's uniforms (``include/voxel_bricks.glsl``); none for dense formats."""
+        return {} if self.table is None else self.table.uniforms()
 
     def prepare(self, cascades, origin) -> list:
         """CPU work of a frame, done before the timed pass: per cascade its float32 grid offset
@@ -235,8 +256,7 @@ class VoxelizePass:
             set_capability(GL_CONSERVATIVE_RASTERIZATION_NV, True)
         try:
             for index, (offset, scale, ranges) in work:
-                self.textures[index].bind_to_image(0, read=self.r1, write=True,
-                                                   format=self.image_format)
+                self._bind_cascade(index, 0)
                 set_uniforms(self.program, cascade=index)
                 self.program["grid_offset"].value = offset
                 self.program["grid_scale"].value = scale
@@ -256,14 +276,22 @@ class VoxelizePass:
         for k in self.kernels:
             set_uniforms(k, grid_offset=offsets.tobytes(), grid_scale=scales.tobytes(),
                          store_value=value)
-        for index in range(len(self.textures)):
-            self.textures[index].bind_to_image(index, read=self.r1, write=True,
-                                               format=self.image_format)
+        for index in range(self.settings.cascade_count):
+            self._bind_cascade(index, index)
         self._bind_bricks()
         for index, (_, _, ranges) in work:
             triangles["cascade"].value = index
             dispatch_triangles(triangles, ranges)
         self.queue.run_tiles(tiles)
+
+    def _bind_cascade(self, index: int, unit: int) -> None:
+        """Cascade ``index``'s voxels for the voxelizers' stores: its image at ``unit``, or the
+        brick table (one buffer for every cascade)."""
+        if self.sparse:
+            self.table.bind()
+        else:
+            self.textures[index].bind_to_image(unit, read=self.r1, write=True,
+                                               format=self.image_format)
 
     def _bind_bricks(self) -> None:
         if self.bricks is not None:
@@ -320,6 +348,8 @@ class VoxelizePass:
         voxels would be missing). Reads 8 bytes back: call it outside the timed passes."""
         if self.compute:
             self.queue.check("voxelization", "the compute voxelizer", "voxels")
+        if self.sparse:
+            self.table.check()
 
     def clear(self, indices=None) -> None:
         """Zero the cascade textures ``indices`` (all by default), by compute image stores or
@@ -327,6 +357,9 @@ class VoxelizePass:
         import moderngl
 
         ctx = self.ctx
+        if self.sparse:
+            self.table.clear(range(self.settings.cascade_count) if indices is None else indices)
+            return
         # the previous frame's image stores and texture fetches end before the clears
         ctx.memory_barrier(moderngl.TEXTURE_UPDATE_BARRIER_BIT
                            | moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
@@ -348,6 +381,11 @@ class VoxelizePass:
         """(R, R, R) bool occupancy of one cascade, indexed [x, y, z] (a GPU-to-CPU copy)."""
         self.check()
         r = self.settings.resolution
+        if self.sparse:
+            out = np.zeros((r, r, r), bool)
+            idx = self.table.occupied(index)
+            out[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+            return out
         if self.r1:   # [z, y, x / 32] uints, bit x % 32 of each: little-endian bytes, then bits
             raw = np.frombuffer(self.textures[index].read(), dtype="<u4").reshape(r, r, r // 32)
             bits = np.unpackbits(raw.view(np.uint8), bitorder="little").reshape(r, r, r)
@@ -355,10 +393,122 @@ class VoxelizePass:
         data = np.frombuffer(self.textures[index].read(), dtype=np.uint8).reshape(r, r, r)
         return np.ascontiguousarray(data.transpose(2, 1, 0) > 0)
 
+    def occupied(self, index: int) -> np.ndarray:
+        """(N, 3) int64 indices ``[x, y, z]`` of cascade ``index``'s occupied voxels, sorted
+        (a copy back; for "bricks" from its table alone, never the whole grid)."""
+        self.check()
+        if self.sparse:
+            return self.table.occupied(index)
+        return np.argwhere(self.read(index))
+
     def release(self):
         park(self.ctx)   # never leave a framebuffer bound that is about to be deleted
-        for obj in (self.vao, self.fbo, self.program, self.clear_program, self.queue,
+        for obj in (self.vao, self.fbo, self.program, self.clear_program, self.queue, self.table,
                     self.bricks, self.clear_bricks, self.clear_dirty, *self.kernels,
                     *self.textures):
             if obj is not None:
                 obj.release()
+
+
+class BrickTable:
+    """The brick tables of ``voxel_format = "bricks"`` (``shaders/include/voxel_bricks.glsl``):
+    one storage buffer, per cascade ``capacity`` slots of a key and 8^3 bits, then one overflow
+    counter a cascade. Cleared per cascade by compute stores over its region (the slots, never
+    the counters: an overflow in any frame stays counted until :meth:`check` reads it)."""
+
+    def __init__(self, ctx, cascades: int, capacity: int):
+        if capacity is None or capacity < 1 or capacity & (capacity - 1):
+            raise ValueError(f"brick capacity must be a power of two, got {capacity!r}")
+        self.ctx, self.cascades, self.capacity = ctx, int(cascades), int(capacity)
+        self.region = self.capacity * BRICK_SLOT_UINTS          # uints a cascade
+        self.buffer = ctx.buffer(reserve=4 * (self.region * self.cascades + self.cascades))
+        check_error(ctx, f"brick table of {cascades} x {capacity} slots")
+        self.clear_program = load_compute(ctx, "clear_voxels_comp.glsl", {"CLEAR_BRICKS": 1})
+
+    @property
+    def size(self) -> int:
+        return self.buffer.size
+
+    def uniforms(self) -> dict:
+        return {"brick_capacity": self.capacity,
+                "brick_hash_shift": 32 - (self.capacity.bit_length() - 1),
+                "brick_cascades": self.cascades}
+
+    def bind(self) -> None:
+        self.buffer.bind_to_storage_buffer(BRICK_TABLE_BINDING)
+
+    def _zero(self, first: int, count: int) -> None:
+        p = self.clear_program
+        self.buffer.bind_to_storage_buffer(BRICK_BINDING)   # the clear kernel's binding
+        set_uniforms(p, clear_first=first, clear_count=count)
+        groups = (count + 255) // 256
+        p.run(min(groups, 65535), (groups + 65534) // 65535)
+
+    def clear(self, indices) -> None:
+        """Empty the tables of the cascades ``indices`` (keys and bits)."""
+        import moderngl
+
+        # the last frame's reads and stores end before the clears
+        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
+        for i in indices:
+            self._zero(i * self.region, self.region)
+        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
+
+    def clear_all(self) -> None:
+        """Every table and the overflow counters (once, at allocation)."""
+        import moderngl
+
+        self._zero(0, self.region * self.cascades + self.cascades)
+        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
+
+    def _read(self, first: int, count: int) -> np.ndarray:
+        import moderngl
+
+        self.ctx.memory_barrier(moderngl.BUFFER_UPDATE_BARRIER_BIT
+                                | moderngl.SHADER_STORAGE_BARRIER_BIT)
+        return np.frombuffer(self.buffer.read(size=4 * count, offset=4 * first), "<u4")
+
+    def overflows(self) -> np.ndarray:
+        """(cascades,) voxel stores since allocation that found no slot, per cascade."""
+        return self._read(self.region * self.cascades, self.cascades).copy()
+
+    def check(self) -> None:
+        """Raise :class:`GLResourceError` if any store found no free slot (its voxel is missing).
+        Reads a few bytes back: call it outside the timed passes."""
+        from ..errors import GLResourceError
+
+        lost = self.overflows()
+        if lost.any():
+            c = int(np.flatnonzero(lost)[0])
+            raise GLResourceError(
+                "<gl>", "cvcts.brick_capacity",
+                f"cascade {c}'s brick table of {self.capacity} slots is full: {int(lost[c])} voxel "
+                f"stores found no slot and are missing; raise cvcts.brick_capacity "
+                f"(to {2 * self.capacity} or more)")
+
+    def used(self) -> list[int]:
+        """Occupied slots (bricks) of each cascade's table."""
+        return [int(np.count_nonzero(self._read(i * self.region, self.capacity)))
+                for i in range(self.cascades)]
+
+    def occupied(self, index: int) -> np.ndarray:
+        """(N, 3) int64 occupied voxel indices ``[x, y, z]`` of cascade ``index``, sorted."""
+        raw = self._read(index * self.region, self.region)
+        keys = raw[:self.capacity]
+        slots = np.flatnonzero(keys)
+        if not len(slots):
+            return np.zeros((0, 3), np.int64)
+        k = keys[slots].astype(np.int64) - 1
+        brick = np.stack([k & 511, (k >> 9) & 511, (k >> 18) & 511], axis=1)
+        words = raw[self.capacity:].reshape(self.capacity, BRICK_SLOT_UINTS - 1)[slots]
+        # bit i = x + 8 y + 64 z of a brick is bit i % 32 of word i // 32 (little-endian uints)
+        bits = np.unpackbits(np.ascontiguousarray(words).view(np.uint8), axis=1,
+                             bitorder="little").astype(bool)          # (n, 512)
+        which, i = np.nonzero(bits)
+        local = np.stack([i & 7, (i >> 3) & 7, i >> 6], axis=1)
+        idx = brick[which] * 8 + local
+        return idx[np.lexsort((idx[:, 2], idx[:, 1], idx[:, 0]))]
+
+    def release(self) -> None:
+        self.buffer.release()
+        self.clear_program.release()

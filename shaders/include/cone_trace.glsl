@@ -19,8 +19,9 @@ uniform vec3 cascade_min[MAX_CASCADES];     // box minimum relative to the rende
 uniform float cascade_size[MAX_CASCADES];   // side, world units
 uniform float cascade_voxel[MAX_CASCADES];  // voxel size, world units
 // [cvcts] voxel_format: R8 textures read with hardware trilinear filtering, or (VOXEL_R1) bits,
-// 32 voxels along x a uint (include/voxel_store.glsl), filtered here with the same weights.
-#ifdef VOXEL_R1
+// 32 voxels along x a uint (include/voxel_store.glsl), or (VOXEL_BRICKS) sparse bricks of bits
+// in a storage buffer (include/voxel_bricks.glsl); both filtered here with the same weights.
+#if defined(VOXEL_R1) || defined(VOXEL_BRICKS)
 #define CASCADE_SAMPLER usampler3D
 #else
 #define CASCADE_SAMPLER sampler3D
@@ -47,9 +48,28 @@ uniform int cascade_resolution;  // voxels a side
      i == 2 ? texelFetch(cascade2, t, 0).r : i == 3 ? texelFetch(cascade3, t, 0).r :     \
      i == 4 ? texelFetch(cascade4, t, 0).r : i == 5 ? texelFetch(cascade5, t, 0).r :     \
      i == 6 ? texelFetch(cascade6, t, 0).r : texelFetch(cascade7, t, 0).r)
+#ifdef VOXEL_BRICKS
+#define VOXEL_BRICKS_READ
+#include "voxel_bricks.glsl"
+// The last brick looked up (cascade, brick, slot): the 8 voxels of a trilinear footprint and
+// consecutive samples mostly share one.
+int g_brick_cascade = -1;
+ivec3 g_brick = ivec3(-1);
+int g_brick_slot = -1;
+#endif
 float voxel_value(int i, ivec3 v) {
     v = clamp(v, ivec3(0), ivec3(cascade_resolution - 1));
-#ifdef VOXEL_R1
+#if defined(VOXEL_BRICKS)
+    ivec3 b = v >> 3;
+    if (i != g_brick_cascade || b != g_brick) {
+        g_brick_cascade = i;
+        g_brick = b;
+        g_brick_slot = brick_find(i, b);
+    }
+    if (g_brick_slot < 0) return 0.0;
+    uvec2 at = brick_bit(v);
+    return float((vb[brick_word(i, g_brick_slot, at.x)] >> at.y) & 1u);
+#elif defined(VOXEL_R1)
     uint bits = FETCH_TEXEL(ivec3(v.x >> 5, v.yz));
     return float((bits >> uint(v.x & 31)) & 1u);
 #else
@@ -95,7 +115,7 @@ float sample_cascade(int i, vec3 p, bool nearest, inout int brick, inout uint ma
     }
     // the voxel itself (GL_NEAREST's choice): no filter footprint
     if (nearest) return voxel_value(i, ivec3(floor(uvw * float(cascade_resolution))));
-#ifdef VOXEL_R1
+#if defined(VOXEL_R1) || defined(VOXEL_BRICKS)
     // trilinear, as the hardware filters the R8 textures: the 8 voxels around p, weighted
     vec3 f = uvw * float(cascade_resolution) - 0.5;
     ivec3 b = ivec3(floor(f));

@@ -1,0 +1,89 @@
+// [cvcts] voxel_format = "bricks": sparse bricks of 8^3 one-bit voxels, only the occupied ones
+// stored, in one hash table per cascade (open addressing, linear probing; after the sparse voxel
+// octrees' and DAGs' idea of storing only the surface, with a flat table instead of a tree).
+// The slot a brick's key lands in is also the address of its bits, so a writer that inserts a
+// key knows where to store at once, with no second pass and no wait on another invocation.
+//
+// One storage buffer (binding 4) of uints; cascade c's region starts at c * brick_capacity * 17:
+//   keys[brick_capacity]          0 empty, else 1 + bx + by << 9 + bz << 18 (brick coordinates)
+//   bits[brick_capacity][16]      voxel (x, y, z) of a brick: bit x + 8 y + 64 z
+// and after every region one overflow counter a cascade (stores whose brick found no slot within
+// BRICK_PROBES probes): the CPU reads them back and refuses the frame (gl/voxelize.py).
+// Readers (the cone tracer, with VOXEL_BRICKS_READ) stop at the key or at an empty slot.
+#define BRICK_PROBES 128
+#define BRICK_WORDS 16u
+#define BRICK_SLOT_UINTS 17u
+#ifdef VOXEL_BRICKS_READ
+layout(std430, binding = 4) readonly buffer VoxelBricks { uint vb[]; };
+#else
+layout(std430, binding = 4) coherent buffer VoxelBricks { uint vb[]; };
+#endif
+uniform uint brick_capacity;     // slots a cascade, a power of two
+uniform int brick_hash_shift;    // 32 - log2(brick_capacity)
+uniform int brick_cascades;      // cascades in the buffer (where the overflow counters start)
+
+uint brick_key(ivec3 b) {
+    return 1u + uint(b.x) + (uint(b.y) << 9) + (uint(b.z) << 18);
+}
+
+uint brick_region(int c) {
+    return uint(c) * brick_capacity * BRICK_SLOT_UINTS;
+}
+
+uint brick_hash(uint key) {
+    return (key * 2654435769u) >> uint(brick_hash_shift);   // Fibonacci hashing: the high bits
+}
+
+// The slot of brick b of cascade c, or -1 when it holds no voxel.
+int brick_find(int c, ivec3 b) {
+    uint key = brick_key(b), base = brick_region(c), mask = brick_capacity - 1u;
+    uint h = brick_hash(key);
+    for (int i = 0; i < BRICK_PROBES; ++i) {
+        uint s = (h + uint(i)) & mask;
+        uint k = vb[base + s];
+        if (k == key) return int(s);
+        if (k == 0u) return -1;
+    }
+    return -1;
+}
+
+// Where voxel v (cascade coordinates) lies in its brick's bits: (word offset, bit).
+uvec2 brick_bit(ivec3 v) {
+    ivec3 l = v & 7;
+    uint i = uint(l.x + 8 * (l.y + 8 * l.z));
+    return uvec2(i >> 5, i & 31u);
+}
+
+uint brick_word(int c, int slot, uint word) {
+    return brick_region(c) + brick_capacity + uint(slot) * BRICK_WORDS + word;
+}
+
+#ifndef VOXEL_BRICKS_READ
+// The slot of brick b of cascade c, inserting its key when absent; -1 (counted) when the table
+// has no free slot within BRICK_PROBES of the key's hash.
+int brick_insert(int c, ivec3 b) {
+    uint key = brick_key(b), base = brick_region(c), mask = brick_capacity - 1u;
+    uint h = brick_hash(key);
+    for (int i = 0; i < BRICK_PROBES; ++i) {
+        uint s = (h + uint(i)) & mask;
+        uint k = vb[base + s];
+        if (k == key) return int(s);
+        if (k == 0u) {
+            k = atomicCompSwap(vb[base + s], 0u, key);
+            if (k == 0u || k == key) return int(s);
+        }
+    }
+    atomicAdd(vb[brick_region(brick_cascades) + uint(c)], 1u);
+    return -1;
+}
+
+// Voxel v of cascade c to 1 (s > 0; its brick inserted if new) or 0 (s <= 0; an absent brick
+// holds no 1 to clear).
+void brick_store(int c, ivec3 v, float s) {
+    int slot = s > 0.0 ? brick_insert(c, v >> 3) : brick_find(c, v >> 3);
+    if (slot < 0) return;
+    uvec2 at = brick_bit(v);
+    uint w = brick_word(c, slot, at.x);
+    if (s > 0.0) atomicOr(vb[w], 1u << at.y); else atomicAnd(vb[w], ~(1u << at.y));
+}
+#endif

@@ -483,8 +483,8 @@ class BrickTable:
             raise GLResourceError(
                 "<gl>", "cvcts.brick_capacity",
                 f"cascade {c}'s brick table of {self.capacity} slots is full: {int(lost[c])} voxel "
-                f"stores found no slot and are missing; raise cvcts.brick_capacity "
-                f"(to {2 * self.capacity} or more)")
+                f"stores found no slot and are missing; raise cvcts.brick_capacity above "
+                f"{self.capacity}")
 
     def used(self) -> list[int]:
         """Occupied slots (bricks) of each cascade's table."""

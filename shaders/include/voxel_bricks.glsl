@@ -34,17 +34,33 @@ uint brick_hash(uint key) {
     return (key * 2654435769u) >> uint(brick_hash_shift);   // Fibonacci hashing: the high bits
 }
 
-// The slot of brick b of cascade c, or -1 when it holds no voxel.
-int brick_find(int c, ivec3 b) {
+// The slot of brick b of cascade c, or -1 when it holds no voxel. With insert (writers only),
+// an absent key takes the first empty slot of its probe sequence (compare-and-swap: a slot
+// another invocation took for another key is probed past), and -1 means no slot was free
+// within BRICK_PROBES.
+int brick_probe(int c, ivec3 b, bool insert) {
     uint key = brick_key(b), base = brick_region(c), mask = brick_capacity - 1u;
     uint h = brick_hash(key);
     for (int i = 0; i < BRICK_PROBES; ++i) {
         uint s = (h + uint(i)) & mask;
         uint k = vb[base + s];
         if (k == key) return int(s);
-        if (k == 0u) return -1;
+        if (k == 0u) {
+#ifndef VOXEL_BRICKS_READ
+            if (insert) {
+                k = atomicCompSwap(vb[base + s], 0u, key);
+                if (k == 0u || k == key) return int(s);
+                continue;
+            }
+#endif
+            return -1;
+        }
     }
     return -1;
+}
+
+int brick_find(int c, ivec3 b) {
+    return brick_probe(c, b, false);
 }
 
 // Where voxel v (cascade coordinates) lies in its brick's bits: (word offset, bit).
@@ -59,22 +75,11 @@ uint brick_word(int c, int slot, uint word) {
 }
 
 #ifndef VOXEL_BRICKS_READ
-// The slot of brick b of cascade c, inserting its key when absent; -1 (counted) when the table
-// has no free slot within BRICK_PROBES of the key's hash.
+// brick_probe with insert, counting a store that found no slot in its cascade's overflow counter.
 int brick_insert(int c, ivec3 b) {
-    uint key = brick_key(b), base = brick_region(c), mask = brick_capacity - 1u;
-    uint h = brick_hash(key);
-    for (int i = 0; i < BRICK_PROBES; ++i) {
-        uint s = (h + uint(i)) & mask;
-        uint k = vb[base + s];
-        if (k == key) return int(s);
-        if (k == 0u) {
-            k = atomicCompSwap(vb[base + s], 0u, key);
-            if (k == 0u || k == key) return int(s);
-        }
-    }
-    atomicAdd(vb[brick_region(brick_cascades) + uint(c)], 1u);
-    return -1;
+    int slot = brick_probe(c, b, true);
+    if (slot < 0) atomicAdd(vb[brick_region(brick_cascades) + uint(c)], 1u);
+    return slot;
 }
 
 // Voxel v of cascade c to 1 (s > 0; its brick inserted if new) or 0 (s <= 0; an absent brick

@@ -109,6 +109,8 @@ def bytes_per_voxel(voxel_format: str, resolution: int, brick_capacity: int | No
 #: 1, stores of 0 over the bricks the last frame marked (the coarse level of ``empty_skip``), or
 #: glClearTexImage (the thesis's).
 CLEAR_MODES = ("compute", "written", "bricks", "glclear")
+#: ``[cvcts] cone_lod``: the cascade a cone sample reads (see CvctsConfig).
+CONE_LODS = ("position", "footprint")
 #: ``[timing] motion``: whether the scene's geometry counts as moved every frame.
 MOTIONS = ("dynamic", "static")
 #: ``[render] preset``: where the defaults of each method's speed settings come from.
@@ -222,6 +224,11 @@ class CvctsConfig:
     nearest_voxels: float = 4.0
     #: Villegas's k: occlusion += (1 - occlusion) * sample * gain.
     occlusion_gain: float = 0.5
+    #: Which cascade a cone sample reads: "position" (the finest whose box contains it, the
+    #: thesis's) or "footprint" (and no finer than the first whose voxel the step, step_factor x
+    #: the cone's diameter, does not stride over: the cascades as mip levels, so a far thin
+    #: occluder is not stepped over).
+    cone_lod: str = "position"
     #: "raster", "msaa" (the thesis's choice), "conservative", "conservative_nv" or "compute".
     voxelization: str = "raster"
     #: Samples per pixel of the "msaa" variant.
@@ -630,6 +637,7 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
                               exclusive_minimum=0.0, maximum=4096.0)
     nearest = r.number("nearest_voxels", d.nearest_voxels, minimum=0.0, maximum=4096.0)
     gain = r.number("occlusion_gain", d.occlusion_gain, exclusive_minimum=0.0, maximum=128.0)
+    cone_lod = r.string("cone_lod", d.cone_lod, choices=CONE_LODS)
     variant = r.string("voxelization", d.voxelization, choices=VOXELIZATION_VARIANTS)
     samples = r.integer("msaa_samples", 4, minimum=2, maximum=32, power_of_two=True)
     fmt = r.string("voxel_format", "r8", choices=tuple(VOXEL_FORMATS) + SPARSE_FORMATS)
@@ -680,7 +688,7 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
         cascade_count=count, cascade_size=size, cascade_resolution=resolution,
         cone_aperture_deg=aperture, max_distance=max_distance, step_factor=step,
         start_bias_voxels=bias, light_bias_voxels=light_bias,
-        light_bias_max_voxels=light_bias_max, nearest_voxels=nearest, occlusion_gain=gain, voxelization=variant, msaa_samples=samples,
+        light_bias_max_voxels=light_bias_max, nearest_voxels=nearest, occlusion_gain=gain, cone_lod=cone_lod, voxelization=variant, msaa_samples=samples,
         voxel_format=fmt, brick_capacity=capacity, snap=snap, cone_trace_shader=shader, memory_budget_mb=budget,
         clear=clear, cull_objects=cull_objects, skip_unlit=skip_unlit,
         reuse=reuse, empty_skip=empty_skip)

@@ -100,6 +100,44 @@ def test_compute_and_fragment_versions_agree(ctx, voxel_format):
     np.testing.assert_allclose(a["samples"], b["samples"])
 
 
+def far_thin_plate(cone_lod, voxel_format="r8"):
+    """A plate one voxel thick, 6 units over the ground, under a vertical sun; a 12 degree cone
+    is 1.26 wide there, so its step (0.63) strides over five of the plate's voxels (0.125)."""
+    return scene(
+        camera={"position": [0.0, 9.0, 4.0], "target": [0.0, 0.0, 0.0], "fov_y_deg": 45.0},
+        light={"type": "directional", "direction": [0.0, 1.0, 0.0]},
+        render={"width": 128, "height": 128},
+        objects=[{"primitive": "plane", "size": [30.0, 30.0]},
+                 {"primitive": "box", "extents": [3.0, 0.02, 3.0], "translate": [0.0, 6.0, 0.0]}],
+        cvcts={"cascade_count": 3, "cascade_size": 8.0, "cascade_resolution": 64,
+               "cone_aperture_deg": 12.0, "cone_lod": cone_lod, "voxel_format": voxel_format})
+
+
+def plate_shadow(out):
+    """(lit pixels under the plate's middle, their count, shadowed pixels well outside it)."""
+    pos, shadow = out["position"].astype(np.float64), out["shadow"]
+    ground = np.abs(pos[..., 1]) < 1e-3
+    x, z = np.abs(pos[..., 0]), np.abs(pos[..., 2])
+    inside = ground & (x < 1.0) & (z < 1.0)
+    outside = ground & ((x > 2.5) | (z > 2.5))
+    return int((shadow[inside] < 0.5).sum()), int(inside.sum()), int((shadow[outside] > 0.5).sum())
+
+
+@pytest.mark.parametrize("voxel_format", ["r8", "bricks"])
+def test_footprint_lod_keeps_a_far_thin_occluder(ctx, voxel_format):
+    out, _ = render(ctx, far_thin_plate("footprint", voxel_format))
+    lit, inside, dark_outside = plate_shadow(out)
+    assert inside > 500 and lit == 0 and dark_outside == 0
+
+
+def test_position_lod_strides_over_a_far_thin_occluder(ctx):
+    """The twin: reading the finest cascade containing each sample, the wide cone's steps miss
+    the plate's voxels under a third of its shadow or more."""
+    out, _ = render(ctx, far_thin_plate("position"))
+    lit, inside, _ = plate_shadow(out)
+    assert inside > 500 and lit > 0.3 * inside
+
+
 def test_cascade_index_is_i_only_outside_cascade_i_minus_1(ctx):
     sc = scene(camera={"position": [0.0, 3.0, 0.0], "target": [20.0, 0.0, 20.0],
                        "fov_y_deg": 90.0},

@@ -43,6 +43,9 @@ class ConeTraceSettings:
     light_bias_max_voxels: float = 64.0
     #: Samples closer than this many voxels (along the ray) read their voxel unfiltered.
     nearest_voxels: float = 0.0
+    #: "position" (the finest cascade containing the sample) or "footprint" (and none whose
+    #: voxel the step strides over).
+    cone_lod: str = "position"
     #: Voxels a cascade side, and their format ("r8": hardware trilinear; "r1": bits).
     resolution: int = 512
     voxel_format: str = "r8"
@@ -83,6 +86,7 @@ class ConeTracePass:
                      light_bias=settings.light_bias_voxels,
                      light_bias_max=settings.light_bias_max_voxels,
                      nearest_voxels=settings.nearest_voxels,
+                     cone_lod=int(settings.cone_lod == "footprint"),
                      cascade_resolution=settings.resolution,
                      occlusion_gain=settings.occlusion_gain, background=BACKGROUND,
                      skip_unlit=int(settings.skip_unlit),

@@ -87,6 +87,7 @@ uniform float light_bias;        // start along the ray, in voxels of height abo
 uniform float light_bias_max;    // ... but at most this many voxels along the ray
 uniform float nearest_voxels;    // samples closer than this (voxels, along the ray) are unfiltered
 uniform float occlusion_gain;
+uniform int cone_lod;            // 1: read no cascade whose voxel the step would stride over
 uniform int skip_unlit;          // 1: no cone where the surface faces away from the light
 
 // The lowest cascade whose box contains p (closed box), or -1.
@@ -180,12 +181,19 @@ ConeResult trace_shadow_cone(vec3 position, vec3 normal) {
             c = select_cascade(p);
         }
         if (c < 0 || dist > limit) break;
+        // [cvcts] cone_lod = "footprint": once the step (step_factor x the cone's diameter)
+        // would stride over a voxel of cascade c, read the next coarser one, which holds p too
+        // (the cascades are nested), as a mip level of the finer: a surface thinner than the
+        // step is not stepped over. The offsets stay those of the level the ray is on.
+        float width = 2.0 * cone_tan_half * dist;
+        if (cone_lod != 0)
+            while (c < cascade_count - 1 && step_factor * width > cascade_voxel[c]) ++c;
         if (r.first_cascade < 0) r.first_cascade = c;
         float a = sample_cascade(c, p, dist < nearest_voxels * cascade_voxel[c], brick, marked);
         r.occlusion += (1.0 - r.occlusion) * a * occlusion_gain;
         if (c < 3) r.samples[c] += 1.0;
         r.samples.w += 1.0;
-        float diameter = max(cascade_voxel[c], 2.0 * cone_tan_half * dist);
+        float diameter = max(cascade_voxel[c], width);
         dist += diameter * step_factor;
     }
     r.occlusion = clamp(r.occlusion, 0.0, 1.0);

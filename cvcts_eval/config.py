@@ -227,8 +227,9 @@ class CvctsConfig:
     #: Which cascade a cone sample reads: "position" (the finest whose box contains it, the
     #: thesis's) or "footprint" (and no finer than the first whose voxel the step, step_factor x
     #: the cone's diameter, does not stride over: the cascades as mip levels, so a far thin
-    #: occluder is not stepped over).
-    cone_lod: str = "position"
+    #: occluder is not stepped over; the default: at 3 x 2048^3 it keeps IoU 0.960 where
+    #: "position" falls to 0.893, reports/accuracy/).
+    cone_lod: str = "footprint"
     #: "raster", "msaa" (the thesis's choice), "conservative", "conservative_nv" or "compute".
     voxelization: str = "raster"
     #: Samples per pixel of the "msaa" variant.

@@ -6,14 +6,15 @@ trilinear reads, the occlusion accumulation). The voxel truth separates them. It
 Embree, the ray the cone tracer follows (the same start rule: the normal offset and the light
 offset, in voxels of the coarsest cascade reached so far, as ``shaders/include/cone_trace.glsl``)
 through the occupied voxels as solid boxes, each stretch of the ray against the cascade the cone
-would sample there (the finest whose box contains it), up to the same maximum distance. That is
-the best any tracer over these voxels and this start rule can do, so
+would sample there by position (the finest whose box contains it), up to the same maximum
+distance. That is the best any tracer over these voxels and this start rule can do, so
 
 * the *representation error* is the voxel truth against the mesh truth, and
 * the *tracing error* is CVCTS against the voxel truth.
 
 A user who sees the first dominate raises the resolution or changes the voxelization; the second,
-the tracer. The boxes are the faces between occupied and empty voxels, merged into strips along
+the tracer. (With ``cone_lod = "footprint"``, the default, the cone reads a coarser cascade than
+this where its step would stride over a voxel: that coarsening counts as the tracer's error.) The boxes are the faces between occupied and empty voxels, merged into strips along
 one axis (a ground plane's layer is a few hundred quads, not 2 x 512^2), in world coordinates in
 float64 and recentred on the render origin before Embree sees float32 (:class:`EmbreeScene`).
 """

@@ -26,11 +26,13 @@ DEFAULT_POINT = {k: getattr(DEFAULTS, k) for k in ("cascade_count", "cascade_siz
 SCALING = ("cascade_resolution", 3, "cascade_resolution³ (voxels per cascade)")
 #: ``[render] preset`` -> the defaults it gives this section ("optimized" = the dataclass's).
 #: "thesis": the thesis's algorithm (MSAA voxelization, a 3 degree cone, Villegas's gain 1, the
-#: ray origin 2 voxels along the normal, no light offset, every sample filtered) on its passes on the raster pipeline
+#: ray origin 2 voxels along the normal, no light offset, every sample filtered and read from the
+#: finest cascade containing it) on its passes on the raster pipeline
 #: (cone tracing in the light pass's fragment shader), no work skipped, and the compute clear
 #: (see config.PRESETS).
 THESIS_ALGORITHM = {"voxelization": "msaa", "cone_aperture_deg": 3.0, "occlusion_gain": 1.0,
-                    "start_bias_voxels": 2.0, "light_bias_voxels": 0.0, "nearest_voxels": 0.0}
+                    "start_bias_voxels": 2.0, "light_bias_voxels": 0.0, "nearest_voxels": 0.0,
+                    "cone_lod": "position"}
 PRESETS = {
     "optimized": {},
     "thesis": {**THESIS_ALGORITHM, "cone_trace_shader": "fragment", "clear": "compute",

@@ -660,6 +660,9 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
     else:
         lo, hi = BRICK_CAPACITY_RANGE
         capacity = r.integer("brick_capacity", minimum=lo, maximum=hi, power_of_two=True)
+        if fmt not in SPARSE_FORMATS:
+            raise r.fail("brick_capacity", f"applies to voxel_format 'bricks' only (this scene's "
+                                           f"is {fmt!r}); leave it 'auto'")
     snap = r.boolean("snap", True)
     shader = r.string("cone_trace_shader", "compute", choices=("compute", "fragment"))
     budget = r.number("memory_budget_mb", 4096.0, positive=True)

@@ -396,3 +396,11 @@ def test_sparse_bricks_refuse_what_they_cannot_hold(cvcts, message):
 
     with pytest.raises(ConfigError, match=message):
         scene(cvcts={"voxel_format": "bricks", **cvcts})
+
+
+def test_a_brick_capacity_needs_the_sparse_format():
+    from cvcts_eval.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="applies to voxel_format 'bricks' only"):
+        scene(cvcts={"voxel_format": "r1", "brick_capacity": 1024})
+    assert scene(cvcts={"brick_capacity": "auto"}).config.cvcts.brick_capacity is None

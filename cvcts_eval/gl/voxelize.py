@@ -4,8 +4,10 @@ rasterizer's variants) and ``shaders/voxelize_comp.glsl`` (``voxelization = "com
 Reads: the scene buffers and the frame's cascades (from :mod:`cvcts_eval.cascades`). Writes: one
 3D occupancy texture per cascade (GL_R8: 0 empty, 1 occupied), cleared every frame by a compute
 pass of image stores (or glClearTexImage, as the thesis did: ``[cvcts] clear``), then filled
-with image stores. The orthographic projection of
-the cascade box and the choice of the dominant axis happen in the geometry shader; the cascade's
+with image stores (``voxel_format = "r1"``: bits in R32UI texels, set by image atomics;
+``"bricks"``: no texture, a :class:`BrickTable` of sparse bricks in a storage buffer). The
+orthographic projection of the cascade box and the choice of the dominant axis happen in the
+geometry shader; the cascade's
 box minimum relative to the render origin is computed in float64 on the CPU. The compute variant
 reads the same vertex and index buffers, triangle-parallel, with the same exact per-column test
 as the "conservative" variant.
@@ -104,7 +106,7 @@ class VoxelizePass:
         self.bricks = self.clear_bricks = self.clear_dirty = None
         self.kernels = ()
         self.textures = []
-        self.table = self.clear_table = None
+        self.table = None
         self.r1 = settings.voxel_format == "r1"
         #: sparse bricks: no textures, one storage buffer of brick tables (``BrickTable``)
         self.sparse = settings.voxel_format == "bricks"

@@ -777,7 +777,7 @@ SHIPPED_POINTS = {"thesis-count": 3, "thesis-defaults": 1, "thesis-size": 5,
                   "thesis-resolution": 4, "thesis-vertices": 9, "thesis-texture-size": 4,
                   "cvcts-vs-csm": 41, "quick": 6, "accuracy": 8, "start-rule": 15,
                   "sun-elevation": 10, "perf": 39,
-                  "defaults-vs-thesis": 3, "compact": 6, "cone-lod": 5, "moonshot": 2}
+                  "defaults-vs-thesis": 3, "compact": 6, "cone-lod": 5, "moonshot": 3}
 
 
 def _memory_mb(cfg, method) -> float:

@@ -398,10 +398,10 @@ class VoxelizePass:
     def occupied(self, index: int) -> np.ndarray:
         """(N, 3) int64 indices ``[x, y, z]`` of cascade ``index``'s occupied voxels, sorted
         (a copy back; for "bricks" from its table alone, never the whole grid)."""
-        self.check()
         if self.sparse:
+            self.check()
             return self.table.occupied(index)
-        return np.argwhere(self.read(index))
+        return np.argwhere(self.read(index))   # (read checks)
 
     def release(self):
         park(self.ctx)   # never leave a framebuffer bound that is about to be deleted

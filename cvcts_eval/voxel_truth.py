@@ -14,7 +14,8 @@ distance. That is the best any tracer over these voxels and this start rule can 
 
 A user who sees the first dominate raises the resolution or changes the voxelization; the second,
 the tracer. (With ``cone_lod = "footprint"``, the default, the cone reads a coarser cascade than
-this where its step would stride over a voxel: that coarsening counts as the tracer's error.) The boxes are the faces between occupied and empty voxels, merged into strips along
+this where its step would stride over a voxel: that coarsening counts as the tracer's error.)
+The boxes are the faces between occupied and empty voxels, merged into strips along
 one axis (a ground plane's layer is a few hundred quads, not 2 x 512^2), in world coordinates in
 float64 and recentred on the render origin before Embree sees float32 (:class:`EmbreeScene`).
 """
@@ -66,6 +67,11 @@ class Occupancy:
         self.keys = keys
         self.indices = np.stack([keys // (r * r), (keys // r) % r, keys % r], axis=1)
 
+    @classmethod
+    def of(cls, occupancy, resolution: int | None = None) -> "Occupancy":
+        """``occupancy`` itself when it is one, else built from it (arguments as the class)."""
+        return occupancy if isinstance(occupancy, cls) else cls(occupancy, resolution)
+
     def __len__(self) -> int:
         return len(self.keys)
 
@@ -106,7 +112,7 @@ def occupancy_faces(occupancy, box_min, voxel_size) -> tuple[np.ndarray, np.ndar
     Works on the occupied voxels' indices, not the whole grid: each side's neighbour is a
     lookup in their sorted keys (3 x 512^3 of a scene like ours: a second or two a cascade).
     """
-    occ = occupancy if isinstance(occupancy, Occupancy) else Occupancy(occupancy)
+    occ = Occupancy.of(occupancy)
     box_min = np.asarray(box_min, dtype=np.float64).reshape(3)
     r = occ.resolution
     idx = occ.indices                                         # (N, 3) int64
@@ -159,8 +165,7 @@ class VoxelOccluder:
     def __init__(self, occupancy, box_min, voxel_size, origin):
         from .raytrace import EmbreeScene
 
-        self.occupancy = (occupancy if isinstance(occupancy, Occupancy)
-                          else Occupancy(occupancy))
+        self.occupancy = Occupancy.of(occupancy)
         self.box_min = np.asarray(box_min, dtype=np.float64).reshape(3)
         self.voxel_size = float(voxel_size)
         vertices, faces = occupancy_faces(self.occupancy, self.box_min, self.voxel_size)
@@ -345,8 +350,7 @@ def voxel_truth_shadows(scene, position, normal, to_light, cascades, occupancies
     hit = np.zeros(len(x), bool)
     for k, (cascade, occ) in enumerate(zip(cascades, occupancies)):
         mine = [(r, o, s) for r, c, o, s in pieces if c[0] == k]
-        if not isinstance(occ, Occupancy):
-            occ = Occupancy(occ, None if np.asarray(occ).dtype == bool else cascade.resolution)
+        occ = Occupancy.of(occ, cascade.resolution)
         if not mine or not len(occ):
             continue
         rays = np.concatenate([r for r, _, _ in mine])

@@ -111,6 +111,8 @@ def bytes_per_voxel(voxel_format: str, resolution: int, brick_capacity: int | No
 CLEAR_MODES = ("compute", "written", "bricks", "glclear")
 #: ``[cvcts] cone_lod``: the cascade a cone sample reads (see CvctsConfig).
 CONE_LODS = ("position", "footprint")
+#: ``[cvcts] tracer``: how a shadow ray reads the voxels (see CvctsConfig).
+TRACERS = ("cone", "dda")
 #: ``[timing] motion``: whether the scene's geometry counts as moved every frame.
 MOTIONS = ("dynamic", "static")
 #: ``[render] preset``: where the defaults of each method's speed settings come from.
@@ -230,6 +232,11 @@ class CvctsConfig:
     #: occluder is not stepped over; the default: at 3 x 2048^3 it keeps IoU 0.960 where
     #: "position" falls to 0.893, reports/accuracy/).
     cone_lod: str = "footprint"
+    #: "cone" (the cone's march above: soft shadows) or "dda" (hard shadows by exact traversal
+    #: of the voxels: the same ray and start rule, every cell crossed read unfiltered from the
+    #: finest cascade containing it, as the voxel truth; the cone's aperture, step, gain,
+    #: nearest_voxels and cone_lod do not apply).
+    tracer: str = "cone"
     #: "raster", "msaa" (the thesis's choice), "conservative", "conservative_nv" or "compute".
     voxelization: str = "raster"
     #: Samples per pixel of the "msaa" variant.
@@ -639,6 +646,7 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
     nearest = r.number("nearest_voxels", d.nearest_voxels, minimum=0.0, maximum=4096.0)
     gain = r.number("occlusion_gain", d.occlusion_gain, exclusive_minimum=0.0, maximum=128.0)
     cone_lod = r.string("cone_lod", d.cone_lod, choices=CONE_LODS)
+    tracer = r.string("tracer", d.tracer, choices=TRACERS)
     variant = r.string("voxelization", d.voxelization, choices=VOXELIZATION_VARIANTS)
     samples = r.integer("msaa_samples", 4, minimum=2, maximum=32, power_of_two=True)
     fmt = r.string("voxel_format", "r8", choices=tuple(VOXEL_FORMATS) + SPARSE_FORMATS)
@@ -692,7 +700,7 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
         cascade_count=count, cascade_size=size, cascade_resolution=resolution,
         cone_aperture_deg=aperture, max_distance=max_distance, step_factor=step,
         start_bias_voxels=bias, light_bias_voxels=light_bias,
-        light_bias_max_voxels=light_bias_max, nearest_voxels=nearest, occlusion_gain=gain, cone_lod=cone_lod, voxelization=variant, msaa_samples=samples,
+        light_bias_max_voxels=light_bias_max, nearest_voxels=nearest, occlusion_gain=gain, cone_lod=cone_lod, tracer=tracer, voxelization=variant, msaa_samples=samples,
         voxel_format=fmt, brick_capacity=capacity, snap=snap, cone_trace_shader=shader, memory_budget_mb=budget,
         clear=clear, cull_objects=cull_objects, skip_unlit=skip_unlit,
         reuse=reuse, empty_skip=empty_skip)

@@ -19,7 +19,8 @@ Column names (units in the names):
 - method: ``method``, ``method_label``, ``preset`` (``optimized`` or ``thesis``: the path whose
   defaults it ran with, see :data:`cvcts_eval.config.PRESETS`), and every resolved setting as ``<section>.<key>``
   (``cvcts.cascade_resolution``, ``render.width``, ``timing.frames``, ...); lists become JSON text;
-- memory: ``memory_theoretical_mb``, ``memory_allocated_mb`` (texels allocated, as GL was asked),
+- memory: ``memory_theoretical_mb``, ``memory_allocated_mb`` (the storage allocated as GL was
+  asked: texels, and the brick tables' buffer of ``voxel_format = "bricks"``),
   ``memory_driver_mb`` (what the driver reports, NVIDIA only);
 - time: ``frames_timed``, ``rejected_timer_results``, and for every figure F of the method
   (``total_draw_gpu_ms``, ``shadow_method_gpu_ms`` = the method's own passes without the shared
@@ -220,11 +221,20 @@ def scene_sha256(scene) -> str:
     return h.hexdigest()
 
 
+#: Settings added after records were first written, each with the value that does what records
+#: without it measured: at that value a setting is left out of :func:`point_key`, so a sweep
+#: resumed after the setting was added keeps its records instead of measuring them again.
+ADDED_SETTINGS: dict[str, Any] = {"cvcts.tracer": "cone"}
+
+
 def point_key(scene_hash: str, method: str, settings: Mapping[str, Any], *,
               extra: Mapping[str, Any] | None = None) -> str:
     """The identity of a measured point: scene content, method and every resolved setting (the
-    timing protocol included); a sweep skips a point whose key is already in its records."""
-    payload = {"scene": scene_hash, "method": method, "settings": dict(settings),
+    timing protocol included; :data:`ADDED_SETTINGS` at their earlier behaviour left out); a
+    sweep skips a point whose key is already in its records."""
+    settings = {k: v for k, v in settings.items()
+                if not (k in ADDED_SETTINGS and v == ADDED_SETTINGS[k])}
+    payload = {"scene": scene_hash, "method": method, "settings": settings,
                "extra": dict(extra or {})}
     return hashlib.sha256(_canonical_json(payload).encode()).hexdigest()[:20]
 

@@ -149,6 +149,15 @@ def _mb(value):
     return None if value is None else value / 2**20
 
 
+def allocated_bytes(memory: dict) -> int | None:
+    """What a method's storage took as GL was asked (``memory_allocated_mb``): its textures'
+    texels and, for ``voxel_format = "bricks"``, the brick tables' buffer; None if unknown."""
+    texels = memory.get("allocated_texel_bytes")
+    if texels is None:
+        return None
+    return texels + (memory.get("brick_table_bytes") or 0)
+
+
 def run_record(scene, run: MethodRun | None, info: dict | None, *, method: str, command: str,
                metrics: dict | None = None, reference: dict | None = None, status: str = "ok",
                error: str = "", extras: dict | None = None, record_id: str | None = None,
@@ -182,7 +191,7 @@ def run_record(scene, run: MethodRun | None, info: dict | None, *, method: str, 
         method=method, method_label=method_label(method), preset=cfg.render.preset,
         settings=settings,
         memory_theoretical_mb=_mb(method_module(method).theoretical_memory_bytes(cfg)),
-        memory_allocated_mb=_mb(memory.get("allocated_texel_bytes")),
+        memory_allocated_mb=_mb(allocated_bytes(memory)),
         memory_driver_mb=_mb(memory.get("driver_reported_bytes")),
         frames_timed=frames_timed, rejected_timer_results=rejected, timings=timings,
         metrics=columns, extras={**(run.extras if run else {}), **(extras or {})}, error=error)

@@ -89,10 +89,13 @@ def test_footprint_check_fails_for_a_tilted_light():
     assert inside > 200 and (dark, lit) == (0, 0)
 
 
-@pytest.mark.parametrize("voxel_format", ["r8", "r1", "bricks"])
-def test_compute_and_fragment_versions_agree(ctx, voxel_format):
-    a, _ = render(ctx, floating_box(cone_trace_shader="compute", voxel_format=voxel_format))
-    b, _ = render(ctx, floating_box(cone_trace_shader="fragment", voxel_format=voxel_format))
+@pytest.mark.parametrize("voxel_format,tracer", [("r8", "cone"), ("r1", "cone"),
+                                                 ("bricks", "cone"), ("bricks", "dda")])
+def test_compute_and_fragment_versions_agree(ctx, voxel_format, tracer):
+    a, _ = render(ctx, floating_box(cone_trace_shader="compute", voxel_format=voxel_format,
+                                    tracer=tracer))
+    b, _ = render(ctx, floating_box(cone_trace_shader="fragment", voxel_format=voxel_format,
+                                    tracer=tracer))
     geometry = ~np.isnan(a["shadow"])
     np.testing.assert_array_equal(geometry, ~np.isnan(b["shadow"]))
     np.testing.assert_allclose(a["shadow"][geometry], b["shadow"][geometry], atol=1e-5)
@@ -215,10 +218,12 @@ def test_the_light_offset_alone_and_the_thesis_rule_leave_it_lit(ctx, elevation)
         assert np.count_nonzero(shadow[traced] > 0.5) == 0
 
 
-@pytest.mark.parametrize("voxel_format", ["r1", "bricks"])
-def test_the_compact_formats_leave_an_unoccluded_plane_lit(ctx, voxel_format):
-    """The acne case at 5 degrees for the formats whose filter is the tracer's own."""
-    out, _ = render(ctx, lone_plane(5.0, voxel_format=voxel_format))
+@pytest.mark.parametrize("voxel_format,tracer", [("r1", "cone"), ("bricks", "cone"),
+                                                 ("r8", "dda"), ("bricks", "dda")])
+def test_the_compact_formats_leave_an_unoccluded_plane_lit(ctx, voxel_format, tracer):
+    """The acne case at 5 degrees for the formats whose filter is the tracer's own, and for the
+    exact traversal (every cell unfiltered)."""
+    out, _ = render(ctx, lone_plane(5.0, voxel_format=voxel_format, tracer=tracer))
     shadow, traced = out["shadow"], out["cascade_index"] >= 0
     assert traced.sum() > 5000
     assert np.count_nonzero(shadow[traced] > 0.5) == 0

@@ -85,6 +85,20 @@ def test_point_key_changes_with_any_setting_and_nothing_else():
     assert k != point_key("abc", "csm", base)
 
 
+def test_a_setting_added_later_keeps_the_earlier_points_keys():
+    """A record written before ``cvcts.tracer`` existed measured the cone: the same point with
+    tracer "cone" keeps its key (a resumed sweep does not measure it again); "dda" is another
+    point. The twin: any other new key changes it."""
+    from cvcts_eval.records import ADDED_SETTINGS
+
+    base = {"cvcts.cascade_resolution": 64, "render.width": 32}
+    k = point_key("abc", "cvcts", base)
+    assert ADDED_SETTINGS["cvcts.tracer"] == "cone"
+    assert k == point_key("abc", "cvcts", {**base, "cvcts.tracer": "cone"})
+    assert k != point_key("abc", "cvcts", {**base, "cvcts.tracer": "dda"})
+    assert k != point_key("abc", "cvcts", {**base, "cvcts.some_new_key": "cone"})
+
+
 def _record(**kw):
     fields = dict(record_id="x", status="ok", command="test", provenance=provenance(None),
                   scene="s", scene_file="s.toml", scene_sha256="h", width_px=2, height_px=2,

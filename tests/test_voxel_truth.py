@@ -160,12 +160,13 @@ def test_pieces_are_where_the_march_samples_and_in_the_cascade_it_reads(seed, bi
                        for kk, p in samples)
 
 
-def _box_over_plane(resolution, **cvcts):
+def _box_over_plane(resolution, light=None, **cvcts):
     from _scenes import scene
 
     tilt = math.radians(35.0)
+    light = light or {"type": "directional", "direction": [math.sin(tilt), math.cos(tilt), 0.3]}
     return scene(camera={"position": [0.0, 9.0, 6.0], "target": [0.0, 0.0, 0.0], "fov_y_deg": 45.0},
-                 light={"type": "directional", "direction": [math.sin(tilt), math.cos(tilt), 0.3]},
+                 light=light,
                  render={"width": 128, "height": 128},
                  objects=[{"primitive": "plane", "size": [30.0, 30.0]},
                           {"primitive": "box", "extents": [2.0, 1.0, 1.5],
@@ -210,6 +211,26 @@ def test_voxel_truth_follows_the_start_rule(ctx):
                                               "light_bias_voxels": 2.0,
                                               "light_bias_max_voxels": 64.0}))
     assert lifted["representation_false_shadow"] < 0.03    # 0.016
+
+
+@pytest.mark.parametrize("voxel_format", ["r8", "r1", "bricks"])
+@pytest.mark.parametrize("light", ["sun", "point"])
+def test_the_dda_tracer_is_the_voxel_truth(ctx, voxel_format, light):
+    """``tracer = "dda"`` traverses the voxels exactly, on the GPU: its shadow is the voxel
+    truth's (Embree through the same voxels) but for float32 rounding at cell faces (measured
+    here: no pixel differs), for every format, through both cascades, and under a point light."""
+    extra = {} if light == "sun" else {"light": {"type": "point", "position": [2.0, 7.0, 1.0]}}
+    sc = _box_over_plane(64, tracer="dda", voxel_format=voxel_format, **extra)
+    m, truth = _split(sc)
+    assert truth.sum() > 300
+    assert m["tracing_mismatch"] <= 5e-4 and m["tracing_iou"] >= 0.995
+
+
+def test_the_cone_is_not_the_voxel_truth(ctx):
+    """The twin: the cone's march over the same voxels (its filter, steps and soft
+    accumulation) misses the voxel truth by more (measured: tracing mismatch 0.6%)."""
+    m, _ = _split(_box_over_plane(64, tracer="cone"))
+    assert m["tracing_mismatch"] > 2e-3 and m["tracing_iou"] < 0.95
 
 
 def test_sparse_indices_give_the_dense_grids_boxes():

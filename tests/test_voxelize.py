@@ -335,6 +335,9 @@ def test_sparse_bricks_hold_exactly_the_byte_voxels(ctx, variant):
     assert m["total_bytes_theoretical"] == 2 * capacity * 68
     assert m["brick_table_bytes"] == m["total_bytes_theoretical"] + 2 * 4
     assert m["allocated_texel_bytes"] == 0 and m["brick_bytes"] == 0
+    # and a record's memory_allocated_mb counts the table (no texels to count)
+    from cvcts_eval.render import allocated_bytes
+    assert allocated_bytes(m) == m["brick_table_bytes"]
 
 
 def test_sparse_bricks_store_only_occupied_bricks(ctx):

@@ -49,6 +49,8 @@ class ConeTraceSettings:
     #: Voxels a cascade side, and their format ("r8": hardware trilinear; "r1": bits).
     resolution: int = 512
     voxel_format: str = "r8"
+    #: "cone" (the cone's march) or "dda" (hard shadows by exact traversal of the voxels).
+    tracer: str = "cone"
 
 
 class ConeTracePass:
@@ -70,6 +72,8 @@ class ConeTracePass:
             tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         defines = {"r1": {"VOXEL_R1": 1}, "bricks": {"VOXEL_BRICKS": 1}}.get(
             settings.voxel_format, {})
+        if settings.tracer == "dda":
+            defines = {**defines, "TRACER_DDA": 1}
         if settings.shader == "compute":
             self.program = load_compute(ctx, "cone_trace_comp.glsl", defines)
             self.fbo = None

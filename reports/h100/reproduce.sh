@@ -73,7 +73,8 @@ case $part in
                 "--method cvcts --set cvcts.voxelization=msaa --set cvcts.cone_trace_shader=fragment" \
                 "--method csm --set render.gbuffer=compute --set csm.depth_pass=compute" \
                 "--method cvcts --set cvcts.voxel_format=r1 --set cvcts.cascade_resolution=1024" \
-                "--method cvcts --set cvcts.voxel_format=bricks --set cvcts.cascade_resolution=2048 --set cvcts.brick_capacity=131072 --set cvcts.voxelization=compute"; do
+                "--method cvcts --set cvcts.voxel_format=bricks --set cvcts.cascade_resolution=2048 --set cvcts.brick_capacity=131072 --set cvcts.voxelization=compute" \
+                "--method cvcts --set cvcts.voxel_format=bricks --set cvcts.cascade_resolution=2048 --set cvcts.brick_capacity=131072 --set cvcts.tracer=dda"; do
       # shellcheck disable=SC2086
       python3 -m cvcts_eval render scenes/dragon_plane.toml --out "$out/smoke" --quiet \
         --set render.width=160 --set render.height=160 --set timing.frames=3 $args \

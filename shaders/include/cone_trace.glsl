@@ -201,6 +201,97 @@ ConeResult trace_shadow_cone(vec3 position, vec3 normal) {
     return r;
 }
 
+#ifdef TRACER_DDA
+// [cvcts] tracer = "dda": hard shadows by exact traversal of the voxels (after Amanatides and
+// Woo's DDA, and the voxel-shadow literature's exact queries): the same ray and start rule as the
+// cone, each cell read unfiltered from the finest cascade containing it (the cone's "position"
+// rule), occlusion 1 at the first occupied voxel, else 0. An empty 8^3 brick (no slot in the
+// brick table, or 0 in the coarse level of a dense format) is crossed as one cell. This is what
+// the voxel truth traces with Embree (cvcts_eval/voxel_truth.py), so the tracing error is the
+// float32 rounding at cell faces only. samples counts the cells visited.
+#define DDA_MAX_CELLS 65536
+#define DDA_NUDGE 0.01           // a cell is identified this many voxels past its entry
+
+// Whether voxel v of cascade i lies in a brick that holds no voxel (false: unknown).
+bool dda_brick_empty(int i, ivec3 v) {
+#if defined(VOXEL_BRICKS)
+    ivec3 b = v >> 3;
+    if (i != g_brick_cascade || b != g_brick) {
+        g_brick_cascade = i;
+        g_brick = b;
+        g_brick_slot = brick_find(i, b);
+    }
+    return g_brick_slot < 0;
+#else
+    return brick_side > 0 && brick_data[brick_index(v / BRICK, i)] == 0u;
+#endif
+}
+
+// Where the ray origin + dir * t first enters box i after t (its slab entry), or a huge value.
+float dda_box_entry(int i, vec3 origin, vec3 dir, float t) {
+    vec3 lo = cascade_min[i], hi = cascade_min[i] + vec3(cascade_size[i]);
+    float near = -1e30, far = 1e30;
+    for (int a = 0; a < 3; ++a) {
+        if (dir[a] == 0.0) {
+            if (origin[a] < lo[a] || origin[a] > hi[a]) return 1e30;
+            continue;
+        }
+        float t0 = (lo[a] - origin[a]) / dir[a], t1 = (hi[a] - origin[a]) / dir[a];
+        near = max(near, min(t0, t1));
+        far = min(far, max(t0, t1));
+    }
+    return (near <= far && near > t) ? near : 1e30;
+}
+
+ConeResult trace_shadow_voxels(vec3 position, vec3 normal) {
+    ConeResult r = ConeResult(0.0, vec4(0.0), 0.0, -1);
+    int level = select_cascade(position);
+    if (level < 0) return r;
+    vec3 to_light = light_is_point != 0 ? light_vector - position : light_vector;
+    float limit = light_is_point != 0 ? min(max_distance, length(to_light)) : max_distance;
+    vec3 dir = normalize(to_light);
+    float rise = max(max(dot(normal, dir), light_bias / light_bias_max), 1e-6);
+    int R = cascade_resolution;
+    float t = 0.0;
+    for (int n = 0; n < DDA_MAX_CELLS; ++n) {
+        // the line of the coarsest cascade reached, as the cone's
+        t = max(t, light_bias * cascade_voxel[level] / rise);
+        vec3 origin = position + normal * (start_bias * cascade_voxel[level]);
+        vec3 p = origin + dir * (t + DDA_NUDGE * cascade_voxel[level]);
+        int c = select_cascade(p);
+        if (c > level) {
+            level = c;
+            continue;
+        }
+        if (c < 0 || t > limit) break;
+        if (r.first_cascade < 0) r.first_cascade = c;
+        float voxel = cascade_voxel[c];
+        ivec3 v = clamp(ivec3(floor((p - cascade_min[c]) / voxel)), ivec3(0), ivec3(R - 1));
+        if (c < 3) r.samples[c] += 1.0;
+        r.samples.w += 1.0;
+        int cell = 1;
+        if (dda_brick_empty(c, v)) {
+            cell = BRICK;
+            v = (v / BRICK) * BRICK;
+        } else if (voxel_value(c, v) > 0.5) {
+            r.occlusion = 1.0;
+            break;
+        }
+        // leave the cell by its nearest far face, or enter a finer cascade's box first
+        vec3 lo = cascade_min[c] + vec3(v) * voxel;
+        float exit_t = 1e30;
+        for (int a = 0; a < 3; ++a) {
+            if (dir[a] > 0.0) exit_t = min(exit_t, (lo[a] + float(cell) * voxel - origin[a]) / dir[a]);
+            else if (dir[a] < 0.0) exit_t = min(exit_t, (lo[a] - origin[a]) / dir[a]);
+        }
+        for (int k = 0; k < c; ++k) exit_t = min(exit_t, dda_box_entry(k, origin, dir, t));
+        t = max(exit_t, t + DDA_NUDGE * voxel);
+    }
+    r.distance = min(t, limit);
+    return r;
+}
+#endif
+
 // Unit vector from a surface point toward this pass's light.
 vec3 light_direction_at(vec3 position) {
     return light_is_point != 0 ? normalize(light_vector - position) : light_vector;
@@ -213,7 +304,11 @@ vec3 light_direction_at(vec3 position) {
 ConeResult shadow_at(vec3 position, vec3 normal) {
     if (skip_unlit != 0 && dot(normal, light_direction_at(position)) <= 0.0)
         return ConeResult(1.0, vec4(0.0), 0.0, -1);
+#ifdef TRACER_DDA
+    return trace_shadow_voxels(position, normal);
+#else
     return trace_shadow_cone(position, normal);
+#endif
 }
 
 // The shaded colour of a surface point with this pass's light.

@@ -137,8 +137,13 @@ def _cmd_scene_check(args) -> int:
         centre = ", ".join(f"{v:.6g}" for v in c["center"])
         print(f"  {c['label']:<10} {c['size']:6g} {c['resolution']:5d}  {c['voxel_size']:<11.6g} "
               f"[{centre}]{'':4} {c['memory_bytes'] / (1 << 20):g} MB")
-    print(f"memory     {summary['memory_bytes_total'] / (1 << 20):g} MB in total (theoretical, "
-          "as the thesis counts)")
+    cv = summary["cvcts"]
+    if cv["voxel_format"] == "bricks":
+        store = f"sparse bricks, {summary['brick_capacity']:,} slots of 68 bytes a cascade"
+    else:
+        store = f"{cv['voxel_format']}, resolution^3 voxels a cascade, as the thesis counts"
+    print(f"memory     {summary['memory_bytes_total'] / (1 << 20):g} MB in total (theoretical: "
+          f"{store})")
     return 0
 
 

@@ -191,18 +191,21 @@ class ObjectConfig:
 
 @dataclass(frozen=True)
 class CvctsConfig:
-    """CVCTS settings. The cascades' defaults are the thesis's main setting (Table 4.2: 3 of side
-    32 at 512^3); the tracer's (voxelization, aperture, gain, start rule) are the most accurate
-    point measured at that memory (``reports/accuracy/``); ``[render] preset = "thesis"`` gives
-    the thesis's own (methods/cvcts.py ``PRESETS``)."""
+    """CVCTS settings. The cascades' count and size are the thesis's main setting (Table 4.2: 3 of
+    side 32); their storage (sparse bricks at 2048^3, 51 MB), the cone and the tracer's
+    settings are the most accurate point measured within the thesis's memory (384 MB) and
+    under CSM's default (64 MB): IoU 0.969 on the default scene against CSM's 0.968
+    (``reports/accuracy/``). ``[render] preset = "thesis"`` gives the thesis's own, 3 x 512^3
+    R8 (methods/cvcts.py ``PRESETS``)."""
 
     cascade_count: int = 3
     #: Side of Cascade_1 in world units; Cascade_i has side cascade_size * 2^(i-1).
     cascade_size: float = 32.0
     #: Voxels per side, the same for every cascade.
-    cascade_resolution: int = 512
-    #: Full apex angle of the shadow cone. The step and the penumbra grow with it.
-    cone_aperture_deg: float = 1.0
+    cascade_resolution: int = 2048
+    #: Full apex angle of the shadow cone. The step and the penumbra grow with it (0.5 degrees:
+    #: the tracer's IoU against the voxel truth 0.986 at 2048^3, 0.976 at 1 degree).
+    cone_aperture_deg: float = 0.5
     #: Longest shadow ray in world units; None ("auto") = the side of the largest cascade.
     max_distance: float | None = None
     #: Step = step_factor * max(cone diameter, voxel size of the sampled cascade).
@@ -242,8 +245,8 @@ class CvctsConfig:
     #: Samples per pixel of the "msaa" variant.
     msaa_samples: int = 4
     #: How the cascades store their voxels: "r8" (a 3D texture of bytes, the thesis's), "r1"
-    #: (bits) or "bricks" (sparse bricks of bits; see ``SPARSE_FORMATS``).
-    voxel_format: str = "r8"
+    #: (bits) or "bricks" (sparse bricks of bits, the default; see ``SPARSE_FORMATS``).
+    voxel_format: str = "bricks"
     #: Slots of the brick table of each cascade with ``voxel_format = "bricks"`` (a power of two),
     #: or None for :func:`auto_brick_capacity`. A frame that needs more stops with an error.
     brick_capacity: int | None = None
@@ -627,10 +630,11 @@ def _object(r: _Reader, folder: Path) -> ObjectConfig:
 
 
 def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
-    count = r.integer("cascade_count", 3, minimum=1, maximum=MAX_CASCADE_COUNT)
-    size = r.number("cascade_size", 32.0, positive=True)
-    resolution = r.integer("cascade_resolution", 512, minimum=4, maximum=65536, power_of_two=True)
     d = CvctsConfig()   # the defaults (a preset's replace them through the reader)
+    count = r.integer("cascade_count", d.cascade_count, minimum=1, maximum=MAX_CASCADE_COUNT)
+    size = r.number("cascade_size", d.cascade_size, positive=True)
+    resolution = r.integer("cascade_resolution", d.cascade_resolution, minimum=4, maximum=65536,
+                           power_of_two=True)
     aperture = r.number("cone_aperture_deg", d.cone_aperture_deg, exclusive_minimum=0.0,
                         maximum=90.0)
     max_distance = r.raw("max_distance", "auto")
@@ -649,7 +653,7 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
     tracer = r.string("tracer", d.tracer, choices=TRACERS)
     variant = r.string("voxelization", d.voxelization, choices=VOXELIZATION_VARIANTS)
     samples = r.integer("msaa_samples", 4, minimum=2, maximum=32, power_of_two=True)
-    fmt = r.string("voxel_format", "r8", choices=tuple(VOXEL_FORMATS) + SPARSE_FORMATS)
+    fmt = r.string("voxel_format", d.voxel_format, choices=tuple(VOXEL_FORMATS) + SPARSE_FORMATS)
     reason = None
     if resolution < VOXEL_FORMAT_MIN_RESOLUTION[fmt]:
         unit = "a brick is 8 voxels a side" if fmt == "bricks" else "a texel holds 32 voxels along x"

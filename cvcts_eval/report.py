@@ -550,7 +550,11 @@ def default_point(rows: Sequence[Mapping], method: str) -> tuple[Mapping | None,
     if by_name:
         return by_name[0], f"point {by_name[0]['point_name']!r}"
     defaults = _method_defaults(method)
-    equal = [r for r in mine if defaults and all(_same(r.get(k), v) for k, v in defaults.items())]
+    from .records import ADDED_SETTINGS
+
+    # a record from before a setting was added ran at the setting's earlier behaviour
+    equal = [r for r in mine if defaults
+             and all(_same(r.get(k, ADDED_SETTINGS.get(k)), v) for k, v in defaults.items())]
     if equal:
         best = min(equal, key=lambda r: len(_point_overrides(r)))
         return best, ", ".join(f"{k.split('.', 1)[1]}={v}" for k, v in defaults.items())

@@ -33,6 +33,8 @@ def scene_summary(scene: Scene) -> dict:
         "render": as_dict(cfg.render),
         "cvcts": as_dict(cfg.cvcts),
         "cascades": [c.summary() for c in cascades],
+        # slots of each cascade's brick table (voxel_format "bricks", "auto" resolved), or None
+        "brick_capacity": cfg.cvcts.resolved_brick_capacity,
         "memory_bytes_total": total_memory_bytes(len(cascades), cfg.cvcts.cascade_resolution,
                                                  cfg.cvcts.bytes_per_voxel),
     }

@@ -112,10 +112,12 @@ def test_default_scene_cascades(default_json):
         assert len(c["center"]) == 3
     assert [c["index"] for c in cascades] == [0, 1, 2]
     assert [c["size"] for c in cascades] == [32.0, 64.0, 128.0]
-    assert [c["resolution"] for c in cascades] == [512] * 3
-    assert [c["voxel_size"] for c in cascades] == [0.0625, 0.125, 0.25]
-    assert [c["memory_bytes"] for c in cascades] == [134_217_728] * 3 == [128 * MIB] * 3
-    assert default_json["memory_bytes_total"] == 384 * MIB
+    assert [c["resolution"] for c in cascades] == [2048] * 3
+    assert [c["voxel_size"] for c in cascades] == [0.015625, 0.03125, 0.0625]
+    # sparse bricks: 4 x (2048 / 8)^2 = 2^18 slots of 68 bytes a cascade ("auto")
+    assert default_json["brick_capacity"] == 2**18
+    assert [c["memory_bytes"] for c in cascades] == [2**18 * 68] * 3 == [17 * MIB] * 3
+    assert default_json["memory_bytes_total"] == 51 * MIB
     camera = default_json["camera"]["position"]
     for c in cascades:  # centred on the camera, snapped to within half a voxel
         assert all(abs(a - b) <= c["voxel_size"] / 2 for a, b in zip(c["center"], camera))
@@ -126,23 +128,25 @@ def test_default_scene_text():
     assert (status, err) == (0, "")
     assert "dragon_plane" in out
     assert "77,330 triangles" in out
-    assert "384 MB in total" in out
-    assert out.count("128 MB") == 3
+    assert "51 MB in total (theoretical: sparse bricks, 262,144 slots of 68 bytes" in out
+    assert out.count("17 MB") == 3
 
 
 def test_resolution_256_is_48_mb():
     """Thesis Table 4.4: three cascades of 256^3 r8 take 48 MB."""
-    args = ["scene", "check", str(SCENE), "--set", "cvcts.cascade_resolution=256"]
+    args = ["scene", "check", str(SCENE), "--set", "cvcts.cascade_resolution=256",
+            "--set", "cvcts.voxel_format=r8"]
     status, out, err = _run_main([*args, "--json"])
     assert (status, err) == (0, "")
     s = json.loads(out)
     assert s["memory_bytes_total"] == 48 * MIB
     assert [c["memory_bytes"] for c in s["cascades"]] == [16 * MIB] * 3
     assert [c["voxel_size"] for c in s["cascades"]] == [0.125, 0.25, 0.5]
-    assert s["overrides"] == ["cvcts.cascade_resolution=256"]
+    assert s["overrides"] == ["cvcts.cascade_resolution=256", "cvcts.voxel_format=r8"]
+    assert s["brick_capacity"] is None
     status, out, err = _run_main(args)
     assert (status, err) == (0, "")
-    assert "48 MB in total" in out
+    assert "48 MB in total (theoretical: r8, resolution^3 voxels a cascade" in out
 
 
 def test_bad_set_on_default_scene():
@@ -172,12 +176,13 @@ def test_console_script_scene_check():
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == ""
     s = json.loads(proc.stdout)
-    assert s["triangles"] == 77_330 and s["memory_bytes_total"] == 384 * MIB
+    assert s["triangles"] == 77_330 and s["memory_bytes_total"] == 51 * MIB
 
 
 def test_console_script_bad_file(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text(SCENE.read_text().replace("cascade_resolution = 512", "cascade_resolution = 300")
+    bad.write_text(SCENE.read_text().replace("cascade_size = 32.0",
+                                             "cascade_size = 32.0\ncascade_resolution = 300")
                    .replace('"meshes/', f'"{ROOT / "scenes" / "meshes"}/'))
     proc = subprocess.run([str(SCRIPT), "scene", "check", str(bad)], capture_output=True,
                           text=True, cwd=tmp_path, timeout=120, env=_script_env())

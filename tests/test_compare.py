@@ -64,8 +64,12 @@ def test_compare_writes_every_output(ctx, tmp_path):
         assert "deferred_rendering_ms_median" in r and "shadow_method_gpu_ms_p95" in r
     assert rows[0]["cvcts.cascade_resolution"] == 64 and "csm.resolution" not in rows[0]
     assert rows[1]["csm.resolution"] == 512 and "cvcts.cascade_resolution" not in rows[1]
-    assert rows[0]["memory_theoretical_mb"] == pytest.approx(3 * 64**3 / 2**20)
+    # the default format, sparse bricks: 1,024 slots of 68 bytes a cascade at 64^3; allocated,
+    # the table's buffer (with an overflow counter a cascade)
+    assert rows[0]["memory_theoretical_mb"] == pytest.approx(3 * 1024 * 68 / 2**20)
+    assert rows[0]["memory_allocated_mb"] == pytest.approx((3 * 1024 * 68 + 12) / 2**20)
     assert rows[1]["memory_theoretical_mb"] == pytest.approx(4 * 4 * 512**2 / 2**20)
+    assert rows[1]["memory_allocated_mb"] == rows[1]["memory_theoretical_mb"]
 
 
 def test_point_lights_score_cvcts_and_say_csm_does_not_apply(ctx):

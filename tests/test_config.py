@@ -303,8 +303,8 @@ FILE_CASES = [
     ("max-distance-bad-string", [("cvcts.max_distance", "far")], "cvcts.max_distance",
      "expected a number, got the string 'far'"),
     ("memory-over-budget-in-file",
-     [("cvcts.cascade_resolution", DELETE), ("cvcts.memory_budget_mb", 100.0)],
-     "cvcts.cascade_resolution", "3 cascades of 512^3 r8 need 384 MB, over cvcts.memory_budget_mb = 100"),
+     [("cvcts.cascade_resolution", DELETE), ("cvcts.memory_budget_mb", 50.0)],
+     "cvcts.cascade_resolution", "3 cascades of 2048^3 bricks need 51 MB, over cvcts.memory_budget_mb = 50"),
     # camera
     ("far-equals-near", [("camera.near", 1.0), ("camera.far", 1.0)], "camera.far",
      "must be greater than near (1), got 1"),
@@ -480,11 +480,12 @@ SET_CASES = [
     ("new-section-bad", ["--set", "timing.frames=0"], "timing.frames", "must be >= 1, got 0"),
     ("non-ascii-digit-index", ["--set", "objects.\u00b2.color=[1,0,0]"], "objects.\u00b2",
      "is not a table"),
-    ("memory-over-budget", ["--set", "cvcts.memory_budget_mb=100",
+    ("memory-over-budget", ["--set", "cvcts.memory_budget_mb=100", "--set", "cvcts.voxel_format=r8",
                             "--set", "cvcts.cascade_resolution=512"],
      "cvcts.cascade_resolution", "need 384 MB, over cvcts.memory_budget_mb = 100"),
-    ("memory-budget-only-overridden", ["--set", "cvcts.memory_budget_mb=0.5"],
-     "cvcts.cascade_resolution", "3 cascades of 64^3 r8 need 0.75 MB, over cvcts.memory_budget_mb = 0.5"),
+    ("memory-budget-only-overridden", ["--set", "cvcts.memory_budget_mb=0.1"],
+     "cvcts.cascade_resolution",
+     "3 cascades of 64^3 bricks need 0.199219 MB, over cvcts.memory_budget_mb = 0.1"),
 ]
 
 
@@ -497,10 +498,15 @@ def test_bad_set(tmp_path, capsys, args, key, fragment):
     assert out == ""
 
 
-def test_memory_budget_at_thesis_default_resolution(tmp_path, capsys):
-    """512^3 is the default: a file that never names the resolution, with a 100 MB budget set."""
+def test_memory_budget_at_the_default_resolution(tmp_path, capsys):
+    """2048^3 sparse bricks are the default: a file that never names the resolution, with a
+    50 MB budget set; under the thesis preset, its 3 x 512^3 R8."""
     path = write_scene(tmp_path, with_changes(("cvcts.cascade_resolution", DELETE)))
-    status, _, err = run_check([path, "--set", "cvcts.memory_budget_mb=100"], capsys)
+    status, _, err = run_check([path, "--set", "cvcts.memory_budget_mb=50"], capsys)
+    assert_one_error(status, err, "--set", "cvcts.cascade_resolution",
+                     "3 cascades of 2048^3 bricks need 51 MB, over cvcts.memory_budget_mb = 50")
+    status, _, err = run_check([path, "--set", "cvcts.memory_budget_mb=100",
+                                "--set", "render.preset=thesis"], capsys)
     assert_one_error(status, err, "--set", "cvcts.cascade_resolution",
                      "3 cascades of 512^3 r8 need 384 MB, over cvcts.memory_budget_mb = 100")
 
@@ -564,7 +570,7 @@ def test_overrides_recorded_and_applied(tmp_path, capsys):
     assert summary["overrides"] == sets
     assert summary["cvcts"]["cascade_resolution"] == 128
     assert [c["resolution"] for c in summary["cascades"]] == [128] * 3
-    assert summary["memory_bytes_total"] == 3 * 128**3
+    assert summary["memory_bytes_total"] == 3 * 1024 * 68   # bricks: 1,024 slots ("auto")
 
 
 def test_later_set_wins(tmp_path):
@@ -589,7 +595,9 @@ def test_defaults(tmp_path):
     assert config.timing == TimingConfig(5, 1, 1)
     assert config.cvcts == CvctsConfig()
     assert (config.cvcts.cascade_count, config.cvcts.cascade_size,
-            config.cvcts.cascade_resolution) == (3, 32.0, 512)
+            config.cvcts.cascade_resolution) == (3, 32.0, 2048)
+    assert (config.cvcts.voxel_format, config.cvcts.resolved_brick_capacity,
+            config.cvcts.cone_aperture_deg) == ("bricks", 2**18, 0.5)
     assert config.cvcts.max_distance is None and config.cvcts.resolved_max_distance() == 128.0
     (obj,) = config.objects
     assert (obj.primitive, obj.mesh, obj.size, obj.color) == ("plane", None, (1.0, 1.0),
@@ -724,7 +732,14 @@ def test_presets_give_defaults_and_the_scene_wins(tmp_path):
     assert thesis.cvcts.cone_trace_shader == "fragment" and thesis.cvcts.clear == "compute"
     assert (thesis.csm.cull_objects, thesis.csm.reuse) == (False, False)
     # keys the preset does not set keep their values
-    assert thesis.cvcts.cascade_resolution == optimized.cvcts.cascade_resolution
+    assert thesis.cvcts.cascade_size == optimized.cvcts.cascade_size
+    # the thesis's main setting where the scene gives none: 3 x 512^3 R8 (BASE gives 64)
+    assert (thesis.cvcts.voxel_format, thesis.cvcts.cascade_resolution) == ("r8", 64)
+    plain = copy.deepcopy(BASE)
+    del plain["cvcts"]["cascade_resolution"]
+    assert parse_scene_config({**plain, "render": {"preset": "thesis"}},
+                              path).cvcts.cascade_resolution == 512
+    assert parse_scene_config(plain, path).cvcts.cascade_resolution == 2048
     # a key the scene (or --set) gives wins over its preset
     mixed = load_scene_config(path, ["render.preset=thesis", "cvcts.skip_unlit=true"])
     assert mixed.cvcts.skip_unlit and not mixed.cvcts.reuse
@@ -739,7 +754,8 @@ def test_presets_give_defaults_and_the_scene_wins(tmp_path):
     assert scene_sha256(load_scene(path)) != scene_sha256(load_scene(path, ["render.width=64"]))
     # what the report pairs thesis and optimized records on
     assert {"cvcts.skip_unlit", "cvcts.voxelization", "render.preset"} <= preset_keys("cvcts")
-    assert "cvcts.cascade_resolution" not in preset_keys("cvcts")
+    assert {"cvcts.cascade_resolution", "cvcts.voxel_format"} <= preset_keys("cvcts")
+    assert "cvcts.cascade_size" not in preset_keys("cvcts")
     assert preset_keys("csm") == {"csm.cull_objects", "csm.reuse", "csm.depth_pass",
                                   "render.gbuffer", "render.preset"}
 

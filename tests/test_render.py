@@ -42,7 +42,9 @@ def test_render_writes_the_whole_contract(ctx, tmp_path, capsys):
     for key in FIGURES:
         assert key in record
     assert record["settings"]["cvcts"]["cascade_resolution"] == 64
-    assert record["memory"]["total_bytes_theoretical"] == 3 * 64**3
+    # the default format, sparse bricks: 1,024 slots of 68 bytes a cascade at 64^3 ("auto")
+    assert record["memory"]["total_bytes_theoretical"] == 3 * 1024 * 68
+    assert record["memory"]["brick_table_bytes"] == 3 * 1024 * 68 + 3 * 4   # + overflow counters
     assert record["timing"]["protocol"] == {"frames": 2, "warmup": 1, "repeats": 1,
                                           "motion": "dynamic"}
     assert len(record["timing"]["frames"][0]) == 2
@@ -78,6 +80,7 @@ def test_resolution_over_the_gl_limit_is_refused_before_allocation(ctx, tmp_path
     limit = int(ctx.info["GL_MAX_3D_TEXTURE_SIZE"])
     out = tmp_path / "out"
     code = main(["render", DRAGON, "--out", str(out), "--set", "cvcts.cascade_count=1",
+                 "--set", "cvcts.voxel_format=r8",   # a 3D texture (bricks have no such limit)
                  "--set", f"cvcts.cascade_resolution={limit * 2}",
                  "--set", "cvcts.memory_budget_mb=1e9", "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()

@@ -266,8 +266,9 @@ def test_empty_bricks_take_no_fetch_and_change_nothing(ctx, variant, shader):
     from cvcts_eval.gl.pipeline import CvctsRenderer
 
     def run(empty_skip, **options):
+        # the coarse level is the dense formats' (the sparse format's table is its own skip)
         sc = spheres_under_a_low_sun(empty_skip=empty_skip, voxelization=variant,
-                                     cone_trace_shader=shader)
+                                     cone_trace_shader=shader, voxel_format="r8")
         renderer = CvctsRenderer(sc, ctx, **options)
         try:
             renderer.frame()

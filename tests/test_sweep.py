@@ -360,6 +360,8 @@ def test_refused_value_is_a_failed_row_and_the_sweep_goes_on(tmp_path, scene, fa
         [cvcts]
         cascade_resolution = [16, 4096, 32]
         cascade_count = [8]
+        [fixed]
+        "cvcts.voxel_format" = "r8"   # 8 x 4096^3 bytes: over the budget
         """)
     out = tmp_path / "out"
     summary = sweep.run_sweep([scene], path, out)
@@ -775,15 +777,15 @@ def test_dask_missing_is_one_line(tmp_path, scene, fake, monkeypatch):
 
 SHIPPED_POINTS = {"thesis-count": 3, "thesis-defaults": 1, "thesis-size": 5,
                   "thesis-resolution": 4, "thesis-vertices": 9, "thesis-texture-size": 4,
-                  "cvcts-vs-csm": 41, "quick": 6, "accuracy": 8, "start-rule": 15,
-                  "sun-elevation": 10, "perf": 39,
-                  "defaults-vs-thesis": 3, "compact": 6, "cone-lod": 5, "moonshot": 3}
+                  "cvcts-vs-csm": 46, "quick": 6, "accuracy": 8, "start-rule": 15,
+                  "sun-elevation": 10, "perf": 40,
+                  "defaults-vs-thesis": 3, "compact": 6, "cone-lod": 5, "moonshot": 5}
 
 
 def _memory_mb(cfg, method) -> float:
-    if method == "cvcts":
-        return cfg.cvcts.cascade_count * cfg.cvcts.cascade_resolution ** 3 / 2**20
-    return 4 * cfg.csm.cascade_count * cfg.csm.resolution ** 2 / 2**20
+    from cvcts_eval.methods import method_module
+
+    return method_module(method).theoretical_memory_bytes(cfg) / 2**20
 
 
 @pytest.mark.parametrize("name", sorted(SHIPPED_POINTS))
@@ -808,6 +810,14 @@ def test_shipped_grid_expands_on_the_default_scene(name, fake):
                                                               "cvcts_default", "cvcts_thesis"]
         variants = {c.cvcts.voxelization for p, c in configs if p.method == "cvcts"}
         assert variants == {"raster", "msaa", "conservative"}
+    if name in ("cvcts-vs-csm", "defaults-vs-thesis", "perf"):
+        # the defaults are one of the points, and the grid's named default is that point
+        from cvcts_eval.config import CvctsConfig
+
+        default = [p for p, c in configs if p.method == "cvcts" and c.cvcts == CvctsConfig()]
+        assert default
+        if name != "perf":
+            assert "cvcts_default" in {p.preset for p in default}
     if name in ("cvcts-vs-csm", "accuracy"):
         # the thesis's algorithm is one of the points, with every one of its settings
         from cvcts_eval.methods.cvcts import THESIS_ALGORITHM

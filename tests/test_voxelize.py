@@ -198,7 +198,7 @@ def test_cascades_are_cleared_every_frame(ctx, clear, variant, monkeypatch):
     dragon = dragon_triangles(3.0, offset=(0.0, 0.0, Z))
     sc = triangle_scene(dragon, camera={"position": [0.0, 0.0, Z], "target": [0.0, 0.0, 0.0]},
                         cvcts={"cascade_size": SIZE, "cascade_resolution": R, "clear": clear,
-                               "voxelization": variant})
+                               "voxelization": variant, "voxel_format": "r8"})
     away = (1.1, 0.0, Z)   # the dragon partly leaves the 4-unit box
 
     def frames(skip_clear=False):
@@ -247,7 +247,8 @@ def test_the_brick_clear_builds_its_marks_without_the_empty_skip(ctx):
     dragon = dragon_triangles(3.0, offset=(0.0, 0.0, Z))
     sc = triangle_scene(dragon, camera={"position": [0.0, 0.0, Z], "target": [0.0, 0.0, 0.0]},
                         cvcts={"cascade_size": SIZE, "cascade_resolution": R, "clear": "bricks",
-                               "voxelization": "compute", "empty_skip": False})
+                               "voxelization": "compute", "empty_skip": False,
+                               "voxel_format": "r8"})
     away = (1.1, 0.0, Z)
     renderer = CvctsRenderer(sc, ctx)
     try:
@@ -273,7 +274,7 @@ def _sphere_over_plane(**cvcts):
                  objects=[{"primitive": "plane", "size": [30.0, 30.0]},
                           {"primitive": "sphere", "radius": 1.3, "translate": [0.3, 1.7, 0.1]}],
                  cvcts={"cascade_count": 2, "cascade_size": 8.0, "cascade_resolution": 64,
-                        "reuse": False, **cvcts})
+                        "reuse": False, "voxel_format": "r8", **cvcts})
 
 
 def _two_frames(ctx, sc):

@@ -17,25 +17,29 @@ NAME = "cvcts"
 LABEL = "CVCTS"
 SECTION = "cvcts"
 parse_settings = parse_cvcts_settings
-#: The settings a section with no keys resolves to (the thesis's main setting, Table 4.2).
+#: The settings a section with no keys resolves to (see CvctsConfig).
 DEFAULTS = CvctsConfig()
 #: What makes a point the default one in the report's findings.
 DEFAULT_POINT = {k: getattr(DEFAULTS, k) for k in ("cascade_count", "cascade_size",
-                                                   "cascade_resolution", "voxelization")}
+                                                   "cascade_resolution", "voxel_format",
+                                                   "cone_aperture_deg", "tracer",
+                                                   "voxelization")}
 #: Voxelization writes resolution^3 texels a cascade: its time is fitted against that.
 SCALING = ("cascade_resolution", 3, "cascade_resolution³ (voxels per cascade)")
 #: ``[render] preset`` -> the defaults it gives this section ("optimized" = the dataclass's).
-#: "thesis": the thesis's algorithm (MSAA voxelization, a 3 degree cone, Villegas's gain 1, the
-#: ray origin 2 voxels along the normal, no light offset, every sample filtered and read from the
-#: finest cascade containing it) on its passes on the raster pipeline
+#: "thesis": the thesis's algorithm (R8 voxels with hardware trilinear filtering, MSAA
+#: voxelization, a 3 degree cone, Villegas's gain 1, the ray origin 2 voxels along the normal, no
+#: light offset, every sample filtered and read from the finest cascade containing it) at its
+#: main setting (3 x 512^3, Table 4.2) on its passes on the raster pipeline
 #: (cone tracing in the light pass's fragment shader), no work skipped, and the compute clear
 #: (see config.PRESETS).
-THESIS_ALGORITHM = {"voxelization": "msaa", "cone_aperture_deg": 3.0, "occlusion_gain": 1.0,
+THESIS_ALGORITHM = {"voxel_format": "r8", "voxelization": "msaa", "cone_aperture_deg": 3.0, "occlusion_gain": 1.0,
                     "start_bias_voxels": 2.0, "light_bias_voxels": 0.0, "nearest_voxels": 0.0,
                     "cone_lod": "position"}
 PRESETS = {
     "optimized": {},
-    "thesis": {**THESIS_ALGORITHM, "cone_trace_shader": "fragment", "clear": "compute",
+    "thesis": {**THESIS_ALGORITHM, "cascade_resolution": 512,
+               "cone_trace_shader": "fragment", "clear": "compute",
                "cull_objects": False, "skip_unlit": False, "reuse": False, "empty_skip": False},
 }
 

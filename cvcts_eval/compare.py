@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import CvctsConfig
 from .render import (check_out_folder, gbuffer_writers, json_writer, method_writers,
                      records_writers, run_methods, run_record, timings_document,
                      write_outputs_atomically)
@@ -124,7 +123,9 @@ def receivers(scene, prim_id, agree) -> dict:
 #: The voxel the evaluation's edge band is measured in (``metrics.EDGE_BAND_VOXELS`` of them):
 #: the finest voxel of the thesis's main CVCTS setting, 32 / 512 world units, for every method
 #: and every setting, so that "mismatch away from edges" counts the same pixels for all of them.
-EVALUATION_VOXEL_WORLD = CvctsConfig().cascade_size / CvctsConfig().cascade_resolution
+#: A constant, not the defaults': records and golden figures keep their meaning when the
+#: defaults change (tests/test_compare.py).
+EVALUATION_VOXEL_WORLD = 32.0 / 512
 
 
 def reference_inputs(scene, soft_rays: int) -> dict:

@@ -109,3 +109,14 @@ def test_cvcts_error_falls_as_cascade_resolution_grows(ctx):
 def test_csm_error_falls_as_its_resolution_grows(ctx):
     assert_falls(mismatches("csm", "csm.resolution", [512, 1024, 2048, 4096],
                             ["cvcts.cascade_resolution=32"]), noise=0.0002)
+
+
+def test_the_evaluation_voxel_is_the_thesis_main_settings_whatever_the_defaults():
+    """The edge band of "mismatch away from edges" and the signed displacement's voxel are
+    32/512 world units for every point: a change of the defaults (sparse bricks at 2048^3 since
+    issue 9) changes no figure's meaning and no record's id."""
+    from cvcts_eval.compare import EVALUATION_VOXEL_WORLD, reference_inputs
+
+    assert EVALUATION_VOXEL_WORLD == 0.0625
+    sc = load_scene(ROOT / "scenes" / "dragon_plane.toml", ["render.width=8", "render.height=8"])
+    assert reference_inputs(sc, 0)["evaluation_voxel_world"] == 0.0625

@@ -56,17 +56,21 @@ uniform int cascade_resolution;  // voxels a side
 int g_brick_cascade = -1;
 ivec3 g_brick = ivec3(-1);
 int g_brick_slot = -1;
-#endif
-float voxel_value(int i, ivec3 v) {
-    v = clamp(v, ivec3(0), ivec3(cascade_resolution - 1));
-#if defined(VOXEL_BRICKS)
+// The slot of the brick holding voxel v of cascade i (-1: none), through that cache.
+int cached_brick_slot(int i, ivec3 v) {
     ivec3 b = v >> 3;
     if (i != g_brick_cascade || b != g_brick) {
         g_brick_cascade = i;
         g_brick = b;
         g_brick_slot = brick_find(i, b);
     }
-    if (g_brick_slot < 0) return 0.0;
+    return g_brick_slot;
+}
+#endif
+float voxel_value(int i, ivec3 v) {
+    v = clamp(v, ivec3(0), ivec3(cascade_resolution - 1));
+#if defined(VOXEL_BRICKS)
+    if (cached_brick_slot(i, v) < 0) return 0.0;
     uvec2 at = brick_bit(v);
     return float((vb[brick_word(i, g_brick_slot, at.x)] >> at.y) & 1u);
 #elif defined(VOXEL_R1)
@@ -215,13 +219,7 @@ ConeResult trace_shadow_cone(vec3 position, vec3 normal) {
 // Whether voxel v of cascade i lies in a brick that holds no voxel (false: unknown).
 bool dda_brick_empty(int i, ivec3 v) {
 #if defined(VOXEL_BRICKS)
-    ivec3 b = v >> 3;
-    if (i != g_brick_cascade || b != g_brick) {
-        g_brick_cascade = i;
-        g_brick = b;
-        g_brick_slot = brick_find(i, b);
-    }
-    return g_brick_slot < 0;
+    return cached_brick_slot(i, v) < 0;
 #else
     return brick_side > 0 && brick_data[brick_index(v / BRICK, i)] == 0u;
 #endif

@@ -214,7 +214,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args.func(args)
     except CvctsError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return exc.exit_status
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130

@@ -201,6 +201,44 @@ class Comparison:
     records: list = field(default_factory=list)
 
 
+#: The least share of pixels on which the G-buffer and Embree's primary rays must agree (both
+#: miss, or both hit within 1e-3 of the distance) for a run to be scored: rounding moves a few
+#: silhouette pixels (the shipped scenes agree on 99.9% and more), a lost object many more.
+GBUFFER_AGREE_MIN = 0.98
+#: ... but this many pixels may always disagree (a 2 x 2 image has no room for a share).
+GBUFFER_DISAGREE_ALLOWED = 4
+
+
+def check_results(scene, gbuffer: dict, runs: dict, reference: Reference) -> None:
+    """Refuse to score a frame whose results cannot be right (:class:`ResultError`, exit 3):
+    the G-buffer disagrees with Embree's primary rays beyond rounding (an object lost to float32,
+    a depth range the depth buffer cannot hold), or a method's shadow buffer is empty (NaN) on
+    G-buffer pixels that hold geometry."""
+    from .errors import ResultError
+
+    check = reference.gbuffer_check
+    pixels = int(np.asarray(check["disagree_mask"]).size)
+    allowed = max(GBUFFER_DISAGREE_ALLOWED, int((1.0 - GBUFFER_AGREE_MIN) * pixels))
+    if check["disagree_count"] > allowed:
+        raise ResultError(
+            scene.config.source, "reference.gbuffer_check",
+            f"the GPU's G-buffer and Embree's primary rays agree on only "
+            f"{check['agree_fraction']:.2%} of {pixels:,} pixels (at least "
+            f"{GBUFFER_AGREE_MIN:.0%} needed; {check['gpu_only_hits']:,} hit only on the GPU, "
+            f"{check['reference_only_hits']:,} only in Embree): no figure of this frame would "
+            f"be right; look for geometry far from the camera or a near/far range float32 "
+            f"cannot hold")
+    geometry = np.isfinite(np.asarray(gbuffer["position"])).all(axis=-1)
+    for name, run in runs.items():
+        empty = geometry & np.isnan(np.asarray(run.buffers["shadow"], np.float64))
+        if int(empty.sum()) > GBUFFER_DISAGREE_ALLOWED:
+            raise ResultError(
+                scene.config.source, f"{name}.shadow",
+                f"the {name} shadow buffer is empty on {int(empty.sum()):,} of "
+                f"{int(geometry.sum()):,} pixels that hold geometry: no figure of this frame "
+                f"would be right")
+
+
 def compare_scene(scene, *, soft_rays: int = 16, progress: bool = False,
                   methods=None, command: str = "compare", voxel_truth: bool = True) -> Comparison:
     """Run every registered method (or ``methods``) that applies in the same frames, trace the
@@ -215,6 +253,7 @@ def compare_scene(scene, *, soft_rays: int = 16, progress: bool = False,
     not_applicable = {name: why for name, (ok, why) in verdicts.items() if not ok}
     result = run_methods(scene, running, progress=progress, voxels=voxel_truth)
     reference = trace_reference(scene, result.gbuffer, soft_rays=soft_rays)
+    check_results(scene, result.gbuffer, result.runs, reference)
     metrics = {}
     records = []
     ref_columns = reference_columns(reference)

@@ -1,7 +1,9 @@
 """One error family for everything a user can get wrong.
 
 Every error names where the problem is (a file, or ``--set`` for a command-line override), which
-key, and why, so the CLI can print ``error: FILE: KEY: reason`` on one line and exit with status 2.
+key, and why, so the CLI can print ``error: FILE: KEY: reason`` on one line and exit with status 2
+(3 for a :class:`ResultError`: the input was accepted, but what came out failed a validity
+check, so no figure is reported).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ __all__ = [
     "GLUnavailableError",
     "GLResourceError",
     "ArrayValidationError",
+    "ResultError",
 ]
 
 
@@ -31,6 +34,9 @@ class CvctsError(Exception):
     reason : str
         What is wrong, in one line.
     """
+
+    #: The CLI's exit status for this error.
+    exit_status = 2
 
     def __init__(self, source: str | Path, key: str, reason: str):
         self.source = str(source)
@@ -57,3 +63,12 @@ class GLResourceError(CvctsError):
 
 class ArrayValidationError(CvctsError):
     """An array handed to Embree or GL has the wrong shape, dtype, layout or non-finite values."""
+
+
+class ResultError(CvctsError):
+    """A result failed a validity check after the input was accepted: the GPU's G-buffer and
+    Embree's primary rays disagree on more pixels than rounding explains, or a method's buffer is
+    empty where the G-buffer has geometry. Every figure of such a run would be wrong, so none is
+    reported (exit status 3)."""
+
+    exit_status = 3

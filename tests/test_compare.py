@@ -120,3 +120,65 @@ def test_the_evaluation_voxel_is_the_thesis_main_settings_whatever_the_defaults(
     assert EVALUATION_VOXEL_WORLD == 0.0625
     sc = load_scene(ROOT / "scenes" / "dragon_plane.toml", ["render.width=8", "render.height=8"])
     assert reference_inputs(sc, 0)["evaluation_voxel_world"] == 0.0625
+
+
+# --- no silently wrong result: a frame whose G-buffer Embree does not see is not scored
+
+SMALL_BOX = ["render.width=64", "render.height=64", "timing.frames=1", "timing.warmup=0",
+             "timing.repeats=1", "cvcts.cascade_resolution=64", "csm.resolution=512"]
+
+
+def _compare_box(tmp_path, capsys, *sets):
+    out = tmp_path / "out"
+    args = ["compare", str(BOX), "--out", str(out), "--quiet", "--soft-rays", "0",
+            "--no-voxel-truth"] + [a for s in (*SMALL_BOX, *sets) for a in ("--set", s)]
+    code = main(args)
+    return code, capsys.readouterr(), out
+
+
+@pytest.mark.parametrize("setting, share", [("camera.fov_y_deg=1e-9", "25.00%"),
+                                            ("camera.near=1e-30", "0.00%")])
+def test_a_gbuffer_embree_does_not_see_fails_with_status_3(ctx, tmp_path, capsys, setting, share):
+    """A field of view the depth buffer resolves into a few texels, or a near plane float32
+    cannot hold: the GPU's G-buffer and Embree's primary rays disagree on most pixels. No
+    figure is reported and nothing is written (the issue's case printed SSIM 1.0000, exit 0)."""
+    code, io, out = _compare_box(tmp_path, capsys, setting)
+    err = io.err.strip().splitlines()
+    assert code == 3 and len(err) == 1 and io.out == ""
+    assert err[0].startswith(f"error: {BOX}: reference.gbuffer_check: the GPU's G-buffer and "
+                             f"Embree's primary rays agree on only {share}")
+    assert not out.exists()
+
+
+def test_without_the_check_the_same_frame_is_scored_silently(ctx, tmp_path, capsys, monkeypatch):
+    """The twin: with the tolerance opened, the frame above exits 0 and scores nothing real."""
+    import cvcts_eval.compare as compare
+
+    monkeypatch.setattr(compare, "GBUFFER_AGREE_MIN", 0.0)
+    code, io, out = _compare_box(tmp_path, capsys, "camera.fov_y_deg=1e-9")
+    assert code == 0 and io.err == ""
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["reference"]["gbuffer_check"]["agree_fraction"] == 0.25
+
+
+def test_an_empty_method_buffer_on_geometry_fails(ctx):
+    """A method whose shadow buffer is NaN where the G-buffer holds geometry is refused."""
+    from types import SimpleNamespace
+
+    from cvcts_eval.compare import check_results
+    from cvcts_eval.errors import ResultError
+
+    sc = load_scene(BOX, SMALL_BOX)
+    position = np.zeros((8, 8, 3), np.float32)
+    position[:2] = np.nan
+    ok = {"disagree_mask": np.zeros((8, 8), bool), "disagree_count": 0, "agree_fraction": 1.0,
+          "gpu_only_hits": 0, "reference_only_hits": 0}
+    reference = SimpleNamespace(gbuffer_check=ok)
+    shadow = np.where(np.isnan(position[..., 0]), np.nan, 0.0).astype(np.float32)
+    runs = {"cvcts": SimpleNamespace(buffers={"shadow": shadow})}
+    check_results(sc, {"position": position}, runs, reference)    # NaN only off geometry: fine
+    shadow[4:6] = np.nan                                          # 16 geometry pixels lost
+    with pytest.raises(ResultError, match=r"cvcts.shadow: the cvcts shadow buffer is empty on 16 "
+                                          r"of 48 pixels"):
+        check_results(sc, {"position": position}, runs, reference)
+    assert ResultError("f", "k", "r").exit_status == 3

@@ -334,10 +334,84 @@ def place_object(obj: ObjectConfig, source: Path, index: int) -> SceneObject:
                        _frozen(normals), obj.color)
 
 
+#: float32 steps a finest voxel must hold at the geometry's distance from the render origin ...
+PRECISION_STEPS_PER_VOXEL = 8
+#: ... and a pixel at the target's distance (both float32: positions, the view matrix).
+PRECISION_STEPS_PER_PIXEL = 4
+#: The least ``near / distance`` of the farthest geometry the depth buffer can still tell from
+#: the far plane (depth = 1 - near / z in [0, 1], within float32's 2^-24 steps near 1).
+DEPTH_RESOLUTION_MIN = 2.0 ** -20
+
+
+def _float32_step(magnitude: float) -> float:
+    """The spacing of float32 values at ``magnitude`` (its unit in the last place)."""
+    return float(np.spacing(np.float32(magnitude)))
+
+
+def check_precision(scene: Scene) -> None:
+    """Refuse, before anything is drawn, a scene whose numbers float32 cannot hold (positions
+    reach the GPU as float32 after the render origin is subtracted in float64):
+
+    * geometry so far from the render origin (the centre of its bounds) that float32 steps
+      exceed 1/PRECISION_STEPS_PER_VOXEL of the finest voxel;
+    * a field of view so narrow, for the scene's extent, that a pixel at the target's distance
+      spans fewer than PRECISION_STEPS_PER_PIXEL float32 steps;
+    * a near plane so close that the depth buffer cannot tell the farthest geometry from the far
+      plane (``near / distance`` under DEPTH_RESOLUTION_MIN).
+
+    Each refusal is a :class:`ConfigError` naming the key to change (``--set`` when an override
+    gave it)."""
+    from .errors import ConfigError
+
+    cfg = scene.config
+    if not scene.objects or not len(scene.vertices):
+        return
+
+    def where(prefix: str):
+        return "--set" if any(o.startswith(prefix) for o in cfg.overrides) else cfg.source
+
+    origin = np.asarray(scene.render_origin, np.float64)
+    reach = float(np.max(np.abs(scene.vertices - origin)))
+    step = _float32_step(reach)
+    cv = cfg.cvcts
+    voxel = cv.cascade_size / cv.cascade_resolution
+    if step > voxel / PRECISION_STEPS_PER_VOXEL:
+        limit = voxel / PRECISION_STEPS_PER_VOXEL * 2.0**23
+        raise ConfigError(where("objects"), "objects",
+                          f"the geometry reaches {reach:.4g} units from the render origin (the "
+                          f"centre of its bounds), where float32 steps by {step:.3g}, over 1/"
+                          f"{PRECISION_STEPS_PER_VOXEL} of the finest voxel ({voxel:.4g}): keep it "
+                          f"within about {limit:.4g} units of its centre, or coarsen "
+                          f"cvcts.cascade_size / cascade_resolution")
+    cam = cfg.camera
+    eye = np.asarray(cam.position, np.float64)
+    target_distance = float(np.linalg.norm(np.asarray(cam.target, np.float64) - eye))
+    pixel = target_distance * 2.0 * math.tan(math.radians(cam.fov_y_deg) / 2.0) / cfg.render.height
+    step = _float32_step(max(reach, float(np.max(np.abs(eye - origin)))))
+    if pixel < PRECISION_STEPS_PER_PIXEL * step:
+        raise ConfigError(where("camera"), "camera.fov_y_deg",
+                          f"a pixel at the target's distance spans {pixel:.3g} units, under "
+                          f"{PRECISION_STEPS_PER_PIXEL} float32 steps ({step:.3g}) at the scene's "
+                          f"distance from the render origin: pixels could not be told apart; "
+                          f"widen the field of view or bring the camera nearer")
+    lo, hi = scene.bounds
+    corners = np.array([[a[0], b[1], c[2]] for a in (lo, hi) for b in (lo, hi) for c in (lo, hi)])
+    farthest = min(cam.far, float(np.max(np.linalg.norm(corners - eye, axis=1))))
+    if farthest > cam.near and cam.near / farthest < DEPTH_RESOLUTION_MIN:
+        raise ConfigError(where("camera"), "camera.near",
+                          f"{cam.near:.3g} is {cam.near / farthest:.3g} of the farthest geometry's "
+                          f"distance ({farthest:.4g}): the depth buffer cannot tell it from the "
+                          f"far plane (at least {DEPTH_RESOLUTION_MIN:.3g} needed); raise "
+                          f"camera.near")
+
+
 def build_scene(config: SceneConfig) -> Scene:
-    """Load and place every object of a validated configuration."""
+    """Load and place every object of a validated configuration; refuse numbers float32 cannot
+    hold (:func:`check_precision`)."""
     objects = tuple(place_object(o, config.source, i) for i, o in enumerate(config.objects))
-    return Scene(config, objects)
+    scene = Scene(config, objects)
+    check_precision(scene)
+    return scene
 
 
 def load_scene(path: str | Path, overrides=()) -> Scene:

@@ -136,12 +136,27 @@ def _compare_box(tmp_path, capsys, *sets):
     return code, capsys.readouterr(), out
 
 
-@pytest.mark.parametrize("setting, share", [("camera.fov_y_deg=1e-9", "25.00%"),
-                                            ("camera.near=1e-30", "0.00%")])
-def test_a_gbuffer_embree_does_not_see_fails_with_status_3(ctx, tmp_path, capsys, setting, share):
-    """A field of view the depth buffer resolves into a few texels, or a near plane float32
-    cannot hold: the GPU's G-buffer and Embree's primary rays disagree on most pixels. No
-    figure is reported and nothing is written (the issue's case printed SSIM 1.0000, exit 0)."""
+@pytest.fixture
+def no_precision_refusal(monkeypatch):
+    """Let through the inputs :func:`cvcts_eval.scene.check_precision` refuses at load, to reach
+    the check after the frame (the net under the load-time refusal)."""
+    import cvcts_eval.scene as scene_module
+
+    monkeypatch.setattr(scene_module, "check_precision", lambda scene: None)
+
+
+PRECISION_CASES = [("camera.fov_y_deg=1e-9", "camera.fov_y_deg", "25.00%"),
+                   ("camera.near=1e-30", "camera.near", "0.00%"),
+                   ("objects.1.translate=[1e9,0,0]", "objects", None)]
+
+
+@pytest.mark.parametrize("setting, key, share", PRECISION_CASES[:2])
+def test_a_gbuffer_embree_does_not_see_fails_with_status_3(ctx, tmp_path, capsys, setting, key,
+                                                           share, no_precision_refusal):
+    """A field of view narrower than float32 can split into pixels, or a near plane the depth
+    buffer cannot resolve: the GPU's G-buffer and Embree's primary rays disagree on most
+    pixels. No figure is reported and nothing is written (the issue's case printed SSIM
+    1.0000, exit 0)."""
     code, io, out = _compare_box(tmp_path, capsys, setting)
     err = io.err.strip().splitlines()
     assert code == 3 and len(err) == 1 and io.out == ""
@@ -150,7 +165,8 @@ def test_a_gbuffer_embree_does_not_see_fails_with_status_3(ctx, tmp_path, capsys
     assert not out.exists()
 
 
-def test_without_the_check_the_same_frame_is_scored_silently(ctx, tmp_path, capsys, monkeypatch):
+def test_without_the_check_the_same_frame_is_scored_silently(ctx, tmp_path, capsys, monkeypatch,
+                                                            no_precision_refusal):
     """The twin: with the tolerance opened, the frame above exits 0 and scores nothing real."""
     import cvcts_eval.compare as compare
 
@@ -182,3 +198,27 @@ def test_an_empty_method_buffer_on_geometry_fails(ctx):
                                           r"of 48 pixels"):
         check_results(sc, {"position": position}, runs, reference)
     assert ResultError("f", "k", "r").exit_status == 3
+
+
+@pytest.mark.parametrize("setting, key, share", PRECISION_CASES)
+def test_numbers_float32_cannot_hold_are_refused_before_any_work(tmp_path, capsys, setting, key,
+                                                                 share):
+    """Geometry a billion units out (float32 steps of 32 units at the render origin), a field
+    of view of 1e-9 degrees, a near plane of 1e-30: one line naming the key, exit 2, nothing
+    run or written (the render would otherwise end at the check above, or worse)."""
+    code, io, out = _compare_box(tmp_path, capsys, setting)
+    err = io.err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and io.out == ""
+    assert err[0].startswith(f"error: --set: {key}: ")
+    assert not out.exists()
+
+
+def test_the_precision_refusal_leaves_ordinary_scenes_alone():
+    """The twin: the shipped scenes, and the default scene far from the world origin (its
+    render origin moves with it), pass; a near plane 1/100 of the default's passes too."""
+    from cvcts_eval.scene import check_precision
+
+    for path in sorted((ROOT / "scenes").glob("*.toml")):
+        check_precision(load_scene(path))
+    check_precision(load_scene(ROOT / "scenes" / "stress" / "dragon_far_from_origin.toml"))
+    check_precision(load_scene(BOX, ["camera.near=0.001"]))

@@ -943,3 +943,29 @@ def test_records_written_before_presets_are_read_with_todays_columns(tmp_path):
     old, new = read_records(f)
     assert old == {"record_id": "old", "grid": "g", "preset": "", "point_name": "csm_default"}
     assert new["preset"] == "thesis" and new["point_name"] == ""
+
+
+@pytest.mark.parametrize("refuse_at_load", [True, False])
+def test_a_point_float32_cannot_hold_is_a_failed_row(tmp_path, scene, ctx, monkeypatch,
+                                                     refuse_at_load):
+    """A field of view of 1e-9 degrees in a real sweep: refused (at load, naming the key), or,
+    with that refusal off, failed after its frame by the G-buffer check (status 3's error); the
+    sweep records it as failed and goes on, and the ordinary point is scored."""
+    if not refuse_at_load:
+        import cvcts_eval.scene as scene_module
+
+        monkeypatch.setattr(scene_module, "check_precision", lambda s: None)
+    path = grid_file(tmp_path, """\
+        name = "g"
+        protocol = "quick"
+        [cvcts]
+        "camera.fov_y_deg" = [50.0, 1e-9]
+        """)
+    summary = sweep.run_sweep([scene], path, tmp_path / "out", soft_rays=0, voxel_truth=False,
+                              images="none")
+    assert (summary.points, summary.done, summary.failed) == (2, 1, 1)
+    rows = lines_of(tmp_path / "out" / "records.jsonl")
+    (failed,) = [r for r in rows if r["status"] == "failed"]
+    (ok,) = [r for r in rows if r["status"] == "ok"]
+    assert ok["metric.iou"] is not None
+    assert ("camera.fov_y_deg" if refuse_at_load else "reference.gbuffer_check") in failed["error"]

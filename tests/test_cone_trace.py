@@ -229,6 +229,17 @@ def test_the_compact_formats_leave_an_unoccluded_plane_lit(ctx, voxel_format, tr
     assert np.count_nonzero(shadow[traced] > 0.5) == 0
 
 
+@pytest.mark.parametrize("tracer", ["cone", "dda"])
+@pytest.mark.parametrize("elevation", [5.0, 20.0, 60.0])
+def test_the_defaults_own_cascades_leave_an_unoccluded_plane_lit(ctx, elevation, tracer):
+    """The acne case at the defaults' cascades themselves (3 of side 32 at 2048^3, bricks)."""
+    out, _ = render(ctx, lone_plane(elevation, cascade_count=3, cascade_size=32.0,
+                                    cascade_resolution=2048, tracer=tracer))
+    shadow, traced = out["shadow"], out["cascade_index"] >= 0
+    assert traced.sum() > 5000
+    assert np.count_nonzero(shadow[traced] > 0.5) == 0
+
+
 def test_unfiltered_near_samples_keep_a_low_sun_plane_lit(ctx):
     """The twin of the acne test at 5 degrees: with every sample filtered, the capped light
     offset leaves the first samples within the trilinear reach of the plane's own voxels."""

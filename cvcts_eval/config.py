@@ -113,6 +113,9 @@ CLEAR_MODES = ("compute", "written", "bricks", "glclear")
 CONE_LODS = ("position", "footprint")
 #: ``[cvcts] tracer``: how a shadow ray reads the voxels (see CvctsConfig).
 TRACERS = ("cone", "dda")
+#: The least render width and height: the comparisons' SSIM needs a window of 3x3 pixels or more
+#: and the edge band of "mismatch away from edges" a few pixels either side of a boundary.
+RENDER_MIN_SIDE = 8
 #: ``[timing] motion``: whether the scene's geometry counts as moved every frame.
 MOTIONS = ("dynamic", "static")
 #: ``[render] preset``: where the defaults of each method's speed settings come from.
@@ -575,8 +578,9 @@ def _light(r: _Reader) -> LightConfig:
 
 
 def _render(r: _Reader) -> RenderConfig:
-    width = r.integer("width", 720, minimum=1, maximum=16384)
-    height = r.integer("height", 720, minimum=1, maximum=16384)
+    # at least RENDER_MIN_SIDE: SSIM's window (3x3 at the least) and the metrics' edge band
+    width = r.integer("width", 720, minimum=RENDER_MIN_SIDE, maximum=16384)
+    height = r.integer("height", 720, minimum=RENDER_MIN_SIDE, maximum=16384)
     preset = r.string("preset", "optimized", choices=PRESETS)
     defaults = RENDER_PRESETS[preset]
     gbuffer = r.string("gbuffer", defaults.get("gbuffer", RenderConfig.gbuffer),

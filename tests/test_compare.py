@@ -222,3 +222,23 @@ def test_the_precision_refusal_leaves_ordinary_scenes_alone():
         check_precision(load_scene(path))
     check_precision(load_scene(ROOT / "scenes" / "stress" / "dragon_far_from_origin.toml"))
     check_precision(load_scene(BOX, ["camera.near=0.001"]))
+
+
+@pytest.mark.parametrize("width, height", [(1, 1), (2, 2), (1, 400), (72, 2)])
+def test_images_too_small_to_score_are_refused_at_load(tmp_path, capsys, width, height):
+    """SSIM's window and the edge band need room: 1x1, 2x2, 1x400 or 72x2 pixels are refused
+    with one line (they raised a ValueError from SSIM after the whole frame had run)."""
+    code, io, out = _compare_box(tmp_path, capsys, f"render.width={width}",
+                                 f"render.height={height}")
+    err = io.err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and not out.exists()
+    axis, size = ("width", width) if width < 8 else ("height", height)
+    assert err[0] == f"error: --set: render.{axis}: must be >= 8, got {size}"
+
+
+def test_the_smallest_image_allowed_is_scored(ctx, tmp_path, capsys):
+    """The twin: 8x8 pixels run and are scored (SSIM over a 7x7 window)."""
+    code, io, out = _compare_box(tmp_path, capsys, "render.width=8", "render.height=8")
+    assert code == 0, io.err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert 0.0 <= metrics["cvcts"]["ssim"] <= 1.0

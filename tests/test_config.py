@@ -280,7 +280,8 @@ FILE_CASES = [
      "must be > 0, got 0"),
     ("cascade-size-negative", [("cvcts.cascade_size", -8.0)], "cvcts.cascade_size",
      "must be > 0, got -8"),
-    ("render-width-zero", [("render", {"width": 0})], "render.width", "must be >= 1, got 0"),
+    ("render-width-zero", [("render", {"width": 0})], "render.width", "must be >= 8, got 0"),
+    ("render-height-two", [("render", {"height": 2})], "render.height", "must be >= 8, got 2"),
     ("sphere-subdivisions-too-many", [("objects.0", {"primitive": "sphere", "subdivisions": 7})],
      "objects[0].subdivisions", "must be <= 6, got 7"),
     # cascades

@@ -780,6 +780,13 @@ def parse_scene_config(data: Mapping[str, Any], source: Path, *, overridden: Ite
         objects.append(_object(reader, source.parent))
     timing = _timing(_section(root, "timing"))
     methods = _method_sections(root, render.preset)
+    csm = methods.get("csm")
+    if csm is not None and csm.max_distance is not None and csm.max_distance <= camera.near:
+        # the practical split scheme runs from the camera's near plane to this distance
+        key = "csm.max_distance"
+        raise ConfigError("--set" if key in root.overridden else source, key,
+                          f"must be greater than camera.near ({camera.near:g}), got "
+                          f"{csm.max_distance:g}")
     root.finish()
     return SceneConfig(name, source, camera, light, render, tuple(objects), timing, methods,
                        tuple(overrides))

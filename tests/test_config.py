@@ -481,6 +481,8 @@ SET_CASES = [
     ("new-section-bad", ["--set", "timing.frames=0"], "timing.frames", "must be >= 1, got 0"),
     ("non-ascii-digit-index", ["--set", "objects.\u00b2.color=[1,0,0]"], "objects.\u00b2",
      "is not a table"),
+    ("csm-max-distance-under-near", ["--set", "csm.max_distance=0.05"], "csm.max_distance",
+     "must be greater than camera.near (0.1), got 0.05"),
     ("memory-over-budget", ["--set", "cvcts.memory_budget_mb=100", "--set", "cvcts.voxel_format=r8",
                             "--set", "cvcts.cascade_resolution=512"],
      "cvcts.cascade_resolution", "need 384 MB, over cvcts.memory_budget_mb = 100"),
@@ -776,3 +778,9 @@ def test_the_gbuffer_kind_is_a_render_key_its_preset_defaults(tmp_path):
         assert path_settings(method, "optimized")["render.gbuffer"] == RenderConfig.gbuffer
     with pytest.raises(ConfigError, match="render.gbuffer.*must be one of"):
         load_scene_config(path, ["render.gbuffer=mesh_shader"])
+
+
+def test_a_csm_distance_just_past_the_near_plane_is_accepted(tmp_path):
+    """The twin of "csm-max-distance-under-near": 0.2 against a near plane of 0.1 loads."""
+    path = write_scene(tmp_path)
+    assert load_scene_config(path, ["csm.max_distance=0.2"]).csm.max_distance == 0.2

@@ -211,6 +211,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        out = getattr(args, "out", None)
+        if out is not None and not str(out).strip():
+            # "" would be the current directory: never write there by accident
+            raise CvctsError("--out", "-", "is empty: name the output folder")
         return args.func(args)
     except CvctsError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -198,3 +198,14 @@ def test_console_script_missing_file(tmp_path):
                           text=True, cwd=tmp_path, timeout=120, env=_script_env())
     assert proc.returncode == 2
     assert proc.stderr == f"error: {missing}: -: no such file\n"
+
+
+@pytest.mark.parametrize("command", ["render", "compare", "bench"])
+def test_an_empty_out_is_refused_before_any_work(tmp_path, monkeypatch, command):
+    """``--out ""`` wrote every output into the current directory; now one line, exit 2, and
+    the directory stays empty. (The twin, a named folder, is every other render test.)"""
+    monkeypatch.chdir(tmp_path)
+    status, out, err = _run_main([command, str(SCENE), "--out", " "])
+    assert (status, out) == (2, "")
+    assert err == "error: --out: -: is empty: name the output folder\n"
+    assert list(tmp_path.iterdir()) == []

@@ -48,11 +48,11 @@ def run_bench(scene_path, out, *, overrides: Sequence[str] = (), sweeps: Sequenc
 
     from .methods import applies, method_module
     from .records import append_record, read_records, write_csv
-    from .render import run_methods, run_record
+    from .render import check_out_folder, run_methods, run_record
     from .scene import load_scene
 
     method_module(method)
-    out = Path(out)
+    out = check_out_folder(out)   # before any work: a file there is refused
     base = list(THESIS_PROTOCOL if thesis_protocol else ()) + list(overrides)
     combos = sweep_settings(sweeps) or [[]]
     scenes = [load_scene(scene_path, base + combo) for combo in combos]  # validate all first

@@ -209,3 +209,14 @@ def test_an_empty_out_is_refused_before_any_work(tmp_path, monkeypatch, command)
     assert (status, out) == (2, "")
     assert err == "error: --out: -: is empty: name the output folder\n"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_bench_into_a_file_is_refused_before_any_work(tmp_path):
+    """``bench --out FILE`` raised FileExistsError after the whole bench; now one line, exit 2,
+    and the file is untouched (as render and compare already did)."""
+    target = tmp_path / "file"
+    target.write_text("x")
+    status, out, err = _run_main(["bench", str(SCENE), "--out", str(target)])
+    assert (status, out) == (2, "")
+    assert err == f"error: {target}: --out: exists and is not a folder\n"
+    assert target.read_text() == "x"

@@ -858,8 +858,12 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> tuple[dic
                     keys.add(where)
                 node = node.setdefault(part, {})
         last = path[-1]
-        if isinstance(last, int) or not isinstance(node, dict):
+        if isinstance(last, int) or isinstance(node, list):
             raise ConfigError("--set", _dotted(path), "cannot set a whole object or list element")
+        if not isinstance(node, dict):
+            raise ConfigError("--set", _dotted(path[:-1]),
+                              f"is a value ({_describe(node)}), not a table: it has no key "
+                              f"{last!r}")
         node[last] = value
         keys.add(_dotted(path))
     return data, keys
@@ -869,7 +873,7 @@ def load_scene_config(path: str | Path, overrides: Sequence[str] = ()) -> SceneC
     """Read and validate a scene file, with ``section.key=value`` overrides applied on top."""
     path = Path(path)
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = path.read_bytes().decode("utf-8-sig")   # a leading byte-order mark is not TOML
     except FileNotFoundError:
         raise ConfigError(path, "-", "no such file") from None
     except IsADirectoryError:

@@ -470,6 +470,10 @@ SET_CASES = [
      "unknown key (did you mean 'cvcts'?)"),
     ("no-such-object", ["--set", "objects.5.color=[1,0,0]"], "objects[5]", "no such object"),
     ("whole-object", ["--set", "objects.0=1"], "objects[0]", "cannot set a whole object"),
+    ("key-inside-a-value", ["--set", "camera.fov_y_deg.x=3"], "camera.fov_y_deg",
+     "is a value (the number 50.0), not a table: it has no key 'x'"),
+    ("key-inside-an-absent-value", ["--set", "render.width.x=3"], "render.width",
+     "expected an integer, got a table"),
     ("into-a-scalar", ["--set", "name.x=1"], "name.x", "cannot set"),
     ("unknown-section-key", ["--set", "render.depth=24"], "render.depth", "unknown key"),
     ("into-a-list", ["--set", "camera.position.x=1"], "camera.position.x", "cannot set a whole"),
@@ -784,3 +788,16 @@ def test_a_csm_distance_just_past_the_near_plane_is_accepted(tmp_path):
     """The twin of "csm-max-distance-under-near": 0.2 against a near plane of 0.1 loads."""
     path = write_scene(tmp_path)
     assert load_scene_config(path, ["csm.max_distance=0.2"]).csm.max_distance == 0.2
+
+
+def test_a_utf8_byte_order_mark_is_read(tmp_path):
+    """Editors on Windows write one: the file loads as without it (it gave "Invalid
+    statement"); a mark anywhere else is still not TOML."""
+    plain = write_scene(tmp_path)
+    marked = tmp_path / "marked.toml"
+    marked.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    assert load_scene_config(marked).cvcts == load_scene_config(plain).cvcts
+    inside = tmp_path / "inside.toml"
+    inside.write_bytes(plain.read_bytes() + b"\xef\xbb\xbf")
+    with pytest.raises(ConfigError, match="invalid TOML"):
+        load_scene_config(inside)

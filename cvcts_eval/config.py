@@ -113,6 +113,9 @@ CLEAR_MODES = ("compute", "written", "bricks", "glclear")
 CONE_LODS = ("position", "footprint")
 #: ``[cvcts] tracer``: how a shadow ray reads the voxels (see CvctsConfig).
 TRACERS = ("cone", "dda")
+#: The largest ``fit_size``, ``scale`` and ``translate`` component: placed vertices stay finite
+#: in float64 with room to spare (far geometry is then judged by scene.check_precision).
+PLACEMENT_BOUND = 1e12
 #: The least render width and height: the comparisons' SSIM needs a window of 3x3 pixels or more
 #: and the edge band of "mismatch away from edges" a few pixels either side of a boundary.
 RENDER_MIN_SIDE = 8
@@ -468,7 +471,8 @@ class _Reader:
             raise self.fail(name, f"must be one of {', '.join(map(repr, choices))}, got {value!r}")
         return value
 
-    def vector(self, name, length, default=..., *, positive=False) -> tuple[float, ...]:
+    def vector(self, name, length, default=..., *, positive=False,
+               bound: float | None = None) -> tuple[float, ...]:
         if name not in self.table and name not in self.defaults and default is not ...:
             self.used.add(name)
             return default
@@ -484,6 +488,8 @@ class _Reader:
                 raise self.fail(name, f"element {i}: must be finite, got {item}")
             if positive and not item > 0:
                 raise self.fail(name, f"element {i}: must be > 0, got {item:g}")
+            if bound is not None and abs(item) > bound:
+                raise self.fail(name, f"element {i}: must lie within +-{bound:g}, got {item:g}")
             out.append(item)
         return tuple(out)
 
@@ -614,15 +620,15 @@ def _object(r: _Reader, folder: Path) -> ObjectConfig:
             kw["sphere_subdivisions"] = r.integer("subdivisions", 3, minimum=0, maximum=6)
     if r.has("fit_size") and r.has("scale"):
         raise r.fail("scale", "give either 'fit_size' or 'scale', not both")
-    kw["fit_size"] = r.number("fit_size", None, positive=True)
+    kw["fit_size"] = r.number("fit_size", None, positive=True, maximum=PLACEMENT_BOUND)
     scale = r.raw("scale", 1.0)
     if isinstance(scale, (int, float)) and not isinstance(scale, bool):
-        kw["scale"] = (r.number("scale", 1.0, positive=True),) * 3
+        kw["scale"] = (r.number("scale", 1.0, positive=True, maximum=PLACEMENT_BOUND),) * 3
     else:
-        kw["scale"] = r.vector("scale", 3, positive=True)
+        kw["scale"] = r.vector("scale", 3, positive=True, bound=PLACEMENT_BOUND)
     kw["rotate_deg"] = r.vector("rotate_deg", 3, (0.0, 0.0, 0.0))
     kw["place_on_ground"] = r.boolean("place_on_ground", False)
-    kw["translate"] = r.vector("translate", 3, (0.0, 0.0, 0.0))
+    kw["translate"] = r.vector("translate", 3, (0.0, 0.0, 0.0), bound=PLACEMENT_BOUND)
     color = r.vector("color", 3, (0.8, 0.8, 0.8))
     if any(not 0.0 <= c <= 1.0 for c in color):
         raise r.fail("color", f"components must lie in [0, 1], got {list(color)}")

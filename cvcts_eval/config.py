@@ -113,6 +113,8 @@ CLEAR_MODES = ("compute", "written", "bricks", "glclear")
 CONE_LODS = ("position", "footprint")
 #: ``[cvcts] tracer``: how a shadow ray reads the voxels (see CvctsConfig).
 TRACERS = ("cone", "dda")
+#: The largest scene file read (a scene is a few hundred lines; meshes are separate files).
+SCENE_MAX_BYTES = 1 << 20
 #: The largest ``fit_size``, ``scale`` and ``translate`` component: placed vertices stay finite
 #: in float64 with room to spare (far geometry is then judged by scene.check_precision).
 PLACEMENT_BOUND = 1e12
@@ -879,6 +881,12 @@ def load_scene_config(path: str | Path, overrides: Sequence[str] = ()) -> SceneC
     """Read and validate a scene file, with ``section.key=value`` overrides applied on top."""
     path = Path(path)
     try:
+        if path.exists() and not path.is_dir() and not path.is_file():
+            # a FIFO or a device: reading would wait for a writer, or never end
+            raise ConfigError(path, "-", "is not a regular file, expected a .toml scene file")
+        if path.is_file() and path.stat().st_size > SCENE_MAX_BYTES:
+            raise ConfigError(path, "-", f"is {path.stat().st_size:,} bytes, over the "
+                                         f"{SCENE_MAX_BYTES:,} a scene file may have")
         text = path.read_bytes().decode("utf-8-sig")   # a leading byte-order mark is not TOML
     except FileNotFoundError:
         raise ConfigError(path, "-", "no such file") from None

@@ -26,6 +26,8 @@ __all__ = ["SceneObject", "Scene", "load_scene", "build_scene", "rotation_matrix
            "read_ply_header", "load_mesh_file"]
 
 MESH_SUFFIXES = (".ply", ".obj", ".stl", ".off", ".glb", ".gltf")
+#: The largest mesh file read (checked before reading: a mesh is read whole into memory).
+MESH_MAX_BYTES = 1 << 30
 
 
 @dataclass(frozen=True)
@@ -170,6 +172,37 @@ def _check_ply_size(path: Path, data: bytes, header: dict) -> tuple[int, int]:
     return nv, nf
 
 
+def _check_stl(path: Path, key: str, data: bytes) -> None:
+    """A binary STL is 84 + 50 n bytes for the n triangles its header declares; an ASCII one
+    starts with ``solid`` and is ASCII. Anything else is damaged (trimesh would guess at its
+    encoding and fail on a missing module)."""
+    if len(data) >= 84:
+        n = int.from_bytes(data[80:84], "little")
+        if len(data) == 84 + 50 * n:
+            return
+    head = data[:5].lower()
+    if head == b"solid" and data.isascii():
+        return
+    declared = (f"its header declares {int.from_bytes(data[80:84], 'little'):,} triangles "
+                f"({84 + 50 * int.from_bytes(data[80:84], 'little'):,} bytes)"
+                if len(data) >= 84 else "it is shorter than the 84-byte binary header")
+    raise MeshError(path, key, f"damaged STL: neither ASCII nor whole binary; {declared}, the file "
+                               f"has {len(data):,} bytes")
+
+
+def _check_obj_indices(path: Path, key: str, data: bytes) -> None:
+    """OBJ vertex indices start at 1 (negative: from the end); 0 is no vertex (trimesh would take
+    it for the last one)."""
+    for number, line in enumerate(data.splitlines(), 1):
+        parts = line.split()
+        if not parts or parts[0] != b"f":
+            continue
+        for token in parts[1:]:
+            if token.split(b"/")[0].lstrip(b"+-") in (b"0", b""):
+                raise MeshError(path, key, f"line {number}: face index {token.decode(errors='replace')!r}"
+                                           f" (OBJ indices start at 1)")
+
+
 def load_mesh_file(path: Path, key: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
     """Load a triangle mesh as ``(vertices (n, 3) float64, faces (m, 3) int64)``, validated."""
     import trimesh
@@ -179,11 +212,23 @@ def load_mesh_file(path: Path, key: str = "mesh") -> tuple[np.ndarray, np.ndarra
         raise MeshError(path, key, f"unsupported mesh format {path.suffix!r} "
                                    f"(supported: {', '.join(MESH_SUFFIXES)})")
     try:
+        if not path.exists():
+            raise FileNotFoundError
+        if not path.is_file():   # a folder, a FIFO or a device would hang or fail mid-read
+            raise MeshError(path, key, "is not a regular file")
+        size = path.stat().st_size
+        if size > MESH_MAX_BYTES:
+            raise MeshError(path, key, f"is {size / 2**20:,.0f} MB, over the {MESH_MAX_BYTES >> 20:,}"
+                                       f" MB a mesh may have (it is read whole into memory)")
         data = path.read_bytes()
     except FileNotFoundError:
         raise MeshError(path, key, "mesh file not found") from None
     except OSError as exc:
         raise MeshError(path, key, f"cannot read mesh file: {exc.strerror or exc}") from None
+    if path.suffix.lower() == ".stl":
+        _check_stl(path, key, data)
+    if path.suffix.lower() == ".obj":
+        _check_obj_indices(path, key, data)
     declared = None
     if path.suffix.lower() == ".ply":
         try:

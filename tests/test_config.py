@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import struct
 from pathlib import Path
 
@@ -110,6 +111,21 @@ def _drop_last_line(data: bytes) -> bytes:
     return data[: data.rstrip(b"\n").rfind(b"\n") + 1]
 
 
+OBJ_TET = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n"
+
+
+def _stl_binary(vertices, faces) -> bytes:
+    import struct
+
+    out = bytearray(b"\0" * 80) + struct.pack("<I", len(faces))
+    for f in faces:
+        out += struct.pack("<3f", 0.0, 0.0, 0.0)
+        for i in f:
+            out += struct.pack("<3f", *map(float, vertices[i]))
+        out += b"\0\0"
+    return bytes(out)
+
+
 def make_mesh(folder: Path, kind: str) -> str:
     """Write one (good or damaged) mesh file into ``folder``; return its name."""
     if kind == "missing":
@@ -117,6 +133,9 @@ def make_mesh(folder: Path, kind: str) -> str:
     if kind == "directory":
         (folder / "x.ply").mkdir()
         return "x.ply"
+    if kind == "fifo":
+        os.mkfifo(folder / "pipe.obj")   # reading it would wait for a writer for ever
+        return "pipe.obj"
     files = {
         "ascii_ok": ("ok_ascii.ply", lambda: ply_ascii(TET_V, TET_F)),
         "binary_ok": ("ok_binary.ply", lambda: ply_binary(TET_V, TET_F)),
@@ -138,6 +157,13 @@ def make_mesh(folder: Path, kind: str) -> str:
         "garbage": ("garbage.ply", lambda: b"this is not a mesh at all\n" * 20),
         "empty_file": ("empty.ply", lambda: b""),
         "unsupported": ("points.xyz", lambda: b"0 0 0\n1 0 0\n0 1 0\n"),
+        "obj_ok": ("ok.obj", lambda: OBJ_TET),
+        "obj_zero_index": ("zero.obj", lambda: OBJ_TET.replace(b"f 1 2 3", b"f 0 1 2")),
+        "obj_zero_index_slashes": ("zero_slash.obj", lambda: OBJ_TET.replace(b"f 1 2 3",
+                                                                             b"f 0/1 1/1 2/1")),
+        "stl_ok": ("ok.stl", lambda: _stl_binary(TET_V, TET_F)),
+        "stl_truncated": ("cut.stl", lambda: _stl_binary(TET_V, TET_F)[:-30]),
+        "stl_tiny": ("tiny.stl", lambda: _stl_binary(TET_V, TET_F)[:50]),
     }
     name, content = files[kind]
     (folder / name).write_bytes(content())
@@ -416,7 +442,13 @@ MESH_CASES = [
     ("garbage", "not a PLY file (no 'ply' magic)"),
     ("empty_file", "not a PLY file"),
     ("missing", "mesh file not found"),
-    ("directory", "cannot read mesh file: Is a directory"),
+    ("directory", "is not a regular file"),
+    ("fifo", "is not a regular file"),
+    ("obj_zero_index", "line 5: face index '0' (OBJ indices start at 1)"),
+    ("obj_zero_index_slashes", "line 5: face index '0/1' (OBJ indices start at 1)"),
+    ("stl_truncated", "damaged STL: neither ASCII nor whole binary; its header declares 4 "
+                      "triangles (284 bytes), the file has 254 bytes"),
+    ("stl_tiny", "damaged STL: neither ASCII nor whole binary; it is shorter than the 84-byte"),
     ("unsupported", "unsupported mesh format '.xyz'"),
 ]
 
@@ -429,6 +461,40 @@ def test_bad_mesh(tmp_path, capsys, kind, fragment):
     status, out, err = run_check([path], capsys)
     assert_one_error(status, err, (tmp_path / name).resolve(), "objects[1].mesh", fragment)
     assert out == ""
+
+
+@pytest.mark.parametrize("kind", ["obj_ok", "stl_ok"])
+def test_the_twins_of_the_damaged_obj_and_stl_load(tmp_path, kind):
+    """The same tetrahedron, whole and 1-based, loads: 4 faces."""
+    name = make_mesh(tmp_path, kind)
+    scene = load_scene(write_scene(tmp_path, with_changes(("objects", [{"mesh": name}]))))
+    assert len(scene.objects[0].faces) == 4
+
+
+def test_a_mesh_over_the_size_limit_is_refused_before_reading(tmp_path, capsys, monkeypatch):
+    """A mesh is read whole into memory: a file over MESH_MAX_BYTES is refused from its size
+    (a 6 GB file reached 6.4 GB of memory); the twin at the real limit loads."""
+    import cvcts_eval.scene as scene_module
+
+    name = make_mesh(tmp_path, "binary_ok")
+    path = write_scene(tmp_path, with_changes(("objects", [{"mesh": name}])))
+    monkeypatch.setattr(scene_module, "MESH_MAX_BYTES", 100)
+    read = Path.read_bytes
+    monkeypatch.setattr(Path, "read_bytes",
+                        lambda self: pytest.fail("read") if self.name == name else read(self))
+    status, out, err = run_check([path], capsys)
+    assert_one_error(status, err, (tmp_path / name).resolve(), "objects[0].mesh",
+                     "over the 0 MB a mesh may have")
+    monkeypatch.undo()
+    assert load_scene(path).objects[0].faces.shape == (4, 3)
+
+
+def test_a_fifo_as_scene_file_is_refused_at_once(tmp_path, capsys):
+    """A named pipe as the scene: reading would wait for a writer for ever."""
+    path = tmp_path / "pipe.toml"
+    os.mkfifo(path)
+    status, _, err = run_check([path], capsys)
+    assert_one_error(status, err, path, "-", "is not a regular file")
 
 
 @pytest.mark.parametrize("kind", ["ascii_ok", "binary_ok"])
@@ -478,7 +544,7 @@ SET_CASES = [
      "is a value (the number 50.0), not a table: it has no key 'x'"),
     ("key-inside-an-absent-value", ["--set", "render.width.x=3"], "render.width",
      "expected an integer, got a table"),
-    ("into-a-scalar", ["--set", "name.x=1"], "name.x", "cannot set"),
+    ("into-a-scalar", ["--set", "name.x=1"], "name", "is a value (the string 'test_scene'), not a table"),
     ("unknown-section-key", ["--set", "render.depth=24"], "render.depth", "unknown key"),
     ("into-a-list", ["--set", "camera.position.x=1"], "camera.position.x", "cannot set a whole"),
     ("bare-word-for-number", ["--set", "camera.fov_y_deg=wide"], "camera.fov_y_deg",

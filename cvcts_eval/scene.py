@@ -450,9 +450,39 @@ def check_precision(scene: Scene) -> None:
                           f"camera.near")
 
 
+#: The most triangles a scene may have after subdivision and copies (estimated before any
+#: subdividing: four objects of the 19k dragon subdivided 4 times, 19.8M, aborted llvmpipe).
+SCENE_MAX_TRIANGLES = 8_000_000
+
+
+def check_triangle_budget(config: SceneConfig) -> None:
+    """Refuse, before subdividing anything, a scene over :data:`SCENE_MAX_TRIANGLES`: each
+    mesh's own faces x 4^subdivide (Loop subdivision) x copies (primitives are a few thousand
+    at most and not counted)."""
+    from .errors import ConfigError
+
+    total = 0
+    for i, obj in enumerate(config.objects):
+        if obj.mesh is None:
+            continue
+        _, faces = _mesh(obj.mesh, f"objects[{i}].mesh", 0)
+        here = len(faces) * 4 ** obj.subdivide * obj.copies
+        total += here
+        if total > SCENE_MAX_TRIANGLES:
+            key = f"objects[{i}].subdivide" if obj.subdivide else f"objects[{i}].copies"
+            where = "--set" if any(o.startswith(f"objects.{i}.") for o in config.overrides) \
+                else config.source
+            raise ConfigError(where, key, f"the scene would have {total:,} triangles or more "
+                                          f"(this object: {len(faces):,} x 4^{obj.subdivide} x "
+                                          f"{obj.copies} copies = {here:,}), over the budget of "
+                                          f"{SCENE_MAX_TRIANGLES:,}")
+
+
 def build_scene(config: SceneConfig) -> Scene:
     """Load and place every object of a validated configuration; refuse numbers float32 cannot
-    hold (:func:`check_precision`)."""
+    hold (:func:`check_precision`) and scenes over the triangle budget
+    (:func:`check_triangle_budget`, before subdividing)."""
+    check_triangle_budget(config)
     objects = tuple(place_object(o, config.source, i) for i, o in enumerate(config.objects))
     scene = Scene(config, objects)
     check_precision(scene)

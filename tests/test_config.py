@@ -871,3 +871,22 @@ def test_a_utf8_byte_order_mark_is_read(tmp_path):
     inside.write_bytes(plain.read_bytes() + b"\xef\xbb\xbf")
     with pytest.raises(ConfigError, match="invalid TOML"):
         load_scene_config(inside)
+
+
+def test_a_scene_over_the_triangle_budget_is_refused_before_subdividing(tmp_path, capsys,
+                                                                        monkeypatch):
+    """Four dragons subdivided four times (19.8M triangles) aborted llvmpipe: refused from the
+    estimate (19,332 x 4^4 x 4), before any subdivision runs; the twin, once subdivided, loads
+    (77,328 x 4 copies)."""
+    import trimesh
+
+    doc = with_changes(("objects", [{"mesh": str(DRAGON), "subdivide": 4, "copies": 4}]))
+    path = write_scene(tmp_path, doc)
+    monkeypatch.setattr(trimesh.remesh, "subdivide_loop", lambda *a, **k: pytest.fail("ran"))
+    status, _, err = run_check([path], capsys)
+    assert_one_error(status, err, path, "objects[0].subdivide",
+                     "the scene would have 19,795,968 triangles or more (this object: 19,332 x "
+                     "4^4 x 4 copies = 19,795,968), over the budget of 8,000,000")
+    monkeypatch.undo()
+    doc["objects"][0]["subdivide"] = 1
+    assert load_scene(write_scene(tmp_path, doc)).triangle_count == 4 * 77_328

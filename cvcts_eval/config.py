@@ -113,6 +113,11 @@ CLEAR_MODES = ("compute", "written", "bricks", "glclear")
 CONE_LODS = ("position", "footprint")
 #: ``[cvcts] tracer``: how a shadow ray reads the voxels (see CvctsConfig).
 TRACERS = ("cone", "dda")
+#: The most cone samples a pixel the settings may allow (``cascade_count x cascade_resolution
+#: / step_factor``; the defaults allow 12,288, and take about 1,000).
+CONE_SAMPLES_MAX = 1 << 20
+#: Rays a pixel of the soft reference (``--soft-rays``): Embree traces width x height x N.
+SOFT_RAYS_MAX = 1024
 #: The largest scene file read (a scene is a few hundred lines; meshes are separate files).
 SCENE_MAX_BYTES = 1 << 20
 #: The largest ``fit_size``, ``scale`` and ``translate`` component: placed vertices stay finite
@@ -701,6 +706,14 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
     skip_unlit = r.boolean("skip_unlit", True)
     reuse = r.boolean("reuse", True)
     empty_skip = r.boolean("empty_skip", True)
+    # the cone's samples a pixel are at most cascade_count x resolution / step_factor (a step
+    # is never under step_factor voxels of the cascade it reads, and a ray crosses each cascade
+    # once): a step that small would run for ever
+    samples = count * resolution / step
+    if samples > CONE_SAMPLES_MAX:
+        raise r.fail("step_factor", f"{step:g} allows up to {samples:.3g} cone samples a pixel "
+                                    f"(cascade_count x cascade_resolution / step_factor), over "
+                                    f"the budget of {CONE_SAMPLES_MAX:,}")
     total_mb = total_memory_bytes(count, resolution,
                                   bytes_per_voxel(fmt, resolution, capacity)) / 2**20
     if total_mb > budget:

@@ -220,3 +220,14 @@ def test_bench_into_a_file_is_refused_before_any_work(tmp_path):
     assert (status, out) == (2, "")
     assert err == f"error: {target}: --out: exists and is not a folder\n"
     assert target.read_text() == "x"
+
+
+@pytest.mark.parametrize("rays, ok", [(1024, True), (1025, False), (-1, False)])
+def test_soft_rays_are_bounded(tmp_path, rays, ok):
+    """``--soft-rays`` without a bound ran for ever: 0 to 1024 rays a pixel, else one line."""
+    status, out, err = _run_main(["compare", str(SCENE), "--out", str(tmp_path / "o"),
+                                  "--soft-rays", str(rays), "--set", "render.width=0"])
+    if ok:   # accepted: the next problem reported is the scene's
+        assert err.startswith("error: --set: render.width:")
+    else:
+        assert (status, err) == (2, f"error: --soft-rays: -: must be 0 to 1024, got {rays}\n")

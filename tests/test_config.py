@@ -540,6 +540,9 @@ SET_CASES = [
      "must be <= 1e+12, got 1e+300"),
     ("translate-huge", ["--set", "objects.0.translate=[0,1e300,0]"], "objects[0].translate",
      "element 1: must lie within +-1e+12, got 1e+300"),
+    ("step-factor-tiny", ["--set", "cvcts.step_factor=1e-300"], "cvcts.step_factor",
+     "1e-300 allows up to 1.92e+302 cone samples a pixel (cascade_count x cascade_resolution / "
+     "step_factor), over the budget of 1,048,576"),
     ("key-inside-a-value", ["--set", "camera.fov_y_deg.x=3"], "camera.fov_y_deg",
      "is a value (the number 50.0), not a table: it has no key 'x'"),
     ("key-inside-an-absent-value", ["--set", "render.width.x=3"], "render.width",
@@ -890,3 +893,12 @@ def test_a_scene_over_the_triangle_budget_is_refused_before_subdividing(tmp_path
     monkeypatch.undo()
     doc["objects"][0]["subdivide"] = 1
     assert load_scene(write_scene(tmp_path, doc)).triangle_count == 4 * 77_328
+
+
+def test_the_smallest_step_the_sample_budget_allows_loads(tmp_path):
+    """The twin of "step-factor-tiny": 3 cascades of 64^3 (BASE) at the budget exactly load."""
+    from cvcts_eval.config import CONE_SAMPLES_MAX
+
+    path = write_scene(tmp_path)
+    step = 3 * 64 / CONE_SAMPLES_MAX
+    assert load_scene_config(path, [f"cvcts.step_factor={step!r}"]).cvcts.step_factor == step

@@ -120,6 +120,11 @@ CONE_SAMPLES_MAX = 1 << 20
 SOFT_RAYS_MAX = 1024
 #: The largest scene file read (a scene is a few hundred lines; meshes are separate files).
 SCENE_MAX_BYTES = 1 << 20
+#: The most pixels a render may have (16384^2 was accepted and then failed with "framebuffer
+#: not complete"): the G-buffer (RGBA32F position and normal, albedo, depth), each method's
+#: outputs (shadow, image, samples, ray) and the read-backs take about this many bytes a pixel.
+RENDER_MAX_PIXELS = 4096 * 4096
+RENDER_BYTES_PER_PIXEL = 100
 #: The largest ``fit_size``, ``scale`` and ``translate`` component: placed vertices stay finite
 #: in float64 with room to spare (far geometry is then judged by scene.check_precision).
 PLACEMENT_BOUND = 1e12
@@ -594,6 +599,13 @@ def _render(r: _Reader) -> RenderConfig:
     # at least RENDER_MIN_SIDE: SSIM's window (3x3 at the least) and the metrics' edge band
     width = r.integer("width", 720, minimum=RENDER_MIN_SIDE, maximum=16384)
     height = r.integer("height", 720, minimum=RENDER_MIN_SIDE, maximum=16384)
+    if width * height > RENDER_MAX_PIXELS:
+        side = "height" if r.key("height") in r.overridden else "width"
+        raise r.fail(side, f"{width} x {height} = {width * height:,} pixels, over the "
+                           f"{RENDER_MAX_PIXELS:,} (4096^2) the render targets may have (about "
+                           f"{RENDER_BYTES_PER_PIXEL} bytes a pixel across the G-buffer and the "
+                           f"methods' outputs: {width * height * RENDER_BYTES_PER_PIXEL / 2**30:.1f}"
+                           f" GB here)")
     preset = r.string("preset", "optimized", choices=PRESETS)
     defaults = RENDER_PRESETS[preset]
     gbuffer = r.string("gbuffer", defaults.get("gbuffer", RenderConfig.gbuffer),

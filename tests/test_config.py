@@ -543,6 +543,8 @@ SET_CASES = [
     ("step-factor-tiny", ["--set", "cvcts.step_factor=1e-300"], "cvcts.step_factor",
      "1e-300 allows up to 1.92e+302 cone samples a pixel (cascade_count x cascade_resolution / "
      "step_factor), over the budget of 1,048,576"),
+    ("render-too-many-pixels", ["--set", "render.width=16384", "--set", "render.height=16384"],
+     "render.height", "16384 x 16384 = 268,435,456 pixels, over the 16,777,216 (4096^2)"),
     ("key-inside-a-value", ["--set", "camera.fov_y_deg.x=3"], "camera.fov_y_deg",
      "is a value (the number 50.0), not a table: it has no key 'x'"),
     ("key-inside-an-absent-value", ["--set", "render.width.x=3"], "render.width",
@@ -902,3 +904,11 @@ def test_the_smallest_step_the_sample_budget_allows_loads(tmp_path):
     path = write_scene(tmp_path)
     step = 3 * 64 / CONE_SAMPLES_MAX
     assert load_scene_config(path, [f"cvcts.step_factor={step!r}"]).cvcts.step_factor == step
+
+
+def test_the_largest_render_allowed_loads(tmp_path):
+    """The twin of "render-too-many-pixels": 4096 x 4096, and 16384 x 1024, load."""
+    path = write_scene(tmp_path)
+    for w, h in ((4096, 4096), (16384, 1024)):
+        cfg = load_scene_config(path, [f"render.width={w}", f"render.height={h}"])
+        assert (cfg.render.width, cfg.render.height) == (w, h)

@@ -223,23 +223,69 @@ def timings_document(scene, run: MethodRun, info: dict, origin) -> dict:
 
 
 def write_outputs_atomically(out: Path, writers: dict) -> list[str]:
-    """Write every file into a temporary folder beside ``out``, then move them all into ``out``.
+    """Write every file into a temporary folder beside ``out``, then swap it in for ``out``
+    whole: the old folder is renamed away, the new one in, the old one removed, so a reader
+    never sees files of two runs mixed (an earlier run's ``shadow_csm.npy`` does not survive a
+    run where CSM does not apply).
 
-    ``writers`` maps file names to functions ``f(path)``. If any writer fails, nothing in
-    ``out`` changes.
+    ``writers`` maps file names to functions ``f(path)``. If any writer fails, ``out`` does not
+    change. The swap holds a lock on the parent folder, so two runs into one folder at once
+    take turns (the later one's folder wins whole); temporaries left by a killed run are
+    removed then.
     """
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-{os.getpid()}-", dir=out.parent))
     try:
         for name, write in writers.items():
             write(tmp / name)
-        out.mkdir(exist_ok=True)
-        for name in writers:
-            os.replace(tmp / name, out / name)
+        with _folder_lock(out.parent):
+            _remove_stale_temporaries(out)
+            old = None
+            if out.exists():
+                old = out.parent / f".{out.name}.old-{os.getpid()}-{tmp.name.rsplit('-', 1)[-1]}"
+                os.rename(out, old)
+            os.rename(tmp, out)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return list(writers)
+
+
+class _folder_lock:
+    """An exclusive flock on a folder for the length of a ``with`` block."""
+
+    def __init__(self, folder: Path):
+        self.folder = folder
+
+    def __enter__(self):
+        import fcntl
+
+        self.fd = os.open(self.folder, os.O_RDONLY)
+        fcntl.flock(self.fd, fcntl.LOCK_EX)
+        return self
+
+    def __exit__(self, *exc):
+        os.close(self.fd)   # closing releases the lock
+
+
+def _remove_stale_temporaries(out: Path) -> None:
+    """Remove the ``.NAME.tmp-PID-*`` and ``.NAME.old-PID-*`` folders of runs that are gone."""
+    import re
+
+    pattern = re.compile(rf"^\.{re.escape(out.name)}\.(?:tmp|old)-(\d+)-")
+    for entry in out.parent.iterdir():
+        m = pattern.match(entry.name)
+        if m is None or not entry.is_dir():
+            continue
+        try:
+            os.kill(int(m.group(1)), 0)
+            continue              # its run is alive: it is writing there
+        except ProcessLookupError:
+            shutil.rmtree(entry, ignore_errors=True)
+        except PermissionError:
+            continue              # alive, another user's
 
 
 def check_out_folder(out) -> Path:

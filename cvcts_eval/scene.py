@@ -220,6 +220,10 @@ def load_mesh_file(path: Path, key: str = "mesh") -> tuple[np.ndarray, np.ndarra
         if size > MESH_MAX_BYTES:
             raise MeshError(path, key, f"is {size / 2**20:,.0f} MB, over the {MESH_MAX_BYTES >> 20:,}"
                                        f" MB a mesh may have (it is read whole into memory)")
+        if path.suffix.lower() == ".ply":
+            with open(path, "rb") as f:   # the magic before the whole file is read
+                if not f.read(3) == b"ply":
+                    raise MeshError(path, key, "not a PLY file (no 'ply' magic)")
         data = path.read_bytes()
     except FileNotFoundError:
         raise MeshError(path, key, "mesh file not found") from None

@@ -912,3 +912,15 @@ def test_the_largest_render_allowed_loads(tmp_path):
     for w, h in ((4096, 4096), (16384, 1024)):
         cfg = load_scene_config(path, [f"render.width={w}", f"render.height={h}"])
         assert (cfg.render.width, cfg.render.height) == (w, h)
+
+
+def test_a_file_that_is_not_a_ply_is_refused_from_its_first_bytes(tmp_path, capsys, monkeypatch):
+    """The magic is read before the file: a large non-PLY named .ply is never read whole."""
+    name = make_mesh(tmp_path, "garbage")
+    path = write_scene(tmp_path, with_changes(("objects", [{"mesh": name}])))
+    read = Path.read_bytes
+    monkeypatch.setattr(Path, "read_bytes",
+                        lambda self: pytest.fail("read") if self.name == name else read(self))
+    status, _, err = run_check([path], capsys)
+    assert_one_error(status, err, (tmp_path / name).resolve(), "objects[0].mesh",
+                     "not a PLY file (no 'ply' magic)")

@@ -125,8 +125,9 @@ SCENE_MAX_BYTES = 1 << 20
 #: outputs (shadow, image, samples, ray) and the read-backs take about this many bytes a pixel.
 RENDER_MAX_PIXELS = 4096 * 4096
 RENDER_BYTES_PER_PIXEL = 100
-#: The largest ``fit_size``, ``scale`` and ``translate`` component: placed vertices stay finite
-#: in float64 with room to spare (far geometry is then judged by scene.check_precision).
+#: The largest ``fit_size``, ``scale`` and ``translate`` component, camera and light coordinate,
+#: and near/far distance: placed vertices and the view stay finite in float64 with room to spare
+#: (far geometry is then judged by scene.check_precision).
 PLACEMENT_BOUND = 1e12
 #: The least render width and height: the comparisons' SSIM needs a window of 3x3 pixels or more
 #: and the edge band of "mismatch away from edges" a few pixels either side of a boundary.
@@ -556,14 +557,14 @@ def _section(root: _Reader, name: str, *, required: bool = False,
 
 
 def _camera(r: _Reader) -> CameraConfig:
-    position = r.vector("position", 3)
-    target = r.vector("target", 3)
-    up = r.vector("up", 3, (0.0, 1.0, 0.0))
+    position = r.vector("position", 3, bound=PLACEMENT_BOUND)
+    target = r.vector("target", 3, bound=PLACEMENT_BOUND)
+    up = r.vector("up", 3, (0.0, 1.0, 0.0), bound=PLACEMENT_BOUND)
     fov = r.number("fov_y_deg", 60.0, exclusive_minimum=0.0)
     if fov >= 180.0:
         raise r.fail("fov_y_deg", f"must be < 180, got {fov:g}")
-    near = r.number("near", 0.1, positive=True)
-    far = r.number("far", 1000.0, positive=True)
+    near = r.number("near", 0.1, positive=True, maximum=PLACEMENT_BOUND)
+    far = r.number("far", 1000.0, positive=True, maximum=PLACEMENT_BOUND)
     if not far > near:
         raise r.fail("far", f"must be greater than near ({near:g}), got {far:g}")
     forward = [t - p for t, p in zip(target, position)]
@@ -580,7 +581,7 @@ def _camera(r: _Reader) -> CameraConfig:
 def _light(r: _Reader) -> LightConfig:
     kind = r.string("type", "directional", choices=LIGHT_TYPES)
     if kind == "directional":
-        direction = r.vector("direction", 3)
+        direction = r.vector("direction", 3)   # normalized without overflow
         length = _norm(direction)
         if length == 0.0:
             raise r.fail("direction", "has zero length")
@@ -588,7 +589,7 @@ def _light(r: _Reader) -> LightConfig:
             raise r.fail("position", "only point lights have a position (light.type is 'directional')")
         r.finish()
         return LightConfig(kind, tuple(c / length for c in direction), None)
-    position = r.vector("position", 3)
+    position = r.vector("position", 3, bound=PLACEMENT_BOUND)
     if r.has("direction"):
         raise r.fail("direction", "only directional lights have a direction (light.type is 'point')")
     r.finish()
@@ -721,11 +722,11 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
     # the cone's samples a pixel are at most cascade_count x resolution / step_factor (a step
     # is never under step_factor voxels of the cascade it reads, and a ray crosses each cascade
     # once): a step that small would run for ever
-    samples = count * resolution / step
-    if samples > CONE_SAMPLES_MAX:
-        raise r.fail("step_factor", f"{step:g} allows up to {samples:.3g} cone samples a pixel "
-                                    f"(cascade_count x cascade_resolution / step_factor), over "
-                                    f"the budget of {CONE_SAMPLES_MAX:,}")
+    cone_samples = count * resolution / step
+    if cone_samples > CONE_SAMPLES_MAX:
+        raise r.fail("step_factor", f"{step:g} allows up to {cone_samples:.3g} cone samples a "
+                                    f"pixel (cascade_count x cascade_resolution / step_factor), "
+                                    f"over the budget of {CONE_SAMPLES_MAX:,}")
     total_mb = total_memory_bytes(count, resolution,
                                   bytes_per_voxel(fmt, resolution, capacity)) / 2**20
     if total_mb > budget:

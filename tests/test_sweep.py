@@ -330,7 +330,7 @@ def test_equal_points_are_merged_keeping_the_preset(tmp_path, scene, fake):
     ('[cvcts]\n"light.direction" = [0.5, 1.0, 0.2]\n', "cvcts.light.direction",
      "expected a list of 3 numbers"),
     ('[cvcts]\n"objects.7.color" = [[1, 0, 0]]\n', "cvcts", "no such object"),
-    ('[cvcts]\n[fixed]\n"render.width" = 0\n', "fixed.render.width", "must be >= 1"),
+    ('[cvcts]\n[fixed]\n"render.width" = 0\n', "fixed.render.width", "must be >= 8"),
     ('[cvcts]\n[fixed]\n"render.depth" = 3\n', "fixed.render.depth", "unknown key"),
 ])
 def test_file_mistakes_stop_the_sweep_before_it_runs(tmp_path, scene, fake, text, key, reason):

@@ -471,6 +471,14 @@ def test_the_twins_of_the_damaged_obj_and_stl_load(tmp_path, kind):
     assert len(scene.objects[0].faces) == 4
 
 
+def _never_read(monkeypatch, name: str) -> None:
+    """Fail the test if the file called ``name`` is read whole (Path.read_bytes)."""
+    read = Path.read_bytes
+    monkeypatch.setattr(Path, "read_bytes",
+                        lambda self: pytest.fail(f"{name} read") if self.name == name
+                        else read(self))
+
+
 def test_a_mesh_over_the_size_limit_is_refused_before_reading(tmp_path, capsys, monkeypatch):
     """A mesh is read whole into memory: a file over MESH_MAX_BYTES is refused from its size
     (a 6 GB file reached 6.4 GB of memory); the twin at the real limit loads."""
@@ -479,9 +487,7 @@ def test_a_mesh_over_the_size_limit_is_refused_before_reading(tmp_path, capsys, 
     name = make_mesh(tmp_path, "binary_ok")
     path = write_scene(tmp_path, with_changes(("objects", [{"mesh": name}])))
     monkeypatch.setattr(scene_module, "MESH_MAX_BYTES", 100)
-    read = Path.read_bytes
-    monkeypatch.setattr(Path, "read_bytes",
-                        lambda self: pytest.fail("read") if self.name == name else read(self))
+    _never_read(monkeypatch, name)
     status, out, err = run_check([path], capsys)
     assert_one_error(status, err, (tmp_path / name).resolve(), "objects[0].mesh",
                      "over the 0 MB a mesh may have")
@@ -918,9 +924,7 @@ def test_a_file_that_is_not_a_ply_is_refused_from_its_first_bytes(tmp_path, caps
     """The magic is read before the file: a large non-PLY named .ply is never read whole."""
     name = make_mesh(tmp_path, "garbage")
     path = write_scene(tmp_path, with_changes(("objects", [{"mesh": name}])))
-    read = Path.read_bytes
-    monkeypatch.setattr(Path, "read_bytes",
-                        lambda self: pytest.fail("read") if self.name == name else read(self))
+    _never_read(monkeypatch, name)
     status, _, err = run_check([path], capsys)
     assert_one_error(status, err, (tmp_path / name).resolve(), "objects[0].mesh",
                      "not a PLY file (no 'ply' magic)")

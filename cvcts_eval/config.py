@@ -605,8 +605,8 @@ def _render(r: _Reader) -> RenderConfig:
         raise r.fail(side, f"{width} x {height} = {width * height:,} pixels, over the "
                            f"{RENDER_MAX_PIXELS:,} (4096^2) the render targets may have (about "
                            f"{RENDER_BYTES_PER_PIXEL} bytes a pixel across the G-buffer and the "
-                           f"methods' outputs: {width * height * RENDER_BYTES_PER_PIXEL / 2**30:.1f}"
-                           f" GB here)")
+                           f"methods' outputs: "
+                           f"{width * height * RENDER_BYTES_PER_PIXEL / 2**30:.1f} GB here)")
     preset = r.string("preset", "optimized", choices=PRESETS)
     defaults = RENDER_PRESETS[preset]
     gbuffer = r.string("gbuffer", defaults.get("gbuffer", RenderConfig.gbuffer),
@@ -742,7 +742,8 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
         cascade_count=count, cascade_size=size, cascade_resolution=resolution,
         cone_aperture_deg=aperture, max_distance=max_distance, step_factor=step,
         start_bias_voxels=bias, light_bias_voxels=light_bias,
-        light_bias_max_voxels=light_bias_max, nearest_voxels=nearest, occlusion_gain=gain, cone_lod=cone_lod, tracer=tracer, voxelization=variant, msaa_samples=samples,
+        light_bias_max_voxels=light_bias_max, nearest_voxels=nearest, occlusion_gain=gain,
+        cone_lod=cone_lod, tracer=tracer, voxelization=variant, msaa_samples=samples,
         voxel_format=fmt, brick_capacity=capacity, snap=snap, cone_trace_shader=shader, memory_budget_mb=budget,
         clear=clear, cull_objects=cull_objects, skip_unlit=skip_unlit,
         reuse=reuse, empty_skip=empty_skip)

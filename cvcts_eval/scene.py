@@ -199,8 +199,9 @@ def _check_obj_indices(path: Path, key: str, data: bytes) -> None:
             continue
         for token in parts[1:]:
             if token.split(b"/")[0].lstrip(b"+-") in (b"0", b""):
-                raise MeshError(path, key, f"line {number}: face index {token.decode(errors='replace')!r}"
-                                           f" (OBJ indices start at 1)")
+                text = token.decode(errors="replace")
+                raise MeshError(path, key, f"line {number}: face index {text!r} (OBJ indices "
+                                           f"start at 1)")
 
 
 def load_mesh_file(path: Path, key: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
@@ -218,8 +219,9 @@ def load_mesh_file(path: Path, key: str = "mesh") -> tuple[np.ndarray, np.ndarra
             raise MeshError(path, key, "is not a regular file")
         size = path.stat().st_size
         if size > MESH_MAX_BYTES:
-            raise MeshError(path, key, f"is {size / 2**20:,.0f} MB, over the {MESH_MAX_BYTES >> 20:,}"
-                                       f" MB a mesh may have (it is read whole into memory)")
+            raise MeshError(path, key, f"is {size / 2**20:,.0f} MB, over the "
+                                       f"{MESH_MAX_BYTES >> 20:,} MB a mesh may have (it is read "
+                                       f"whole into memory)")
         if path.suffix.lower() == ".ply":
             with open(path, "rb") as f:   # the magic before the whole file is read
                 if not f.read(3) == b"ply":

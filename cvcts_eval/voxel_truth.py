@@ -13,9 +13,10 @@ distance. That is the best any tracer over these voxels and this start rule can 
 * the *tracing error* is CVCTS against the voxel truth.
 
 A user who sees the first dominate raises the resolution or changes the voxelization; the second,
-the tracer. (``cvcts.tracer = "dda"`` traces exactly this on the GPU: its tracing error is 0 but
-for float32 rounding at cell faces.) (With ``cone_lod = "footprint"``, the default, the cone reads a coarser cascade than
-this where its step would stride over a voxel: that coarsening counts as the tracer's error.)
+the tracer. ``cvcts.tracer = "dda"`` traces exactly this on the GPU: its tracing error is 0 but
+for float32 rounding at cell faces. (With ``cone_lod = "footprint"``, the default, the cone
+reads a coarser cascade than this where its step would stride over a voxel: that coarsening
+counts as the tracer's error.)
 The boxes are the faces between occupied and empty voxels, merged into strips along
 one axis (a ground plane's layer is a few hundred quads, not 2 x 512^2), in world coordinates in
 float64 and recentred on the render origin before Embree sees float32 (:class:`EmbreeScene`).

@@ -33,7 +33,8 @@ SCALING = ("cascade_resolution", 3, "cascade_resolution³ (voxels per cascade)")
 #: main setting (3 x 512^3, Table 4.2) on its passes on the raster pipeline
 #: (cone tracing in the light pass's fragment shader), no work skipped, and the compute clear
 #: (see config.PRESETS).
-THESIS_ALGORITHM = {"voxel_format": "r8", "voxelization": "msaa", "cone_aperture_deg": 3.0, "occlusion_gain": 1.0,
+THESIS_ALGORITHM = {"voxel_format": "r8", "voxelization": "msaa", "cone_aperture_deg": 3.0,
+                    "occlusion_gain": 1.0,
                     "start_bias_voxels": 2.0, "light_bias_voxels": 0.0, "nearest_voxels": 0.0,
                     "cone_lod": "position"}
 PRESETS = {

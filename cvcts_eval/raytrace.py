@@ -23,11 +23,16 @@ Facts about embreex 4.4 this module is built around (measured, see ``tests/test_
 
 The shadow-ray offset
 ---------------------
-A G-buffer position ``p`` (``position.npy``: float32 *world* coordinates) lies off its surface by
-rounding. The shadow ray starts at ``p + offset * n`` with::
+A G-buffer position ``p`` (``position.npy``: float32 *world* coordinates; in memory float64) lies
+off its surface by rounding. The shadow ray starts at ``p + offset * n`` with::
 
-    offset = a * max(|p|_inf, E) * 2**-23 + b * E          E = the scene's extent
+    offset = a * max(|p|_inf, E) * eps + b * E          E = the scene's extent
 
+* ``eps`` is the machine epsilon of the positions given: 2^-23 for float32 world positions
+  (``position.npy``), 2^-52 for the float64 world positions the G-buffer read-back forms in
+  memory (local float32 + the origin in float64), which are exact but for the ``b`` term's
+  errors wherever the scene sits: with float32 world positions the reference's shadow rays
+  drifted from 1e5 units on (CSM's IoU 0.990 at the origin, 0.976 at 1e5, 0.78 at 1e6).
 * ``a = 2`` (:data:`OFFSET_ULP_FACTOR`): rounding a world position to float32 moves each
   coordinate by at most ``2**-24 |p_i|``, so the point by at most ``sqrt(3) * 2**-24 * |p|_inf
   ~ 0.87 * 2**-23 |p|_inf`` along any unit normal; ``a = 2`` covers it more than twice. This term
@@ -85,7 +90,7 @@ OFFSET_EXTENT_FACTOR = 2.0**-17
 OFFSET_SCALE = (OFFSET_ULP_FACTOR, OFFSET_EXTENT_FACTOR)
 
 #: Bumped whenever a change here changes results: part of every cache key.
-RAYTRACE_VERSION = "raytrace-1"
+RAYTRACE_VERSION = "raytrace-2"   # 2: float64 positions take a float64 rounding term
 
 _SOURCE = "<embree>"
 _CHUNK = 1 << 20  # rays per embree call: bounds the float32 copies, and embreex's int counter
@@ -360,11 +365,20 @@ def _offset_constants(offset_scale) -> tuple[float, float]:
     return a, b
 
 
-def shadow_ray_offset(scene, points, offset_scale=OFFSET_SCALE) -> np.ndarray:
+def position_eps(points) -> float:
+    """The machine epsilon of world positions as given (2^-23 for float32, the files' type; 2^-52
+    for float64, the G-buffer read-back's in memory): the ``eps`` of :func:`shadow_ray_offset`."""
+    kind = np.asarray(points).dtype
+    return float(np.finfo(kind).eps) if np.issubdtype(kind, np.floating) else 2.0**-52
+
+
+def shadow_ray_offset(scene, points, offset_scale=OFFSET_SCALE, *,
+                      eps: float | None = None) -> np.ndarray:
     """Distance to move shadow-ray origins along the normal, per point.
 
-    ``offset = a * max(|p|_inf, E) * 2**-23 + b * E`` with ``(a, b) = offset_scale`` and E the
-    scene extent (see the module docstring for the constants).
+    ``offset = a * max(|p|_inf, E) * eps + b * E`` with ``(a, b) = offset_scale``, E the scene
+    extent and ``eps`` the positions' machine epsilon (:func:`position_eps` of ``points`` unless
+    given; see the module docstring for the constants).
 
     Parameters
     ----------
@@ -378,11 +392,15 @@ def shadow_ray_offset(scene, points, offset_scale=OFFSET_SCALE) -> np.ndarray:
     (...) float64
     """
     a, b = _offset_constants(offset_scale)
+    # the world rounding of the points as given: 2^-23 for float32 world positions (the files),
+    # 2^-52 for the float64 ones the G-buffer read-back forms (origin added in float64): those
+    # are exact but for the b term's errors, whatever their distance from the world origin
+    eps = position_eps(points) if eps is None else float(eps)
     p = _as_float64(points, "position")
     e = scene_extent(scene)
     flat = p.reshape(-1, 3)
     magnitude = np.maximum(_max_abs_rows(flat), e).reshape(p.shape[:-1])
-    return a * magnitude * 2.0**-23 + b * e
+    return a * magnitude * eps + b * e
 
 
 def _gbuffer_inputs(position, normal):
@@ -462,7 +480,7 @@ def hard_shadows(scene, position, normal, *, embree: EmbreeScene | None = None,
     out = np.zeros(geometry.shape, np.uint8)
     if not len(p):
         return out
-    offsets = shadow_ray_offset(scene, p, offset_scale)
+    offsets = shadow_ray_offset(scene, p, offset_scale, eps=position_eps(position))
     origins = p + offsets[:, None] * n
     d, tmax, usable = _light_rays(scene.config.light, origins, offsets)
     hit = np.zeros(len(p), bool)
@@ -565,7 +583,7 @@ def soft_shadows(scene, position, normal, *, aperture_deg: float, rays_per_pixel
     out = np.full(geometry.shape, np.nan, np.float32)
     if not len(p):
         return out
-    offsets = shadow_ray_offset(scene, p, offset_scale)
+    offsets = shadow_ray_offset(scene, p, offset_scale, eps=position_eps(position))
     origins = p + offsets[:, None] * n
     axis, tmax, usable = _light_rays(scene.config.light, origins, offsets)
     axis = np.ascontiguousarray(axis)

@@ -321,7 +321,7 @@ def method_writers(run: MethodRun) -> dict:
 
 
 def gbuffer_writers(gbuffer: dict) -> dict:
-    return {"position.npy": lambda p: np.save(p, gbuffer["position"]),
+    return {"position.npy": lambda p: np.save(p, gbuffer["position"].astype(np.float32)),
             "normal.npy": lambda p: np.save(p, gbuffer["normal"])}
 
 

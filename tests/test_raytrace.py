@@ -317,7 +317,11 @@ def test_offset_formula():
     p = np.array([[0.0, 0.0, 0.0], [1e6, -3.0, 2.0], [5.0, -4e5, 0.0]])
     a, b = rt.OFFSET_SCALE
     want = a * np.array([30.0, 1e6, 4e5]) * 2.0**-23 + b * 30.0
-    np.testing.assert_allclose(rt.shadow_ray_offset(sc, p), want, rtol=1e-15)
+    np.testing.assert_allclose(rt.shadow_ray_offset(sc, p.astype(np.float32)), want, rtol=1e-15)
+    # float64 positions (the G-buffer read-back's, exact but for the b term's errors): their
+    # own rounding, 2^-52 |p|, wherever they are
+    want64 = a * np.array([30.0, 1e6, 4e5]) * 2.0**-52 + b * 30.0
+    np.testing.assert_allclose(rt.shadow_ray_offset(sc, p), want64, rtol=1e-15)
     # the float32 rounding of a world position moves it by at most 0.87 * 2**-23 |p|_inf
     # along any unit normal: a = 2 covers it twice over
     assert a >= 2 * math.sqrt(3) / 2

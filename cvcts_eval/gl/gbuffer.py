@@ -125,10 +125,12 @@ class GBufferPass:
         ctx.disable(moderngl.DEPTH_TEST)
 
     def read(self, origin) -> dict[str, np.ndarray]:
-        """Read back once: world positions (float32, NaN where no geometry), normals, albedo.
+        """Read back once: world positions (float64, NaN where no geometry), normals, albedo.
 
         Row 0 is the top of the image. World positions are formed in float64 (origin added back)
-        and then rounded to float32, as the output contract asks.
+        and stay float64 for everything traced from them on the CPU (the reference's shadow rays
+        start there: rounded to float32 at 1e5 units they moved by up to 4e-3, half a finest
+        voxel, and the scores drifted); ``position.npy`` rounds them to float32 when written.
         """
         w, h = self.settings.width, self.settings.height
         pos = np.frombuffer(self.position.read(), np.float32).reshape(h, w, 4)[::-1]
@@ -136,7 +138,7 @@ class GBufferPass:
         alb = np.frombuffer(self.albedo.read(), np.uint8).reshape(h, w, 4)[::-1]
         covered = pos[..., 3] > 0
         local = np.where(covered[..., None], pos[..., :3], np.nan).astype(np.float32)
-        world = (local.astype(np.float64) + np.asarray(origin, np.float64)).astype(np.float32)
+        world = local.astype(np.float64) + np.asarray(origin, np.float64)
         normal = np.where(covered[..., None], nrm[..., :3], np.nan).astype(np.float32)
         return {"position": np.ascontiguousarray(world),
                 "position_local": np.ascontiguousarray(local),

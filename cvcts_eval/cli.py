@@ -162,10 +162,9 @@ def _cmd_compare(args) -> int:
     from .compare import compare_to_folder
     from .scene import load_scene
 
-    from .config import SOFT_RAYS_MAX
+    from .config import check_soft_rays
 
-    if not 0 <= args.soft_rays <= SOFT_RAYS_MAX:
-        raise CvctsError("--soft-rays", "-", f"must be 0 to {SOFT_RAYS_MAX}, got {args.soft_rays}")
+    check_soft_rays(args.soft_rays)
     scene = load_scene(args.file, args.overrides)
     result = compare_to_folder(scene, args.out, soft_rays=args.soft_rays, progress=not args.quiet,
                                voxel_truth=args.voxel_truth)

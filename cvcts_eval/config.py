@@ -118,6 +118,13 @@ TRACERS = ("cone", "dda")
 CONE_SAMPLES_MAX = 1 << 20
 #: Rays a pixel of the soft reference (``--soft-rays``): Embree traces width x height x N.
 SOFT_RAYS_MAX = 1024
+
+
+def check_soft_rays(value) -> int:
+    """``--soft-rays``: an integer from 0 to :data:`SOFT_RAYS_MAX`, else a ConfigError."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= SOFT_RAYS_MAX:
+        raise ConfigError("--soft-rays", "-", f"must be 0 to {SOFT_RAYS_MAX}, got {value}")
+    return value
 #: The largest scene file read (a scene is a few hundred lines; meshes are separate files).
 SCENE_MAX_BYTES = 1 << 20
 #: The most pixels a render may have (16384^2 was accepted and then failed with "framebuffer
@@ -818,10 +825,8 @@ def parse_scene_config(data: Mapping[str, Any], source: Path, *, overridden: Ite
     csm = methods.get("csm")
     if csm is not None and csm.max_distance is not None and csm.max_distance <= camera.near:
         # the practical split scheme runs from the camera's near plane to this distance
-        key = "csm.max_distance"
-        raise ConfigError("--set" if key in root.overridden else source, key,
-                          f"must be greater than camera.near ({camera.near:g}), got "
-                          f"{csm.max_distance:g}")
+        raise root.fail("csm.max_distance", f"must be greater than camera.near "
+                                            f"({camera.near:g}), got {csm.max_distance:g}")
     root.finish()
     return SceneConfig(name, source, camera, light, render, tuple(objects), timing, methods,
                        tuple(overrides))

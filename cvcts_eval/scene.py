@@ -176,16 +176,13 @@ def _check_stl(path: Path, key: str, data: bytes) -> None:
     """A binary STL is 84 + 50 n bytes for the n triangles its header declares; an ASCII one
     starts with ``solid`` and is ASCII. Anything else is damaged (trimesh would guess at its
     encoding and fail on a missing module)."""
-    if len(data) >= 84:
-        n = int.from_bytes(data[80:84], "little")
-        if len(data) == 84 + 50 * n:
-            return
-    head = data[:5].lower()
-    if head == b"solid" and data.isascii():
+    n = int.from_bytes(data[80:84], "little") if len(data) >= 84 else None
+    if n is not None and len(data) == 84 + 50 * n:
         return
-    declared = (f"its header declares {int.from_bytes(data[80:84], 'little'):,} triangles "
-                f"({84 + 50 * int.from_bytes(data[80:84], 'little'):,} bytes)"
-                if len(data) >= 84 else "it is shorter than the 84-byte binary header")
+    if data[:5].lower() == b"solid" and data.isascii():
+        return
+    declared = (f"its header declares {n:,} triangles ({84 + 50 * n:,} bytes)" if n is not None
+                else "it is shorter than the 84-byte binary header")
     raise MeshError(path, key, f"damaged STL: neither ASCII nor whole binary; {declared}, the file "
                                f"has {len(data):,} bytes")
 
@@ -399,6 +396,12 @@ def _float32_step(magnitude: float) -> float:
     return float(np.spacing(np.float32(magnitude)))
 
 
+def _source_of(config: SceneConfig, prefix: str):
+    """``"--set"`` when an override names a key under ``prefix`` (``camera``, ``objects.2.``),
+    else the scene file: where an error about those keys comes from."""
+    return "--set" if any(o.startswith(prefix) for o in config.overrides) else config.source
+
+
 def check_precision(scene: Scene) -> None:
     """Refuse, before anything is drawn, a scene whose numbers float32 cannot hold (positions
     reach the GPU as float32 after the render origin is subtracted in float64):
@@ -418,9 +421,6 @@ def check_precision(scene: Scene) -> None:
     if not scene.objects or not len(scene.vertices):
         return
 
-    def where(prefix: str):
-        return "--set" if any(o.startswith(prefix) for o in cfg.overrides) else cfg.source
-
     origin = np.asarray(scene.render_origin, np.float64)
     reach = float(np.max(np.abs(scene.vertices - origin)))
     step = _float32_step(reach)
@@ -428,7 +428,7 @@ def check_precision(scene: Scene) -> None:
     voxel = cv.cascade_size / cv.cascade_resolution
     if step > voxel / PRECISION_STEPS_PER_VOXEL:
         limit = voxel / PRECISION_STEPS_PER_VOXEL * 2.0**23
-        raise ConfigError(where("objects"), "objects",
+        raise ConfigError(_source_of(cfg, "objects"), "objects",
                           f"the geometry reaches {reach:.4g} units from the render origin (the "
                           f"centre of its bounds), where float32 steps by {step:.3g}, over 1/"
                           f"{PRECISION_STEPS_PER_VOXEL} of the finest voxel ({voxel:.4g}): keep it "
@@ -440,7 +440,7 @@ def check_precision(scene: Scene) -> None:
     pixel = target_distance * 2.0 * math.tan(math.radians(cam.fov_y_deg) / 2.0) / cfg.render.height
     step = _float32_step(max(reach, float(np.max(np.abs(eye - origin)))))
     if pixel < PRECISION_STEPS_PER_PIXEL * step:
-        raise ConfigError(where("camera"), "camera.fov_y_deg",
+        raise ConfigError(_source_of(cfg, "camera"), "camera.fov_y_deg",
                           f"a pixel at the target's distance spans {pixel:.3g} units, under "
                           f"{PRECISION_STEPS_PER_PIXEL} float32 steps ({step:.3g}) at the scene's "
                           f"distance from the render origin: pixels could not be told apart; "
@@ -449,7 +449,7 @@ def check_precision(scene: Scene) -> None:
     corners = np.array([[a[0], b[1], c[2]] for a in (lo, hi) for b in (lo, hi) for c in (lo, hi)])
     farthest = min(cam.far, float(np.max(np.linalg.norm(corners - eye, axis=1))))
     if farthest > cam.near and cam.near / farthest < DEPTH_RESOLUTION_MIN:
-        raise ConfigError(where("camera"), "camera.near",
+        raise ConfigError(_source_of(cfg, "camera"), "camera.near",
                           f"{cam.near:.3g} is {cam.near / farthest:.3g} of the farthest geometry's "
                           f"distance ({farthest:.4g}): the depth buffer cannot tell it from the "
                           f"far plane (at least {DEPTH_RESOLUTION_MIN:.3g} needed); raise "
@@ -476,9 +476,7 @@ def check_triangle_budget(config: SceneConfig) -> None:
         total += here
         if total > SCENE_MAX_TRIANGLES:
             key = f"objects[{i}].subdivide" if obj.subdivide else f"objects[{i}].copies"
-            where = "--set" if any(o.startswith(f"objects.{i}.") for o in config.overrides) \
-                else config.source
-            raise ConfigError(where, key, f"the scene would have {total:,} triangles or more "
+            raise ConfigError(_source_of(config, f"objects.{i}."), key, f"the scene would have {total:,} triangles or more "
                                           f"(this object: {len(faces):,} x 4^{obj.subdivide} x "
                                           f"{obj.copies} copies = {here:,}), over the budget of "
                                           f"{SCENE_MAX_TRIANGLES:,}")

@@ -776,12 +776,9 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
         raise ConfigError("--executor", str(executor), f"must be one of {', '.join(EXECUTORS)}")
     if executor == "local" and scheduler is not None:
         raise ConfigError("--scheduler", str(scheduler), "is only used with --executor dask")
-    from .config import SOFT_RAYS_MAX
+    from .config import check_soft_rays
 
-    if (isinstance(soft_rays, bool) or not isinstance(soft_rays, int)
-            or not 0 <= soft_rays <= SOFT_RAYS_MAX):
-        raise ConfigError("--soft-rays", str(soft_rays),
-                          f"must be an integer from 0 to {SOFT_RAYS_MAX}")
+    check_soft_rays(soft_rays)
     if executor == "dask":
         _require_distributed()
         if scheduler is None:

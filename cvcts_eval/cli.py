@@ -92,6 +92,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="use the scene's [timing] section instead of the thesis's protocol")
     p.set_defaults(func=_cmd_bench)
 
+    p = sub.add_parser("stress", help="the numerical stress suite: scale, far origin, sun "
+                                      "elevation, thin walls, camera path",
+                       description="Render each stress case with CVCTS and CSM, score every frame "
+                                   "against Embree and write DIR/stress.json, a figure a case and "
+                                   "DIR/index.md (written whole or not at all). Small by default "
+                                   "(96 x 96, 128^3 voxels: llvmpipe's size).")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--case", dest="cases", action="append", default=[], metavar="NAME",
+                   help="one case (repeatable; default: all): scale, far-origin, elevation, "
+                        "thin-wall, camera-path")
+    p.add_argument("--full", action="store_true",
+                   help="the scenes' own size and the methods' defaults (a GPU's job)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=_cmd_stress)
+
     from .report import add_report_parser
     from .sweep import add_sweep_parser
 
@@ -205,6 +220,17 @@ def _cmd_bench(args) -> int:
                         method=args.method)
     print(f"renderer: {records[0]['gl_renderer']}" if records else "no settings")
     print(format_table(records))
+    return 0
+
+
+def _cmd_stress(args) -> int:
+    from .stress import run_stress
+    from .stress_report import headlines
+
+    rows = run_stress(args.out, args.cases, full=args.full, progress=not args.quiet)
+    for line in headlines(rows):
+        print(line)
+    print(f"wrote {args.out}/index.md ({len(rows)} rows)")
     return 0
 
 

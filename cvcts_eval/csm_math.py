@@ -101,19 +101,23 @@ class CsmCascade:
 
 def fit_cascades(camera, aspect: float, to_light, scene_bounds, *, count: int,
                  split_lambda: float, max_distance: float, resolution: int,
-                 stable: bool = True, anchor=(0.0, 0.0, 0.0)) -> tuple[CsmCascade, ...]:
+                 stable: bool = True, radius_step: float | None = None
+                 ) -> tuple[CsmCascade, ...]:
     """The cascades of one frame.
 
     Depth ranges cover the whole scene box along the light, so casters outside a slice still
-    cast into it (no pancaking needed). Stable cascades snap to a texel grid anchored at
-    ``anchor`` (the render origin), so that moving scene, camera and origin together moves the
-    grid with them: the snapping happens relative to the anchor, in float64.
+    cast into it (no pancaking needed). Stable cascades snap to a texel grid anchored at the
+    centre of the scene box, in float64, and round their radius up to a step of 1/1024 of the
+    slice's far distance: both move and scale with the scene, so the scene and camera translated or
+    scaled together give the same shadow maps (no absolute length enters). ``radius_step``: a
+    fixed step in world units instead (what the rounding was before: 1/16, which ties the maps to
+    the unit of length).
     """
-    anchor = np.asarray(anchor, np.float64)
     basis = light_basis(to_light)
     far = min(camera.far, max_distance)
     splits = practical_splits(camera.near, far, count, split_lambda)
     lo, hi = np.asarray(scene_bounds[0], np.float64), np.asarray(scene_bounds[1], np.float64)
+    anchor = (lo + hi) * 0.5
     box = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     out = []
     for i in range(count):
@@ -121,7 +125,8 @@ def fit_cascades(camera, aspect: float, to_light, scene_bounds, *, count: int,
         if stable:
             center = corners.mean(axis=0)
             radius = float(np.max(np.linalg.norm(corners - center, axis=1)))
-            radius = math.ceil(radius * 16.0) / 16.0
+            step = splits[i + 1] / 1024.0 if radius_step is None else float(radius_step)
+            radius = math.ceil(radius / step) * step
             texel = 2.0 * radius / resolution
             ls = basis @ (center - anchor)
             ls[:2] = np.round(ls[:2] / texel) * texel   # whole texels in light space
@@ -133,7 +138,7 @@ def fit_cascades(camera, aspect: float, to_light, scene_bounds, *, count: int,
             center = basis.T @ ((mn + mx) / 2.0)
         z_center = float(basis[2] @ center)
         z = box @ basis[2]
-        pad = 1e-3 * max(float(np.max(hi - lo)), 1.0)
+        pad = 1e-3 * (float(np.max(hi - lo)) or radius)
         out.append(CsmCascade(i, center, radius, float(z.min() - z_center - pad),
                               float(z.max() - z_center + pad), float(splits[i]),
                               float(splits[i + 1]), resolution, basis))

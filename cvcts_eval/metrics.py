@@ -35,6 +35,10 @@ mismatch_away_from_edges
     ``2 * finest_voxel_size`` from every reference boundary pixel's world position (nearest
     neighbour by :class:`scipy.spatial.cKDTree`): the error that is not explained by a voxel-sized
     displacement of an edge. With no reference boundary, every evaluated pixel is away from edges.
+false_lit_of_shadow_away_from_edges, false_shadow_away_from_edges
+    Over the same pixels: the lit fraction of the reference's shadow (light leaking through an
+    occluder, not an edge displaced; ``None`` when no shadow is that far from its edges), and the
+    shadowed fraction of the pixels (acne, not a grown edge).
 boundary_mean_px, boundary_p95_px
     For each contour pixel of the method's mask, the image-space distance in pixels
     (:func:`scipy.ndimage.distance_transform_edt`) to the nearest contour pixel of the reference
@@ -441,6 +445,7 @@ def shadow_metrics(shadow_method, shadow_reference, *, position, normal, to_ligh
         JSON-ready. Keys: ``threshold``, ``pixels``, ``evaluated_pixels``, ``mismatch``,
         ``false_shadow``, ``false_lit``, ``iou``, ``reference_shadowed``, ``method_shadowed``,
         ``edge_band_world``, ``evaluated_away_from_edges``, ``mismatch_away_from_edges``,
+        ``false_lit_of_shadow_away_from_edges``, ``false_shadow_away_from_edges``,
         ``boundary_pixels_method``, ``boundary_pixels_reference``, ``boundary_mean_px``,
         ``boundary_p95_px``, ``boundary_max_px``, the signed figures of
         :func:`signed_boundary_displacement`, ``mae_hard`` (mean ``|method - reference|`` of
@@ -490,6 +495,8 @@ def shadow_metrics(shadow_method, shadow_reference, *, position, normal, to_ligh
     out["edge_band_world"] = edge_band
     out["evaluated_away_from_edges"] = away_rates["evaluated_pixels"]
     out["mismatch_away_from_edges"] = away_rates["mismatch"]
+    out["false_lit_of_shadow_away_from_edges"] = away_rates["false_lit_of_shadow"]
+    out["false_shadow_away_from_edges"] = away_rates["false_shadow"]
 
     # --- contour distance (image space, pixels)
     method_contour = shadow_boundary(method_mask, evaluated, two_sided=False)

@@ -38,6 +38,7 @@ import functools
 import numpy as np
 
 __all__ = [
+    "snap_grid",
     "triangle_box_overlap",
     "voxelize_conservative",
     "voxelize_center_sample",
@@ -50,6 +51,16 @@ _TINY = 2.0**-1000
 # Number of (triangle, box) pairs evaluated per vectorized chunk.
 _CHUNK = 8192
 _EYE = np.eye(3)
+
+
+def snap_grid(grid, steps: int):
+    """Grid coordinates snapped as the GPU voxelizers snap their vertices (``snap_grid`` in
+    ``shaders/voxelize.glsl``): to the nearest multiple of ``1 / steps`` voxel (halves up) where
+    float32 holds that step (``|g| < 2^23 / steps``); ``steps = 0`` snaps nothing."""
+    g = np.asarray(grid, np.float64)
+    if not steps:
+        return g
+    return np.where(np.abs(g) < 2.0 ** 23 / steps, np.floor(g * steps + 0.5) / steps, g)
 
 
 # --------------------------------------------------------------------------

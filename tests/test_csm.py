@@ -53,7 +53,7 @@ def test_stable_cascade_origins_sit_on_whole_texels(pos, move):
     cam = camera(np.array(pos) + move, np.array(pos) + move + [1.0, -0.3, 0.2])
     basis = light_basis(LIGHT)
     for c in fit(cam):
-        ls = basis @ c.center
+        ls = basis @ (c.center - BOUNDS.mean(axis=0))   # the grid is anchored at the box centre
         k = ls[:2] / c.texel_size
         np.testing.assert_allclose(k, np.round(k), atol=1e-6)
 
@@ -198,3 +198,29 @@ def test_compute_depth_queue_overflow_is_caught_and_would_lose_shadows(ctx, monk
         renderer.release()
     counted = np.isfinite(raster["shadow"])
     assert ((raster["shadow"] > 0.5) != (short > 0.5))[counted].mean() > 0.02
+
+
+def _scaled_fit(s, **kw):
+    cam = camera([3.0 * s, 6.0 * s, 10.0 * s], [0.0, 1.0 * s, 0.0])
+    cam = CameraConfig(cam.position, cam.target, 60.0, 0.1 * s, 500.0 * s, (0.0, 1.0, 0.0))
+    return fit_cascades(cam, 1.0, LIGHT, BOUNDS * s, count=4, split_lambda=0.75,
+                        max_distance=100.0 * s, resolution=1024, **kw)
+
+
+@pytest.mark.parametrize("s", [1e-3, 3.7, 1e3])
+def test_stable_cascades_scale_with_the_scene(s):
+    """Scene, camera and distances scaled by s: every cascade's centre, radius and depth range
+    scale by s (the texel grid is anchored at the scene box and the radius rounds to a step of
+    the shadowed distance)."""
+    for a, b in zip(_scaled_fit(1.0), _scaled_fit(s)):
+        np.testing.assert_allclose(b.center, a.center * s, rtol=1e-9, atol=1e-12 * s)
+        assert math.isclose(b.radius, a.radius * s, rel_tol=1e-9)
+        assert math.isclose(b.depth_min, a.depth_min * s, rel_tol=1e-9)
+
+
+def test_twin_a_radius_step_in_world_units_ties_the_cascades_to_the_unit():
+    """The twin: the radius rounded to a fixed 1/16 world unit (the rule before) does not scale:
+    at 1e-3 every cascade is too wide (measured: the finest 9.7 times, the widest 1.4)."""
+    one, small = _scaled_fit(1.0, radius_step=1 / 16), _scaled_fit(1e-3, radius_step=1 / 16)
+    assert all(b.radius > 1.3 * a.radius * 1e-3 for a, b in zip(one, small))
+    assert small[0].radius > 5 * one[0].radius * 1e-3

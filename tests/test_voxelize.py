@@ -7,7 +7,8 @@ import pytest
 from _scenes import dragon_triangles, scene, triangle_scene
 
 from cvcts_eval.gl.pipeline import CvctsRenderer
-from cvcts_eval.voxel_reference import voxelize_center_sample, voxelize_conservative
+from cvcts_eval.gl.voxelize import GRID_SNAP
+from cvcts_eval.voxel_reference import snap_grid, voxelize_center_sample, voxelize_conservative
 
 R = 32
 SIZE = 4.0          # cascade side: voxel = 1/8
@@ -16,7 +17,8 @@ VOXEL = SIZE / R
 
 def voxelize_gpu(ctx, triangles, variant, *, camera=(0.0, 0.0, 10.0), resolution=R, size=SIZE,
                  **extra):
-    """GPU voxels of cascade 0 and the CPU reference triangles in grid coordinates."""
+    """GPU voxels of cascade 0 and the CPU reference triangles in grid coordinates, snapped as
+    the GPU snaps them."""
     sc = triangle_scene(triangles, camera={"position": list(camera), "target": [0.0, 0.0, 0.0]},
                         cvcts={"cascade_size": size, "cascade_resolution": resolution,
                                "voxelization": variant, **extra})
@@ -29,7 +31,7 @@ def voxelize_gpu(ctx, triangles, variant, *, camera=(0.0, 0.0, 10.0), resolution
     finally:
         renderer.release()
     grid = (np.asarray(triangles, np.float64).reshape(-1, 3, 3) - box_min) / voxel
-    return voxels, grid
+    return voxels, snap_grid(grid, GRID_SNAP)
 
 
 def box_triangles(lo, hi):

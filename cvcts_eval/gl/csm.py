@@ -156,7 +156,7 @@ class CsmMethod:
         return fit_cascades(cfg.camera, cfg.render.width / cfg.render.height, cfg.light.direction,
                             self.scene.bounds, count=st.cascade_count,
                             split_lambda=st.split_lambda, max_distance=st.max_distance,
-                            resolution=st.resolution, stable=st.stable, anchor=self.origin)
+                            resolution=st.resolution, stable=st.stable)
 
     def prepare(self, camera_position=None) -> None:
         """Cascade fitting, light matrices, culling and uniform arrays, before the timed passes

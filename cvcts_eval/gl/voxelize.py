@@ -36,6 +36,10 @@ VOXELS_PER_TEXEL = {"r8": 1, "r1": 32}
 #: table (a key and 16 words of 8^3 bits), and the storage-buffer binding of the table.
 BRICK_SLOT_UINTS = 17
 BRICK_TABLE_BINDING = 4
+#: Steps a voxel to which the voxelizers snap vertices' grid coordinates (``snap_grid`` in
+#: ``shaders/voxelize.glsl``), so that a face on a voxel plane falls on one side whatever the
+#: float32 rounding (issue 10's scale stress); 0 snaps nothing (the tests' twin).
+GRID_SNAP = 256
 
 
 @dataclass(frozen=True)
@@ -140,7 +144,8 @@ class VoxelizePass:
             self.clear_dirty = load_compute(ctx, "clear_voxels_comp.glsl",
                                             {"CLEAR_DIRTY": 1, **self.format_defines})
             set_uniforms(self.clear_dirty, brick_side=b, resolution=r)
-        defines = {"BRICK_DILATE": int(settings.brick_dilate), **self.format_defines}
+        defines = {"BRICK_DILATE": int(settings.brick_dilate), "GRID_SNAP": GRID_SNAP,
+                   **self.format_defines}
         if self.compute:
             kernels = self.kernels = []   # appended one by one: a failed compile releases the rest
             for k in (0, 1):

@@ -1,0 +1,404 @@
+"""The numerical stress suite (issue 10): each case renders a family of scenes with CVCTS and CSM,
+scores every frame against Embree on the same pixels, and returns one row per (frame, method).
+
+Cases (``CASES``):
+
+``scale``
+    A scene scaled by 1e-3 and 1e3 with every length of its settings scaled alike
+    (:func:`scaled_overrides`): the scores should be those at scale 1.
+``far-origin``
+    The scene and its camera moved by ``(x, 0, -2x)`` for x up to 1e7
+    and 1e9 (:func:`moved_overrides`): the scores should be those at the origin. At 1e13 the
+    placement leaves the bound the scene reader accepts (``config.PLACEMENT_BOUND``): the row
+    records the refusal.
+``elevation``
+    A directional light 90 to 1 degrees above the ground, on the bare plane (any shadow is acne)
+    and on the box over the plane (false shadow and false lit against the elevation).
+``thin-wall``
+    A floating wall 0.05 to 2 finest voxels thick, square to the light and turned by 30 and 45
+    degrees, for each voxelization variant and storage format: the light leaking through it
+    (the lit fraction of its true shadow, away from its edges) against its thickness.
+``camera-path``
+    Camera moves of 0.1 and 1.5 finest voxels and turns of 0.5 degrees (:data:`PATH`): the
+    flicker, the fraction of pixels that change lit/shadowed between consecutive frames where
+    the truth did not (:func:`flicker`). Once with the view fixed and only CVCTS's cascades
+    moving (snapping on and off: what the voxels themselves do), once with the camera moving
+    (both methods, CSM's stable cascades on and off: what a viewer sees).
+
+Run ``cvcts-eval stress --out DIR`` (or :func:`run_stress`): ``DIR/stress.json`` holds every row,
+``DIR/<case>.png`` one figure a case, ``DIR/index.md`` the tables and the headline figures. The
+default size is small (96 x 96 pixels, 3 x 128^3 voxels, 4 x 1024^2 shadow texels: llvmpipe's);
+``--full`` renders at the scenes' own size and the methods' defaults (a GPU's job).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import ConfigError, CvctsError
+
+__all__ = ["CASES", "QUICK", "FULL", "scaled_overrides", "moved_overrides", "score",
+           "run_case", "run_stress", "leak_onset", "flicker", "path_cameras", "sun"]
+
+ROOT = Path(__file__).resolve().parent.parent
+BOX = ROOT / "scenes" / "box_plane.toml"
+PLANE = ROOT / "scenes" / "stress" / "plane.toml"
+WALL = ROOT / "scenes" / "stress" / "thin_wall.toml"
+
+#: The small size: every frame renders in about a second on llvmpipe.
+QUICK = ("render.width=96", "render.height=96", "cvcts.cascade_resolution=128",
+         "csm.resolution=1024")
+#: The scenes' own size and the methods' defaults.
+FULL: tuple[str, ...] = ()
+#: One frame a render, no warm-up: the suite scores, it does not time.
+ONE_FRAME = ("timing.frames=1", "timing.warmup=0", "timing.repeats=1")
+SCORES = ("iou", "mismatch", "false_lit", "false_shadow", "false_lit_of_shadow",
+          "false_shadow_of_shadow", "method_shadowed", "reference_shadowed",
+          "mismatch_away_from_edges", "false_lit_of_shadow_away_from_edges",
+          "false_shadow_away_from_edges")
+
+
+def _num(x: float) -> str:
+    return repr(float(x))
+
+
+def _vec(v: Iterable[float]) -> str:
+    return "[" + ",".join(_num(c) for c in v) + "]"
+
+
+def scaled_overrides(config, s: float) -> list[str]:
+    """``--set`` overrides that scale every length of ``config`` (a ``SceneConfig``) by ``s``:
+    the camera, the light's position, each object's placement and size, the cascades' side, the
+    methods' distances. Angles, resolutions and biases given in voxels or texels stay."""
+    cam = config.camera
+    out = [f"camera.position={_vec(c * s for c in cam.position)}",
+           f"camera.target={_vec(c * s for c in cam.target)}",
+           f"camera.near={_num(cam.near * s)}", f"camera.far={_num(cam.far * s)}"]
+    if config.light.position is not None:
+        out.append(f"light.position={_vec(c * s for c in config.light.position)}")
+    for i, o in enumerate(config.objects):
+        key = f"objects.{i}."
+        out.append(f"{key}translate={_vec(c * s for c in o.translate)}")
+        if o.copy_spacing is not None:
+            out.append(f"{key}copy_spacing={_num(o.copy_spacing * s)}")
+        if o.mesh is not None:
+            out.append(f"{key}fit_size={_num(o.fit_size * s)}" if o.fit_size is not None
+                       else f"{key}scale={_vec(c * s for c in o.scale)}")
+        elif o.primitive == "plane":
+            out.append(f"{key}size={_vec(c * s for c in o.size)}")
+        elif o.primitive == "box":
+            out.append(f"{key}extents={_vec(c * s for c in o.extents)}")
+        elif o.primitive == "sphere":
+            out.append(f"{key}radius={_num(o.radius * s)}")
+    out.append(f"cvcts.cascade_size={_num(config.cvcts.cascade_size * s)}")
+    if config.cvcts.max_distance is not None:
+        out.append(f"cvcts.max_distance={_num(config.cvcts.max_distance * s)}")
+    out.append(f"csm.max_distance={_num(config.csm.resolved_max_distance() * s)}")
+    return out
+
+
+def moved_overrides(config, offset: Sequence[float]) -> list[str]:
+    """``--set`` overrides that move every object, the camera and a point light by ``offset``."""
+    d = [float(c) for c in offset]
+    cam = config.camera
+    out = [f"camera.position={_vec(a + b for a, b in zip(cam.position, d))}",
+           f"camera.target={_vec(a + b for a, b in zip(cam.target, d))}"]
+    if config.light.position is not None:
+        out.append(f"light.position={_vec(a + b for a, b in zip(config.light.position, d))}")
+    out += [f"objects.{i}.translate={_vec(a + b for a, b in zip(o.translate, d))}"
+            for i, o in enumerate(config.objects)]
+    return out
+
+
+def score(path, overrides: Sequence[str] = (), *, methods=("cvcts", "csm"),
+          **labels) -> list[dict]:
+    """Render ``path`` with ``overrides`` by each of ``methods`` that applies, score each against
+    Embree (hard shadows, no voxel truth) and return one row a method: ``labels``, the method,
+    the reference's shadowed pixels and :data:`SCORES`. A scene the testbed refuses gives one row
+    with ``status = "refused"`` and the reason."""
+    from .compare import compare_scene
+    from .scene import load_scene
+
+    try:
+        scene = load_scene(path, list(overrides))
+        c = compare_scene(scene, soft_rays=0, voxel_truth=False, methods=methods)
+    except ConfigError as exc:
+        return [{**labels, "method": None, "status": "refused", "reason": str(exc)}]
+    rows = []
+    for m in methods:
+        metrics = c.metrics.get(m, {})
+        if metrics.get("applies") is False:
+            continue
+        rows.append({**labels, "method": m, "status": "ok", "renderer": c.metrics["renderer"],
+                     "reference_pixels": int(c.reference.hard.sum()),
+                     **{k: metrics.get(k) for k in SCORES}})
+    return rows
+
+
+# -- the cases: each returns its frames as jobs (scene, overrides, methods, labels) --------------
+
+@dataclass(frozen=True)
+class Job:
+    path: Path
+    overrides: tuple[str, ...]
+    labels: dict
+    methods: tuple[str, ...] = ("cvcts", "csm")
+
+    def run(self) -> list[dict]:
+        return score(self.path, self.overrides, methods=self.methods, **self.labels)
+
+
+def _scale(size: Sequence[str], scales=(1e-3, 1.0, 1e3)) -> list[Job]:
+    from .scene import load_scene
+
+    config = load_scene(BOX, [*size, *ONE_FRAME]).config
+    return [Job(BOX, (*size, *ONE_FRAME, *scaled_overrides(config, s)), {"scale": s})
+            for s in scales]
+
+
+def _far_origin(size: Sequence[str],
+                shifts=(0.0, 1e3, 1e4, 1e5, 1e6, 1e7, 1e9, 1e13)) -> list[Job]:
+    from .scene import load_scene
+
+    config = load_scene(BOX, [*size, *ONE_FRAME]).config
+    return [Job(BOX, (*size, *ONE_FRAME, *moved_overrides(config, (x, 0.0, -2.0 * x))),
+                {"shift": x}) for x in shifts]
+
+
+def sun(elevation_deg: float, azimuth_deg: float = 0.0) -> list[float]:
+    """The unit vector toward a sun ``elevation_deg`` above the ground (y up), from azimuth
+    ``azimuth_deg`` (0: +x, 90: +z)."""
+    e, a = math.radians(elevation_deg), math.radians(azimuth_deg)
+    v = [math.cos(e) * math.cos(a), math.sin(e), math.cos(e) * math.sin(a)]
+    return [0.0 if abs(c) < 1e-15 else c for c in v]
+
+
+def _elevation(size: Sequence[str], elevations=(90.0, 45.0, 15.0, 5.0, 2.0, 1.0)) -> list[Job]:
+    return [Job(path, (*size, *ONE_FRAME, f"light.direction={_vec(sun(e))}"),
+                {"elevation_deg": e, "scene": name})
+            for e in elevations for path, name in ((PLANE, "plane"), (BOX, "box_plane"))]
+
+
+WALL_THICKNESS = (0.05, 0.1, 0.25, 0.5, 1.0, 2.0)   # finest voxels
+WALL_ANGLES = (0.0, 30.0, 45.0)
+WALL_VARIANTS = (("raster", "r8"), ("msaa", "r8"), ("conservative", "r8"), ("compute", "r8"),
+                 ("conservative", "r1"), ("compute", "bricks"))
+
+
+def wall_overrides(config, thickness_voxels: float, angle_deg: float) -> list[str]:
+    """The wall of ``scenes/stress/thin_wall.toml`` (its object 1) made ``thickness_voxels``
+    finest voxels thick and turned ``angle_deg`` about the vertical."""
+    c = config.cvcts
+    voxel = c.cascade_size / c.cascade_resolution
+    wall = config.objects[1]
+    return [f"objects.1.extents={_vec([thickness_voxels * voxel, *wall.extents[1:]])}",
+            f"objects.1.rotate_deg={_vec([0.0, angle_deg, 0.0])}"]
+
+
+def _thin_wall(size: Sequence[str], thicknesses=WALL_THICKNESS, angles=WALL_ANGLES,
+               variants=WALL_VARIANTS) -> list[Job]:
+    from .scene import load_scene
+
+    jobs = []
+    for variant, fmt in variants:
+        base = (*size, *ONE_FRAME, f"cvcts.voxelization={variant}", f"cvcts.voxel_format={fmt}")
+        config = load_scene(WALL, base).config
+        jobs += [Job(WALL, (*base, *wall_overrides(config, t, angle)),
+                     {"variant": variant, "voxel_format": fmt, "angle_deg": angle,
+                      "thickness_voxels": t}, ("cvcts",))
+                 for angle in angles for t in thicknesses]
+    return jobs
+
+
+def _masks(buffers, threshold: float = 0.5):
+    """(shadowed, evaluated) boolean masks of a method's shadow buffer (NaN: no geometry)."""
+    import numpy as np
+
+    shadow = np.asarray(buffers["shadow"], np.float64)
+    evaluated = np.isfinite(shadow)
+    with np.errstate(invalid="ignore"):
+        return shadow > threshold, evaluated
+
+
+def flicker(before, after, truth_before=None, truth_after=None) -> float | None:
+    """The fraction of pixels, evaluated in both frames and whose truth did not change, whose
+    method state (lit or shadowed) changed: ``before`` and ``after`` are (shadowed, evaluated)
+    mask pairs; without the truth (a fixed view) every evaluated pixel counts."""
+    import numpy as np
+
+    both = before[1] & after[1]
+    if truth_before is not None:
+        both &= truth_before == truth_after
+    n = int(np.count_nonzero(both))
+    return None if n == 0 else int(np.count_nonzero((before[0] != after[0]) & both)) / n
+
+
+#: The path's segments: (name, step in finest voxels or degrees, steps, kind).
+PATH = (("sub-voxel", 0.1, 4, "move"), ("multi-voxel", 1.5, 4, "move"),
+        ("rotation", 0.5, 4, "turn"))
+#: The direction of the path's moves (not along a grid axis, so every axis crosses cells).
+PATH_DIRECTION = (0.8, 0.36, 0.48)
+
+
+def path_cameras(config, segment) -> list[tuple[list[float], list[float]]]:
+    """The (position, target) of each frame of one of :data:`PATH`'s segments, from the scene's
+    camera: moves of ``step`` finest voxels along :data:`PATH_DIRECTION` (target alike), or turns
+    of ``step`` degrees of the target about the camera's vertical."""
+    import numpy as np
+
+    _, step, steps, kind = segment
+    cam = config.camera
+    p, t = np.asarray(cam.position, np.float64), np.asarray(cam.target, np.float64)
+    voxel = config.cvcts.cascade_size / config.cvcts.cascade_resolution
+    out = []
+    for k in range(steps + 1):
+        if kind == "move":
+            d = np.asarray(PATH_DIRECTION) * (k * step * voxel)
+            out.append(((p + d).tolist(), (t + d).tolist()))
+        else:
+            a = math.radians(k * step)
+            rel = t - p
+            rot = np.array([[math.cos(a), 0.0, math.sin(a)], [0.0, 1.0, 0.0],
+                            [-math.sin(a), 0.0, math.cos(a)]])
+            out.append((p.tolist(), (p + rot @ rel).tolist()))
+    return out
+
+
+@dataclass(frozen=True)
+class PathJob:
+    """One segment of the camera path for one setting: ``mode = "view"`` moves the camera (both
+    methods, truth traced each frame); ``"cascades"`` keeps the view and moves only CVCTS's
+    cascades' anchor (``FrameRenderer.frame(camera_position)``), so the truth stays put."""
+
+    path: Path
+    overrides: tuple[str, ...]
+    segment: tuple
+    mode: str
+    labels: dict
+    methods: tuple[str, ...] = ("cvcts", "csm")
+
+    def run(self) -> list[dict]:
+        from .compare import compare_scene
+        from .gl.frame import FrameRenderer
+        from .scene import load_scene
+
+        try:
+            scene = load_scene(self.path, list(self.overrides))
+        except ConfigError as exc:
+            return [{**self.labels, "method": None, "status": "refused", "reason": str(exc)}]
+        cams = path_cameras(scene.config, self.segment)
+        frames: dict[str, list] = {}
+        truths = []
+        renderer_name = None
+        if self.mode == "cascades":
+            r = FrameRenderer(scene, ["cvcts"])
+            try:
+                for position, _ in cams:
+                    r.frame(camera_position=position)
+                    frames.setdefault("cvcts", []).append(_masks(r.read("cvcts")))
+                renderer_name = r.info.get("renderer")
+            finally:
+                r.release()
+        else:
+            for position, target in cams:
+                sc = load_scene(self.path, [*self.overrides, f"camera.position={_vec(position)}",
+                                            f"camera.target={_vec(target)}"])
+                c = compare_scene(sc, soft_rays=0, voxel_truth=False, methods=self.methods)
+                renderer_name = c.metrics["renderer"]
+                truths.append(c.reference.hard)
+                for m, run in c.runs.items():
+                    frames.setdefault(m, []).append(_masks(run.buffers))
+        rows = []
+        for m, masks in frames.items():
+            for k in range(1, len(masks)):
+                tb, ta = (truths[k - 1], truths[k]) if truths else (None, None)
+                rows.append({**self.labels, "segment": self.segment[0], "mode": self.mode,
+                             "method": m, "status": "ok", "renderer": renderer_name,
+                             "step": k, "flicker": flicker(masks[k - 1], masks[k], tb, ta)})
+        return rows
+
+
+def _camera_path(size: Sequence[str], segments=PATH) -> list:
+    base = (*size, *ONE_FRAME)
+    jobs = []
+    for segment in segments:
+        for snap in (True, False):
+            jobs.append(PathJob(BOX, (*base, f"cvcts.snap={str(snap).lower()}"), segment,
+                                "cascades", {"snap": snap}))
+        jobs.append(PathJob(BOX, base, segment, "view", {"snap": True, "stable": True}))
+        jobs.append(PathJob(BOX, (*base, "csm.stable=false"), segment, "view",
+                            {"snap": True, "stable": False}, ("csm",)))
+    return jobs
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    run: Callable
+    description: str
+
+
+CASES = {c.name: c for c in (
+    Case("scale", _scale, "box_plane scaled by 1e-3 and 1e3, its settings alike"),
+    Case("far-origin", _far_origin, "box_plane and its camera moved by (x, 0, -2x)"),
+    Case("elevation", _elevation, "a sun 90 to 1 degrees high on the bare plane and on box_plane"),
+    Case("thin-wall", _thin_wall,
+         "a wall 0.05 to 2 finest voxels thick: the light leaking through it"),
+    Case("camera-path", _camera_path,
+         "sub-voxel and multi-voxel camera moves and a turn: pixels that flicker between frames"),
+)}
+
+
+def run_case(name: str, size: Sequence[str] = QUICK, *, progress: bool = False, **kw) -> list[dict]:
+    """The rows of case ``name`` at ``size`` (:data:`QUICK` or :data:`FULL` overrides)."""
+    if name not in CASES:
+        raise CvctsError("--case", name, f"unknown stress case; known: {', '.join(CASES)}")
+    from tqdm import tqdm
+
+    rows = []
+    for job in tqdm(CASES[name].run(size, **kw), desc=name, disable=not progress, leave=False):
+        rows += [{"case": name, **r} for r in job.run()]
+    return rows
+
+
+def leak_onset(rows: Sequence[Mapping], *, tolerance: float = 0.01) -> float | None:
+    """The thinnest wall from which on, for every thicker wall too, at most ``tolerance`` of the
+    true shadow is lit away from its edges (``None`` when even the thickest leaks). Rows of one
+    variant and angle."""
+    ok = sorted((r for r in rows if r.get("status") == "ok"), key=lambda r: r["thickness_voxels"])
+    onset = None
+    for r in reversed(ok):
+        leak = r.get("false_lit_of_shadow_away_from_edges")
+        if leak is None or leak > tolerance:
+            break
+        onset = r["thickness_voxels"]
+    return onset
+
+
+def run_stress(out, cases: Sequence[str] = (), *, full: bool = False,
+               progress: bool = True) -> list[dict]:
+    """Every case (or ``cases``) into ``out``: ``stress.json``, a figure a case, ``index.md``;
+    the folder is written whole or not at all."""
+    from .render import check_out_folder, json_writer, write_outputs_atomically
+    from .stress_report import figure_writers, index_markdown
+
+    names = list(cases) or list(CASES)
+    for n in names:
+        if n not in CASES:
+            raise CvctsError("--case", n, f"unknown stress case; known: {', '.join(CASES)}")
+    out = check_out_folder(out)
+    size = FULL if full else QUICK
+    rows = []
+    for n in names:
+        rows += run_case(n, size, progress=progress)
+    renderers = sorted({r["renderer"] for r in rows if r.get("renderer")})
+    document = {"size": "full" if full else "quick", "overrides": list(size),
+                "renderer": ", ".join(renderers) or None, "rows": rows}
+    writers = {"stress.json": json_writer(document), **figure_writers(rows),
+               "index.md": lambda p: p.write_text(index_markdown(document))}
+    write_outputs_atomically(Path(out), writers)
+    return rows
+

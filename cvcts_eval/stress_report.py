@@ -1,0 +1,279 @@
+"""Figures and the Markdown page of the stress suite (:mod:`cvcts_eval.stress`), built from its
+rows only: nothing here renders or measures."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+__all__ = ["figure_writers", "index_markdown", "headlines", "path_summary"]
+
+METHOD_STYLE = {"cvcts": dict(color="#1f77b4", marker="o"), "csm": dict(color="#d62728", marker="s")}
+
+
+def _ok(rows, case: str, **match) -> list[Mapping]:
+    return [r for r in rows if r.get("case") == case and r.get("status") == "ok"
+            and all(r.get(k) == v for k, v in match.items())]
+
+
+def _pct(x) -> str:
+    return "-" if x is None else f"{100 * x:.2f}%"
+
+
+def _series(rows, x: str, y: str):
+    pts = sorted((r[x], r[y]) for r in rows if r.get(y) is not None)
+    return [p[0] for p in pts], [p[1] for p in pts]
+
+
+def _figure(draw, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = draw(plt)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _by_method(ax, rows, case, x, y, label_suffix="", **match):
+    for m, style in METHOD_STYLE.items():
+        xs, ys = _series(_ok(rows, case, method=m, **match), x, y)
+        if xs:
+            ax.plot(xs, ys, label=f"{m}{label_suffix}", **style)
+
+
+def _draw_scale(rows):
+    def draw(plt):
+        fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
+        for ax, y, title in zip(axes, ("iou", "mismatch"), ("IoU", "mismatch (of pixels)")):
+            _by_method(ax, rows, "scale", "scale", y)
+            ax.set_xscale("log")
+            ax.set_xlabel("scale of the scene and its settings")
+            ax.set_title(title)
+            ax.legend()
+        return fig
+    return draw
+
+
+def _draw_far_origin(rows):
+    def draw(plt):
+        fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
+        for ax, y, title in zip(axes, ("iou", "mismatch"), ("IoU", "mismatch (of pixels)")):
+            for m, style in METHOD_STYLE.items():
+                pts = sorted((max(r["shift"], 1.0), r[y]) for r in _ok(rows, "far-origin", method=m))
+                if pts:
+                    ax.plot(*zip(*pts), label=m, **style)
+            ax.set_xscale("log")
+            ax.set_xlabel("offset x of the scene, moved by (x, 0, -2x) (0 drawn at 1)")
+            ax.set_title(title)
+            ax.legend()
+        return fig
+    return draw
+
+
+def _draw_elevation(rows):
+    def draw(plt):
+        fig, axes = plt.subplots(1, 3, figsize=(12, 3.4))
+        panels = (("plane", "false_shadow", "bare plane: acne (shadowed fraction)"),
+                  ("box_plane", "false_shadow_of_shadow", "box_plane: false shadow (of true shadow)"),
+                  ("box_plane", "false_lit_of_shadow", "box_plane: false lit (of true shadow)"))
+        for ax, (scene, y, title) in zip(axes, panels):
+            _by_method(ax, rows, "elevation", "elevation_deg", y, scene=scene)
+            ax.set_xscale("log")
+            ax.set_xlabel("sun elevation (degrees)")
+            ax.set_title(title, fontsize=9)
+            ax.legend()
+        return fig
+    return draw
+
+
+def _draw_thin_wall(rows):
+    ok = _ok(rows, "thin-wall")
+    angles = sorted({r["angle_deg"] for r in ok})
+    kinds = sorted({(r["variant"], r["voxel_format"]) for r in ok})
+
+    def draw(plt):
+        fig, axes = plt.subplots(1, max(len(angles), 1), figsize=(4 * max(len(angles), 1), 3.4),
+                                 squeeze=False)
+        for ax, angle in zip(axes[0], angles):
+            for variant, fmt in kinds:
+                xs, ys = _series([r for r in ok if r["angle_deg"] == angle
+                                  and (r["variant"], r["voxel_format"]) == (variant, fmt)],
+                                 "thickness_voxels", "false_lit_of_shadow_away_from_edges")
+                ax.plot(xs, [100 * y for y in ys], marker="o", label=f"{variant} {fmt}")
+            ax.set_xscale("log")
+            ax.set_xlabel("wall thickness (finest voxels)")
+            ax.set_ylabel("leak: lit % of the true shadow")
+            ax.set_title(f"wall turned {angle:g} degrees", fontsize=9)
+            ax.legend(fontsize=7)
+        return fig
+    return draw
+
+
+def path_summary(rows) -> list[dict]:
+    """The camera path's rows, one a (segment, mode, method, setting): the mean and the largest
+    flicker over its steps."""
+    groups: dict = {}
+    for r in _ok(rows, "camera-path"):
+        if r.get("flicker") is None:
+            continue
+        setting = (f"snap {'on' if r.get('snap') else 'off'}" if r["mode"] == "cascades"
+                   else f"stable {'on' if r.get('stable') else 'off'}" if r["method"] == "csm"
+                   else "defaults")
+        key = (r["segment"], r["mode"], r["method"], setting)
+        groups.setdefault(key, []).append(r["flicker"])
+    return [{"segment": k[0], "mode": k[1], "method": k[2], "setting": k[3],
+             "mean_flicker": sum(v) / len(v), "max_flicker": max(v), "steps": len(v)}
+            for k, v in groups.items()]
+
+
+def _draw_camera_path(rows):
+    summary = path_summary(rows)
+    segments = list(dict.fromkeys(r["segment"] for r in summary))
+    series = list(dict.fromkeys((r["mode"], r["method"], r["setting"]) for r in summary))
+
+    def draw(plt):
+        fig, ax = plt.subplots(figsize=(9, 3.6))
+        width = 0.8 / max(len(series), 1)
+        for j, key in enumerate(series):
+            ys = [next((100 * r["mean_flicker"] for r in summary if r["segment"] == seg
+                        and (r["mode"], r["method"], r["setting"]) == key), 0.0)
+                  for seg in segments]
+            ax.bar([i + j * width for i in range(len(segments))], ys, width,
+                   label=f"{key[1]} {key[2]} ({key[0]})")
+        ax.set_xticks([i + 0.4 - width / 2 for i in range(len(segments))], segments)
+        ax.set_ylabel("flicker: % of pixels a frame")
+        ax.set_title("pixels that change lit/shadowed between frames where the truth did not",
+                     fontsize=9)
+        ax.legend(fontsize=7)
+        return fig
+    return draw
+
+
+DRAWERS = {"scale": _draw_scale, "far-origin": _draw_far_origin, "elevation": _draw_elevation,
+           "thin-wall": _draw_thin_wall, "camera-path": _draw_camera_path}
+
+
+def figure_writers(rows: Sequence[Mapping]) -> dict:
+    """``<case>.png`` for each case the rows hold."""
+    cases = [c for c in DRAWERS if _ok(rows, c)]
+    return {f"{c}.png": (lambda p, c=c: _figure(DRAWERS[c](rows), p)) for c in cases}
+
+
+def headlines(rows: Sequence[Mapping]) -> list[str]:
+    """One sentence a measured case, from the numbers."""
+    from .stress import leak_onset
+
+    out = []
+    for case, label in (("scale", "scale"), ("far-origin", "shift")):
+        for m in METHOD_STYLE:
+            ok = _ok(rows, case, method=m)
+            if len(ok) > 1:
+                base = [r for r in ok if r[label] == (1.0 if case == "scale" else 0.0)]
+                if base:
+                    worst = max(abs(r["mismatch"] - base[0]["mismatch"]) for r in ok)
+                    out.append(f"{case}: {m}'s mismatch moves by at most {100 * worst:.3f} "
+                               f"percentage points over {label}s "
+                               f"{', '.join(f'{r[label]:g}' for r in ok)}.")
+        refused = [r for r in rows if r.get("case") == case and r.get("status") == "refused"]
+        for r in refused:
+            out.append(f"{case}: {label} {r[label]:g} is refused: {r['reason']}")
+    for m in METHOD_STYLE:
+        acne = _ok(rows, "elevation", method=m, scene="plane")
+        clean = [r["elevation_deg"] for r in acne if (r["false_shadow"] or 0) == 0]
+        bad = [r for r in acne if (r["false_shadow"] or 0) > 0]
+        if acne:
+            text = (f"elevation: {m} shows no acne on the bare plane at "
+                    f"{', '.join(f'{e:g}' for e in sorted(clean, reverse=True)) or 'no elevation'}"
+                    " degrees")
+            if bad:
+                text += "; acne " + ", ".join(f"{_pct(r['false_shadow'])} at {r['elevation_deg']:g}"
+                                              for r in sorted(bad, key=lambda r: -r["elevation_deg"]))
+            out.append(text + ".")
+    for r in path_summary(rows):
+        if r["mode"] == "cascades" or r["segment"] == "sub-voxel":
+            where = ("the view fixed, only the cascades moving" if r["mode"] == "cascades"
+                     else "the camera moving")
+            out.append(f"camera-path: {r['segment']}, {where}: {r['method']} ({r['setting']}) "
+                       f"flickers on {_pct(r['mean_flicker'])} of the pixels a frame "
+                       f"(at most {_pct(r['max_flicker'])}).")
+    ok = _ok(rows, "thin-wall")
+    for kind in sorted({(r["variant"], r["voxel_format"]) for r in ok}):
+        onsets = []
+        for angle in sorted({r["angle_deg"] for r in ok}):
+            sel = [r for r in ok if (r["variant"], r["voxel_format"]) == kind
+                   and r["angle_deg"] == angle]
+            onset = leak_onset(sel)
+            thinnest = min(r["thickness_voxels"] for r in sel)
+            onsets.append(f"{angle:g} deg: " + ("leaks at every thickness" if onset is None else
+                                                f"none from {onset:g}" if onset > thinnest else
+                                                f"none down to {onset:g}"))
+        out.append(f"thin-wall: {kind[0]} {kind[1]} (leak over 1% of the shadow) "
+                   + "; ".join(onsets) + " voxels.")
+    return out
+
+
+def _table(rows, columns: Sequence[tuple[str, str]]) -> list[str]:
+    lines = ["| " + " | ".join(h for h, _ in columns) + " |",
+             "|" + "---|" * len(columns)]
+    for r in rows:
+        cells = []
+        for _, key in columns:
+            v = r.get(key)
+            cells.append(("-" if v is None else f"{v:.4f}" if isinstance(v, float) and key in
+                          ("iou",) else _pct(v) if isinstance(v, float) and key not in
+                          ("scale", "shift", "elevation_deg", "thickness_voxels", "angle_deg",
+                           "steps")
+                          else f"{v:g}" if isinstance(v, float) else str(v)))
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+TABLES = {
+    "scale": [("scale", "scale"), ("method", "method"), ("IoU", "iou"), ("mismatch", "mismatch"),
+              ("false lit", "false_lit"), ("false shadow", "false_shadow")],
+    "far-origin": [("shift", "shift"), ("method", "method"), ("IoU", "iou"),
+                   ("mismatch", "mismatch"), ("false lit", "false_lit"),
+                   ("false shadow", "false_shadow")],
+    "elevation": [("elevation", "elevation_deg"), ("scene", "scene"), ("method", "method"),
+                  ("IoU", "iou"), ("shadowed", "method_shadowed"),
+                  ("false shadow of shadow", "false_shadow_of_shadow"),
+                  ("false lit of shadow", "false_lit_of_shadow"),
+                  ("acne away from edges", "false_shadow_away_from_edges")],
+    "thin-wall": [("variant", "variant"), ("format", "voxel_format"), ("angle", "angle_deg"),
+                  ("thickness (voxels)", "thickness_voxels"), ("IoU", "iou"),
+                  ("leak (of shadow, off edges)", "false_lit_of_shadow_away_from_edges"),
+                  ("false lit of shadow", "false_lit_of_shadow")],
+    "camera-path": [("segment", "segment"), ("moving", "mode"), ("method", "method"),
+                    ("setting", "setting"), ("mean flicker", "mean_flicker"),
+                    ("max flicker", "max_flicker"), ("steps", "steps")],
+}
+
+
+def index_markdown(document: Mapping) -> str:
+    """The page: what ran, the headline sentences, then a figure and a table a case."""
+    from .stress import CASES
+
+    rows = document["rows"]
+    lines = ["# Numerical stress suite", "",
+             f"Renderer: {document.get('renderer') or 'unknown'}; size: {document['size']} "
+             f"(overrides: {' '.join(document['overrides']) or 'none'}). Every frame is scored "
+             "against Embree's hard shadows on the same pixels. Made by "
+             "`cvcts-eval stress` (cvcts_eval/stress.py).", "", "## Findings", ""]
+    lines += [f"- {h}" for h in headlines(rows)] + [""]
+    for name, case in CASES.items():
+        mine = [r for r in rows if r.get("case") == name]
+        if not mine:
+            continue
+        lines += [f"## {name}", "", case.description + ".", ""]
+        if _ok(rows, name):
+            lines += [f"![{name}]({name}.png)", ""]
+        table_rows = path_summary(rows) if name == "camera-path" else [
+            r for r in mine if r.get("status") == "ok"]
+        lines += _table(table_rows, TABLES[name]) + [""]
+        for r in mine:
+            if r.get("status") == "refused":
+                lines.append(f"- refused: {r['reason']}")
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,208 @@
+"""Issue 10's numerical stress suite (cvcts_eval/stress.py) at llvmpipe's size: each check and its
+discriminating twin (the feature that makes it hold, turned off)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from cvcts_eval import stress
+from cvcts_eval.scene import load_scene
+
+from _scenes import ROOT
+
+KEYS = ("iou", "mismatch", "false_lit", "false_shadow")
+
+
+def _rows(case, **kw):
+    return stress.run_case(case, stress.QUICK, **kw)
+
+
+def _of(rows, method, **match):
+    (row,) = [r for r in rows if r["method"] == method and all(r[k] == v for k, v in match.items())]
+    return row
+
+
+# -- scale -----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("path", [stress.BOX, ROOT / "scenes" / "dragon_plane.toml"],
+                         ids=["box_plane", "dragon_plane"])
+@pytest.mark.parametrize("s", [1e-3, 1e3])
+def test_scaled_overrides_scale_the_geometry_and_the_settings(path, s):
+    base = load_scene(path, [])
+    scaled = load_scene(path, stress.scaled_overrides(base.config, s))
+    np.testing.assert_allclose(scaled.vertices, base.vertices * s, rtol=1e-9, atol=1e-12 * s)
+    c, b = scaled.config, base.config
+    assert math.isclose(c.cvcts.cascade_size, b.cvcts.cascade_size * s, rel_tol=1e-12)
+    assert math.isclose(c.camera.near, b.camera.near * s, rel_tol=1e-12)
+    assert math.isclose(c.csm.resolved_max_distance(), b.csm.resolved_max_distance() * s,
+                        rel_tol=1e-12)
+
+
+def test_a_scaled_scene_scores_as_at_scale_one(ctx):
+    """box_plane scaled by 1e-3 and 1e3, its settings alike: the reference and both methods'
+    scores equal those at scale 1 (measured: equal to the last digit; before the voxelizer
+    snapped its vertices and CSM's rounding became relative, CVCTS's IoU was 0.727 at 1e-3
+    against 0.772, CSM's 0.934 and 0.985 against 0.996)."""
+    rows = _rows("scale")
+    for method in ("cvcts", "csm"):
+        one = _of(rows, method, scale=1.0)
+        assert one["reference_pixels"] > 100
+        for s in (1e-3, 1e3):
+            other = _of(rows, method, scale=s)
+            assert other["reference_pixels"] == one["reference_pixels"]
+            for key in KEYS:
+                assert abs(other[key] - one[key]) <= 5e-4, (method, s, key, other[key], one[key])
+
+
+def test_twin_without_vertex_snapping_a_small_scene_voxelizes_otherwise(ctx, monkeypatch):
+    """The twin: with the voxelizer's grid snap off, the box's faces, which lie on voxel planes,
+    fall on either side by float32 rounding at scale 1e-3 (measured: IoU 0.727 against 0.772)."""
+    import cvcts_eval.gl.voxelize as voxelize
+
+    monkeypatch.setattr(voxelize, "GRID_SNAP", 0)
+    rows = _rows("scale", scales=(1e-3, 1.0))
+    small, one = _of(rows, "cvcts", scale=1e-3), _of(rows, "cvcts", scale=1.0)
+    assert abs(small["mismatch"] - one["mismatch"]) > 5e-4
+
+
+# -- far from the origin ---------------------------------------------------------------------
+
+def test_far_from_the_origin_the_scores_hold_and_beyond_the_bound_it_is_refused(ctx):
+    rows = _rows("far-origin", shifts=(0.0, 1e9, 1e13))
+    for method in ("cvcts", "csm"):
+        for key in KEYS:
+            assert abs(_of(rows, method, shift=1e9)[key] - _of(rows, method, shift=0.0)[key]) <= 5e-4
+    (refused,) = [r for r in rows if r["status"] == "refused"]
+    assert refused["shift"] == 1e13 and "1e+12" in refused["reason"]
+
+
+# -- light elevation -------------------------------------------------------------------------
+
+def _acne(elevations, *extra):
+    return [r for e in elevations
+            for r in stress.score(stress.PLANE, [*stress.QUICK, *stress.ONE_FRAME,
+                                                 f"light.direction={stress._vec(stress.sun(e))}",
+                                                 *extra], elevation_deg=e)]
+
+
+def test_no_acne_on_a_bare_plane_at_5_degrees_and_above(ctx):
+    rows = _acne((90.0, 45.0, 15.0, 5.0))
+    assert len(rows) == 8
+    for r in rows:
+        assert r["reference_pixels"] == 0 and r["false_shadow"] == 0, r
+
+
+@pytest.mark.parametrize("method,off", [
+    ("cvcts", ["cvcts.start_bias_voxels=0"]),
+    ("csm", ["csm.depth_bias_texels=0", "csm.slope_bias_texels=0", "csm.normal_offset_texels=0"]),
+])
+def test_twin_without_its_bias_each_method_shadows_the_bare_plane(ctx, method, off):
+    """The twin: CVCTS without its start offset shadows the whole plane at 5 degrees (measured
+    100%); CSM without its biases about half of it."""
+    (row,) = [r for r in _acne((5.0,), *off) if r["method"] == method]
+    assert row["false_shadow"] > 0.3
+
+
+def test_sun_vectors_are_unit_and_at_their_elevation():
+    for e in (90.0, 45.0, 5.0, 1.0):
+        v = np.array(stress.sun(e, 30.0))
+        assert math.isclose(np.linalg.norm(v), 1.0, rel_tol=1e-12)
+        assert math.isclose(math.degrees(math.asin(v[1])), e, abs_tol=1e-9)
+
+
+# -- thin walls ------------------------------------------------------------------------------
+
+def test_conservative_voxels_hold_a_tenth_of_a_voxel_wall_and_plain_raster_leaks(ctx):
+    """A wall a tenth of a finest voxel thick, square to the light: the conservative and compute
+    voxelizers let no light through it away from its shadow's edges; plain rasterization (the
+    twin: conservative coverage off) leaks (measured 4.5% of the shadow)."""
+    rows = _rows("thin-wall", thicknesses=(0.1,), angles=(0.0,),
+                 variants=(("conservative", "r8"), ("compute", "bricks"), ("raster", "r8")))
+    leak = {r["variant"]: r["false_lit_of_shadow_away_from_edges"] for r in rows}
+    assert all(r["reference_pixels"] > 300 for r in rows)
+    assert leak["conservative"] == 0 and leak["compute"] == 0
+    assert leak["raster"] > 0.01
+
+
+def test_leak_onset_is_the_thinnest_wall_from_which_on_nothing_leaks():
+    def row(t, leak):
+        return {"status": "ok", "thickness_voxels": t, "false_lit_of_shadow_away_from_edges": leak}
+
+    assert stress.leak_onset([row(0.1, 0.2), row(0.5, 0.0), row(1.0, 0.004), row(2.0, 0.0)]) == 0.5
+    assert stress.leak_onset([row(0.1, 0.0), row(2.0, 0.0)]) == 0.1
+    assert stress.leak_onset([row(0.1, 0.0), row(2.0, 0.05)]) is None
+
+
+# -- the command -----------------------------------------------------------------------------
+
+def test_stress_command_writes_the_rows_figures_and_page(ctx, tmp_path, capsys):
+    from cvcts_eval.cli import main
+
+    out = tmp_path / "stress"
+    assert main(["stress", "--out", str(out), "--case", "scale", "--quiet"]) == 0
+    doc = json.loads((out / "stress.json").read_text())
+    assert {r["case"] for r in doc["rows"]} == {"scale"} and len(doc["rows"]) == 6
+    assert (out / "scale.png").stat().st_size > 1000
+    page = (out / "index.md").read_text()
+    assert "![scale](scale.png)" in page and "| 0.001 | cvcts |" in page
+    assert "scale: cvcts's mismatch moves by at most 0.000" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--case", "nonsense"], "unknown stress case"),
+    (["--case", "scale", "--out", "FILE"], "exists and is not a folder"),
+])
+def test_stress_command_refuses_bad_arguments_in_one_line(tmp_path, capsys, argv, needle):
+    from cvcts_eval.cli import main
+
+    (tmp_path / "FILE").write_text("x")
+    argv = [a.replace("FILE", str(tmp_path / "FILE")) for a in argv]
+    if "--out" not in argv:
+        argv += ["--out", str(tmp_path / "o")]
+    assert main(["stress", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0]
+    assert not (tmp_path / "o").exists()
+
+
+# -- camera path -----------------------------------------------------------------------------
+
+def test_sub_voxel_moves_of_the_cascades_flicker_nowhere_and_without_snapping_they_do(ctx):
+    """The view fixed, the cascades' anchor moved by 0.1 finest voxel four times: with snapping
+    no pixel changes; the twin, snapping off, changes some (measured 0.02% to 0.4% a frame)."""
+    rows = _rows("camera-path", segments=(stress.PATH[0],))
+    on = [r["flicker"] for r in rows if r["mode"] == "cascades" and r["snap"]]
+    off = [r["flicker"] for r in rows if r["mode"] == "cascades" and not r["snap"]]
+    assert len(on) == len(off) == 4
+    assert on == [0.0] * 4
+    assert max(off) > 0
+    view = [r for r in rows if r["mode"] == "view"]
+    assert {r["method"] for r in view} == {"cvcts", "csm"}
+    assert all(r["flicker"] is not None and r["flicker"] < 0.05 for r in view)
+
+
+def test_flicker_counts_changes_only_where_the_truth_held():
+    a = (np.array([True, False, True, False]), np.array([True, True, True, False]))
+    b = (np.array([False, False, True, True]), np.array([True, True, True, True]))
+    assert stress.flicker(a, b) == pytest.approx(1 / 3)
+    truth_a, truth_b = np.array([True, False, True, False]), np.array([False, False, True, False])
+    assert stress.flicker(a, b, truth_a, truth_b) == 0.0   # the one change is the truth's own
+
+
+def test_path_cameras_move_by_voxels_and_turn_by_degrees():
+    config = load_scene(stress.BOX, list(stress.QUICK)).config
+    voxel = config.cvcts.cascade_size / config.cvcts.cascade_resolution
+    moves = stress.path_cameras(config, ("m", 1.5, 2, "move"))
+    step = np.subtract(moves[1][0], moves[0][0])
+    assert math.isclose(np.linalg.norm(step), 1.5 * voxel * np.linalg.norm(stress.PATH_DIRECTION))
+    np.testing.assert_allclose(np.subtract(moves[1][1], moves[0][1]), step)
+    turns = stress.path_cameras(config, ("t", 0.5, 2, "turn"))
+    d0, d1 = (np.subtract(t, p) for p, t in turns[:2])
+    h0, h1 = d0[[0, 2]], d1[[0, 2]]   # about the vertical: the horizontal part turns, y stays
+    cos = h0 @ h1 / np.linalg.norm(h0) / np.linalg.norm(h1)
+    assert math.isclose(math.degrees(math.acos(min(cos, 1.0))), 0.5, rel_tol=1e-6)
+    assert math.isclose(d0[1], d1[1]) and turns[0][0] == turns[1][0]

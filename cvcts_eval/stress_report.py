@@ -43,33 +43,31 @@ def _by_method(ax, rows, case, x, y, label_suffix="", **match):
             ax.plot(xs, ys, label=f"{m}{label_suffix}", **style)
 
 
-def _draw_scale(rows):
-    def draw(plt):
-        fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
-        for ax, y, title in zip(axes, ("iou", "mismatch"), ("IoU", "mismatch (of pixels)")):
-            _by_method(ax, rows, "scale", "scale", y)
-            ax.set_xscale("log")
-            ax.set_xlabel("scale of the scene and its settings")
-            ax.set_title(title)
-            ax.legend()
-        return fig
-    return draw
-
-
-def _draw_far_origin(rows):
+def _draw_invariance(rows, case: str, x: str, xlabel: str):
+    """IoU and mismatch against the case's parameter, a line a method (which should be flat);
+    x = 0 is drawn at 1 on the log axis."""
     def draw(plt):
         fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
         for ax, y, title in zip(axes, ("iou", "mismatch"), ("IoU", "mismatch (of pixels)")):
             for m, style in METHOD_STYLE.items():
-                pts = sorted((max(r["shift"], 1.0), r[y]) for r in _ok(rows, "far-origin", method=m))
+                pts = sorted((r[x] or 1.0, r[y]) for r in _ok(rows, case, method=m))
                 if pts:
                     ax.plot(*zip(*pts), label=m, **style)
             ax.set_xscale("log")
-            ax.set_xlabel("offset x of the scene, moved by (x, 0, -2x) (0 drawn at 1)")
+            ax.set_xlabel(xlabel)
             ax.set_title(title)
             ax.legend()
         return fig
     return draw
+
+
+def _draw_scale(rows):
+    return _draw_invariance(rows, "scale", "scale", "scale of the scene and its settings")
+
+
+def _draw_far_origin(rows):
+    return _draw_invariance(rows, "far-origin", "shift",
+                            "scene moved by (x, 0, -2x); x = 0 at 1")
 
 
 def _draw_elevation(rows):

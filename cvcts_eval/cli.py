@@ -93,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("stress", help="the numerical stress suite: scale, far origin, sun "
-                                      "elevation, thin walls, camera path",
+                                      "elevation, thin walls, cascade seams, camera path",
                        description="Render each stress case with CVCTS and CSM, score every frame "
                                    "against Embree and write DIR/stress.json, a figure a case and "
                                    "DIR/index.md (written whole or not at all). Small by default "
@@ -101,7 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--case", dest="cases", action="append", default=[], metavar="NAME",
                    help="one case (repeatable; default: all): scale, far-origin, elevation, "
-                        "thin-wall, camera-path")
+                        "thin-wall, seams, camera-path")
     p.add_argument("--full", action="store_true",
                    help="the scenes' own size and the methods' defaults (a GPU's job)")
     p.add_argument("--quiet", action="store_true", help="no progress output")

@@ -266,6 +266,12 @@ class CvctsConfig:
     #: finest cascade containing it, as the voxel truth; the cone's aperture, step, gain,
     #: nearest_voxels and cone_lod do not apply).
     tracer: str = "cone"
+    #: Blending between cascades (the thesis's future work): a receiver within this fraction of
+    #: its cascade's side from the cascade box's boundary takes the mix of its own cascade's
+    #: shadow and the next coarser one's, weighted by its depth into the band (all coarser at
+    #: the boundary), so the start rule's step from one cascade's voxels to the next leaves no
+    #: seam. Those receivers trace twice. 0 (the default) blends nothing.
+    cascade_blend: float = 0.0
     #: "raster", "msaa" (the thesis's choice), "conservative", "conservative_nv" or "compute".
     voxelization: str = "raster"
     #: Samples per pixel of the "msaa" variant.
@@ -687,6 +693,7 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
     nearest = r.number("nearest_voxels", d.nearest_voxels, minimum=0.0, maximum=4096.0)
     gain = r.number("occlusion_gain", d.occlusion_gain, exclusive_minimum=0.0, maximum=128.0)
     cone_lod = r.string("cone_lod", d.cone_lod, choices=CONE_LODS)
+    cascade_blend = r.number("cascade_blend", d.cascade_blend, minimum=0.0, maximum=0.25)
     tracer = r.string("tracer", d.tracer, choices=TRACERS)
     variant = r.string("voxelization", d.voxelization, choices=VOXELIZATION_VARIANTS)
     samples = r.integer("msaa_samples", 4, minimum=2, maximum=32, power_of_two=True)
@@ -750,7 +757,7 @@ def parse_cvcts_settings(r: _Reader) -> CvctsConfig:
         cone_aperture_deg=aperture, max_distance=max_distance, step_factor=step,
         start_bias_voxels=bias, light_bias_voxels=light_bias,
         light_bias_max_voxels=light_bias_max, nearest_voxels=nearest, occlusion_gain=gain,
-        cone_lod=cone_lod, tracer=tracer, voxelization=variant, msaa_samples=samples,
+        cone_lod=cone_lod, tracer=tracer, cascade_blend=cascade_blend, voxelization=variant, msaa_samples=samples,
         voxel_format=fmt, brick_capacity=capacity, snap=snap, cone_trace_shader=shader, memory_budget_mb=budget,
         clear=clear, cull_objects=cull_objects, skip_unlit=skip_unlit,
         reuse=reuse, empty_skip=empty_skip)

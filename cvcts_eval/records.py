@@ -224,7 +224,7 @@ def scene_sha256(scene) -> str:
 #: Settings added after records were first written, each with the value that does what records
 #: without it measured: at that value a setting is left out of :func:`point_key`, so a sweep
 #: resumed after the setting was added keeps its records instead of measuring them again.
-ADDED_SETTINGS: dict[str, Any] = {"cvcts.tracer": "cone"}
+ADDED_SETTINGS: dict[str, Any] = {"cvcts.tracer": "cone", "cvcts.cascade_blend": 0.0}
 
 
 def point_key(scene_hash: str, method: str, settings: Mapping[str, Any], *,

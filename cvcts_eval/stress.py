@@ -16,8 +16,14 @@ Cases (``CASES``):
     and on the box over the plane (false shadow and false lit against the elevation).
 ``thin-wall``
     A floating wall 0.05 to 2 finest voxels thick, square to the light and turned by 30 and 45
-    degrees, for each voxelization variant and storage format: the light leaking through it
-    (the lit fraction of its true shadow, away from its edges) against its thickness.
+    degrees, in the finest cascade, for each voxelization variant and storage format: the light leaking through it
+    (the lit fraction of its true shadow's interior: :func:`interior_leak`) against its
+    thickness.
+``seams``
+    A fence's shadow running across the cascade boundaries (``scenes/stress/seams.toml``),
+    with ``cvcts.cascade_blend`` 0, 0.05 and 0.1: CVCTS's IoU and mismatch in bins of the signed
+    distance to the nearest boundary (:func:`seam_distance`), and the step across it
+    (:func:`seam_jump`).
 ``camera-path``
     Camera moves of 0.1 and 1.5 finest voxels and turns of 0.5 degrees (:data:`PATH`): the
     flicker, the fraction of pixels that change lit/shadowed between consecutive frames where
@@ -41,12 +47,14 @@ from pathlib import Path
 from .errors import ConfigError, CvctsError
 
 __all__ = ["CASES", "QUICK", "FULL", "scaled_overrides", "moved_overrides", "score",
-           "run_case", "run_stress", "leak_onset", "flicker", "path_cameras", "sun"]
+           "run_case", "run_stress", "leak_onset", "flicker", "path_cameras", "sun",
+           "seam_distance", "seam_jump"]
 
 ROOT = Path(__file__).resolve().parent.parent
 BOX = ROOT / "scenes" / "box_plane.toml"
 PLANE = ROOT / "scenes" / "stress" / "plane.toml"
 WALL = ROOT / "scenes" / "stress" / "thin_wall.toml"
+SEAMS = ROOT / "scenes" / "stress" / "seams.toml"
 
 #: The small size: every frame renders in about a second on llvmpipe.
 QUICK = ("render.width=96", "render.height=96", "cvcts.cascade_resolution=128",
@@ -189,8 +197,8 @@ WALL_VARIANTS = (("raster", "r8"), ("msaa", "r8"), ("conservative", "r8"), ("com
 
 
 def wall_overrides(config, thickness_voxels: float, angle_deg: float) -> list[str]:
-    """The wall of ``scenes/stress/thin_wall.toml`` (its object 1) made ``thickness_voxels``
-    finest voxels thick and turned ``angle_deg`` about the vertical."""
+    """The wall of ``scenes/stress/thin_wall.toml`` (its object 1, in the finest cascade) made
+    ``thickness_voxels`` finest voxels thick and turned ``angle_deg`` about the vertical."""
     c = config.cvcts
     voxel = c.cascade_size / c.cascade_resolution
     wall = config.objects[1]
@@ -202,15 +210,71 @@ def _thin_wall(size: Sequence[str], thicknesses=WALL_THICKNESS, angles=WALL_ANGL
                variants=WALL_VARIANTS) -> list[Job]:
     from .scene import load_scene
 
+    # more pixels inside the wall's shadow than at 96 x 96
+    more = ("render.width=144", "render.height=144") if tuple(size) == QUICK else ()
     jobs = []
     for variant, fmt in variants:
-        base = (*size, *ONE_FRAME, f"cvcts.voxelization={variant}", f"cvcts.voxel_format={fmt}")
+        base = (*size, *more, *ONE_FRAME, f"cvcts.voxelization={variant}",
+                f"cvcts.voxel_format={fmt}")
         config = load_scene(WALL, base).config
-        jobs += [Job(WALL, (*base, *wall_overrides(config, t, angle)),
-                     {"variant": variant, "voxel_format": fmt, "angle_deg": angle,
-                      "thickness_voxels": t}, ("cvcts",))
+        jobs += [WallJob(WALL, (*base, *wall_overrides(config, t, angle)),
+                         {"variant": variant, "voxel_format": fmt, "cascade": 0,
+                          "angle_deg": angle, "thickness_voxels": t}, ("cvcts",))
                  for angle in angles for t in thicknesses]
     return jobs
+
+
+#: The leak is counted this many voxels (of the wall's cascade) inside the true shadow's edges,
+#: past any edge displacement of the cascade's voxels.
+LEAK_BAND_VOXELS = 2.0
+
+
+def interior_leak(position, method, truth, evaluated, band: float) -> tuple[float | None, int]:
+    """The lit fraction of the true shadow's pixels at least ``band`` (world units) from every
+    pixel of its edge (:func:`~cvcts_eval.metrics.shadow_boundary`), and their count."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    from .metrics import shadow_boundary
+
+    p = np.asarray(position, np.float64)
+    inside = truth & evaluated
+    edge = shadow_boundary(truth, evaluated, two_sided=True)
+    if edge.any() and inside.any():
+        dist, _ = cKDTree(p[edge]).query(p[inside], k=1)
+        interior = np.zeros_like(inside)
+        interior[inside] = dist >= band
+    else:
+        interior = inside
+    n = int(np.count_nonzero(interior))
+    return (int(np.count_nonzero(interior & ~method)) / n if n else None), n
+
+
+@dataclass(frozen=True)
+class WallJob(Job):
+    """A :class:`Job` that also measures the light leaking through the wall:
+    ``leak`` = :func:`interior_leak` with a band of :data:`LEAK_BAND_VOXELS` voxels of the
+    wall's cascade (``labels["cascade"]``)."""
+
+    def run(self) -> list[dict]:
+        import numpy as np
+
+        from .compare import compare_scene
+        from .scene import load_scene
+
+        scene = load_scene(self.path, list(self.overrides))
+        c = compare_scene(scene, soft_rays=0, voxel_truth=False, methods=self.methods)
+        cv = scene.config.cvcts
+        band = LEAK_BAND_VOXELS * cv.cascade_size * 2.0 ** self.labels["cascade"] \
+            / cv.cascade_resolution   # voxels of the wall's cascade
+        method, evaluated = _masks(c.runs["cvcts"].buffers)
+        leak, n = interior_leak(c.gbuffer["position"], method,
+                                np.asarray(c.reference.hard, bool), evaluated, band)
+        m = c.metrics["cvcts"]
+        return [{**self.labels, "method": "cvcts", "status": "ok",
+                 "renderer": c.metrics["renderer"],
+                 "reference_pixels": int(c.reference.hard.sum()), "leak": leak,
+                 "leak_pixels": n, **{k: m.get(k) for k in SCORES}}]
 
 
 def _masks(buffers, threshold: float = 0.5):
@@ -334,6 +398,84 @@ def _camera_path(size: Sequence[str], segments=PATH) -> list:
     return jobs
 
 
+#: Bin edges of the signed distance to a cascade boundary, in voxels of the finer cascade
+#: (negative: inside it).
+SEAM_BINS = (-48.0, -32.0, -24.0, -16.0, -12.0, -8.0, -4.0, 0.0, 4.0, 8.0, 16.0, 32.0, 48.0)
+SEAM_BLENDS = (0.0, 0.05, 0.1)
+
+
+def seam_distance(position, cascades):
+    """(H, W) signed distance of each pixel's world position to the nearest boundary between two
+    of ``cascades`` (their ``summary()`` dicts), in voxels of the finer of the two: negative
+    inside the finer cascade's box, positive outside it (in the coarser one); NaN without
+    geometry or outside every cascade."""
+    import numpy as np
+
+    p = np.asarray(position, np.float64)
+    best = np.full(p.shape[:2], np.nan)
+    for c in cascades[:-1]:
+        lo = np.asarray(c["center"], np.float64) - c["size"] / 2.0
+        t = np.minimum(p - lo, lo + c["size"] - p)       # per axis, positive inside
+        inside = np.min(t, axis=-1)                       # L-inf depth into the box
+        outside = np.linalg.norm(np.maximum(-t, 0.0), axis=-1)
+        s = np.where(inside >= 0, -inside, outside) / c["voxel_size"]
+        closer = np.isfinite(s) & ~(np.abs(best) <= np.abs(s))
+        best = np.where(closer, s, best)
+    return best
+
+
+@dataclass(frozen=True)
+class SeamJob:
+    """The seams scene with ``cvcts.cascade_blend = blend``: CVCTS's IoU and mismatch in bins
+    of :func:`seam_distance`."""
+
+    overrides: tuple[str, ...]
+    blend: float
+    bins: tuple[float, ...] = SEAM_BINS
+
+    def run(self) -> list[dict]:
+        import numpy as np
+
+        from .compare import compare_scene
+        from .scene import load_scene
+
+        scene = load_scene(SEAMS, [*self.overrides, f"cvcts.cascade_blend={self.blend!r}"])
+        c = compare_scene(scene, soft_rays=0, voxel_truth=False, methods=("cvcts",))
+        run = c.runs["cvcts"]
+        method, evaluated = _masks(run.buffers)
+        truth = np.asarray(c.reference.hard, bool)
+        s = seam_distance(c.gbuffer["position"], run.cascades)
+        rows = []
+        for lo, hi in zip(self.bins[:-1], self.bins[1:]):
+            sel = evaluated & (s >= lo) & (s < hi)
+            union = int(np.count_nonzero(sel & (method | truth)))
+            n = int(np.count_nonzero(sel))
+            rows.append({"blend": self.blend, "bin_lo": lo, "bin_hi": hi, "method": "cvcts",
+                         "status": "ok", "renderer": c.metrics["renderer"], "pixels": n,
+                         "shadow_pixels": union,
+                         "iou": (int(np.count_nonzero(sel & method & truth)) / union
+                                 if union else None),
+                         "mismatch": (int(np.count_nonzero(sel & (method != truth))) / n
+                                      if n else None)})
+        return rows
+
+
+def _seams(size: Sequence[str], blends=SEAM_BLENDS) -> list:
+    # the small size has too few pixels a bin at 96 x 96: 256 x 256 (still about a second)
+    more = ("render.width=256", "render.height=256") if tuple(size) == QUICK else ()
+    return [SeamJob((*size, *more, *ONE_FRAME), b) for b in blends]
+
+
+def seam_jump(rows: Sequence[Mapping], key: str = "mismatch") -> float | None:
+    """The step of ``key`` across the boundary: the bin just outside (``[0, next)``) minus the
+    bin just inside (``[prev, 0)``), from one blend's rows."""
+    inside = [r for r in rows if r["bin_hi"] == 0.0]
+    outside = [r for r in rows if r["bin_lo"] == 0.0]
+    if not inside or not outside or None in (inside[0][key], outside[0][key]):
+        return None
+    return outside[0][key] - inside[0][key]
+
+
 @dataclass(frozen=True)
 class Case:
     name: str
@@ -347,6 +489,8 @@ CASES = {c.name: c for c in (
     Case("elevation", _elevation, "a sun 90 to 1 degrees high on the bare plane and on box_plane"),
     Case("thin-wall", _thin_wall,
          "a wall 0.05 to 2 finest voxels thick: the light leaking through it"),
+    Case("seams", _seams, "a fence's shadow across the cascade boundaries, cascade_blend 0, "
+                          "0.05 and 0.1: the error against the distance to a boundary"),
     Case("camera-path", _camera_path,
          "sub-voxel and multi-voxel camera moves and a turn: pixels that flicker between frames"),
 )}
@@ -366,12 +510,12 @@ def run_case(name: str, size: Sequence[str] = QUICK, *, progress: bool = False, 
 
 def leak_onset(rows: Sequence[Mapping], *, tolerance: float = 0.01) -> float | None:
     """The thinnest wall from which on, for every thicker wall too, at most ``tolerance`` of the
-    true shadow is lit away from its edges (``None`` when even the thickest leaks). Rows of one
-    variant and angle."""
+    true shadow's interior is lit (``leak``; ``None`` when even the thickest leaks). Rows of one
+    variant, angle and cascade."""
     ok = sorted((r for r in rows if r.get("status") == "ok"), key=lambda r: r["thickness_voxels"])
     onset = None
     for r in reversed(ok):
-        leak = r.get("false_lit_of_shadow_away_from_edges")
+        leak = r.get("leak")
         if leak is None or leak > tolerance:
             break
         onset = r["thickness_voxels"]

@@ -89,21 +89,46 @@ def _draw_elevation(rows):
 def _draw_thin_wall(rows):
     ok = _ok(rows, "thin-wall")
     angles = sorted({r["angle_deg"] for r in ok})
+    cascades = sorted({r.get("cascade", 0) for r in ok})
     kinds = sorted({(r["variant"], r["voxel_format"]) for r in ok})
 
     def draw(plt):
-        fig, axes = plt.subplots(1, max(len(angles), 1), figsize=(4 * max(len(angles), 1), 3.4),
-                                 squeeze=False)
-        for ax, angle in zip(axes[0], angles):
-            for variant, fmt in kinds:
-                xs, ys = _series([r for r in ok if r["angle_deg"] == angle
-                                  and (r["variant"], r["voxel_format"]) == (variant, fmt)],
-                                 "thickness_voxels", "false_lit_of_shadow_away_from_edges")
-                ax.plot(xs, [100 * y for y in ys], marker="o", label=f"{variant} {fmt}")
-            ax.set_xscale("log")
-            ax.set_xlabel("wall thickness (finest voxels)")
-            ax.set_ylabel("leak: lit % of the true shadow")
-            ax.set_title(f"wall turned {angle:g} degrees", fontsize=9)
+        nr, nc = max(len(cascades), 1), max(len(angles), 1)
+        fig, axes = plt.subplots(nr, nc, figsize=(4 * nc, 3.2 * nr), squeeze=False)
+        for row, k in zip(axes, cascades):
+            for ax, angle in zip(row, angles):
+                for variant, fmt in kinds:
+                    xs, ys = _series([r for r in ok if r["angle_deg"] == angle
+                                      and r.get("cascade", 0) == k
+                                      and (r["variant"], r["voxel_format"]) == (variant, fmt)],
+                                     "thickness_voxels", "leak")
+                    ax.plot(xs, [100 * y for y in ys], marker="o", label=f"{variant} {fmt}")
+                ax.set_xscale("log")
+                ax.set_xlabel("wall thickness (finest voxels)")
+                ax.set_ylabel("leak: lit % of the shadow's interior")
+                ax.set_title(f"in cascade {k} (0: finest), turned {angle:g} degrees", fontsize=9)
+                ax.legend(fontsize=7)
+        return fig
+    return draw
+
+
+def _draw_seams(rows):
+    ok = _ok(rows, "seams")
+    blends = sorted({r["blend"] for r in ok})
+
+    def draw(plt):
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+        for ax, y, title in zip(axes, ("iou", "mismatch"),
+                                ("IoU (pixels shadowed by either)", "mismatch (of pixels)")):
+            for b in blends:
+                pts = [((r["bin_lo"] + r["bin_hi"]) / 2, r[y]) for r in ok
+                       if r["blend"] == b and r[y] is not None]
+                ax.plot(*zip(*sorted(pts)), marker="o",
+                        label="no blending" if b == 0 else f"cascade_blend {b:g}")
+            ax.axvline(0.0, color="grey", lw=0.8)
+            ax.set_xlabel("signed distance to a cascade boundary (finer cascade's voxels; "
+                          "< 0 inside it)", fontsize=8)
+            ax.set_title(title, fontsize=9)
             ax.legend(fontsize=7)
         return fig
     return draw
@@ -150,7 +175,7 @@ def _draw_camera_path(rows):
 
 
 DRAWERS = {"scale": _draw_scale, "far-origin": _draw_far_origin, "elevation": _draw_elevation,
-           "thin-wall": _draw_thin_wall, "camera-path": _draw_camera_path}
+           "thin-wall": _draw_thin_wall, "seams": _draw_seams, "camera-path": _draw_camera_path}
 
 
 def figure_writers(rows: Sequence[Mapping]) -> dict:
@@ -161,7 +186,7 @@ def figure_writers(rows: Sequence[Mapping]) -> dict:
 
 def headlines(rows: Sequence[Mapping]) -> list[str]:
     """One sentence a measured case, from the numbers."""
-    from .stress import leak_onset
+    from .stress import leak_onset, seam_jump
 
     out = []
     for case, label in (("scale", "scale"), ("far-origin", "shift")):
@@ -189,6 +214,14 @@ def headlines(rows: Sequence[Mapping]) -> list[str]:
                 text += "; acne " + ", ".join(f"{_pct(r['false_shadow'])} at {r['elevation_deg']:g}"
                                               for r in sorted(bad, key=lambda r: -r["elevation_deg"]))
             out.append(text + ".")
+    seams = _ok(rows, "seams")
+    for b in sorted({r["blend"] for r in seams}):
+        mine = [r for r in seams if r["blend"] == b]
+        jump, iou_jump = seam_jump(mine), seam_jump(mine, "iou")
+        if jump is not None:
+            out.append(f"seams: {'no blending' if b == 0 else f'cascade_blend {b:g}'}: across a "
+                       f"cascade boundary CVCTS's mismatch steps by {100 * jump:+.2f} points"
+                       + ("" if iou_jump is None else f", its IoU by {iou_jump:+.3f}") + ".")
     for r in path_summary(rows):
         if r["mode"] == "cascades" or r["segment"] == "sub-voxel":
             where = ("the view fixed, only the cascades moving" if r["mode"] == "cascades"
@@ -199,16 +232,20 @@ def headlines(rows: Sequence[Mapping]) -> list[str]:
     ok = _ok(rows, "thin-wall")
     for kind in sorted({(r["variant"], r["voxel_format"]) for r in ok}):
         onsets = []
-        for angle in sorted({r["angle_deg"] for r in ok}):
-            sel = [r for r in ok if (r["variant"], r["voxel_format"]) == kind
-                   and r["angle_deg"] == angle]
-            onset = leak_onset(sel)
-            thinnest = min(r["thickness_voxels"] for r in sel)
-            onsets.append(f"{angle:g} deg: " + ("leaks at every thickness" if onset is None else
-                                                f"none from {onset:g}" if onset > thinnest else
-                                                f"none down to {onset:g}"))
-        out.append(f"thin-wall: {kind[0]} {kind[1]} (leak over 1% of the shadow) "
-                   + "; ".join(onsets) + " voxels.")
+        for k in sorted({r.get("cascade", 0) for r in ok}):
+            for angle in sorted({r["angle_deg"] for r in ok}):
+                sel = [r for r in ok if (r["variant"], r["voxel_format"]) == kind
+                       and r["angle_deg"] == angle and r.get("cascade", 0) == k]
+                if not sel:
+                    continue
+                onset = leak_onset(sel)
+                thinnest = min(r["thickness_voxels"] for r in sel)
+                onsets.append(f"cascade {k} at {angle:g} deg: "
+                              + ("leaks at every thickness" if onset is None else
+                                 f"none from {onset:g}" if onset > thinnest else
+                                 f"none down to {onset:g}"))
+        out.append(f"thin-wall: {kind[0]} {kind[1]} (a leak: over 1% of the shadow's interior lit; cascade 0 is the finest; "
+                   "thickness in finest voxels): " + "; ".join(onsets) + ".")
     return out
 
 
@@ -222,7 +259,7 @@ def _table(rows, columns: Sequence[tuple[str, str]]) -> list[str]:
             cells.append(("-" if v is None else f"{v:.4f}" if isinstance(v, float) and key in
                           ("iou",) else _pct(v) if isinstance(v, float) and key not in
                           ("scale", "shift", "elevation_deg", "thickness_voxels", "angle_deg",
-                           "steps")
+                           "steps", "blend", "bin_lo", "bin_hi")
                           else f"{v:g}" if isinstance(v, float) else str(v)))
         lines.append("| " + " | ".join(cells) + " |")
     return lines
@@ -239,10 +276,14 @@ TABLES = {
                   ("false shadow of shadow", "false_shadow_of_shadow"),
                   ("false lit of shadow", "false_lit_of_shadow"),
                   ("acne away from edges", "false_shadow_away_from_edges")],
-    "thin-wall": [("variant", "variant"), ("format", "voxel_format"), ("angle", "angle_deg"),
+    "thin-wall": [("variant", "variant"), ("format", "voxel_format"), ("cascade", "cascade"),
+                  ("angle", "angle_deg"),
                   ("thickness (voxels)", "thickness_voxels"), ("IoU", "iou"),
-                  ("leak (of shadow, off edges)", "false_lit_of_shadow_away_from_edges"),
+                  ("leak (of the interior)", "leak"), ("interior pixels", "leak_pixels"),
                   ("false lit of shadow", "false_lit_of_shadow")],
+    "seams": [("blend", "blend"), ("from (voxels)", "bin_lo"), ("to", "bin_hi"),
+              ("pixels", "pixels"), ("shadowed (either)", "shadow_pixels"), ("IoU", "iou"),
+              ("mismatch", "mismatch")],
     "camera-path": [("segment", "segment"), ("moving", "mode"), ("method", "method"),
                     ("setting", "setting"), ("mean flicker", "mean_flicker"),
                     ("max flicker", "max_flicker"), ("steps", "steps")],

@@ -119,18 +119,18 @@ def test_sun_vectors_are_unit_and_at_their_elevation():
 def test_conservative_voxels_hold_a_tenth_of_a_voxel_wall_and_plain_raster_leaks(ctx):
     """A wall a tenth of a finest voxel thick, square to the light: the conservative and compute
     voxelizers let no light through it away from its shadow's edges; plain rasterization (the
-    twin: conservative coverage off) leaks (measured 4.5% of the shadow)."""
+    twin: conservative coverage off) leaks (measured 2.4% of the shadow's interior)."""
     rows = _rows("thin-wall", thicknesses=(0.1,), angles=(0.0,),
                  variants=(("conservative", "r8"), ("compute", "bricks"), ("raster", "r8")))
-    leak = {r["variant"]: r["false_lit_of_shadow_away_from_edges"] for r in rows}
-    assert all(r["reference_pixels"] > 300 for r in rows)
+    leak = {r["variant"]: r["leak"] for r in rows}
+    assert all(r["leak_pixels"] > 100 for r in rows)
     assert leak["conservative"] == 0 and leak["compute"] == 0
     assert leak["raster"] > 0.01
 
 
 def test_leak_onset_is_the_thinnest_wall_from_which_on_nothing_leaks():
     def row(t, leak):
-        return {"status": "ok", "thickness_voxels": t, "false_lit_of_shadow_away_from_edges": leak}
+        return {"status": "ok", "thickness_voxels": t, "leak": leak}
 
     assert stress.leak_onset([row(0.1, 0.2), row(0.5, 0.0), row(1.0, 0.004), row(2.0, 0.0)]) == 0.5
     assert stress.leak_onset([row(0.1, 0.0), row(2.0, 0.0)]) == 0.1
@@ -206,3 +206,32 @@ def test_path_cameras_move_by_voxels_and_turn_by_degrees():
     cos = h0 @ h1 / np.linalg.norm(h0) / np.linalg.norm(h1)
     assert math.isclose(math.degrees(math.acos(min(cos, 1.0))), 0.5, rel_tol=1e-6)
     assert math.isclose(d0[1], d1[1]) and turns[0][0] == turns[1][0]
+
+
+# -- cascade seams and blending --------------------------------------------------------------
+
+def test_cascade_blending_removes_the_seam_and_changes_nothing_outside_its_band(ctx):
+    """A fence's shadow across the cascade boundaries: without blending CVCTS's mismatch steps
+    up across the boundary (measured +1.18 points, IoU -0.12, at 256 x 256 and 3 x 128^3); with
+    cascade_blend 0.1 the step is under half of that (measured +0.28 points: the band ramps from
+    one cascade's shadow to the next one's); pixels outside the band are bit-identical."""
+    rows = _rows("seams", blends=(0.0, 0.1))
+    off = [r for r in rows if r["blend"] == 0.0]
+    on = [r for r in rows if r["blend"] == 0.1]
+    jump_off, jump_on = stress.seam_jump(off), stress.seam_jump(on)
+    assert jump_off > 0.005                        # the twin: the seam is there without blending
+    assert abs(jump_on) < 0.5 * jump_off
+    band = 0.1 * 128                               # voxels: cascade_blend x cascade_resolution
+    for a, b in zip(off, on):
+        if a["bin_hi"] <= -band - 1 or a["bin_lo"] >= 0:
+            assert (a["pixels"], a["iou"], a["mismatch"]) == (b["pixels"], b["iou"], b["mismatch"])
+
+
+def test_seam_distance_is_signed_in_voxels_of_the_finer_cascade():
+    cascades = [{"center": [0.0, 0.0, 0.0], "size": 8.0, "voxel_size": 0.5},
+                {"center": [0.0, 0.0, 0.0], "size": 16.0, "voxel_size": 1.0},
+                {"center": [0.0, 0.0, 0.0], "size": 32.0, "voxel_size": 2.0}]
+    p = np.array([[[3.0, 0.0, 0.0], [5.0, 0.0, 0.0], [7.5, 0.0, 0.0], [np.nan] * 3]])
+    s = stress.seam_distance(p, cascades)
+    np.testing.assert_allclose(s[0, :3], [-2.0, 2.0, -0.5])   # 1 inside c0; 1 out; 0.5 inside c1
+    assert np.isnan(s[0, 3])

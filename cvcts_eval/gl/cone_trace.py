@@ -51,6 +51,8 @@ class ConeTraceSettings:
     voxel_format: str = "r8"
     #: "cone" (the cone's march) or "dda" (hard shadows by exact traversal of the voxels).
     tracer: str = "cone"
+    #: The blend band at each cascade's boundary, a fraction of its side (0: none).
+    cascade_blend: float = 0.0
 
 
 class ConeTracePass:
@@ -93,7 +95,7 @@ class ConeTracePass:
                      cone_lod=int(settings.cone_lod == "footprint"),
                      cascade_resolution=settings.resolution,
                      occlusion_gain=settings.occlusion_gain, background=BACKGROUND,
-                     skip_unlit=int(settings.skip_unlit),
+                     skip_unlit=int(settings.skip_unlit), cascade_blend=settings.cascade_blend,
                      brick_side=0, **GBUFFER_UNITS,
                      **{f"cascade{i}": _CASCADE_UNIT0 + i for i in range(_MAX_CASCADES)})
 

@@ -57,7 +57,7 @@ class CvctsMethod:
                 max_distance=cv.resolved_max_distance(), step_factor=cv.step_factor,
                 start_bias_voxels=cv.start_bias_voxels, light_bias_voxels=cv.light_bias_voxels,
                 light_bias_max_voxels=cv.light_bias_max_voxels, nearest_voxels=cv.nearest_voxels,
-                cone_lod=cv.cone_lod, tracer=cv.tracer,
+                cone_lod=cv.cone_lod, tracer=cv.tracer, cascade_blend=cv.cascade_blend,
                 resolution=cv.cascade_resolution, voxel_format=cv.voxel_format,
                 occlusion_gain=cv.occlusion_gain, shader=cv.cone_trace_shader,
                 skip_unlit=cv.skip_unlit))

@@ -93,6 +93,7 @@ uniform float nearest_voxels;    // samples closer than this (voxels, along the 
 uniform float occlusion_gain;
 uniform int cone_lod;            // 1: read no cascade whose voxel the step would stride over
 uniform int skip_unlit;          // 1: no cone where the surface faces away from the light
+uniform float cascade_blend;     // blend band at each cascade box's boundary, fraction of its side
 
 // The lowest cascade whose box contains p (closed box), or -1.
 int select_cascade(vec3 p) {
@@ -154,9 +155,10 @@ struct ConeResult {
     int first_cascade;    // the cascade of the first sample, -1 if none
 };
 
-ConeResult trace_shadow_cone(vec3 position, vec3 normal) {
+// level: the cascade whose voxels the offsets start from (the receiver's own, or a coarser one
+// when blending toward it).
+ConeResult trace_shadow_cone(vec3 position, vec3 normal, int level) {
     ConeResult r = ConeResult(0.0, vec4(0.0), 0.0, -1);
-    int level = select_cascade(position);
     if (level < 0) return r;   // outside every cascade: no voxels to occlude it
     vec3 to_light = light_is_point != 0 ? light_vector - position : light_vector;
     float limit = light_is_point != 0 ? min(max_distance, length(to_light)) : max_distance;
@@ -241,9 +243,8 @@ float dda_box_entry(int i, vec3 origin, vec3 dir, float t) {
     return (near <= far && near > t) ? near : 1e30;
 }
 
-ConeResult trace_shadow_voxels(vec3 position, vec3 normal) {
+ConeResult trace_shadow_voxels(vec3 position, vec3 normal, int level) {
     ConeResult r = ConeResult(0.0, vec4(0.0), 0.0, -1);
-    int level = select_cascade(position);
     if (level < 0) return r;
     vec3 to_light = light_is_point != 0 ? light_vector - position : light_vector;
     float limit = light_is_point != 0 ? min(max_distance, length(to_light)) : max_distance;
@@ -299,14 +300,30 @@ vec3 light_direction_at(vec3 position) {
 // Lambert term of shade() is 0, so no occlusion can change its colour) takes no cone: occlusion
 // 1, no samples, distance 0, no cascade. Its shaded colour is bit-identical to a traced one's,
 // and the metrics never count such pixels (metrics.py: evaluated pixels face the light).
+#ifdef TRACER_DDA
+#define TRACE trace_shadow_voxels
+#else
+#define TRACE trace_shadow_cone
+#endif
+// With cascade_blend, a receiver within the band at its cascade box's boundary also traces from
+// the next coarser cascade and takes the mix, all coarser at the boundary itself (where the
+// receiver next door, in the coarser cascade, traces that alone): the shadow is continuous
+// across the seam. The debug outputs (samples, distance, cascade) are the own cascade's.
 ConeResult shadow_at(vec3 position, vec3 normal) {
     if (skip_unlit != 0 && dot(normal, light_direction_at(position)) <= 0.0)
         return ConeResult(1.0, vec4(0.0), 0.0, -1);
-#ifdef TRACER_DDA
-    return trace_shadow_voxels(position, normal);
-#else
-    return trace_shadow_cone(position, normal);
-#endif
+    int level = select_cascade(position);
+    ConeResult r = TRACE(position, normal, level);
+    if (cascade_blend > 0.0 && level >= 0 && level < cascade_count - 1) {
+        vec3 t = (position - cascade_min[level]) / cascade_size[level];
+        float depth = min(min(t.x, min(t.y, t.z)), min(1.0 - t.x, min(1.0 - t.y, 1.0 - t.z)));
+        if (depth < cascade_blend) {
+            float w = clamp(depth / cascade_blend, 0.0, 1.0);
+            ConeResult coarse = TRACE(position, normal, level + 1);
+            r.occlusion = mix(coarse.occlusion, r.occlusion, w);
+        }
+    }
+    return r;
 }
 
 // The shaded colour of a surface point with this pass's light.

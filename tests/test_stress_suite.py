@@ -213,7 +213,7 @@ def test_path_cameras_move_by_voxels_and_turn_by_degrees():
 def test_cascade_blending_removes_the_seam_and_changes_nothing_outside_its_band(ctx):
     """A fence's shadow across the cascade boundaries: without blending CVCTS's mismatch steps
     up across the boundary (measured +1.18 points, IoU -0.12, at 256 x 256 and 3 x 128^3); with
-    cascade_blend 0.1 the step is under half of that (measured +0.28 points: the band ramps from
+    cascade_blend 0.1 the step is under half of that (measured +0.29 points: the band ramps from
     one cascade's shadow to the next one's); pixels outside the band are bit-identical."""
     rows = _rows("seams", blends=(0.0, 0.1))
     off = [r for r in rows if r["blend"] == 0.0]

@@ -75,6 +75,7 @@ __all__ = [
     "light_directions",
     "evaluated_mask",
     "shadow_boundary",
+    "away_from_edges",
     "mask_rates",
     "signed_boundary_displacement",
     "ssim_rgb",
@@ -273,6 +274,22 @@ def signed_boundary_displacement(method_contour, reference_contour, reference_ma
         "boundary_shift_voxels": float(np.linalg.norm(shift)) / voxel_size,
         "boundary_shift_world": [float(c) for c in shift],
     }
+
+
+def away_from_edges(position, reference_mask, evaluated, band: float) -> np.ndarray:
+    """The evaluated pixels whose world position lies at least ``band`` from every pixel of
+    the reference's two-sided boundary (:func:`shadow_boundary`); all evaluated pixels when it
+    has none."""
+    p = np.asarray(position, dtype=np.float64)
+    evaluated = np.asarray(evaluated, dtype=bool)
+    edge = shadow_boundary(reference_mask, evaluated, two_sided=True)
+    away = evaluated.copy()
+    if edge.any():
+        # a little over the band, then the exact test: points at exactly the band count as away
+        dist, _ = cKDTree(p[edge]).query(p[evaluated], k=1,
+                                         distance_upper_bound=band * (1 + 1e-9))
+        away[evaluated] = dist >= band
+    return away
 
 
 def mask_rates(method_mask, reference_mask, selection) -> dict:
@@ -484,13 +501,7 @@ def shadow_metrics(shadow_method, shadow_reference, *, position, normal, to_ligh
 
     # --- away from the reference's edges (world space)
     edge_band = EDGE_BAND_VOXELS * finest_voxel_size
-    edge = shadow_boundary(reference_mask, evaluated, two_sided=True)
-    away = evaluated.copy()
-    if edge.any():
-        tree = cKDTree(p[edge])
-        # a little over the band, then the exact test: points at exactly the band count as away
-        dist, _ = tree.query(p[evaluated], k=1, distance_upper_bound=edge_band * (1 + 1e-9))
-        away[evaluated] = dist >= edge_band
+    away = away_from_edges(p, reference_mask, evaluated, edge_band)
     away_rates = mask_rates(method_mask, reference_mask, away)
     out["edge_band_world"] = edge_band
     out["evaluated_away_from_edges"] = away_rates["evaluated_pixels"]

@@ -121,12 +121,13 @@ def moved_overrides(config, offset: Sequence[float]) -> list[str]:
     return out
 
 
-def score(path, overrides: Sequence[str] = (), *, methods=("cvcts", "csm"),
+def score(path, overrides: Sequence[str] = (), *, methods=("cvcts", "csm"), extra=None,
           **labels) -> list[dict]:
     """Render ``path`` with ``overrides`` by each of ``methods`` that applies, score each against
     Embree (hard shadows, no voxel truth) and return one row a method: ``labels``, the method,
-    the reference's shadowed pixels and :data:`SCORES`. A scene the testbed refuses gives one row
-    with ``status = "refused"`` and the reason."""
+    the reference's shadowed pixels, :data:`SCORES` and ``extra(comparison, method)`` (a dict)
+    when given. A scene the testbed refuses gives one row with ``status = "refused"`` and the
+    reason."""
     from .compare import compare_scene
     from .scene import load_scene
 
@@ -142,7 +143,8 @@ def score(path, overrides: Sequence[str] = (), *, methods=("cvcts", "csm"),
             continue
         rows.append({**labels, "method": m, "status": "ok", "renderer": c.metrics["renderer"],
                      "reference_pixels": int(c.reference.hard.sum()),
-                     **{k: metrics.get(k) for k in SCORES}})
+                     **{k: metrics.get(k) for k in SCORES},
+                     **(extra(c, m) if extra is not None else {})})
     return rows
 
 
@@ -231,21 +233,12 @@ LEAK_BAND_VOXELS = 2.0
 
 def interior_leak(position, method, truth, evaluated, band: float) -> tuple[float | None, int]:
     """The lit fraction of the true shadow's pixels at least ``band`` (world units) from every
-    pixel of its edge (:func:`~cvcts_eval.metrics.shadow_boundary`), and their count."""
+    pixel of its edge (:func:`~cvcts_eval.metrics.away_from_edges`), and their count."""
     import numpy as np
-    from scipy.spatial import cKDTree
 
-    from .metrics import shadow_boundary
+    from .metrics import away_from_edges
 
-    p = np.asarray(position, np.float64)
-    inside = truth & evaluated
-    edge = shadow_boundary(truth, evaluated, two_sided=True)
-    if edge.any() and inside.any():
-        dist, _ = cKDTree(p[edge]).query(p[inside], k=1)
-        interior = np.zeros_like(inside)
-        interior[inside] = dist >= band
-    else:
-        interior = inside
+    interior = truth & away_from_edges(position, truth, evaluated, band)
     n = int(np.count_nonzero(interior))
     return (int(np.count_nonzero(interior & ~method)) / n if n else None), n
 
@@ -257,24 +250,19 @@ class WallJob(Job):
     wall's cascade (``labels["cascade"]``)."""
 
     def run(self) -> list[dict]:
+        return score(self.path, self.overrides, methods=self.methods, extra=self._leak,
+                     **self.labels)
+
+    def _leak(self, c, method: str) -> dict:
         import numpy as np
 
-        from .compare import compare_scene
-        from .scene import load_scene
-
-        scene = load_scene(self.path, list(self.overrides))
-        c = compare_scene(scene, soft_rays=0, voxel_truth=False, methods=self.methods)
-        cv = scene.config.cvcts
+        cv = c.scene.config.cvcts
         band = LEAK_BAND_VOXELS * cv.cascade_size * 2.0 ** self.labels["cascade"] \
             / cv.cascade_resolution   # voxels of the wall's cascade
-        method, evaluated = _masks(c.runs["cvcts"].buffers)
-        leak, n = interior_leak(c.gbuffer["position"], method,
+        shadowed, evaluated = _masks(c.runs[method].buffers)
+        leak, n = interior_leak(c.gbuffer["position"], shadowed,
                                 np.asarray(c.reference.hard, bool), evaluated, band)
-        m = c.metrics["cvcts"]
-        return [{**self.labels, "method": "cvcts", "status": "ok",
-                 "renderer": c.metrics["renderer"],
-                 "reference_pixels": int(c.reference.hard.sum()), "leak": leak,
-                 "leak_pixels": n, **{k: m.get(k) for k in SCORES}}]
+        return {"leak": leak, "leak_pixels": n}
 
 
 def _masks(buffers, threshold: float = 0.5):
@@ -496,10 +484,16 @@ CASES = {c.name: c for c in (
 )}
 
 
+def _check_cases(names: list[str]) -> list[str]:
+    for n in names:
+        if n not in CASES:
+            raise CvctsError("--case", n, f"unknown stress case; known: {', '.join(CASES)}")
+    return names
+
+
 def run_case(name: str, size: Sequence[str] = QUICK, *, progress: bool = False, **kw) -> list[dict]:
     """The rows of case ``name`` at ``size`` (:data:`QUICK` or :data:`FULL` overrides)."""
-    if name not in CASES:
-        raise CvctsError("--case", name, f"unknown stress case; known: {', '.join(CASES)}")
+    _check_cases([name])
     from tqdm import tqdm
 
     rows = []
@@ -529,10 +523,7 @@ def run_stress(out, cases: Sequence[str] = (), *, full: bool = False,
     from .render import check_out_folder, json_writer, write_outputs_atomically
     from .stress_report import figure_writers, index_markdown
 
-    names = list(cases) or list(CASES)
-    for n in names:
-        if n not in CASES:
-            raise CvctsError("--case", n, f"unknown stress case; known: {', '.join(CASES)}")
+    names = _check_cases(list(cases) or list(CASES))
     out = check_out_folder(out)
     size = FULL if full else QUICK
     rows = []

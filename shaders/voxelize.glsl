@@ -29,21 +29,7 @@ uniform vec3 grid_offset;   // cascade box minimum relative to the render origin
 uniform float grid_scale;   // voxels per world unit (1 / voxel size)
 in vec3 in_position;        // relative to the render origin
 out vec3 v_grid;
-// Grid coordinates snapped to 1/GRID_SNAP voxel (where float32 holds that step), so a
-// face lying on a voxel plane lands on the same side whatever the float32 rounding of the
-// subtraction and scale (a scene scaled by 1e-3 voxelizes as at scale 1). The compute
-// voxelizer's grid_vertex() is the same expression; tests snap their reference alike.
-#ifndef GRID_SNAP
-#define GRID_SNAP 256
-#endif
-vec3 snap_grid(vec3 g) {
-#if GRID_SNAP > 0
-    const float steps = float(GRID_SNAP);
-    return mix(g, floor(g * steps + 0.5) / steps, lessThan(abs(g), vec3(8388608.0 / steps)));
-#else
-    return g;
-#endif
-}
+#include "grid_snap.glsl"
 void main() {
     v_grid = snap_grid((in_position - grid_offset) * grid_scale);
 }

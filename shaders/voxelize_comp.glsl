@@ -75,18 +75,10 @@ void mark(ivec3 uvw) {
 #endif
 }
 
-#ifndef GRID_SNAP
-#define GRID_SNAP 256
-#endif
+#include "grid_snap.glsl"
 vec3 grid_vertex(uint index, int c) {
     vec3 p = vertex_attribute(index, ATTRIBUTE_POSITION);
-    // the vertex shader's expression, snapped to 1/GRID_SNAP voxel (voxelize.glsl's snap_grid)
-    vec3 g = (p - grid_offset[c]) * grid_scale[c];
-#if GRID_SNAP > 0
-    const float steps = float(GRID_SNAP);
-    g = mix(g, floor(g * steps + 0.5) / steps, lessThan(abs(g), vec3(8388608.0 / steps)));
-#endif
-    return g;
+    return snap_grid((p - grid_offset[c]) * grid_scale[c]);   // the vertex shader's expression
 }
 
 // The triangle in cascade c's uvw grid space and its column bounds; false when it misses the

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .errors import CvctsError
 
-__all__ = ["shader_dir", "project_root"]
+__all__ = ["shader_dir", "scene_dir", "project_root"]
 
 _PACKAGE = Path(__file__).resolve().parent
 
@@ -34,3 +34,14 @@ def shader_dir() -> Path:
         if folder.is_dir():
             return folder
     raise CvctsError(candidates[0], "-", "shader folder not found (broken install?)")
+
+
+def scene_dir() -> Path:
+    """The folder of the shipped scenes (``box_plane.toml``, ``stress/``, ``meshes/``): the
+    checkout's top-level ``scenes/``, else the copy a wheel carries (``cvcts_eval/scenes/``).
+    The packaged path is returned even when missing, so that a broken install fails where a
+    scene is read, with the path it looked for."""
+    root = project_root()
+    if root is not None and (root / "scenes").is_dir():
+        return root / "scenes"
+    return _PACKAGE / "scenes"

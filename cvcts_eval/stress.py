@@ -13,12 +13,17 @@ Cases (``CASES``):
     records the refusal.
 ``elevation``
     A directional light 90 to 1 degrees above the ground, on the bare plane (any shadow is acne)
-    and on the box over the plane (false shadow and false lit against the elevation).
+    and on a box standing on it (``scenes/stress/standing_box.toml``: false shadow and false lit
+    against the elevation, its shadow in view down to 1 degree); at 2 and 1 degrees also CVCTS
+    with each of :data:`GRAZING_REMEDIES` (settings that remove its acne there, and what they
+    cost in false lit).
 ``thin-wall``
-    A floating wall 0.05 to 2 finest voxels thick, square to the light and turned by 30 and 45
-    degrees, in the finest cascade, for each voxelization variant and storage format: the light leaking through it
-    (the lit fraction of its true shadow's interior: :func:`interior_leak`) against its
-    thickness.
+    A floating wall 0.05 to 2 finest voxels thick, square to the light, turned about the
+    vertical and tilted in every axis (:data:`WALL_ORIENTATIONS`), for each voxelization variant
+    and storage format, in each cascade (the cascades' anchor moved, not the view:
+    :func:`wall_anchor`) and at two phases of the voxel grid (the wall centred on a voxel plane
+    and in a voxel): the light leaking through it (the lit share of its true shadow's interior on
+    the ground: :func:`shadow_interior`) against its thickness.
 ``seams``
     A fence's shadow running across the cascade boundaries (``scenes/stress/seams.toml``),
     with ``cvcts.cascade_blend`` 0, 0.05 and 0.1: CVCTS's IoU and mismatch in bins of the signed
@@ -45,16 +50,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import ConfigError, CvctsError
+from .resources import scene_dir
 
 __all__ = ["CASES", "QUICK", "FULL", "scaled_overrides", "moved_overrides", "score",
            "run_case", "run_stress", "leak_onset", "flicker", "path_cameras", "sun",
-           "seam_distance", "seam_jump"]
+           "seam_distance", "seam_jump", "wall_region", "wall_anchor",
+           "shadow_interior"]
 
-ROOT = Path(__file__).resolve().parent.parent
-BOX = ROOT / "scenes" / "box_plane.toml"
-PLANE = ROOT / "scenes" / "stress" / "plane.toml"
-WALL = ROOT / "scenes" / "stress" / "thin_wall.toml"
-SEAMS = ROOT / "scenes" / "stress" / "seams.toml"
+_SCENES = scene_dir()   # the checkout's scenes/, or the wheel's copy
+BOX = _SCENES / "box_plane.toml"
+PLANE = _SCENES / "stress" / "plane.toml"
+WALL = _SCENES / "stress" / "thin_wall.toml"
+SEAMS = _SCENES / "stress" / "seams.toml"
+STANDING = _SCENES / "stress" / "standing_box.toml"
 
 #: The small size: every frame renders in about a second on llvmpipe.
 QUICK = ("render.width=96", "render.height=96", "cvcts.cascade_resolution=128",
@@ -186,30 +194,117 @@ def sun(elevation_deg: float, azimuth_deg: float = 0.0) -> list[float]:
     return [0.0 if abs(c) < 1e-15 else c for c in v]
 
 
-def _elevation(size: Sequence[str], elevations=(90.0, 45.0, 15.0, 5.0, 2.0, 1.0)) -> list[Job]:
-    return [Job(path, (*size, *ONE_FRAME, f"light.direction={_vec(sun(e))}"),
-                {"elevation_deg": e, "scene": name})
-            for e in elevations for path, name in ((PLANE, "plane"), (BOX, "box_plane"))]
+#: CVCTS settings that remove its acne under a grazing sun (below 5 degrees), each measured at
+#: :data:`GRAZING` beside the defaults: what each costs in false lit on the standing box is the
+#: trade.
+GRAZING_REMEDIES = (("start_bias_voxels=2", ("cvcts.start_bias_voxels=2",)),
+                    ("light_bias_max_voxels=32", ("cvcts.light_bias_max_voxels=32",)),
+                    ("tracer=dda", ("cvcts.tracer=dda",)))
+GRAZING = (2.0, 1.0)
+
+
+def _elevation(size: Sequence[str], elevations=(90.0, 45.0, 15.0, 5.0, 2.0, 1.0),
+               remedies=GRAZING_REMEDIES, grazing=GRAZING) -> list[Job]:
+    scenes = ((PLANE, "plane"), (STANDING, "standing_box"))
+    jobs = [Job(path, (*size, *ONE_FRAME, f"light.direction={_vec(sun(e))}"),
+                {"elevation_deg": e, "scene": name, "setting": "defaults"})
+            for e in elevations for path, name in scenes]
+    jobs += [Job(path, (*size, *ONE_FRAME, f"light.direction={_vec(sun(e))}", *extra),
+                 {"elevation_deg": e, "scene": name, "setting": setting}, ("cvcts",))
+             for setting, extra in remedies for e in grazing for path, name in scenes]
+    return jobs
 
 
 WALL_THICKNESS = (0.05, 0.1, 0.25, 0.5, 1.0, 2.0)   # finest voxels
-WALL_ANGLES = (0.0, 30.0, 45.0)
+#: The wall's rotations (degrees about x, y, z, as ``rotate_deg``): square to the light, turned
+#: about the vertical, and tilted about both horizontal axes as well (its faces then cross the
+#: voxel grid diagonally in every axis: what a rasterizer without conservative coverage misses).
+WALL_ORIENTATIONS = ((0.0, 0.0, 0.0), (0.0, 45.0, 0.0), (20.0, 30.0, 20.0), (35.0, 45.0, 35.0))
 WALL_VARIANTS = (("raster", "r8"), ("msaa", "r8"), ("conservative", "r8"), ("compute", "r8"),
                  ("conservative", "r1"), ("compute", "bricks"))
+#: The cascades the wall is measured in (0: the finest); each frame moves the cascades' anchor
+#: (:func:`wall_anchor`), not the view, so the pixels and the truth are those of cascade 0.
+WALL_CASCADES = (0, 1, 2)
+#: Where the wall's centre lies in a voxel of the cascade it is measured in (:func:`wall_anchor`):
+#: on a voxel plane and in the middle of a voxel; a leak is counted at the worse of the two.
+WALL_PHASES = (0.0, 0.5)
 
 
-def wall_overrides(config, thickness_voxels: float, angle_deg: float) -> list[str]:
-    """The wall of ``scenes/stress/thin_wall.toml`` (its object 1, in the finest cascade) made
-    ``thickness_voxels`` finest voxels thick and turned ``angle_deg`` about the vertical."""
+def orientation_label(rotate_deg: Sequence[float]) -> str:
+    """``"20/30/20"``: a wall's rotation about x, y and z, in degrees."""
+    return "/".join(f"{a:g}" for a in rotate_deg)
+
+
+def wall_overrides(config, thickness_voxels: float, rotate_deg: Sequence[float]) -> list[str]:
+    """The wall of ``scenes/stress/thin_wall.toml`` (its object 1) made ``thickness_voxels``
+    finest voxels thick and rotated by ``rotate_deg`` (degrees about x, y, z)."""
     c = config.cvcts
     voxel = c.cascade_size / c.cascade_resolution
     wall = config.objects[1]
     return [f"objects.1.extents={_vec([thickness_voxels * voxel, *wall.extents[1:]])}",
-            f"objects.1.rotate_deg={_vec([0.0, angle_deg, 0.0])}"]
+            f"objects.1.rotate_deg={_vec(rotate_deg)}"]
 
 
-def _thin_wall(size: Sequence[str], thicknesses=WALL_THICKNESS, angles=WALL_ANGLES,
-               variants=WALL_VARIANTS) -> list[Job]:
+def wall_region(config):
+    """(lo, hi) float64 world box holding the wall of ``thin_wall.toml`` (object 1, turned about
+    the vertical) and its shadow on the ground plane (y = 0) along the directional light: what
+    must lie in one cascade for the wall to be measured there."""
+    import numpy as np
+
+    from .scene import rotation_matrix_deg
+
+    wall = config.objects[1]
+    half = np.asarray(wall.extents, np.float64) / 2.0
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+    corners = corners @ rotation_matrix_deg(wall.rotate_deg).T + np.asarray(wall.translate)
+    to_light = np.asarray(config.light.direction, np.float64)
+    ground = corners - corners[:, 1:2] / to_light[1] * to_light   # along -to_light to y = 0
+    points = np.vstack([corners, ground])
+    return points.min(axis=0), points.max(axis=0)
+
+
+def wall_anchor(config, cascade: int, phase: float | None = None) -> list[float]:
+    """The cascades' anchor (the camera position they are centred on) that puts
+    :func:`wall_region` inside cascade ``cascade``'s box and outside every finer one: the
+    region's centre for cascade 0; for cascade k > 0 that moved along +z until the region lies
+    midway between the boxes of cascades k - 1 and k. ``phase`` (with ``cvcts.snap = false``,
+    which centres the boxes on the anchor exactly) also moves it along x so that the wall's
+    centre lies ``phase`` of a voxel of that cascade past a voxel boundary: 0 on a voxel plane
+    (a thin wall square to x straddles two voxel columns), 0.5 in the middle of a voxel (it lies
+    in one); in y and z the grid stays where snapping puts it. Raises ValueError if the region
+    does not fit with a margin of a voxel."""
+    import numpy as np
+
+    from .cascades import cascade_sides
+
+    cv = config.cvcts
+    if not 0 <= cascade < cv.cascade_count:
+        raise ValueError(f"cascade {cascade} is not one of the scene's {cv.cascade_count}")
+    lo, hi = wall_region(config)
+    centre, half = (lo + hi) / 2.0, (hi - lo) / 2.0
+    sides = cascade_sides(cv.cascade_size, cv.cascade_count)
+    outer = sides[cascade] / 2.0
+    voxel = sides[cascade] / cv.cascade_resolution
+    anchor = centre.copy()
+    if cascade > 0:
+        inner = sides[cascade - 1] / 2.0
+        anchor[2] += (inner + outer) / 2.0   # centre.z + half.z < anchor.z - inner, and so on
+        if (outer - inner) / 2.0 - half[2] <= voxel:
+            raise ValueError(f"the wall and its shadow do not fit between cascades "
+                             f"{cascade - 1} and {cascade}")
+    if phase is not None:
+        # The boxes' voxel boundaries lie at anchor + i * voxel (half a side is R / 2 voxels).
+        # y and z stay on the snapped grid (multiples of the voxel); x carries the phase.
+        anchor = np.round(anchor / voxel) * voxel
+        wall_x = float(config.objects[1].translate[0])
+        anchor[0] = wall_x - phase * voxel + voxel * round((anchor[0] - wall_x) / voxel)
+    if np.any(half + np.abs(centre - anchor) * [1, 1, 0] >= outer - voxel):
+        raise ValueError(f"the wall and its shadow do not fit in cascade {cascade}")
+    return anchor.tolist()
+
+
+def _thin_wall(size: Sequence[str], thicknesses=WALL_THICKNESS, orientations=WALL_ORIENTATIONS,
+               variants=WALL_VARIANTS, cascades=WALL_CASCADES, phases=WALL_PHASES) -> list[Job]:
     from .scene import load_scene
 
     # more pixels inside the wall's shadow than at 96 x 96
@@ -217,12 +312,13 @@ def _thin_wall(size: Sequence[str], thicknesses=WALL_THICKNESS, angles=WALL_ANGL
     jobs = []
     for variant, fmt in variants:
         base = (*size, *more, *ONE_FRAME, f"cvcts.voxelization={variant}",
-                f"cvcts.voxel_format={fmt}")
+                f"cvcts.voxel_format={fmt}", "cvcts.snap=false")   # the anchor sets the phase
         config = load_scene(WALL, base).config
-        jobs += [WallJob(WALL, (*base, *wall_overrides(config, t, angle)),
-                         {"variant": variant, "voxel_format": fmt, "cascade": 0,
-                          "angle_deg": angle, "thickness_voxels": t}, ("cvcts",))
-                 for angle in angles for t in thicknesses]
+        jobs += [WallJob(WALL, (*base, *wall_overrides(config, t, rot)),
+                         {"variant": variant, "voxel_format": fmt,
+                          "orientation": orientation_label(rot),
+                          "thickness_voxels": t}, ("cvcts",), tuple(cascades), tuple(phases))
+                 for rot in orientations for t in thicknesses]
     return jobs
 
 
@@ -231,38 +327,72 @@ def _thin_wall(size: Sequence[str], thicknesses=WALL_THICKNESS, angles=WALL_ANGL
 LEAK_BAND_VOXELS = 2.0
 
 
-def interior_leak(position, method, truth, evaluated, band: float) -> tuple[float | None, int]:
-    """The lit fraction of the true shadow's pixels at least ``band`` (world units) from every
-    pixel of its edge (:func:`~cvcts_eval.metrics.away_from_edges`), and their count."""
-    import numpy as np
-
+def shadow_interior(position, truth, evaluated, band: float):
+    """The true shadow's pixels at least ``band`` (world units) from every pixel of its edge
+    (:func:`~cvcts_eval.metrics.away_from_edges`)."""
     from .metrics import away_from_edges
 
-    interior = truth & away_from_edges(position, truth, evaluated, band)
-    n = int(np.count_nonzero(interior))
-    return (int(np.count_nonzero(interior & ~method)) / n if n else None), n
+    return truth & away_from_edges(position, truth, evaluated, band)
 
 
 @dataclass(frozen=True)
 class WallJob(Job):
-    """A :class:`Job` that also measures the light leaking through the wall:
-    ``leak`` = :func:`interior_leak` with a band of :data:`LEAK_BAND_VOXELS` voxels of the
-    wall's cascade (``labels["cascade"]``)."""
+    """The thin wall rendered once per cascade of ``cascades`` and phase of ``phases``, the
+    cascades' anchor moved (:func:`wall_anchor`) so that the wall and its shadow lie in that
+    cascade, the wall's centre at that phase of its voxel; the view and Embree's truth stay. A
+    row a (cascade, phase): :data:`SCORES`, ``leak`` (the lit share of :func:`shadow_interior`
+    of the wall's true shadow on the ground, with a band of :data:`LEAK_BAND_VOXELS` voxels of
+    that cascade), ``leak_pixels`` (its pixels) and ``in_cascade``, the share of them whose
+    cone started in that cascade (1 by design)."""
+
+    cascades: tuple[int, ...] = WALL_CASCADES
+    phases: tuple[float, ...] = WALL_PHASES
 
     def run(self) -> list[dict]:
-        return score(self.path, self.overrides, methods=self.methods, extra=self._leak,
-                     **self.labels)
+        import types
 
-    def _leak(self, c, method: str) -> dict:
         import numpy as np
 
-        cv = c.scene.config.cvcts
-        band = LEAK_BAND_VOXELS * cv.cascade_size * 2.0 ** self.labels["cascade"] \
-            / cv.cascade_resolution   # voxels of the wall's cascade
-        shadowed, evaluated = _masks(c.runs[method].buffers)
-        leak, n = interior_leak(c.gbuffer["position"], shadowed,
-                                np.asarray(c.reference.hard, bool), evaluated, band)
-        return {"leak": leak, "leak_pixels": n}
+        from .compare import check_results, score_run, trace_reference
+        from .gl.frame import FrameRenderer
+        from .scene import load_scene
+
+        try:
+            scene = load_scene(self.path, list(self.overrides))
+        except ConfigError as exc:
+            return [{**self.labels, "method": None, "status": "refused", "reason": str(exc)}]
+        settings = [(k, phase, wall_anchor(scene.config, k, phase))
+                    for k in self.cascades for phase in self.phases]
+        r = FrameRenderer(scene, ["cvcts"])
+        frames = []
+        try:
+            for _, _, anchor in settings:
+                r.frame(camera_position=anchor)
+                frames.append(types.SimpleNamespace(
+                    buffers=dict(r.read("cvcts")), cascades=r.methods["cvcts"].cascade_summaries()))
+            gbuffer, renderer_name = r.read_gbuffer(), r.info.get("renderer")
+        finally:
+            r.release()
+        reference = trace_reference(scene, gbuffer, soft_rays=0)
+        truth = np.asarray(reference.hard, bool)
+        ground = truth & reference.receivers["ground"]   # the wall's shadow, not its back face
+        cv = scene.config.cvcts
+        rows = []
+        for (k, phase, _), run in zip(settings, frames):
+            check_results(scene, gbuffer, {"cvcts": run}, reference)
+            metrics = score_run(scene, run, reference)
+            shadowed, evaluated = _masks(run.buffers)
+            band = LEAK_BAND_VOXELS * cv.cascade_size * 2.0 ** k / cv.cascade_resolution
+            interior = shadow_interior(gbuffer["position"], ground, evaluated, band)
+            n = int(np.count_nonzero(interior))
+            held = int(np.count_nonzero(interior & (run.buffers["cascade_index"] == k)))
+            rows.append({**self.labels, "cascade": k, "phase": phase, "method": "cvcts",
+                         "status": "ok", "renderer": renderer_name,
+                         "reference_pixels": int(truth.sum()),
+                         **{key: metrics.get(key) for key in SCORES},
+                         "leak": int(np.count_nonzero(interior & ~shadowed)) / n if n else None,
+                         "leak_pixels": n, "in_cascade": held / n if n else None})
+        return rows
 
 
 def _masks(buffers, threshold: float = 0.5):
@@ -474,9 +604,11 @@ class Case:
 CASES = {c.name: c for c in (
     Case("scale", _scale, "box_plane scaled by 1e-3 and 1e3, its settings alike"),
     Case("far-origin", _far_origin, "box_plane and its camera moved by (x, 0, -2x)"),
-    Case("elevation", _elevation, "a sun 90 to 1 degrees high on the bare plane and on box_plane"),
+    Case("elevation", _elevation, "a sun 90 to 1 degrees high on the bare plane and on a box "
+                                  "standing on it; at 2 and 1 degrees CVCTS's acne remedies too"),
     Case("thin-wall", _thin_wall,
-         "a wall 0.05 to 2 finest voxels thick: the light leaking through it"),
+         "a wall 0.05 to 2 finest voxels thick, square, turned and tilted, in each cascade, at "
+         "two phases of its voxel grid: the light leaking through it"),
     Case("seams", _seams, "a fence's shadow across the cascade boundaries, cascade_blend 0, "
                           "0.05 and 0.1: the error against the distance to a boundary"),
     Case("camera-path", _camera_path,
@@ -505,14 +637,19 @@ def run_case(name: str, size: Sequence[str] = QUICK, *, progress: bool = False, 
 def leak_onset(rows: Sequence[Mapping], *, tolerance: float = 0.01) -> float | None:
     """The thinnest wall from which on, for every thicker wall too, at most ``tolerance`` of the
     true shadow's interior is lit (``leak``; ``None`` when even the thickest leaks). Rows of one
-    variant, angle and cascade."""
-    ok = sorted((r for r in rows if r.get("status") == "ok"), key=lambda r: r["thickness_voxels"])
+    variant, orientation and cascade; several rows of one thickness (the grid's phases) count at the
+    worst of them."""
+    worst: dict[float, float] = {}
+    for r in rows:
+        if r.get("status") == "ok":
+            leak = r.get("leak")
+            t = r["thickness_voxels"]
+            worst[t] = math.inf if leak is None else max(leak, worst.get(t, -math.inf))
     onset = None
-    for r in reversed(ok):
-        leak = r.get("leak")
-        if leak is None or leak > tolerance:
+    for t in sorted(worst, reverse=True):
+        if worst[t] > tolerance:
             break
-        onset = r["thickness_voxels"]
+        onset = t
     return onset
 
 

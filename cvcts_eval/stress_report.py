@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-__all__ = ["figure_writers", "index_markdown", "headlines", "path_summary"]
+__all__ = ["figure_writers", "index_markdown", "headlines", "path_summary", "wall_summary"]
 
 METHOD_STYLE = {"cvcts": dict(color="#1f77b4", marker="o"), "csm": dict(color="#d62728", marker="s")}
 
@@ -74,10 +74,11 @@ def _draw_elevation(rows):
     def draw(plt):
         fig, axes = plt.subplots(1, 3, figsize=(12, 3.4))
         panels = (("plane", "false_shadow", "bare plane: acne (shadowed fraction)"),
-                  ("box_plane", "false_shadow_of_shadow", "box_plane: false shadow (of true shadow)"),
-                  ("box_plane", "false_lit_of_shadow", "box_plane: false lit (of true shadow)"))
+                  ("standing_box", "false_shadow_of_shadow", "standing box: false shadow (of true shadow)"),
+                  ("standing_box", "false_lit_of_shadow", "standing box: false lit (of true shadow)"))
         for ax, (scene, y, title) in zip(axes, panels):
-            _by_method(ax, rows, "elevation", "elevation_deg", y, scene=scene)
+            _by_method(ax, rows, "elevation", "elevation_deg", y, scene=scene,
+                       setting="defaults")
             ax.set_xscale("log")
             ax.set_xlabel("sun elevation (degrees)")
             ax.set_title(title, fontsize=9)
@@ -86,27 +87,62 @@ def _draw_elevation(rows):
     return draw
 
 
+def wall_summary(rows) -> list[dict]:
+    """The thin wall's rows, one a (variant, format, cascade, orientation): where leaking stops
+    (:func:`~cvcts_eval.stress.leak_onset`, in finest voxels and in voxels of that cascade),
+    the worst leak over every thickness and phase, the thinnest wall measured and the fewest
+    interior pixels a leak was counted on."""
+    from .stress import leak_onset
+
+    groups: dict = {}
+    for r in _ok(rows, "thin-wall"):
+        groups.setdefault((r["variant"], r["voxel_format"], r.get("cascade", 0),
+                           r["orientation"]), []).append(r)
+    out = []
+    for (variant, fmt, k, orientation), mine in sorted(groups.items()):
+        onset = leak_onset(mine)
+        leaks = [r["leak"] for r in mine if r.get("leak") is not None]
+        out.append({"variant": variant, "voxel_format": fmt, "cascade": k,
+                    "orientation": orientation,
+                    "onset_voxels": onset,
+                    "onset_cascade_voxels": None if onset is None else onset / 2.0 ** k,
+                    "thinnest": min(r["thickness_voxels"] for r in mine),
+                    "worst_leak": max(leaks) if leaks else None,
+                    "fewest_pixels": min(r["leak_pixels"] for r in mine)})
+    return out
+
+
+def _worst_by_thickness(rows) -> tuple[list, list]:
+    worst: dict = {}
+    for r in rows:
+        if r.get("leak") is not None:
+            worst[r["thickness_voxels"]] = max(r["leak"], worst.get(r["thickness_voxels"], 0.0))
+    xs = sorted(worst)
+    return xs, [worst[x] for x in xs]
+
+
 def _draw_thin_wall(rows):
     ok = _ok(rows, "thin-wall")
-    angles = sorted({r["angle_deg"] for r in ok})
+    orientations = list(dict.fromkeys(r["orientation"] for r in ok))   # the suite's order
     cascades = sorted({r.get("cascade", 0) for r in ok})
     kinds = sorted({(r["variant"], r["voxel_format"]) for r in ok})
 
     def draw(plt):
-        nr, nc = max(len(cascades), 1), max(len(angles), 1)
+        nr, nc = max(len(cascades), 1), max(len(orientations), 1)
         fig, axes = plt.subplots(nr, nc, figsize=(4 * nc, 3.2 * nr), squeeze=False)
         for row, k in zip(axes, cascades):
-            for ax, angle in zip(row, angles):
+            for ax, orientation in zip(row, orientations):
                 for variant, fmt in kinds:
-                    xs, ys = _series([r for r in ok if r["angle_deg"] == angle
-                                      and r.get("cascade", 0) == k
-                                      and (r["variant"], r["voxel_format"]) == (variant, fmt)],
-                                     "thickness_voxels", "leak")
+                    xs, ys = _worst_by_thickness(
+                        [r for r in ok if r["orientation"] == orientation
+                         and r.get("cascade", 0) == k
+                         and (r["variant"], r["voxel_format"]) == (variant, fmt)])
                     ax.plot(xs, [100 * y for y in ys], marker="o", label=f"{variant} {fmt}")
                 ax.set_xscale("log")
                 ax.set_xlabel("wall thickness (finest voxels)")
-                ax.set_ylabel("leak: lit % of the shadow's interior")
-                ax.set_title(f"in cascade {k} (0: finest), turned {angle:g} degrees", fontsize=9)
+                ax.set_ylabel("leak: lit % of the interior", fontsize=8)
+                ax.set_title(f"cascade {k} (0: finest), rotated {orientation} (x/y/z deg); "
+                             "the worse phase", fontsize=8)
                 ax.legend(fontsize=7)
         return fig
     return draw
@@ -203,7 +239,7 @@ def headlines(rows: Sequence[Mapping]) -> list[str]:
         for r in refused:
             out.append(f"{case}: {label} {r[label]:g} is refused: {r['reason']}")
     for m in METHOD_STYLE:
-        acne = _ok(rows, "elevation", method=m, scene="plane")
+        acne = _ok(rows, "elevation", method=m, scene="plane", setting="defaults")
         clean = [r["elevation_deg"] for r in acne if (r["false_shadow"] or 0) == 0]
         bad = [r for r in acne if (r["false_shadow"] or 0) > 0]
         if acne:
@@ -214,6 +250,19 @@ def headlines(rows: Sequence[Mapping]) -> list[str]:
                 text += "; acne " + ", ".join(f"{_pct(r['false_shadow'])} at {r['elevation_deg']:g}"
                                               for r in sorted(bad, key=lambda r: -r["elevation_deg"]))
             out.append(text + ".")
+    for setting in dict.fromkeys(r["setting"] for r in _ok(rows, "elevation")
+                                 if r.get("setting", "defaults") != "defaults"):
+        mine = _ok(rows, "elevation", method="cvcts", setting=setting)
+        plane = sorted((r for r in mine if r["scene"] == "plane"), key=lambda r: -r["elevation_deg"])
+        box = {r["elevation_deg"]: r for r in mine if r["scene"] == "standing_box"}
+        base = {r["elevation_deg"]: r for r in _ok(rows, "elevation", method="cvcts",
+                                                   scene="standing_box", setting="defaults")}
+        out.append(f"elevation: cvcts with {setting}: acne on the bare plane "
+                   + ", ".join(f"{_pct(r['false_shadow'])} at {r['elevation_deg']:g}" for r in plane)
+                   + "; on the standing box false lit of the true shadow "
+                   + ", ".join(f"{_pct(box[e]['false_lit_of_shadow'])} at {e:g}"
+                               + (f" (defaults {_pct(base[e]['false_lit_of_shadow'])})"
+                                  if e in base else "") for e in sorted(box, reverse=True)) + ".")
     seams = _ok(rows, "seams")
     for b in sorted({r["blend"] for r in seams}):
         mine = [r for r in seams if r["blend"] == b]
@@ -229,23 +278,25 @@ def headlines(rows: Sequence[Mapping]) -> list[str]:
             out.append(f"camera-path: {r['segment']}, {where}: {r['method']} ({r['setting']}) "
                        f"flickers on {_pct(r['mean_flicker'])} of the pixels a frame "
                        f"(at most {_pct(r['max_flicker'])}).")
-    ok = _ok(rows, "thin-wall")
-    for kind in sorted({(r["variant"], r["voxel_format"]) for r in ok}):
-        onsets = []
-        for k in sorted({r.get("cascade", 0) for r in ok}):
-            for angle in sorted({r["angle_deg"] for r in ok}):
-                sel = [r for r in ok if (r["variant"], r["voxel_format"]) == kind
-                       and r["angle_deg"] == angle and r.get("cascade", 0) == k]
-                if not sel:
-                    continue
-                onset = leak_onset(sel)
-                thinnest = min(r["thickness_voxels"] for r in sel)
-                onsets.append(f"cascade {k} at {angle:g} deg: "
-                              + ("leaks at every thickness" if onset is None else
-                                 f"none from {onset:g}" if onset > thinnest else
-                                 f"none down to {onset:g}"))
-        out.append(f"thin-wall: {kind[0]} {kind[1]} (a leak: over 1% of the shadow's interior lit; cascade 0 is the finest; "
-                   "thickness in finest voxels): " + "; ".join(onsets) + ".")
+    summary = wall_summary(rows)
+    for kind in sorted({(r["variant"], r["voxel_format"]) for r in summary}):
+        mine = [r for r in summary if (r["variant"], r["voxel_format"]) == kind]
+        leaking = [r for r in mine if r["onset_voxels"] != r["thinnest"]]
+        where = (f"{len({r['cascade'] for r in mine})} cascades x "
+                 f"{len({r['orientation'] for r in mine})} orientations")
+        if not leaking:
+            out.append(f"thin-wall: {kind[0]} {kind[1]}: no leak (over 1% of the shadow's "
+                       f"interior lit) in {where} and both phases, down to "
+                       f"{min(r['thinnest'] for r in mine):g} finest voxels.")
+        else:
+            out.append(f"thin-wall: {kind[0]} {kind[1]} leaks (over 1% of the shadow's interior "
+                       f"lit; {where}): " + "; ".join(
+                           f"cascade {r['cascade']} rotated {r['orientation']} "
+                           + ("at every thickness" if r["onset_voxels"] is None else
+                              f"below {r['onset_voxels']:g} finest voxels "
+                              f"({r['onset_cascade_voxels']:g} of its own)")
+                           + f", at worst {_pct(r['worst_leak'])}" for r in leaking)
+                       + "; no leak elsewhere.")
     return out
 
 
@@ -259,7 +310,8 @@ def _table(rows, columns: Sequence[tuple[str, str]]) -> list[str]:
             cells.append(("-" if v is None else f"{v:.4f}" if isinstance(v, float) and key in
                           ("iou",) else _pct(v) if isinstance(v, float) and key not in
                           ("scale", "shift", "elevation_deg", "thickness_voxels", "angle_deg",
-                           "steps", "blend", "bin_lo", "bin_hi")
+                           "steps", "blend", "bin_lo", "bin_hi", "onset_voxels",
+                           "onset_cascade_voxels", "thinnest")
                           else f"{v:g}" if isinstance(v, float) else str(v)))
         lines.append("| " + " | ".join(cells) + " |")
     return lines
@@ -272,15 +324,16 @@ TABLES = {
                    ("mismatch", "mismatch"), ("false lit", "false_lit"),
                    ("false shadow", "false_shadow")],
     "elevation": [("elevation", "elevation_deg"), ("scene", "scene"), ("method", "method"),
+                  ("setting", "setting"),
                   ("IoU", "iou"), ("shadowed", "method_shadowed"),
                   ("false shadow of shadow", "false_shadow_of_shadow"),
                   ("false lit of shadow", "false_lit_of_shadow"),
                   ("acne away from edges", "false_shadow_away_from_edges")],
     "thin-wall": [("variant", "variant"), ("format", "voxel_format"), ("cascade", "cascade"),
-                  ("angle", "angle_deg"),
-                  ("thickness (voxels)", "thickness_voxels"), ("IoU", "iou"),
-                  ("leak (of the interior)", "leak"), ("interior pixels", "leak_pixels"),
-                  ("false lit of shadow", "false_lit_of_shadow")],
+                  ("rotated (x/y/z deg)", "orientation"),
+                  ("no leak from (finest voxels)", "onset_voxels"),
+                  ("(its voxels)", "onset_cascade_voxels"), ("thinnest", "thinnest"),
+                  ("worst leak", "worst_leak"), ("fewest interior pixels", "fewest_pixels")],
     "seams": [("blend", "blend"), ("from (voxels)", "bin_lo"), ("to", "bin_hi"),
               ("pixels", "pixels"), ("shadowed (either)", "shadow_pixels"), ("IoU", "iou"),
               ("mismatch", "mismatch")],
@@ -308,8 +361,8 @@ def index_markdown(document: Mapping) -> str:
         lines += [f"## {name}", "", case.description + ".", ""]
         if _ok(rows, name):
             lines += [f"![{name}]({name}.png)", ""]
-        table_rows = path_summary(rows) if name == "camera-path" else [
-            r for r in mine if r.get("status") == "ok"]
+        table_rows = (path_summary(rows) if name == "camera-path" else wall_summary(rows)
+                      if name == "thin-wall" else [r for r in mine if r.get("status") == "ok"])
         lines += _table(table_rows, TABLES[name]) + [""]
         for r in mine:
             if r.get("status") == "refused":

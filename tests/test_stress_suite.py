@@ -107,6 +107,24 @@ def test_twin_without_its_bias_each_method_shadows_the_bare_plane(ctx, method, o
     assert row["false_shadow"] > 0.3
 
 
+def test_under_a_grazing_sun_cvcts_acne_goes_with_a_larger_start_and_the_shadow_stays(ctx):
+    """At 2 degrees CVCTS's defaults shadow the whole bare plane (the twin: its 1-voxel start
+    lies in reach of the trilinear read of the plane's own voxels); a 2-voxel start along the
+    normal, or the exact voxel traversal, leave it lit and keep the standing box's shadow (no
+    false lit), while a long skip along the light (light_bias_max_voxels = 32) leaves the plane
+    lit by stepping over the box too (measured 89% of its shadow lit)."""
+    rows = stress.run_case("elevation", stress.QUICK, elevations=(2.0,), grazing=(2.0,))
+    row = {(r["scene"], r["method"], r["setting"]): r for r in rows}
+    assert row["plane", "cvcts", "defaults"]["false_shadow"] > 0.9
+    assert row["plane", "csm", "defaults"]["false_shadow"] == 0
+    for fix in ("start_bias_voxels=2", "tracer=dda"):
+        assert row["plane", "cvcts", fix]["false_shadow"] == 0
+        box = row["standing_box", "cvcts", fix]
+        assert box["reference_pixels"] > 300 and box["false_lit_of_shadow"] < 0.02
+    assert row["plane", "cvcts", "light_bias_max_voxels=32"]["false_shadow"] == 0
+    assert row["standing_box", "cvcts", "light_bias_max_voxels=32"]["false_lit_of_shadow"] > 0.5
+
+
 def test_sun_vectors_are_unit_and_at_their_elevation():
     for e in (90.0, 45.0, 5.0, 1.0):
         v = np.array(stress.sun(e, 30.0))
@@ -116,16 +134,66 @@ def test_sun_vectors_are_unit_and_at_their_elevation():
 
 # -- thin walls ------------------------------------------------------------------------------
 
-def test_conservative_voxels_hold_a_tenth_of_a_voxel_wall_and_plain_raster_leaks(ctx):
-    """A wall a tenth of a finest voxel thick, square to the light: the conservative and compute
-    voxelizers let no light through it away from its shadow's edges; plain rasterization (the
-    twin: conservative coverage off) leaks (measured 2.4% of the shadow's interior)."""
-    rows = _rows("thin-wall", thicknesses=(0.1,), angles=(0.0,),
+def test_conservative_voxels_hold_a_tilted_tenth_of_a_voxel_wall_and_plain_raster_leaks(ctx):
+    """A wall a tenth of a finest voxel thick, tilted in every axis (35/45/35 degrees), centred in
+    a voxel, in the finest and the coarsest cascade: the conservative and compute voxelizers let
+    no light through it away from its shadow's edges; plain rasterization (the twin:
+    conservative coverage off) leaks (measured 2.6% and 7.6% of the shadow's interior on
+    llvmpipe). Square to the light, the same wall does not leak even rasterized: its faces
+    project whole onto their dominant axis."""
+    rows = _rows("thin-wall", thicknesses=(0.1,), orientations=((35.0, 45.0, 35.0), (0.0, 0.0, 0.0)),
+                 cascades=(0, 2), phases=(0.5,),
                  variants=(("conservative", "r8"), ("compute", "bricks"), ("raster", "r8")))
-    leak = {r["variant"]: r["leak"] for r in rows}
-    assert all(r["leak_pixels"] > 100 for r in rows)
-    assert leak["conservative"] == 0 and leak["compute"] == 0
-    assert leak["raster"] > 0.01
+    leak = {(r["variant"], r["orientation"], r["cascade"]): r["leak"] for r in rows}
+    assert all(r["leak_pixels"] > 300 and r["in_cascade"] == 1.0 for r in rows)
+    for k in (0, 2):
+        assert leak["conservative", "35/45/35", k] == 0 and leak["compute", "35/45/35", k] == 0
+        assert leak["raster", "35/45/35", k] > 0.01
+        assert leak["raster", "0/0/0", k] == 0
+
+
+def test_the_wall_is_measured_in_the_cascade_it_names(ctx):
+    """Each frame's anchor puts the wall's shadow in the cascade its row names: every pixel of
+    the shadow's interior started its cone there. The twin: the cascades centred on the scene's
+    camera (what the suite did before) hold the wall in cascade 0 but its shadow on the ground
+    in cascade 1 (the camera is 9 units up, the finest box 8 units a side from it)."""
+    from cvcts_eval.cascades import build_cascades, select_cascade
+
+    rows = _rows("thin-wall", thicknesses=(0.5,), orientations=((0.0, 45.0, 0.0),), phases=(0.0,),
+                 variants=(("conservative", "r8"),))
+    assert [(r["cascade"], r["in_cascade"]) for r in rows] == [(0, 1.0), (1, 1.0), (2, 1.0)]
+    assert all(r["leak_pixels"] > 200 for r in rows)
+    config = load_scene(stress.WALL, list(stress.QUICK)).config
+    cv = config.cvcts
+    lo, hi = stress.wall_region(config)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                        for z in (lo[2], hi[2])])
+    for k in range(3):
+        cascades = build_cascades(stress.wall_anchor(config, k), cv.cascade_size,
+                                  cv.cascade_count, cv.cascade_resolution)
+        assert set(select_cascade(corners, cascades).tolist()) == {k}
+    at_camera = build_cascades(config.camera.position, cv.cascade_size, cv.cascade_count,
+                               cv.cascade_resolution)
+    assert set(select_cascade(corners[corners[:, 1] == 0.0], at_camera).tolist()) == {1}
+
+
+@pytest.mark.parametrize("phase", [0.0, 0.5, 0.25])
+def test_the_anchor_puts_the_walls_centre_at_its_phase_of_the_voxel_grid(phase):
+    """With ``cvcts.snap = false`` the boxes are centred on the anchor, so the wall's centre lies
+    ``phase`` of a voxel past a voxel boundary in every cascade. The twin: with snapping on
+    (the default), the same anchors put it on a voxel plane whatever the phase asked."""
+    from cvcts_eval.cascades import build_cascades
+
+    config = load_scene(stress.WALL, list(stress.QUICK)).config
+    cv = config.cvcts
+    wall_x = config.objects[1].translate[0]
+    for k in range(3):
+        anchor = stress.wall_anchor(config, k, phase)
+        for snap, expected in ((False, phase), (True, 0.0)):
+            c = build_cascades(anchor, cv.cascade_size, cv.cascade_count, cv.cascade_resolution,
+                               snap=snap)[k]
+            assert math.isclose((wall_x - c.box_min[0]) / c.voxel_size % 1.0, expected,
+                                abs_tol=1e-9)
 
 
 def test_leak_onset_is_the_thinnest_wall_from_which_on_nothing_leaks():
@@ -135,6 +203,9 @@ def test_leak_onset_is_the_thinnest_wall_from_which_on_nothing_leaks():
     assert stress.leak_onset([row(0.1, 0.2), row(0.5, 0.0), row(1.0, 0.004), row(2.0, 0.0)]) == 0.5
     assert stress.leak_onset([row(0.1, 0.0), row(2.0, 0.0)]) == 0.1
     assert stress.leak_onset([row(0.1, 0.0), row(2.0, 0.05)]) is None
+    # two phases of one thickness: the worse counts, in either order
+    two = [row(0.1, 0.2), row(0.5, 0.0), row(0.5, 0.03), row(1.0, 0.0), row(1.0, 0.0)]
+    assert stress.leak_onset(two) == 1.0 and stress.leak_onset(two[::-1]) == 1.0
 
 
 # -- the command -----------------------------------------------------------------------------
@@ -235,3 +306,31 @@ def test_seam_distance_is_signed_in_voxels_of_the_finer_cascade():
     s = stress.seam_distance(p, cascades)
     np.testing.assert_allclose(s[0, :3], [-2.0, 2.0, -0.5])   # 1 inside c0; 1 out; 0.5 inside c1
     assert np.isnan(s[0, 3])
+
+
+@pytest.mark.slow
+def test_the_wheel_carries_the_stress_scenes(tmp_path):
+    """An installed wheel finds the stress suite's scenes (and the dragon mesh the shipped scenes
+    read) inside the package: ``cvcts-eval stress`` runs from a wheel, not only a checkout."""
+    import subprocess
+    import sys
+    import zipfile
+
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
+                    "-q", "-w", str(tmp_path), str(ROOT)], check=True, capture_output=True)
+    wheel = next(tmp_path.glob("cvcts_eval-*.whl"))
+    names = set(zipfile.ZipFile(wheel).namelist())
+    shipped = sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "scenes").rglob("*")
+                     if p.is_file())
+    assert "scenes/stress/thin_wall.toml" in shipped and "scenes/meshes/README.md" in shipped
+    assert [rel for rel in shipped if f"cvcts_eval/{rel}" not in names] == []
+    unpacked = tmp_path / "site"
+    zipfile.ZipFile(wheel).extractall(unpacked)
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); from cvcts_eval import stress; "
+            "from cvcts_eval.scene import load_scene; "
+            "assert str(stress.WALL).startswith(sys.argv[1]), stress.WALL; "
+            "print(load_scene(stress.WALL).config.name, load_scene(stress.BOX).config.name)")
+    done = subprocess.run([sys.executable, "-c", code, str(unpacked)], capture_output=True,
+                          text=True, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["thin_wall", "box_plane"]

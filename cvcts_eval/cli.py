@@ -107,6 +107,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_stress)
 
+    p = sub.add_parser("scaling", help="how sweeps scaled over GPUs, from their folders",
+                       description="From sweep folders made with --executor dask --gpus N (one "
+                                   "folder a GPU count; the first one-GPU folder is the "
+                                   "baseline, a second one its repeat): points per hour, "
+                                   "scaling efficiency, time to the first record, per-point "
+                                   "timings against the baseline and the Embree references. "
+                                   "Writes DIR/scaling.json, scaling.png and index.md.")
+    p.add_argument("folders", nargs="+", metavar="FOLDER", help="sweep folders")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.set_defaults(func=_cmd_scaling)
+
     from .report import add_report_parser
     from .sweep import add_sweep_parser
 
@@ -126,6 +137,9 @@ def _cmd_info(args) -> int:
     print(f"vendor                {info['vendor']}")
     print(f"version               {info['version']}")
     print(f"GL_MAX_3D_TEXTURE_SIZE {info['max_3d_texture_size']}")
+    device = info["device_index"]
+    print(f"EGL device            {'default' if device is None else device}"
+          f"  (CVCTS_GL_DEVICE picks one)")
     print(f"software renderer     {'yes (timings are meaningless)' if info['software_renderer'] else 'no'}")
     for name, present in info["extensions"].items():
         print(f"  {'+' if present else '-'} {name}")
@@ -231,6 +245,18 @@ def _cmd_stress(args) -> int:
     for line in headlines(rows):
         print(line)
     print(f"wrote {args.out}/index.md ({len(rows)} rows)")
+    return 0
+
+
+def _cmd_scaling(args) -> int:
+    from .scaling import run_scaling
+
+    for r in run_scaling(args.folders, args.out):
+        print(f"{r['workers']} GPU{'s' if r['workers'] != 1 else ' '} {r['role']:<8} "
+              f"{r['points']:>5} points {r['seconds']:>8.0f} s  "
+              + (f"{r['points_per_hour']:.1f} points/hour" if r['points_per_hour'] else "-")
+              + (f", efficiency {r['efficiency']:.3f}" if r['efficiency'] is not None else ""))
+    print(f"wrote {args.out}/index.md")
     return 0
 
 

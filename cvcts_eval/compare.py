@@ -75,11 +75,18 @@ def trace_reference(scene, gbuffer: dict, *, soft_rays: int = 16) -> Reference:
     embree = raytrace.EmbreeScene(scene)
     hard = raytrace.hard_shadows_cached(scene, position, normal, embree=embree)
     seconds = time.perf_counter() - start
-    soft = None
+    hard_traced = embree.last_rays_per_second is not None   # None: it came from the cache
+    soft, soft_traced = None, None
+    start_soft = time.perf_counter()
     if soft_rays > 0:
+        before, embree.last_rays_per_second = embree.last_rays_per_second, None
         soft = raytrace.soft_shadows_cached(scene, position, normal,
                                             aperture_deg=cfg.cvcts.cone_aperture_deg,
                                             rays_per_pixel=soft_rays, embree=embree)
+        soft_traced = embree.last_rays_per_second is not None
+        if not soft_traced:
+            embree.last_rays_per_second = before
+    soft_seconds = time.perf_counter() - start_soft
     check = raytrace.check_gbuffer(scene, position)
     light = cfg.light
     to_light = light_directions(position, light.type,
@@ -93,6 +100,8 @@ def trace_reference(scene, gbuffer: dict, *, soft_rays: int = 16) -> Reference:
         # None when the result came from the cache (nothing was traced)
         "rays_per_second": embree.last_rays_per_second,
         "seconds_including_cache": seconds,
+        "soft_seconds_including_cache": soft_seconds,
+        "hard_traced": hard_traced, "soft_traced": soft_traced,
         "soft_rays_per_pixel": soft_rays,
         # the scalars only: per-pixel arrays (masks, errors) stay out of the JSON
         "gbuffer_check": {k: v for k, v in check.items() if np.ndim(v) == 0},
@@ -183,7 +192,14 @@ def reference_columns(reference: Reference) -> dict:
     check = reference.summary["gbuffer_check"]
     return {"rays": reference.summary["rays"],
             "soft_rays_per_pixel": reference.summary["soft_rays_per_pixel"],
-            "gbuffer_agree_fraction": check.get("agree_fraction")}
+            "gbuffer_agree_fraction": check.get("agree_fraction"),
+            # wall time of the hard and the soft reference, traced or read from the cache
+            # (where a multi-GPU sweep spends its CPU: issue 11)
+            "hard_seconds": reference.summary["seconds_including_cache"],
+            "soft_seconds": reference.summary.get("soft_seconds_including_cache"),
+            # True: traced by this process; False: read from the cache (None: no soft one)
+            "hard_traced": reference.summary.get("hard_traced"),
+            "soft_traced": reference.summary.get("soft_traced")}
 
 
 @dataclass

@@ -13,7 +13,8 @@ Column names (units in the names):
   ``command``;
 - provenance: ``project_version``, ``git_revision``, ``gl_renderer``, ``gl_vendor``,
   ``gl_version`` (holds the driver version on NVIDIA and Mesa), ``software_renderer``,
-  ``timings_meaningful``, ``cpu``, ``host``, ``python_version``, ``utc_time``;
+  ``timings_meaningful``, ``cpu``, ``host``, ``python_version``, ``utc_time``,
+  ``gl_device_index`` (the EGL device of ``CVCTS_GL_DEVICE``; empty: the default device);
 - scene: ``scene``, ``scene_file``, ``scene_sha256``, ``width_px``, ``height_px``, ``triangles``,
   ``vertices``, ``objects``;
 - method: ``method``, ``method_label``, ``preset`` (``optimized`` or ``thesis``: the path whose
@@ -28,7 +29,9 @@ Column names (units in the names):
   ``F_p95``, ``F_std`` over all timed frames of all repeats;
 - error: every scalar of :func:`cvcts_eval.metrics.shadow_metrics` as ``metric.<name>``
   (``metric.iou``, ``metric.mismatch`` ... fractions of the evaluated pixels), and the reference:
-  ``reference.rays``, ``reference.gbuffer_agree_fraction`` and what the scores depend on beyond
+  ``reference.rays``, ``reference.gbuffer_agree_fraction``, ``reference.hard_seconds`` and
+  ``reference.soft_seconds`` (wall time), ``reference.hard_traced`` and ``reference.soft_traced``
+  (True: traced by the process that ran the point; False: from the cache), and what the scores depend on beyond
   the method's settings (``reference.soft_rays_per_pixel``, ``reference.soft_aperture_deg``,
   ``reference.evaluation_voxel_world``: part of the record id);
 - extras: ``frame_methods`` (the methods whose passes shared the frames: their CPU time
@@ -109,6 +112,8 @@ class Provenance:
     host: str
     python_version: str
     utc_time: str
+    #: The EGL device the GL context was made on (``CVCTS_GL_DEVICE``; None: the default).
+    gl_device_index: int | None = None
 
     @property
     def timings_meaningful(self) -> bool:
@@ -126,7 +131,8 @@ def provenance(gl_info: Mapping[str, Any] | None) -> Provenance:
         gl_renderer=gl.get("renderer"), gl_vendor=gl.get("vendor"), gl_version=gl.get("version"),
         software_renderer=gl.get("software_renderer"), cpu=_cpu_name(), host=socket.gethostname(),
         python_version=platform.python_version(),
-        utc_time=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
+        utc_time=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        gl_device_index=gl.get("device_index"))
 
 
 def _scalar(value: Any) -> Any:

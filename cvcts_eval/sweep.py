@@ -43,10 +43,14 @@ Rules a rerun relies on:
   ``os.write`` on an ``O_APPEND`` descriptor and fsynced; a partial last line left by a kill is
   cut off before the next append; ``records.csv`` is rebuilt from the whole ``records.jsonl``
   after every run (one row per record id, see :func:`latest_rows`).
+- each run that measured something appends one line to ``sweep_runs.jsonl``: its wall time, its
+  points, its time to the first record, the executor and the Dask workers' GL devices (what
+  ``cvcts-eval scaling`` reads).
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.resources
 import itertools
@@ -691,6 +695,12 @@ class SweepSummary:
     #: a dry run's plan: ("run" | "skip" | "refused", point label) per point
     plan: list[tuple[str, str]] = field(default_factory=list)
     seconds: float = 0.0
+    #: time.monotonic() when the sweep started
+    started: float = 0.0
+    #: seconds from the start of the sweep to its first record written (None: none written)
+    first_record_seconds: float | None = None
+    #: the Dask workers' devices (:func:`cvcts_eval.gpu_cluster.worker_device` reports), if any
+    devices: list[dict] = field(default_factory=list)
 
     def line(self) -> str:
         if self.dry_run:
@@ -728,7 +738,8 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
               out: str | os.PathLike, *, quick: bool = False, executor: str = "local",
               scheduler: Any = None, soft_rays: int = 16, progress: bool | None = None,
               images: str = "first", overrides: Sequence[str] = (),
-              dry_run: bool = False, voxel_truth: bool = True) -> SweepSummary:
+              dry_run: bool = False, voxel_truth: bool = True,
+              gpus: int | None = None) -> SweepSummary:
     """Measure every point of ``grid`` on every scene; append their records to
     ``out/records.jsonl`` and rebuild ``out/records.csv``.
 
@@ -744,7 +755,13 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
     executor : "local" or "dask"
         In this process, or as tasks on the Dask cluster at ``scheduler`` (an address such as
         ``tcp://host:8786``, or a ``distributed.Client``). Workers need one thread each (one GL
-        context per process) and, for images, a filesystem shared with the driver.
+        context per process) and, for images, a filesystem shared with the driver. Before any
+        point runs every worker reports its GL device and renderer; two workers on one
+        hardware device are refused (:func:`cvcts_eval.gpu_cluster.check_worker_devices`).
+    gpus : int, optional
+        With ``executor="dask"`` and no ``scheduler``: start a cluster on this host with one
+        worker per GPU, worker ``i`` on EGL device ``i``
+        (:func:`cvcts_eval.gpu_cluster.local_gpu_cluster`), and close it at the end.
     soft_rays : int
         Rays per pixel of the soft Embree reference (0: none).
     voxel_truth : bool
@@ -779,11 +796,18 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
     from .config import check_soft_rays
 
     check_soft_rays(soft_rays)
+    if gpus is not None:
+        from .gpu_cluster import _check_count
+
+        _check_count(gpus)
+        if executor != "dask" or scheduler is not None:
+            raise ConfigError("--gpus", str(gpus), "starts its own Dask cluster: use it with "
+                                                   "--executor dask and without --scheduler")
     if executor == "dask":
         _require_distributed()
-        if scheduler is None:
+        if scheduler is None and gpus is None:
             raise ConfigError("--scheduler", "-", "--executor dask needs --scheduler ADDRESS "
-                                                  "(e.g. tcp://host:8786)")
+                                                  "(e.g. tcp://host:8786) or --gpus N")
     if not scene_paths:
         raise ConfigError("sweep", "SCENE", "give at least one scene file")
     if progress is None:
@@ -792,7 +816,7 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
         grid = load_grid(grid)
     out = Path(out)
     records_path, csv_path = out / "records.jsonl", out / "records.csv"
-    summary = SweepSummary(records=records_path, csv=csv_path, dry_run=dry_run)
+    summary = SweepSummary(records=records_path, csv=csv_path, dry_run=dry_run, started=started)
 
     planned = expand_points(grid, scene_paths, quick=quick, overrides=overrides)
     planned = prepare_points(grid, planned, quick=quick, overrides=overrides, progress=progress,
@@ -811,7 +835,29 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
         summary.seconds = time.monotonic() - started
         return summary
 
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
+    try:
+        return _sweep_locked(out, grid, planned, summary, executor=executor,
+                             scheduler=scheduler, gpus=gpus, soft_rays=soft_rays,
+                             progress=progress, voxel_truth=voxel_truth, started=started)
+    except ConfigError:
+        # refused before a record was written (a cluster that is not there, a worker on the
+        # wrong device): leave no folder behind that this call made
+        if created and not records_path.exists():
+            for leftover in (out / ".sweep.lock", out / "grid.toml"):
+                leftover.unlink(missing_ok=True)
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
+
+
+def _sweep_locked(out: Path, grid: Grid, planned: list[PlannedPoint], summary: SweepSummary, *,
+                  executor: str, scheduler: Any, gpus: int | None, soft_rays: int,
+                  progress: bool, voxel_truth: bool, started: float) -> SweepSummary:
+    from .records import read_records, write_csv
+
+    records_path, csv_path = summary.records, summary.csv
     with _Lock(out):
         summary.repaired_bytes = repair_tail(records_path)
         existing = read_records(records_path)
@@ -819,8 +865,16 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
         refused_before = {(r["record_id"], r.get("error")) for r in existing
                           if r.get("status") == "failed"}
         pending = [p for p in planned if p.record_id not in done_ids and not p.error]
-        client, owned = (_dask_client(scheduler) if executor == "dask" and pending
-                         else (None, False))   # a cluster that is not there fails here, early
+        stack = contextlib.ExitStack()
+        client, owned = None, False
+        if executor == "dask" and pending:   # a cluster that is not there fails here, early
+            if gpus is not None:
+                from .gpu_cluster import local_gpu_cluster
+
+                client, summary.devices = stack.enter_context(local_gpu_cluster(gpus))
+            else:
+                client, owned = _dask_client(scheduler)
+                summary.devices = _worker_devices(client, owned, scheduler)
         try:
             _write_text_atomic(out / "grid.toml", grid.text or _grid_as_comment(grid))
             for point in planned:
@@ -846,9 +900,49 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
         finally:
             if owned:
                 client.close()
+            stack.close()
             write_csv([dict(r) for r in latest_rows(read_records(records_path))], csv_path)
             summary.seconds = time.monotonic() - started
+            if summary.done or summary.failed:
+                _log_run(out, summary, executor=executor, gpus=gpus, grid=grid)
     return summary
+
+
+#: One line per sweep invocation that measured something: when, how long, how many points, on
+#: which executor and devices, and the time to the first record (issue 11's scaling figures).
+RUNS_FILE = "sweep_runs.jsonl"
+
+
+def _log_run(out: Path, summary: SweepSummary, *, executor: str, gpus: int | None,
+             grid: Grid) -> None:
+    import datetime
+    import json
+
+    line = {"utc_time": datetime.datetime.now(datetime.timezone.utc).isoformat(
+                timespec="seconds"),
+            "grid": grid.name, "executor": executor, "gpus": gpus,
+            "workers": len(summary.devices) or 1, "points": summary.points,
+            "done": summary.done, "failed": summary.failed, "skipped": summary.skipped,
+            "seconds": summary.seconds, "first_record_seconds": summary.first_record_seconds,
+            "interrupted": summary.interrupted,
+            "devices": [{k: d.get(k) for k in ("address", "device_index", "renderer", "pid")}
+                        for d in summary.devices]}
+    with open(out / RUNS_FILE, "a", encoding="utf-8") as f:
+        f.write(json.dumps(line, separators=(",", ":")) + "\n")
+
+
+def _worker_devices(client, owned: bool, scheduler) -> list[dict]:
+    """Every worker's :func:`~cvcts_eval.gpu_cluster.worker_device` report, checked; closes an
+    owned client before a refusal."""
+    from .gpu_cluster import ask_workers, check_worker_devices
+
+    try:
+        return check_worker_devices(ask_workers(client), source="--scheduler",
+                                    value=scheduler if isinstance(scheduler, str) else "client")
+    except BaseException:
+        if owned:
+            client.close()
+        raise
 
 
 def _grid_as_comment(grid: Grid) -> str:
@@ -869,6 +963,8 @@ def _record(point: PlannedPoint, row: Mapping[str, Any] | None, exc: BaseExcepti
                                    record_id=point.record_id, extras=_extras(grid, point))
         summary.failures.append((point.label, error))
     append_record(records_path, row)
+    if summary.first_record_seconds is None:
+        summary.first_record_seconds = time.monotonic() - summary.started
     if row.get("status") == "failed":
         summary.failed += 1
         if exc is None:
@@ -994,6 +1090,10 @@ def add_sweep_parser(subparsers) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="the Dask scheduler (tcp://host:8786) for --executor dask; workers need "
                         "--nthreads 1 and cvcts_eval[distributed] installed")
+    p.add_argument("--gpus", type=int, default=None, metavar="N",
+                   help="with --executor dask and no --scheduler: start a cluster on this host "
+                        "with one worker per GPU (worker i renders on EGL device i, "
+                        "CVCTS_GL_DEVICE=i)")
     p.add_argument("--soft-rays", type=int, default=16, metavar="N",
                    help="rays per pixel of the soft (cone) reference; 0 skips it (default 16)")
     p.add_argument("--no-voxel-truth", dest="voxel_truth", action="store_false",
@@ -1018,7 +1118,7 @@ def _cmd_sweep(args) -> int:
                             executor=args.executor, scheduler=args.scheduler,
                             soft_rays=args.soft_rays, progress=False if args.quiet else None,
                             images=args.images, overrides=args.overrides, dry_run=args.dry_run,
-                            voxel_truth=args.voxel_truth)
+                            voxel_truth=args.voxel_truth, gpus=args.gpus)
     except SweepInterrupted as exc:
         print(f"interrupted: {exc.summary.line()}; rerun the same command to resume",
               file=sys.stderr)
@@ -1026,6 +1126,10 @@ def _cmd_sweep(args) -> int:
     if not args.quiet:
         for state, label in summary.plan:
             print(f"{state:<8} {label}")
+        if summary.devices:
+            from .gpu_cluster import device_names
+
+            print(f"devices: {device_names(summary.devices)}")
         if summary.repaired_bytes:
             print(f"note: dropped a partial last line ({summary.repaired_bytes} bytes) of "
                   f"{summary.records}, left by an interrupted write", file=sys.stderr)

@@ -11,7 +11,8 @@ import re
 
 from ..errors import GLResourceError, GLUnavailableError
 
-__all__ = ["get_context", "check_error", "park", "gl_info", "is_software_renderer", "REQUIRED_VERSION"]
+__all__ = ["get_context", "check_error", "park", "gl_info", "is_software_renderer", "REQUIRED_VERSION",
+           "DEVICE_ENV", "device_index"]
 
 REQUIRED_VERSION = 450
 #: Extensions that change what the passes can do.
@@ -26,6 +27,28 @@ EXTENSIONS_OF_INTEREST = (
 )
 
 _CONTEXT = None
+_DEVICE = None
+
+#: The environment variable that picks the EGL device a process renders on (0, 1, ...: the
+#: order EGL enumerates them); unset, the driver's default device. One per GPU worker of a
+#: multi-GPU sweep (``cvcts-eval sweep --executor dask --gpus N`` sets it for each worker).
+DEVICE_ENV = "CVCTS_GL_DEVICE"
+
+
+def device_index() -> int | None:
+    """The EGL device index :data:`DEVICE_ENV` asks for, or None when it is unset or empty.
+
+    Raises
+    ------
+    GLUnavailableError
+        If it is set to anything but a whole number 0 or more.
+    """
+    text = os.environ.get(DEVICE_ENV, "").strip()
+    if not text:
+        return None
+    if not text.isdigit():
+        raise GLUnavailableError(DEVICE_ENV, text, "must be an EGL device index: 0, 1, 2, ...")
+    return int(text)
 
 _INSTALL_HINT = ("install Mesa's EGL and drivers (Debian/Ubuntu: apt-get install -y libegl1 "
                  "libegl-mesa0 libgl1-mesa-dri libgles2) or an NVIDIA driver with EGL")
@@ -46,10 +69,20 @@ def get_context():
         import moderngl
     except ImportError as exc:  # pragma: no cover - a dependency of the package
         raise GLUnavailableError("<gl>", "moderngl", f"cannot import moderngl: {exc}") from None
+    global _DEVICE
+    device = device_index()
+    extra = {} if device is None else {"device_index": device}
     try:
-        ctx = moderngl.create_context(standalone=True, backend="egl", require=REQUIRED_VERSION)
+        ctx = moderngl.create_context(standalone=True, backend="egl", require=REQUIRED_VERSION,
+                                      **extra)
     except Exception as exc:
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        found = re.search(r"requested device index (\d+), but found (\d+) devices?", message)
+        if found:
+            n = int(found.group(2))
+            raise GLUnavailableError(DEVICE_ENV, str(device), f"EGL finds {n} device"
+                                     f"{'' if n == 1 else 's'} (indices 0 to {n - 1})"
+                                     ) from None
         what = "libEGL" if re.search(r"egl", message, re.I) else "an EGL driver"
         raise GLUnavailableError("<gl>", "context", f"cannot create an OpenGL context through EGL "
                                  f"({message}); {what} is missing: {_INSTALL_HINT}") from None
@@ -62,7 +95,7 @@ def get_context():
     # A 1x1 framebuffer to bind while others are released: moderngl re-binds the last bound
     # framebuffer after creating one, and binding a deleted name is GL_INVALID_OPERATION.
     ctx.extra = {"parking_fbo": ctx.simple_framebuffer((1, 1))}
-    _CONTEXT = ctx
+    _CONTEXT, _DEVICE = ctx, device
     return ctx
 
 
@@ -104,4 +137,6 @@ def gl_info(ctx=None) -> dict:
         "software_renderer": is_software_renderer(renderer),
         "extensions": {name: name in extensions for name in EXTENSIONS_OF_INTEREST},
         "egl_vendor_file": os.environ.get("__EGL_VENDOR_LIBRARY_FILENAMES"),
+        # the EGL device the process's context was made on (None: the driver's default)
+        "device_index": _DEVICE if ctx is _CONTEXT else None,
     }

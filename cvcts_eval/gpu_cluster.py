@@ -1,0 +1,121 @@
+"""One Dask worker per GPU for sweeps (issue 11): ``cvcts-eval sweep --executor dask --gpus N``.
+
+:func:`local_gpu_cluster` starts a Dask cluster on this host with ``N`` worker processes, one
+thread each, worker ``i`` with ``CVCTS_GL_DEVICE=i`` in its environment, so that its GL context
+is made on EGL device ``i`` (:func:`cvcts_eval.gl.context.get_context`). No two workers are given
+the same device, and :func:`check_worker_devices` then asks every worker, before any point runs,
+which device its context is on and what renderer it reports (:func:`worker_device`, run in the
+worker): a context on another device than the one the worker was given, a device index EGL does
+not have, or two workers on one hardware device (a cluster started by hand) stop the sweep with
+one line. Software renderers (llvmpipe) have no device to share and may serve several workers.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+from collections.abc import Iterator, Mapping, Sequence
+
+from .errors import ConfigError
+
+__all__ = ["worker_device", "ask_workers", "check_worker_devices", "local_gpu_cluster",
+           "device_names", "MAX_GPUS"]
+
+#: The largest --gpus accepted (a host with more would be new to this testbed).
+MAX_GPUS = 64
+
+
+def worker_device() -> dict:
+    """Run in a worker: make (or reuse) its GL context and report where it is. The context's
+    device must be the one ``CVCTS_GL_DEVICE`` names (``ok`` False and ``error`` otherwise)."""
+    from .errors import CvctsError
+    from .gl.context import DEVICE_ENV, device_index, get_context, gl_info
+
+    out = {"pid": os.getpid(), "asked": os.environ.get(DEVICE_ENV) or None}
+    try:
+        asked = device_index()
+        info = gl_info(get_context())
+    except CvctsError as exc:
+        return {**out, "ok": False, "error": exc.reason}
+    out.update(device_index=info["device_index"], renderer=info["renderer"],
+               software_renderer=info["software_renderer"])
+    if info["device_index"] != asked:
+        return {**out, "ok": False, "error": f"its context is on EGL device "
+                                             f"{info['device_index']}, not {asked}"}
+    return {**out, "ok": True, "error": None}
+
+
+def ask_workers(client) -> dict[str, dict]:
+    """``{address: worker_device() report}`` of every worker of ``client``'s cluster, each run
+    as a task pinned to its worker: a GL context is current in the thread that made it, and a
+    worker's tasks run in its executor thread (``client.run`` would use another one)."""
+    addresses = sorted(client.scheduler_info().get("workers", {}))
+    futures = {a: client.submit(worker_device, workers=[a], allow_other_workers=False,
+                                pure=False, key=f"cvcts-device-check-{a}-{os.getpid()}")
+               for a in addresses}
+    return {a: f.result(timeout=300) for a, f in futures.items()}
+
+
+def check_worker_devices(reports: Mapping[str, Mapping], *, source: str = "--gpus",
+                         value: str = "-") -> list[dict]:
+    """Check :func:`worker_device`'s report from every worker (``{address: report}``); return
+    them sorted by device. Raises :class:`ConfigError` (one line) for a worker whose context
+    failed or is on the wrong device, and for two workers on one hardware device."""
+    if not reports:
+        raise ConfigError(source, value, "the cluster has no workers")
+    for address, r in sorted(reports.items()):
+        if not r.get("ok"):
+            raise ConfigError(source, value, f"worker {address} (CVCTS_GL_DEVICE="
+                                             f"{r.get('asked') or 'unset'}): {r.get('error')}")
+    by_device: dict = {}
+    for address, r in sorted(reports.items()):
+        if not r.get("software_renderer"):
+            by_device.setdefault(r.get("device_index"), []).append(address)
+    for device, addresses in sorted(by_device.items(), key=lambda kv: str(kv[0])):
+        if len(addresses) > 1:
+            which = "the default EGL device" if device is None else f"EGL device {device}"
+            raise ConfigError(source, value, f"workers {', '.join(addresses)} share {which} "
+                              f"({reports[addresses[0]].get('renderer')}): give each worker "
+                              f"its own GPU with CVCTS_GL_DEVICE=0, 1, ...")
+    return [dict(r, address=a) for a, r in sorted(
+        reports.items(), key=lambda kv: (str(kv[1].get("device_index")), kv[0]))]
+
+
+def _check_count(gpus: int) -> int:
+    if isinstance(gpus, bool) or not isinstance(gpus, int) or not 1 <= gpus <= MAX_GPUS:
+        raise ConfigError("--gpus", str(gpus), f"must be a whole number 1 to {MAX_GPUS}")
+    return gpus
+
+
+@contextlib.contextmanager
+def local_gpu_cluster(gpus: int, *, env: Mapping[str, str] | None = None
+                      ) -> Iterator[tuple[object, list[dict]]]:
+    """``(client, devices)``: a Dask cluster on this host with one single-threaded worker
+    process per GPU (worker ``i`` on EGL device ``i``), checked by
+    :func:`check_worker_devices`; closed on exit. ``env``: more environment for the workers."""
+    from .sweep import _require_distributed
+
+    _check_count(gpus)
+    distributed = _require_distributed()
+    from distributed.deploy.spec import SpecCluster
+
+    from .gl.context import DEVICE_ENV
+
+    base = dict(env or {})
+    workers = {f"gpu{i}": {"cls": distributed.Nanny,
+                           "options": {"nthreads": 1, "env": {**base, DEVICE_ENV: str(i)},
+                                       "name": f"gpu{i}", "silence_logs": logging.ERROR}}
+               for i in range(gpus)}
+    scheduler = {"cls": distributed.Scheduler, "options": {"dashboard_address": None}}
+    with SpecCluster(workers=workers, scheduler=scheduler, silence_logs=logging.ERROR) as cluster, \
+            distributed.Client(cluster, set_as_default=False) as client:
+        client.wait_for_workers(gpus, timeout=120)
+        devices = check_worker_devices(ask_workers(client), value=str(gpus))
+        yield client, devices
+
+
+def device_names(devices: Sequence[Mapping]) -> str:
+    """``"2 workers: 0 NVIDIA H100 ..., 1 NVIDIA H100 ..."``: the devices a sweep ran on."""
+    return f"{len(devices)} worker{'s' if len(devices) != 1 else ''}: " + ", ".join(
+        f"{d.get('device_index', 'default')} {d.get('renderer')}" for d in devices)

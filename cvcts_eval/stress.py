@@ -307,8 +307,10 @@ def _thin_wall(size: Sequence[str], thicknesses=WALL_THICKNESS, orientations=WAL
                variants=WALL_VARIANTS, cascades=WALL_CASCADES, phases=WALL_PHASES) -> list[Job]:
     from .scene import load_scene
 
-    # more pixels inside the wall's shadow than at 96 x 96
-    more = ("render.width=144", "render.height=144") if tuple(size) == QUICK else ()
+    # more pixels inside the wall's shadow than at 96 x 96; at the full size one resolution for
+    # every variant, the largest whose R8 cascades fit the default memory budget (3 x 1 GB)
+    more = (("render.width=144", "render.height=144") if tuple(size) == QUICK else
+            ("cvcts.cascade_resolution=1024",) if tuple(size) == FULL else ())
     jobs = []
     for variant, fmt in variants:
         base = (*size, *more, *ONE_FRAME, f"cvcts.voxelization={variant}",
@@ -325,6 +327,32 @@ def _thin_wall(size: Sequence[str], thicknesses=WALL_THICKNESS, orientations=WAL
 #: The leak is counted this many voxels (of the wall's cascade) inside the true shadow's edges,
 #: past any edge displacement of the cascade's voxels.
 LEAK_BAND_VOXELS = 2.0
+
+
+def mask_scores(shadow, reference, gbuffer) -> dict:
+    """:data:`SCORES` of one shadow buffer against the reference, as
+    :func:`~cvcts_eval.compare.score_run` gives them (the same pixels, threshold and edge band)
+    without the image metrics (SSIM, FLIP) and boundary distances it also computes: the thin
+    wall scores six frames a wall, and those would be most of its time."""
+    import numpy as np
+
+    from .compare import EVALUATION_VOXEL_WORLD
+    from .metrics import EDGE_BAND_VOXELS, away_from_edges, evaluated_mask, mask_rates
+
+    s = np.asarray(shadow, np.float64)
+    truth = np.asarray(reference.hard) > 0
+    evaluated = evaluated_mask(s, position=gbuffer["position"], normal=gbuffer["normal"],
+                               to_light=reference.to_light)
+    with np.errstate(invalid="ignore"):
+        method = s > 0.5
+    out = mask_rates(method, truth, evaluated)
+    away = mask_rates(method, truth, away_from_edges(
+        np.asarray(gbuffer["position"], np.float64), truth, evaluated,
+        EDGE_BAND_VOXELS * EVALUATION_VOXEL_WORLD))
+    out.update(mismatch_away_from_edges=away["mismatch"],
+               false_lit_of_shadow_away_from_edges=away["false_lit_of_shadow"],
+               false_shadow_away_from_edges=away["false_shadow"])
+    return out
 
 
 def shadow_interior(position, truth, evaluated, band: float):
@@ -353,7 +381,7 @@ class WallJob(Job):
 
         import numpy as np
 
-        from .compare import check_results, score_run, trace_reference
+        from .compare import check_results, trace_reference
         from .gl.frame import FrameRenderer
         from .scene import load_scene
 
@@ -380,7 +408,7 @@ class WallJob(Job):
         rows = []
         for (k, phase, _), run in zip(settings, frames):
             check_results(scene, gbuffer, {"cvcts": run}, reference)
-            metrics = score_run(scene, run, reference)
+            metrics = mask_scores(run.buffers["shadow"], reference, gbuffer)
             shadowed, evaluated = _masks(run.buffers)
             band = LEAK_BAND_VOXELS * cv.cascade_size * 2.0 ** k / cv.cascade_resolution
             interior = shadow_interior(gbuffer["position"], ground, evaluated, band)

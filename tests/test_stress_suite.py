@@ -334,3 +334,34 @@ def test_the_wheel_carries_the_stress_scenes(tmp_path):
                           text=True, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["thin_wall", "box_plane"]
+
+
+@pytest.mark.parametrize("size", [stress.QUICK, stress.FULL], ids=["quick", "full"])
+def test_every_case_builds_its_frames_at_both_sizes(size):
+    """Every frame of every case is accepted by the scene reader at the small and the full size
+    (no rendering), but the far-origin case's 1e13, which must be refused. At the full size the
+    thin wall's dense R8 variants once asked for 3 cascades of 2048^3 (24 GB, over the memory
+    budget) and stopped ``stress --full`` before its first frame."""
+    refused = []
+    for name, case in stress.CASES.items():
+        for job in case.run(size):
+            path = getattr(job, "path", stress.SEAMS)
+            try:
+                load_scene(path, list(job.overrides))
+            except Exception as exc:   # noqa: BLE001 - any refusal is what is counted
+                refused.append((name, str(exc)))
+    assert [n for n, _ in refused] == ["far-origin"] and "1e+13" in refused[0][1]
+
+
+def test_the_walls_light_scores_are_those_of_the_full_metrics(ctx):
+    """mask_scores (the thin wall's scoring, no SSIM or FLIP) gives every one of SCORES exactly
+    as compare's score_run does, on the same frame."""
+    from cvcts_eval.compare import compare_scene
+
+    scene = load_scene(stress.WALL, [*stress.QUICK, *stress.ONE_FRAME,
+                                     "objects.1.rotate_deg=[20.0,30.0,20.0]"])
+    c = compare_scene(scene, soft_rays=0, voxel_truth=False, methods=("cvcts", "csm"))
+    for m in ("cvcts", "csm"):
+        light = stress.mask_scores(c.runs[m].buffers["shadow"], c.reference, c.gbuffer)
+        assert {k: light[k] for k in stress.SCORES} == {k: c.metrics[m][k] for k in stress.SCORES}
+        assert 0 < light["reference_shadowed"] and light["iou"] > 0.5

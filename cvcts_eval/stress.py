@@ -26,9 +26,10 @@ Cases (``CASES``):
     the ground: :func:`shadow_interior`) against its thickness.
 ``seams``
     A fence's shadow running across the cascade boundaries (``scenes/stress/seams.toml``),
-    with ``cvcts.cascade_blend`` 0, 0.05 and 0.1: CVCTS's IoU and mismatch in bins of the signed
-    distance to the nearest boundary (:func:`seam_distance`), and the step across it
-    (:func:`seam_jump`).
+    with ``cvcts.cascade_blend`` 0, 0.05 and 0.1 and, for CSM, ``csm.blend_band`` 0 and 0.1
+    (:data:`SEAM_SETTINGS`): each method's IoU and mismatch in bins of the signed distance to
+    the nearest boundary (:func:`seam_distance`, in voxels; :func:`csm_seam_distance`, in
+    texels), and the step across it (:func:`seam_jump`).
 ``camera-path``
     Camera moves of 0.1 and 1.5 finest voxels and turns of 0.5 degrees (:data:`PATH`): the
     flicker, the fraction of pixels that change lit/shadowed between consecutive frames where
@@ -54,7 +55,7 @@ from .resources import scene_dir
 
 __all__ = ["CASES", "QUICK", "FULL", "scaled_overrides", "moved_overrides", "score",
            "run_case", "run_stress", "leak_onset", "flicker", "path_cameras", "sun",
-           "seam_distance", "seam_jump", "wall_region", "wall_anchor",
+           "seam_distance", "csm_seam_distance", "seam_jump", "wall_region", "wall_anchor",
            "shadow_interior"]
 
 _SCENES = scene_dir()   # the checkout's scenes/, or the wheel's copy
@@ -570,33 +571,73 @@ def seam_distance(position, cascades):
     return best
 
 
+def csm_seam_distance(position, camera, cascades):
+    """(H, W) signed distance of each pixel's view depth (along the camera's axis, as the CSM
+    pass selects its cascade) to the nearest split between two of ``cascades``
+    (``csm_math.CsmCascade``), in texels of the finer of the two: negative in the finer
+    cascade; NaN without geometry."""
+    import numpy as np
+
+    p = np.asarray(position, np.float64)
+    cam = np.asarray(camera.position, np.float64)
+    forward = np.asarray(camera.target, np.float64) - cam
+    forward /= np.linalg.norm(forward)
+    depth = (p - cam) @ forward
+    best = np.full(p.shape[:2], np.nan)
+    for c in cascades[:-1]:
+        s = (depth - c.split_far) / c.texel_size
+        closer = np.isfinite(s) & ~(np.abs(best) <= np.abs(s))
+        best = np.where(closer, s, best)
+    return best
+
+
+#: The blend setting of each method the seams case measures, and its values.
+SEAM_SETTINGS = {"cvcts": ("cvcts.cascade_blend", SEAM_BLENDS),
+                 "csm": ("csm.blend_band", (0.0, 0.1))}
+
+
 @dataclass(frozen=True)
 class SeamJob:
-    """The seams scene with ``cvcts.cascade_blend = blend``: CVCTS's IoU and mismatch in bins
-    of :func:`seam_distance`."""
+    """The seams scene rendered by ``method`` with its blend setting (:data:`SEAM_SETTINGS`) at
+    ``blend``: the IoU and mismatch in bins of the signed distance to a cascade boundary
+    (:func:`seam_distance` for CVCTS, in voxels; :func:`csm_seam_distance` for CSM, in
+    texels)."""
 
     overrides: tuple[str, ...]
     blend: float
     bins: tuple[float, ...] = SEAM_BINS
+    method: str = "cvcts"
 
     def run(self) -> list[dict]:
         import numpy as np
 
         from .compare import compare_scene
+        from .csm_math import fit_cascades
         from .scene import load_scene
 
-        scene = load_scene(SEAMS, [*self.overrides, f"cvcts.cascade_blend={self.blend!r}"])
-        c = compare_scene(scene, soft_rays=0, voxel_truth=False, methods=("cvcts",))
-        run = c.runs["cvcts"]
+        key = SEAM_SETTINGS[self.method][0]
+        scene = load_scene(SEAMS, [*self.overrides, f"{key}={self.blend!r}"])
+        c = compare_scene(scene, soft_rays=0, voxel_truth=False, methods=(self.method,))
+        run = c.runs[self.method]
         method, evaluated = _masks(run.buffers)
         truth = np.asarray(c.reference.hard, bool)
-        s = seam_distance(c.gbuffer["position"], run.cascades)
+        cfg = scene.config
+        if self.method == "cvcts":
+            s = seam_distance(c.gbuffer["position"], run.cascades)
+        else:   # the cascades the CSM pass fits (the same float64 function, the same inputs)
+            st = cfg.csm
+            cascades = fit_cascades(cfg.camera, cfg.render.width / cfg.render.height,
+                                    cfg.light.direction, scene.bounds,
+                                    count=st.cascade_count, split_lambda=st.split_lambda,
+                                    max_distance=st.resolved_max_distance(),
+                                    resolution=st.resolution, stable=st.stable)
+            s = csm_seam_distance(c.gbuffer["position"], cfg.camera, cascades)
         rows = []
         for lo, hi in zip(self.bins[:-1], self.bins[1:]):
             sel = evaluated & (s >= lo) & (s < hi)
             union = int(np.count_nonzero(sel & (method | truth)))
             n = int(np.count_nonzero(sel))
-            rows.append({"blend": self.blend, "bin_lo": lo, "bin_hi": hi, "method": "cvcts",
+            rows.append({"blend": self.blend, "bin_lo": lo, "bin_hi": hi, "method": self.method,
                          "status": "ok", "renderer": c.metrics["renderer"], "pixels": n,
                          "shadow_pixels": union,
                          "iou": (int(np.count_nonzero(sel & method & truth)) / union
@@ -606,10 +647,12 @@ class SeamJob:
         return rows
 
 
-def _seams(size: Sequence[str], blends=SEAM_BLENDS) -> list:
+def _seams(size: Sequence[str], settings=None) -> list:
     # the small size has too few pixels a bin at 96 x 96: 256 x 256 (still about a second)
     more = ("render.width=256", "render.height=256") if tuple(size) == QUICK else ()
-    return [SeamJob((*size, *more, *ONE_FRAME), b) for b in blends]
+    settings = SEAM_SETTINGS if settings is None else settings
+    return [SeamJob((*size, *more, *ONE_FRAME), b, method=m)
+            for m, (_, blends) in settings.items() for b in blends]
 
 
 def seam_jump(rows: Sequence[Mapping], key: str = "mismatch") -> float | None:
@@ -637,8 +680,9 @@ CASES = {c.name: c for c in (
     Case("thin-wall", _thin_wall,
          "a wall 0.05 to 2 finest voxels thick, square, turned and tilted, in each cascade, at "
          "two phases of its voxel grid: the light leaking through it"),
-    Case("seams", _seams, "a fence's shadow across the cascade boundaries, cascade_blend 0, "
-                          "0.05 and 0.1: the error against the distance to a boundary"),
+    Case("seams", _seams, "a fence's shadow across the cascade boundaries, CVCTS's "
+                          "cascade_blend 0, 0.05 and 0.1 and CSM's blend_band 0 and 0.1: the "
+                          "error against the distance to a boundary"),
     Case("camera-path", _camera_path,
          "sub-voxel and multi-voxel camera moves and a turn: pixels that flicker between frames"),
 )}

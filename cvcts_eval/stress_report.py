@@ -148,24 +148,33 @@ def _draw_thin_wall(rows):
     return draw
 
 
+#: How each method's blend setting and boundary unit read in the seams case.
+SEAM_LABELS = {"cvcts": ("cascade_blend", "voxels"), "csm": ("blend_band", "texels")}
+
+
 def _draw_seams(rows):
     ok = _ok(rows, "seams")
-    blends = sorted({r["blend"] for r in ok})
+    methods = [m for m in SEAM_LABELS if any(r.get("method", "cvcts") == m for r in ok)]
 
     def draw(plt):
-        fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
-        for ax, y, title in zip(axes, ("iou", "mismatch"),
-                                ("IoU (pixels shadowed by either)", "mismatch (of pixels)")):
-            for b in blends:
-                pts = [((r["bin_lo"] + r["bin_hi"]) / 2, r[y]) for r in ok
-                       if r["blend"] == b and r[y] is not None]
-                ax.plot(*zip(*sorted(pts)), marker="o",
-                        label="no blending" if b == 0 else f"cascade_blend {b:g}")
-            ax.axvline(0.0, color="grey", lw=0.8)
-            ax.set_xlabel("signed distance to a cascade boundary (finer cascade's voxels; "
-                          "< 0 inside it)", fontsize=8)
-            ax.set_title(title, fontsize=9)
-            ax.legend(fontsize=7)
+        fig, axes = plt.subplots(max(len(methods), 1), 2, figsize=(9, 3.4 * max(len(methods), 1)),
+                                 squeeze=False)
+        for row, m in zip(axes, methods):
+            setting, unit = SEAM_LABELS[m]
+            mine = [r for r in ok if r.get("method", "cvcts") == m]
+            for ax, y, title in zip(row, ("iou", "mismatch"),
+                                    ("IoU (pixels shadowed by either)", "mismatch (of pixels)")):
+                for b in sorted({r["blend"] for r in mine}):
+                    pts = [((r["bin_lo"] + r["bin_hi"]) / 2, r[y]) for r in mine
+                           if r["blend"] == b and r[y] is not None]
+                    if pts:
+                        ax.plot(*zip(*sorted(pts)), marker="o",
+                                label="no blending" if b == 0 else f"{setting} {b:g}")
+                ax.axvline(0.0, color="grey", lw=0.8)
+                ax.set_xlabel(f"signed distance to a cascade boundary (finer cascade's {unit}; "
+                              "< 0 inside it)", fontsize=8)
+                ax.set_title(f"{m}: {title}", fontsize=9)
+                ax.legend(fontsize=7)
         return fig
     return draw
 
@@ -264,13 +273,16 @@ def headlines(rows: Sequence[Mapping]) -> list[str]:
                                + (f" (defaults {_pct(base[e]['false_lit_of_shadow'])})"
                                   if e in base else "") for e in sorted(box, reverse=True)) + ".")
     seams = _ok(rows, "seams")
-    for b in sorted({r["blend"] for r in seams}):
-        mine = [r for r in seams if r["blend"] == b]
-        jump, iou_jump = seam_jump(mine), seam_jump(mine, "iou")
-        if jump is not None:
-            out.append(f"seams: {'no blending' if b == 0 else f'cascade_blend {b:g}'}: across a "
-                       f"cascade boundary CVCTS's mismatch steps by {100 * jump:+.2f} points"
-                       + ("" if iou_jump is None else f", its IoU by {iou_jump:+.3f}") + ".")
+    for m, (setting, unit) in SEAM_LABELS.items():
+        for b in sorted({r["blend"] for r in seams if r.get("method", "cvcts") == m}):
+            mine = [r for r in seams if r["blend"] == b and r.get("method", "cvcts") == m]
+            jump, iou_jump = seam_jump(mine), seam_jump(mine, "iou")
+            if jump is not None:
+                out.append(f"seams: {m}, {'no blending' if b == 0 else f'{setting} {b:g}'}: "
+                           f"across a cascade boundary the mismatch steps by {100 * jump:+.2f} "
+                           f"points" + ("" if iou_jump is None else
+                                        f", the IoU by {iou_jump:+.3f}")
+                           + f" (bins of {unit} of the finer cascade).")
     for r in path_summary(rows):
         if r["mode"] == "cascades" or r["segment"] == "sub-voxel":
             where = ("the view fixed, only the cascades moving" if r["mode"] == "cascades"
@@ -334,7 +346,8 @@ TABLES = {
                   ("no leak from (finest voxels)", "onset_voxels"),
                   ("(its voxels)", "onset_cascade_voxels"), ("thinnest", "thinnest"),
                   ("worst leak", "worst_leak"), ("fewest interior pixels", "fewest_pixels")],
-    "seams": [("blend", "blend"), ("from (voxels)", "bin_lo"), ("to", "bin_hi"),
+    "seams": [("method", "method"), ("blend", "blend"),
+              ("from (voxels or texels)", "bin_lo"), ("to", "bin_hi"),
               ("pixels", "pixels"), ("shadowed (either)", "shadow_pixels"), ("IoU", "iou"),
               ("mismatch", "mismatch")],
     "camera-path": [("segment", "segment"), ("moving", "mode"), ("method", "method"),

@@ -286,7 +286,7 @@ def test_cascade_blending_removes_the_seam_and_changes_nothing_outside_its_band(
     up across the boundary (measured +1.18 points, IoU -0.12, at 256 x 256 and 3 x 128^3); with
     cascade_blend 0.1 the step is under half of that (measured +0.29 points: the band ramps from
     one cascade's shadow to the next one's); pixels outside the band are bit-identical."""
-    rows = _rows("seams", blends=(0.0, 0.1))
+    rows = _rows("seams", settings={"cvcts": ("cvcts.cascade_blend", (0.0, 0.1))})
     off = [r for r in rows if r["blend"] == 0.0]
     on = [r for r in rows if r["blend"] == 0.1]
     jump_off, jump_on = stress.seam_jump(off), stress.seam_jump(on)
@@ -365,3 +365,34 @@ def test_the_walls_light_scores_are_those_of_the_full_metrics(ctx):
         light = stress.mask_scores(c.runs[m].buffers["shadow"], c.reference, c.gbuffer)
         assert {k: light[k] for k in stress.SCORES} == {k: c.metrics[m][k] for k in stress.SCORES}
         assert 0 < light["reference_shadowed"] and light["iou"] > 0.5
+
+
+def test_csm_seam_distance_changes_sign_where_the_csm_pass_changes_cascade(ctx):
+    """Every pixel csm_seam_distance puts before its nearest split (< 0) the CSM pass shaded from
+    the finer cascade of that split, every pixel after it (> 0) from a coarser one; and CSM,
+    without blending, shows no seam on the fence (the step across is 0 at 256 x 256 and
+    1024^2 texels: its texels are far finer than the fence)."""
+    from cvcts_eval.compare import compare_scene
+    from cvcts_eval.csm_math import fit_cascades
+
+    scene = load_scene(stress.SEAMS, [*stress.QUICK, "render.width=256", "render.height=256",
+                                      *stress.ONE_FRAME])
+    c = compare_scene(scene, soft_rays=0, voxel_truth=False, methods=("csm",))
+    cfg, st = scene.config, scene.config.csm
+    cascades = fit_cascades(cfg.camera, 1.0, cfg.light.direction, scene.bounds,
+                            count=st.cascade_count, split_lambda=st.split_lambda,
+                            max_distance=st.resolved_max_distance(), resolution=st.resolution,
+                            stable=st.stable)
+    s = stress.csm_seam_distance(c.gbuffer["position"], cfg.camera, cascades)
+    index = c.runs["csm"].buffers["cascade_index"]
+    p = np.asarray(c.gbuffer["position"], np.float64)
+    cam = np.asarray(cfg.camera.position)
+    forward = np.subtract(cfg.camera.target, cam)
+    depth = (p - cam) @ (forward / np.linalg.norm(forward))
+    splits = np.stack([(depth - c.split_far) / c.texel_size for c in cascades[:-1]])
+    nearest = np.argmin(np.where(np.isfinite(splits), np.abs(splits), np.inf), axis=0)
+    sel = np.isfinite(s) & (np.abs(s) > 0.5) & (index >= 0)
+    assert np.count_nonzero(sel & (s < 0)) > 1000 and np.count_nonzero(sel & (s > 0)) > 1000
+    assert np.array_equal(index[sel] > nearest[sel], s[sel] > 0)
+    rows = _rows("seams", settings={"csm": ("csm.blend_band", (0.0,))})
+    assert stress.seam_jump(rows) == 0.0

@@ -86,7 +86,7 @@ def trace_reference(scene, gbuffer: dict, *, soft_rays: int = 16) -> Reference:
         soft_traced = embree.last_rays_per_second is not None
         if not soft_traced:
             embree.last_rays_per_second = before
-    soft_seconds = time.perf_counter() - start_soft
+    soft_seconds = time.perf_counter() - start_soft if soft_rays > 0 else None
     check = raytrace.check_gbuffer(scene, position)
     light = cfg.light
     to_light = light_directions(position, light.type,

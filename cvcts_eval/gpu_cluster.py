@@ -1,13 +1,16 @@
 """One Dask worker per GPU for sweeps (issue 11): ``cvcts-eval sweep --executor dask --gpus N``.
 
 :func:`local_gpu_cluster` starts a Dask cluster on this host with ``N`` worker processes, one
-thread each, worker ``i`` with ``CVCTS_GL_DEVICE=i`` in its environment, so that its GL context
-is made on EGL device ``i`` (:func:`cvcts_eval.gl.context.get_context`). No two workers are given
-the same device, and :func:`check_worker_devices` then asks every worker, before any point runs,
-which device its context is on and what renderer it reports (:func:`worker_device`, run in the
-worker): a context on another device than the one the worker was given, a device index EGL does
-not have, or two workers on one hardware device (a cluster started by hand) stop the sweep with
-one line. Software renderers (llvmpipe) have no device to share and may serve several workers.
+thread each, worker ``i`` with ``CVCTS_GL_DEVICE=i`` (and glcontext's ``GLCONTEXT_DEVICE_INDEX=i``)
+in its environment, so that its GL context is made on EGL device ``i``
+(:func:`cvcts_eval.gl.context.get_context`). No two workers are given the same index, and
+:func:`check_worker_devices` then asks every worker, before any point runs, for its host, the
+EGL index and the physical device's UUID of its context and its renderer
+(:func:`worker_device`, run as a task in the worker's own thread): a worker whose context failed
+(an index EGL does not have), two workers on one physical GPU of one host (a cluster started by
+hand, or two EGL indices of one device), or a worker on a software renderer beside GPU workers
+(an EGL device list with Mesa's llvmpipe after the GPUs) stop the sweep with one line. A cluster
+of software renderers only (a CPU host, the tests) may share the one device it has.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import socket
 from collections.abc import Iterator, Mapping, Sequence
 
 from .errors import ConfigError
@@ -24,6 +28,8 @@ __all__ = ["worker_device", "ask_workers", "check_worker_devices", "local_gpu_cl
 
 #: The largest --gpus accepted (a host with more would be new to this testbed).
 MAX_GPUS = 64
+#: Seconds the workers have to start and make their GL contexts.
+STARTUP_SECONDS = 300
 
 
 def worker_device() -> dict:
@@ -32,14 +38,15 @@ def worker_device() -> dict:
     from .errors import CvctsError
     from .gl.context import DEVICE_ENV, device_index, get_context, gl_info
 
-    out = {"pid": os.getpid(), "asked": os.environ.get(DEVICE_ENV) or None}
+    out = {"pid": os.getpid(), "host": socket.gethostname(),
+           "asked": os.environ.get(DEVICE_ENV) or None}
     try:
         asked = device_index()
         info = gl_info(get_context())
     except CvctsError as exc:
         return {**out, "ok": False, "error": exc.reason}
-    out.update(device_index=info["device_index"], renderer=info["renderer"],
-               software_renderer=info["software_renderer"])
+    out.update(device_index=info["device_index"], device_uuid=info["device_uuid"],
+               renderer=info["renderer"], software_renderer=info["software_renderer"])
     if info["device_index"] != asked:
         return {**out, "ok": False, "error": f"its context is on EGL device "
                                              f"{info['device_index']}, not {asked}"}
@@ -54,7 +61,7 @@ def ask_workers(client) -> dict[str, dict]:
     futures = {a: client.submit(worker_device, workers=[a], allow_other_workers=False,
                                 pure=False, key=f"cvcts-device-check-{a}-{os.getpid()}")
                for a in addresses}
-    return {a: f.result(timeout=300) for a, f in futures.items()}
+    return {a: f.result(timeout=STARTUP_SECONDS) for a, f in futures.items()}
 
 
 def check_worker_devices(reports: Mapping[str, Mapping], *, source: str = "--gpus",
@@ -68,16 +75,26 @@ def check_worker_devices(reports: Mapping[str, Mapping], *, source: str = "--gpu
         if not r.get("ok"):
             raise ConfigError(source, value, f"worker {address} (CVCTS_GL_DEVICE="
                                              f"{r.get('asked') or 'unset'}): {r.get('error')}")
+    hardware = {a: r for a, r in reports.items() if not r.get("software_renderer")}
+    if hardware and len(hardware) < len(reports):
+        address = sorted(set(reports) - set(hardware))[0]
+        raise ConfigError(source, value, f"worker {address} (CVCTS_GL_DEVICE="
+                          f"{reports[address].get('asked') or 'unset'}) renders on "
+                          f"{reports[address].get('renderer')}, a software renderer, beside GPU "
+                          f"workers: give it a GPU's EGL index")
     by_device: dict = {}
-    for address, r in sorted(reports.items()):
-        if not r.get("software_renderer"):
-            by_device.setdefault(r.get("device_index"), []).append(address)
-    for device, addresses in sorted(by_device.items(), key=lambda kv: str(kv[0])):
+    for address, r in sorted(hardware.items()):
+        # the physical device where the driver names it, else its EGL index, on its host
+        device = r.get("device_uuid") or f"index {r.get('device_index')}"
+        by_device.setdefault((r.get("host"), device), []).append(address)
+    for (host, _), addresses in sorted(by_device.items(), key=str):
         if len(addresses) > 1:
-            which = "the default EGL device" if device is None else f"EGL device {device}"
-            raise ConfigError(source, value, f"workers {', '.join(addresses)} share {which} "
-                              f"({reports[addresses[0]].get('renderer')}): give each worker "
-                              f"its own GPU with CVCTS_GL_DEVICE=0, 1, ...")
+            first = reports[addresses[0]]
+            which = ("the default EGL device" if first.get("device_index") is None
+                     else f"one GPU (EGL {', '.join(str(reports[a].get('device_index')) for a in addresses)})")
+            raise ConfigError(source, value, f"workers {', '.join(addresses)} on {host} share "
+                              f"{which}, {first.get('renderer')}: give each worker its own GPU "
+                              f"with CVCTS_GL_DEVICE=0, 1, ...")
     return [dict(r, address=a) for a, r in sorted(
         reports.items(), key=lambda kv: (str(kv[1].get("device_index")), kv[0]))]
 
@@ -100,19 +117,31 @@ def local_gpu_cluster(gpus: int, *, env: Mapping[str, str] | None = None
     distributed = _require_distributed()
     from distributed.deploy.spec import SpecCluster
 
-    from .gl.context import DEVICE_ENV
+    from .gl.context import DEVICE_ENV, GLCONTEXT_ENV
 
     base = dict(env or {})
+    # memory_limit 0: a full-size point holds GBs of buffers; Dask's default share of the RAM
+    # per worker (RAM / cores) would have the nanny kill it
     workers = {f"gpu{i}": {"cls": distributed.Nanny,
-                           "options": {"nthreads": 1, "env": {**base, DEVICE_ENV: str(i)},
+                           "options": {"nthreads": 1, "memory_limit": 0,
+                                       "env": {**base, DEVICE_ENV: str(i), GLCONTEXT_ENV: str(i)},
                                        "name": f"gpu{i}", "silence_logs": logging.ERROR}}
                for i in range(gpus)}
     scheduler = {"cls": distributed.Scheduler, "options": {"dashboard_address": None}}
-    with SpecCluster(workers=workers, scheduler=scheduler, silence_logs=logging.ERROR) as cluster, \
-            distributed.Client(cluster, set_as_default=False) as client:
-        client.wait_for_workers(gpus, timeout=120)
-        devices = check_worker_devices(ask_workers(client), value=str(gpus))
-        yield client, devices
+    with contextlib.ExitStack() as stack:
+        try:
+            cluster = stack.enter_context(SpecCluster(workers=workers, scheduler=scheduler,
+                                                      silence_logs=logging.ERROR))
+            client = stack.enter_context(distributed.Client(cluster, set_as_default=False))
+            client.wait_for_workers(gpus, timeout=STARTUP_SECONDS)
+            reports = ask_workers(client)
+        except ConfigError:
+            raise
+        except Exception as exc:   # a worker that died in EGL, a timeout, a port in use
+            text = " ".join(str(exc).split()) or type(exc).__name__
+            raise ConfigError("--gpus", str(gpus), f"the {gpus}-worker cluster did not start: "
+                              f"{type(exc).__name__}: {text}") from None
+        yield client, check_worker_devices(reports, value=str(gpus))
 
 
 def device_names(devices: Sequence[Mapping]) -> str:

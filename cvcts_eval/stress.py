@@ -247,9 +247,9 @@ def wall_overrides(config, thickness_voxels: float, rotate_deg: Sequence[float])
 
 
 def wall_region(config):
-    """(lo, hi) float64 world box holding the wall of ``thin_wall.toml`` (object 1, turned about
-    the vertical) and its shadow on the ground plane (y = 0) along the directional light: what
-    must lie in one cascade for the wall to be measured there."""
+    """(lo, hi) float64 world box holding the wall of ``thin_wall.toml`` (object 1, at its
+    rotation) and its shadow on the ground plane (y = 0) along the directional light: what must
+    lie in one cascade for the wall to be measured there."""
     import numpy as np
 
     from .scene import rotation_matrix_deg
@@ -299,7 +299,7 @@ def wall_anchor(config, cascade: int, phase: float | None = None) -> list[float]
         anchor = np.round(anchor / voxel) * voxel
         wall_x = float(config.objects[1].translate[0])
         anchor[0] = wall_x - phase * voxel + voxel * round((anchor[0] - wall_x) / voxel)
-    if np.any(half + np.abs(centre - anchor) * [1, 1, 0] >= outer - voxel):
+    if np.any(half + np.abs(centre - anchor) >= outer - voxel):
         raise ValueError(f"the wall and its shadow do not fit in cascade {cascade}")
     return anchor.tolist()
 
@@ -378,6 +378,14 @@ class WallJob(Job):
     phases: tuple[float, ...] = WALL_PHASES
 
     def run(self) -> list[dict]:
+        try:
+            return self._run()
+        except (CvctsError, ValueError) as exc:
+            # a refused scene or setting, a GL limit, a frame whose results cannot be right, a
+            # wall that does not fit a cascade: this job's row says so, the suite goes on
+            return [{**self.labels, "method": None, "status": "refused", "reason": str(exc)}]
+
+    def _run(self) -> list[dict]:
         import types
 
         import numpy as np
@@ -386,10 +394,7 @@ class WallJob(Job):
         from .gl.frame import FrameRenderer
         from .scene import load_scene
 
-        try:
-            scene = load_scene(self.path, list(self.overrides))
-        except ConfigError as exc:
-            return [{**self.labels, "method": None, "status": "refused", "reason": str(exc)}]
+        scene = load_scene(self.path, list(self.overrides))
         settings = [(k, phase, wall_anchor(scene.config, k, phase))
                     for k in self.cascades for phase in self.phases]
         r = FrameRenderer(scene, ["cvcts"])

@@ -54,6 +54,7 @@ import contextlib
 import hashlib
 import importlib.resources
 import itertools
+import json
 import math
 import os
 import re
@@ -756,8 +757,9 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
         In this process, or as tasks on the Dask cluster at ``scheduler`` (an address such as
         ``tcp://host:8786``, or a ``distributed.Client``). Workers need one thread each (one GL
         context per process) and, for images, a filesystem shared with the driver. Before any
-        point runs every worker reports its GL device and renderer; two workers on one
-        hardware device are refused (:func:`cvcts_eval.gpu_cluster.check_worker_devices`).
+        point runs every worker reports its host, GL device and renderer; two workers on one
+        physical GPU, or a software renderer beside GPU workers, are refused
+        (:func:`cvcts_eval.gpu_cluster.check_worker_devices`); ``DIR/workers.json`` lists them.
     gpus : int, optional
         With ``executor="dask"`` and no ``scheduler``: start a cluster on this host with one
         worker per GPU, worker ``i`` on EGL device ``i``
@@ -840,13 +842,10 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
     try:
         return _sweep_locked(out, grid, planned, summary, executor=executor,
                              scheduler=scheduler, gpus=gpus, soft_rays=soft_rays,
-                             progress=progress, voxel_truth=voxel_truth, started=started)
+                             progress=progress, voxel_truth=voxel_truth, started=started,
+                             created=created)
     except ConfigError:
-        # refused before a record was written (a cluster that is not there, a worker on the
-        # wrong device): leave no folder behind that this call made
-        if created and not records_path.exists():
-            for leftover in (out / ".sweep.lock", out / "grid.toml"):
-                leftover.unlink(missing_ok=True)
+        if created:   # refused before anything was written: the emptied folder goes too
             with contextlib.suppress(OSError):
                 out.rmdir()
         raise
@@ -854,7 +853,8 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
 
 def _sweep_locked(out: Path, grid: Grid, planned: list[PlannedPoint], summary: SweepSummary, *,
                   executor: str, scheduler: Any, gpus: int | None, soft_rays: int,
-                  progress: bool, voxel_truth: bool, started: float) -> SweepSummary:
+                  progress: bool, voxel_truth: bool, started: float,
+                  created: bool = False) -> SweepSummary:
     from .records import read_records, write_csv
 
     records_path, csv_path = summary.records, summary.csv
@@ -868,13 +868,20 @@ def _sweep_locked(out: Path, grid: Grid, planned: list[PlannedPoint], summary: S
         stack = contextlib.ExitStack()
         client, owned = None, False
         if executor == "dask" and pending:   # a cluster that is not there fails here, early
-            if gpus is not None:
-                from .gpu_cluster import local_gpu_cluster
+            try:
+                if gpus is not None:
+                    from .gpu_cluster import local_gpu_cluster
 
-                client, summary.devices = stack.enter_context(local_gpu_cluster(gpus))
-            else:
-                client, owned = _dask_client(scheduler)
-                summary.devices = _worker_devices(client, owned, scheduler)
+                    client, summary.devices = stack.enter_context(local_gpu_cluster(gpus))
+                else:
+                    client, owned = _dask_client(scheduler)
+                    summary.devices = _worker_devices(client, owned, scheduler)
+            except ConfigError:
+                if created:   # this call made the folder and wrote nothing: leave none
+                    (out / ".sweep.lock").unlink(missing_ok=True)   # still ours: held here
+                raise
+            _write_text_atomic(out / WORKERS_FILE, json.dumps(
+                summary.devices, indent=2, default=str) + "\n")
         try:
             _write_text_atomic(out / "grid.toml", grid.text or _grid_as_comment(grid))
             for point in planned:
@@ -903,7 +910,7 @@ def _sweep_locked(out: Path, grid: Grid, planned: list[PlannedPoint], summary: S
             stack.close()
             write_csv([dict(r) for r in latest_rows(read_records(records_path))], csv_path)
             summary.seconds = time.monotonic() - started
-            if summary.done or summary.failed:
+            if pending:   # a run that measured nothing is no run to scale from
                 _log_run(out, summary, executor=executor, gpus=gpus, grid=grid)
     return summary
 
@@ -911,22 +918,24 @@ def _sweep_locked(out: Path, grid: Grid, planned: list[PlannedPoint], summary: S
 #: One line per sweep invocation that measured something: when, how long, how many points, on
 #: which executor and devices, and the time to the first record (issue 11's scaling figures).
 RUNS_FILE = "sweep_runs.jsonl"
+#: The Dask workers of the current or last run (their device reports, pids included), written
+#: when the cluster is checked, before any point runs.
+WORKERS_FILE = "workers.json"
 
 
 def _log_run(out: Path, summary: SweepSummary, *, executor: str, gpus: int | None,
              grid: Grid) -> None:
     import datetime
-    import json
 
     line = {"utc_time": datetime.datetime.now(datetime.timezone.utc).isoformat(
                 timespec="seconds"),
             "grid": grid.name, "executor": executor, "gpus": gpus,
-            "workers": len(summary.devices) or 1, "points": summary.points,
+            "workers": len(summary.devices) or gpus or 1, "points": summary.points,
             "done": summary.done, "failed": summary.failed, "skipped": summary.skipped,
             "seconds": summary.seconds, "first_record_seconds": summary.first_record_seconds,
             "interrupted": summary.interrupted,
-            "devices": [{k: d.get(k) for k in ("address", "device_index", "renderer", "pid")}
-                        for d in summary.devices]}
+            "devices": [{k: d.get(k) for k in ("address", "host", "device_index", "device_uuid",
+                                                "renderer", "pid")} for d in summary.devices]}
     with open(out / RUNS_FILE, "a", encoding="utf-8") as f:
         f.write(json.dumps(line, separators=(",", ":")) + "\n")
 
@@ -936,9 +945,14 @@ def _worker_devices(client, owned: bool, scheduler) -> list[dict]:
     owned client before a refusal."""
     from .gpu_cluster import ask_workers, check_worker_devices
 
+    value = scheduler if isinstance(scheduler, str) else "client"
     try:
-        return check_worker_devices(ask_workers(client), source="--scheduler",
-                                    value=scheduler if isinstance(scheduler, str) else "client")
+        try:
+            reports = ask_workers(client)
+        except Exception as exc:   # a worker lost or timed out while making its context
+            raise ConfigError("--scheduler", value, f"the workers' device check failed: "
+                              f"{_one_line(exc)}") from None
+        return check_worker_devices(reports, source="--scheduler", value=value)
     except BaseException:
         if owned:
             client.close()

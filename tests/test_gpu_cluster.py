@@ -44,7 +44,7 @@ def test_a_device_variable_that_is_no_index_is_refused(monkeypatch, text):
 def test_a_context_on_a_device_egl_lacks_is_one_line_and_the_one_it_has_is_recorded(gl_ctx):
     """A device index past EGL's devices: one line, exit 2, the count in it. The twin: device 0
     (there is always one) makes the context and ``info --json`` reports it."""
-    bad = _cli("info", env={context.DEVICE_ENV: "7"})
+    bad = _cli("info", env={context.DEVICE_ENV: "999"})
     assert bad.returncode == 2 and bad.stdout == ""
     assert bad.stderr.count("\n") == 1 and "EGL finds" in bad.stderr and "Traceback" not in bad.stderr
     good = _cli("info", "--json", env={context.DEVICE_ENV: "0"})
@@ -66,25 +66,51 @@ def test_worker_device_refuses_a_context_on_another_device_than_asked(ctx, monke
         gpu_cluster.check_worker_devices({"tcp://w:1": report})
 
 
-def _report(device, renderer="NVIDIA H100 PCIe/PCIe/SSE2", software=False):
-    return {"ok": True, "device_index": device, "renderer": renderer,
+def _report(device, renderer="NVIDIA H100 PCIe/PCIe/SSE2", software=False, host="node1",
+            uuid=None):
+    return {"ok": True, "device_index": device, "renderer": renderer, "host": host,
+            "device_uuid": uuid if uuid or software else f"gpu-{device}",
             "software_renderer": software, "asked": None if device is None else str(device)}
+
+
+LLVMPIPE = "llvmpipe (LLVM 15.0.6, 256 bits)"
 
 
 def test_two_workers_on_one_gpu_are_refused_and_software_renderers_may_share():
     one_each = {"tcp://a:1": _report(1), "tcp://b:1": _report(0)}
     assert [d["device_index"] for d in gpu_cluster.check_worker_devices(one_each)] == [0, 1]
     for shared in ({"tcp://a:1": _report(0), "tcp://b:1": _report(0)},
-                   {"tcp://a:1": _report(None), "tcp://b:1": _report(None)}):
+                   {"tcp://a:1": _report(None), "tcp://b:1": _report(None)},
+                   # two EGL indices of one physical device: the UUID tells
+                   {"tcp://a:1": _report(0, uuid="ab12"), "tcp://b:1": _report(1, uuid="ab12")}):
         with pytest.raises(ConfigError, match="share") as info:
             gpu_cluster.check_worker_devices(shared)
         assert "CVCTS_GL_DEVICE" in info.value.reason
-    # the twin: the same pairing on a CPU rasterizer is no shared GPU
-    llvmpipe = {a: _report(None, "llvmpipe (LLVM 15.0.6, 256 bits)", True)
-                for a in ("tcp://a:1", "tcp://b:1")}
+    # the twins: device 0 of two hosts is two GPUs; the same pairing on a CPU rasterizer is no
+    # shared GPU
+    hosts = {"tcp://a:1": _report(0, host="node1"), "tcp://b:1": _report(0, host="node2")}
+    assert len(gpu_cluster.check_worker_devices(hosts)) == 2
+    llvmpipe = {a: _report(None, LLVMPIPE, True) for a in ("tcp://a:1", "tcp://b:1")}
     assert len(gpu_cluster.check_worker_devices(llvmpipe)) == 2
     with pytest.raises(ConfigError, match="no workers"):
         gpu_cluster.check_worker_devices({})
+
+
+def test_a_software_renderer_beside_gpu_workers_is_refused():
+    """An EGL device list with llvmpipe after the GPUs would put a --gpus worker on the CPU."""
+    mixed = {"tcp://a:1": _report(0), "tcp://b:1": _report(1, LLVMPIPE, True)}
+    with pytest.raises(ConfigError, match="software renderer") as info:
+        gpu_cluster.check_worker_devices(mixed)
+    assert "tcp://b:1" in info.value.reason
+
+
+def test_glcontexts_own_device_variable_may_not_contradict_ours(monkeypatch):
+    monkeypatch.setenv(context.DEVICE_ENV, "1")
+    monkeypatch.setenv(context.GLCONTEXT_ENV, "1")
+    assert context.device_index() == 1
+    monkeypatch.setenv(context.GLCONTEXT_ENV, "3")
+    with pytest.raises(GLUnavailableError, match="would override"):
+        context.device_index()
 
 
 @pytest.mark.parametrize("kwargs,source", [
@@ -102,6 +128,13 @@ def test_gpus_is_checked_before_anything_runs(tmp_path, kwargs, source):
     assert not out.exists()
 
 
+def _software_only(gl_ctx):
+    info = context.gl_info(gl_ctx)
+    if not info["software_renderer"]:
+        pytest.skip(f"checks llvmpipe's one EGL device; this is {info['renderer']} "
+                    "(reports/multi_gpu/reproduce.sh is the GPU host's run)")
+
+
 @pytest.mark.slow
 @pytest.mark.gl
 def test_a_sweep_on_one_worker_per_gpu(tmp_path, gl_ctx):
@@ -110,6 +143,7 @@ def test_a_sweep_on_one_worker_per_gpu(tmp_path, gl_ctx):
     record and its devices. ``--gpus 2`` (a device llvmpipe does not have) is refused with one
     line before any point runs and leaves no folder."""
     pytest.importorskip("distributed", reason="install cvcts_eval[distributed]")
+    _software_only(gl_ctx)
     grid = tmp_path / "g.toml"
     grid.write_text(TINY)
     out = tmp_path / "one"
@@ -126,6 +160,8 @@ def test_a_sweep_on_one_worker_per_gpu(tmp_path, gl_ctx):
     assert 0 < run["first_record_seconds"] <= run["seconds"]
     assert run["devices"][0]["device_index"] == 0
     assert run["devices"][0]["pid"] not in (os.getpid(), None)   # a worker process of its own
+    (worker,) = json.loads((out / sweep.WORKERS_FILE).read_text())
+    assert (worker["device_index"], worker["pid"]) == (0, run["devices"][0]["pid"])
 
     refused = _cli("sweep", "scenes/box_plane.toml", "--grid", str(grid), "--out",
                    str(tmp_path / "two"), "--executor", "dask", "--gpus", "2")
@@ -136,7 +172,8 @@ def test_a_sweep_on_one_worker_per_gpu(tmp_path, gl_ctx):
 
 
 @pytest.mark.slow
-def test_a_worker_killed_mid_sweep_loses_and_doubles_no_point(tmp_path, monkeypatch):
+@pytest.mark.gl
+def test_a_worker_killed_mid_sweep_loses_and_doubles_no_point(tmp_path, monkeypatch, gl_ctx):
     """Two worker processes run points (the fake ones of test_sweep: no GL in the points, half a
     second each); one is killed (SIGKILL) once the first record is written. Its Nanny starts it
     again with the same environment (so the same device), Dask reruns its lost task, and the
@@ -146,6 +183,7 @@ def test_a_worker_killed_mid_sweep_loses_and_doubles_no_point(tmp_path, monkeypa
     import time
 
     distributed = pytest.importorskip("distributed", reason="install cvcts_eval[distributed]")
+    _software_only(gl_ctx)   # two workers on the one device: allowed for a CPU rasterizer only
     import _sweep_fake_points as fake
 
 
@@ -180,4 +218,38 @@ def test_a_worker_killed_mid_sweep_loses_and_doubles_no_point(tmp_path, monkeypa
     assert (summary.points, summary.done, summary.failed) == (8, 8, 0)
     rows = [json.loads(line) for line in (out / "records.jsonl").read_text().splitlines()]
     assert len(rows) == 8 and len({r["record_id"] for r in rows}) == 8
-    assert victim not in pids   # the killed worker was replaced, not spared
+    assert victim not in pids and len(pids) == 2   # the killed worker was replaced
+
+
+def test_a_cluster_that_does_not_start_is_one_line_and_leaves_no_folder(tmp_path, monkeypatch):
+    pytest.importorskip("distributed", reason="install cvcts_eval[distributed]")
+    import distributed.deploy.spec as spec
+
+    def refuse(*args, **kwargs):
+        raise OSError("[Errno 98] Address already in use")
+
+    monkeypatch.setattr(spec, "SpecCluster", refuse)
+    grid = tmp_path / "g.toml"
+    grid.write_text(TINY)
+    out = tmp_path / "out"
+    with pytest.raises(ConfigError) as info:
+        sweep.run_sweep([ROOT / "scenes" / "box_plane.toml"], grid, out, executor="dask", gpus=2)
+    assert info.value.source == "--gpus" and "did not start" in info.value.reason
+    assert "Address already in use" in info.value.reason
+    assert not out.exists()
+
+
+def test_a_rerun_with_nothing_to_measure_logs_no_run(tmp_path, monkeypatch):
+    """sweep_runs.jsonl holds the runs that measured points: a rerun of a finished folder adds
+    no line (it would read as a run of one worker and no time)."""
+    import _sweep_fake_points as fake
+
+    monkeypatch.setattr(sweep, "_points", lambda: fake)
+    monkeypatch.setattr(fake, "RUN", [])
+    grid = tmp_path / "g.toml"
+    grid.write_text(TINY)
+    out = tmp_path / "out"
+    for _ in range(2):
+        sweep.run_sweep([ROOT / "scenes" / "box_plane.toml"], grid, out)
+    (run,) = [json.loads(line) for line in (out / sweep.RUNS_FILE).read_text().splitlines()]
+    assert (run["done"], run["workers"], run["executor"]) == (3, 1, "local")

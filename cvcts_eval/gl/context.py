@@ -12,7 +12,7 @@ import re
 from ..errors import GLResourceError, GLUnavailableError
 
 __all__ = ["get_context", "check_error", "park", "gl_info", "is_software_renderer", "REQUIRED_VERSION",
-           "DEVICE_ENV", "device_index"]
+           "DEVICE_ENV", "device_index", "device_uuid"]
 
 REQUIRED_VERSION = 450
 #: Extensions that change what the passes can do.
@@ -35,20 +35,53 @@ _DEVICE = None
 DEVICE_ENV = "CVCTS_GL_DEVICE"
 
 
+#: glcontext's own variable, which overrides the index it is given.
+GLCONTEXT_ENV = "GLCONTEXT_DEVICE_INDEX"
+
+
 def device_index() -> int | None:
     """The EGL device index :data:`DEVICE_ENV` asks for, or None when it is unset or empty.
 
     Raises
     ------
     GLUnavailableError
-        If it is set to anything but a whole number 0 or more.
+        If it is set to anything but a whole number 0 or more, or if glcontext's own
+        ``GLCONTEXT_DEVICE_INDEX`` is set to another index (it would silently win).
     """
     text = os.environ.get(DEVICE_ENV, "").strip()
     if not text:
         return None
     if not text.isdigit():
         raise GLUnavailableError(DEVICE_ENV, text, "must be an EGL device index: 0, 1, 2, ...")
+    other = os.environ.get(GLCONTEXT_ENV, "").strip()
+    if other and other != str(int(text)):
+        raise GLUnavailableError(DEVICE_ENV, text, f"{GLCONTEXT_ENV}={other} is set too and "
+                                 f"would override it: unset one of them")
     return int(text)
+
+
+def device_uuid(ctx) -> str | None:
+    """The GPU's UUID (GL_EXT_memory_object's GL_DEVICE_UUID_EXT, hex) of the current context,
+    which names the physical device whatever its EGL index; None without the extension. Mesa's
+    software renderers report their driver's name, the same for every context."""
+    if "GL_EXT_memory_object" not in ctx.extensions:
+        return None
+    import ctypes
+
+    try:
+        egl = ctypes.CDLL("libEGL.so.1")
+        egl.eglGetProcAddress.restype = ctypes.c_void_p
+        egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+        address = egl.eglGetProcAddress(b"glGetUnsignedBytevEXT")
+    except (OSError, AttributeError):
+        return None
+    if not address:
+        return None
+    get = ctypes.CFUNCTYPE(None, ctypes.c_uint, ctypes.POINTER(ctypes.c_ubyte))(address)
+    uuid = (ctypes.c_ubyte * 16)()
+    get(0x9597, uuid)   # GL_DEVICE_UUID_EXT
+    ctx.error           # reading clears a flag the query may have set
+    return bytes(uuid).hex()
 
 _INSTALL_HINT = ("install Mesa's EGL and drivers (Debian/Ubuntu: apt-get install -y libegl1 "
                  "libegl-mesa0 libgl1-mesa-dri libgles2) or an NVIDIA driver with EGL")
@@ -94,7 +127,8 @@ def get_context():
                                  f"offers {version}: {_INSTALL_HINT}")
     # A 1x1 framebuffer to bind while others are released: moderngl re-binds the last bound
     # framebuffer after creating one, and binding a deleted name is GL_INVALID_OPERATION.
-    ctx.extra = {"parking_fbo": ctx.simple_framebuffer((1, 1))}
+    ctx.extra = {"parking_fbo": ctx.simple_framebuffer((1, 1)),
+                 "device_uuid": device_uuid(ctx)}   # while the new context is current
     _CONTEXT, _DEVICE = ctx, device
     return ctx
 
@@ -137,6 +171,8 @@ def gl_info(ctx=None) -> dict:
         "software_renderer": is_software_renderer(renderer),
         "extensions": {name: name in extensions for name in EXTENSIONS_OF_INTEREST},
         "egl_vendor_file": os.environ.get("__EGL_VENDOR_LIBRARY_FILENAMES"),
-        # the EGL device the process's context was made on (None: the driver's default)
+        # the EGL device the process's context was made on (None: the driver's default), and
+        # the physical device's UUID (GL_EXT_memory_object; None without it)
         "device_index": _DEVICE if ctx is _CONTEXT else None,
+        "device_uuid": (getattr(ctx, "extra", None) or {}).get("device_uuid"),
     }

@@ -52,15 +52,22 @@ if [ "$gpus" -ge 2 ] && [ ! -e "$out/kill/records.jsonl" ]; then
   sweep 2 kill &
   driver=$!
   until [ -s "$out/kill/records.jsonl" ] || ! kill -0 "$driver" 2>/dev/null; do sleep 1; done
-  victim=$(pgrep -f "distributed.nanny|dask-worker|multiprocessing.spawn" | tail -n 1)
-  [ -n "$victim" ] && kill -9 "$victim" && echo "killed worker process $victim"
+  # the first worker of this sweep, as the driver recorded it before any point ran
+  victim=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))[0]['pid'])" \
+    "$out/kill/workers.json")
+  kill -9 "$victim" && echo "killed worker process $victim (EGL device 0)"
   wait "$driver"
-  python3 - "$out/kill/records.jsonl" <<'PY'
+  python3 - "$out/kill/records.jsonl" "$out/kill/sweep_runs.jsonl" <<'PY' || kill_failed=1
 import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1])]
+(run,) = [json.loads(l) for l in open(sys.argv[2])]
 ids = [r["record_id"] for r in rows]
-print(f"kill test: {len(rows)} records, {len(set(ids))} distinct, "
-      f"{sum(r['status'] != 'ok' for r in rows)} not ok")
+bad = len(ids) != len(set(ids)) or len(rows) != run["points"] or any(
+    r["status"] != "ok" for r in rows)
+print(f"kill test: {len(rows)} records of {run['points']} points, {len(set(ids))} distinct, "
+      f"{sum(r['status'] != 'ok' for r in rows)} not ok: {'FAILED' if bad else 'passed'}")
+sys.exit(1 if bad else 0)
 PY
 fi
 python3 -m cvcts_eval scaling "${folders[@]}" --out "$out/report"
+exit "${kill_failed:-0}"

@@ -18,7 +18,7 @@ Cases (``CASES``):
     with each of :data:`GRAZING_REMEDIES` (settings that remove its acne there, and what they
     cost in false lit).
 ``thin-wall``
-    A floating wall 0.05 to 2 finest voxels thick, square to the light, turned about the
+    A floating wall 0.05 to 4 finest voxels thick, square to the light, turned about the
     vertical and tilted in every axis (:data:`WALL_ORIENTATIONS`), for each voxelization variant
     and storage format, in each cascade (the cascades' anchor moved, not the view:
     :func:`wall_anchor`) and at two phases of the voxel grid (the wall centred on a voxel plane
@@ -216,7 +216,7 @@ def _elevation(size: Sequence[str], elevations=(90.0, 45.0, 15.0, 5.0, 2.0, 1.0)
     return jobs
 
 
-WALL_THICKNESS = (0.05, 0.1, 0.25, 0.5, 1.0, 2.0)   # finest voxels
+WALL_THICKNESS = (0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0)   # finest voxels (4: a coarsest voxel)
 #: The wall's rotations (degrees about x, y, z, as ``rotate_deg``): square to the light, turned
 #: about the vertical, and tilted about both horizontal axes as well (its faces then cross the
 #: voxel grid diagonally in every axis: what a rasterizer without conservative coverage misses).
@@ -683,7 +683,7 @@ CASES = {c.name: c for c in (
     Case("elevation", _elevation, "a sun 90 to 1 degrees high on the bare plane and on a box "
                                   "standing on it; at 2 and 1 degrees CVCTS's acne remedies too"),
     Case("thin-wall", _thin_wall,
-         "a wall 0.05 to 2 finest voxels thick, square, turned and tilted, in each cascade, at "
+         "a wall 0.05 to 4 finest voxels thick, square, turned and tilted, in each cascade, at "
          "two phases of its voxel grid: the light leaking through it"),
     Case("seams", _seams, "a fence's shadow across the cascade boundaries, CVCTS's "
                           "cascade_blend 0, 0.05 and 0.1 and CSM's blend_band 0 and 0.1: the "

@@ -23,7 +23,7 @@ from collections.abc import Iterator, Mapping, Sequence
 
 from .errors import ConfigError
 
-__all__ = ["worker_device", "ask_workers", "check_worker_devices", "local_gpu_cluster",
+__all__ = ["worker_device", "ask_workers", "checked_devices", "check_worker_devices", "local_gpu_cluster",
            "device_names", "MAX_GPUS"]
 
 #: The largest --gpus accepted (a host with more would be new to this testbed).
@@ -62,6 +62,18 @@ def ask_workers(client) -> dict[str, dict]:
                                 pure=False, key=f"cvcts-device-check-{a}-{os.getpid()}")
                for a in addresses}
     return {a: f.result(timeout=STARTUP_SECONDS) for a, f in futures.items()}
+
+
+def checked_devices(client, *, source: str, value: str) -> list[dict]:
+    """:func:`ask_workers`, then :func:`check_worker_devices`: the reports, sorted; a worker
+    lost or timed out while making its context is a :class:`ConfigError` too."""
+    try:
+        reports = ask_workers(client)
+    except Exception as exc:
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        raise ConfigError(source, value, f"the workers' device check failed: "
+                          f"{type(exc).__name__}: {text}") from None
+    return check_worker_devices(reports, source=source, value=value)
 
 
 def check_worker_devices(reports: Mapping[str, Mapping], *, source: str = "--gpus",
@@ -134,17 +146,15 @@ def local_gpu_cluster(gpus: int, *, env: Mapping[str, str] | None = None
                                                       silence_logs=logging.ERROR))
             client = stack.enter_context(distributed.Client(cluster, set_as_default=False))
             client.wait_for_workers(gpus, timeout=STARTUP_SECONDS)
-            reports = ask_workers(client)
-        except ConfigError:
-            raise
         except Exception as exc:   # a worker that died in EGL, a timeout, a port in use
             text = " ".join(str(exc).split()) or type(exc).__name__
             raise ConfigError("--gpus", str(gpus), f"the {gpus}-worker cluster did not start: "
                               f"{type(exc).__name__}: {text}") from None
-        yield client, check_worker_devices(reports, value=str(gpus))
+        yield client, checked_devices(client, source="--gpus", value=str(gpus))
 
 
 def device_names(devices: Sequence[Mapping]) -> str:
     """``"2 workers: 0 NVIDIA H100 ..., 1 NVIDIA H100 ..."``: the devices a sweep ran on."""
     return f"{len(devices)} worker{'s' if len(devices) != 1 else ''}: " + ", ".join(
-        f"{d.get('device_index', 'default')} {d.get('renderer')}" for d in devices)
+        f"{'default' if d.get('device_index') is None else d['device_index']} "
+        f"{d.get('renderer')}" for d in devices)

@@ -53,14 +53,18 @@ def _lines(path: Path, what: str) -> list[dict]:
 
 def folder_summary(folder) -> dict:
     """One sweep folder's figures (see the module docstring); ``records`` holds its ok rows."""
+    from .records import read_records
     from .sweep import RUNS_FILE
 
     folder = Path(folder)
     runs = _lines(folder / RUNS_FILE, "sweep_runs.jsonl")
     if not runs:
         raise CvctsError(folder / RUNS_FILE, "-", "holds no run")
-    records = [r for r in _lines(folder / "records.jsonl", "records.jsonl")
-               if r.get("status") == "ok"]
+    if not (folder / "records.jsonl").is_file():
+        raise CvctsError(folder, "records.jsonl", "no records.jsonl: not a sweep folder (made "
+                                                  "by cvcts-eval sweep)")
+    # read_records: a last line cut short by a kill is not a record, as everywhere else
+    records = [r for r in read_records(folder / "records.jsonl") if r.get("status") == "ok"]
     workers = {int(r.get("workers") or 1) for r in runs}
     if len(workers) > 1:
         raise CvctsError(folder / RUNS_FILE, "workers", f"runs with {sorted(workers)} workers "
@@ -195,12 +199,12 @@ def _draw(rows):
 def run_scaling(folders: Sequence, out) -> list[dict]:
     """Build ``out`` from ``folders`` (see the module docstring); return the rows."""
     from .render import check_out_folder, json_writer, write_outputs_atomically
-    from .stress_report import _figure
+    from .stress_report import save_figure
 
     out = check_out_folder(out)
     rows = scaling_rows([Path(f) for f in folders])
     writers = {"scaling.json": json_writer({"rows": rows}),
-               "scaling.png": lambda p: _figure(_draw(rows), p),
+               "scaling.png": lambda p: save_figure(_draw(rows), p),
                "index.md": lambda p: p.write_text(scaling_markdown(rows))}
     write_outputs_atomically(Path(out), writers)
     return rows

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-__all__ = ["figure_writers", "index_markdown", "headlines", "path_summary", "wall_summary"]
+__all__ = ["save_figure", "figure_writers", "index_markdown", "headlines", "path_summary", "wall_summary"]
 
 METHOD_STYLE = {"cvcts": dict(color="#1f77b4", marker="o"), "csm": dict(color="#d62728", marker="s")}
 
@@ -24,7 +24,8 @@ def _series(rows, x: str, y: str):
     return [p[0] for p in pts], [p[1] for p in pts]
 
 
-def _figure(draw, path) -> None:
+def save_figure(draw, path) -> None:
+    """``draw(pyplot)`` returns a figure; lay it out, save it as PNG at ``path``, close it."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -226,7 +227,7 @@ DRAWERS = {"scale": _draw_scale, "far-origin": _draw_far_origin, "elevation": _d
 def figure_writers(rows: Sequence[Mapping]) -> dict:
     """``<case>.png`` for each case the rows hold."""
     cases = [c for c in DRAWERS if _ok(rows, c)]
-    return {f"{c}.png": (lambda p, c=c: _figure(DRAWERS[c](rows), p)) for c in cases}
+    return {f"{c}.png": (lambda p, c=c: save_figure(DRAWERS[c](rows), p)) for c in cases}
 
 
 def headlines(rows: Sequence[Mapping]) -> list[str]:

@@ -842,8 +842,7 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
     try:
         return _sweep_locked(out, grid, planned, summary, executor=executor,
                              scheduler=scheduler, gpus=gpus, soft_rays=soft_rays,
-                             progress=progress, voxel_truth=voxel_truth, started=started,
-                             created=created)
+                             progress=progress, voxel_truth=voxel_truth, created=created)
     except ConfigError:
         if created:   # refused before anything was written: the emptied folder goes too
             with contextlib.suppress(OSError):
@@ -853,8 +852,7 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
 
 def _sweep_locked(out: Path, grid: Grid, planned: list[PlannedPoint], summary: SweepSummary, *,
                   executor: str, scheduler: Any, gpus: int | None, soft_rays: int,
-                  progress: bool, voxel_truth: bool, started: float,
-                  created: bool = False) -> SweepSummary:
+                  progress: bool, voxel_truth: bool, created: bool = False) -> SweepSummary:
     from .records import read_records, write_csv
 
     records_path, csv_path = summary.records, summary.csv
@@ -909,7 +907,7 @@ def _sweep_locked(out: Path, grid: Grid, planned: list[PlannedPoint], summary: S
                 client.close()
             stack.close()
             write_csv([dict(r) for r in latest_rows(read_records(records_path))], csv_path)
-            summary.seconds = time.monotonic() - started
+            summary.seconds = time.monotonic() - summary.started
             if pending:   # a run that measured nothing is no run to scale from
                 _log_run(out, summary, executor=executor, gpus=gpus, grid=grid)
     return summary
@@ -941,18 +939,13 @@ def _log_run(out: Path, summary: SweepSummary, *, executor: str, gpus: int | Non
 
 
 def _worker_devices(client, owned: bool, scheduler) -> list[dict]:
-    """Every worker's :func:`~cvcts_eval.gpu_cluster.worker_device` report, checked; closes an
-    owned client before a refusal."""
-    from .gpu_cluster import ask_workers, check_worker_devices
+    """Every worker's device report, checked (:func:`~cvcts_eval.gpu_cluster.checked_devices`);
+    closes an owned client before a refusal."""
+    from .gpu_cluster import checked_devices
 
-    value = scheduler if isinstance(scheduler, str) else "client"
     try:
-        try:
-            reports = ask_workers(client)
-        except Exception as exc:   # a worker lost or timed out while making its context
-            raise ConfigError("--scheduler", value, f"the workers' device check failed: "
-                              f"{_one_line(exc)}") from None
-        return check_worker_devices(reports, source="--scheduler", value=value)
+        return checked_devices(client, source="--scheduler",
+                               value=scheduler if isinstance(scheduler, str) else "client")
     except BaseException:
         if owned:
             client.close()

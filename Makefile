@@ -27,7 +27,7 @@ test: $(STAMP)
 report: $(STAMP)
 # A sweep exits 1 when a point failed (it is recorded, and the report shows it): go on.
 ifeq ($(FULL),)
-	$(PY) -m cvcts_eval sweep $(SCENE) --grid quick --quick --out $(SWEEP_DIR) $(SET) \
+	$(PY) -m cvcts_eval sweep $(SCENE) --grid quick --quick --out $(SWEEP_DIR)/quick $(SET) \
 	  || [ $$? -eq 1 ]
 else
 	@for grid in $(GRIDS); do \
@@ -35,7 +35,7 @@ else
 	  rc=$$?; [ $$rc -le 1 ] || exit $$rc; \
 	done
 endif
-	$(PY) -m cvcts_eval report $(if $(FULL),$(addprefix $(SWEEP_DIR)/,$(GRIDS)),$(SWEEP_DIR)) --out $(REPORT_DIR)
+	$(PY) -m cvcts_eval report $(if $(FULL),$(addprefix $(SWEEP_DIR)/,$(GRIDS)),$(SWEEP_DIR)/quick) --out $(REPORT_DIR)
 
 # libEGL and a driver (Mesa's llvmpipe on a machine without a GPU, or NVIDIA's EGL driver).
 system-deps:

@@ -5,20 +5,36 @@ Benchmarks are not tests: this measures and writes figures into files. Each sett
 measured; ``DIR/records.csv`` and ``DIR/summary.csv`` (the thesis's figures, one row per record)
 are derived from the whole record file after every invocation, never from one invocation alone.
 ``bench`` times only; ``sweep`` times and scores every point against Embree.
+
+Before any work: the settings are counted from the ``--sweep`` lists (at most
+:data:`MAX_SETTINGS`, refused with the count before the product is made), ``--out`` is claimed
+(:func:`cvcts_eval.files.claim_output`: not the scene's or a mesh's folder, not a folder this tool
+did not make, not another command's) and its own files (:data:`OWN_FILES`) must be regular files
+of it (a link, FIFO or directory there is one line). Every setting is validated (its scene loaded)
+before the first is timed, one at a time: memory holds one scene, not one a setting.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import ConfigError
+from . import files
+from .errors import ConfigError, CvctsError
 from .sweep import THESIS_PROTOCOL
 
-__all__ = ["parse_sweep", "sweep_settings", "run_bench", "THESIS_PROTOCOL",
-           "format_table", "write_summary"]
+__all__ = ["parse_sweep", "sweep_settings", "run_bench", "THESIS_PROTOCOL", "MAX_SETTINGS",
+           "OWN_FILES", "format_table", "write_summary"]
 
+#: The most settings one bench times (the product of its ``--sweep`` lists): each is 330 frames
+#: by the thesis's protocol and a scene load to validate it; more is a sweep's job, split up.
+MAX_SETTINGS = 1_000
+#: The files bench keeps in its folder; each must be a regular file of it, or absent.
+OWN_FILES = {"records.jsonl": "record file", "records.csv": "record table",
+             "summary.csv": "summary table"}
 
 
 def parse_sweep(text: str) -> tuple[str, list[str]]:
@@ -32,8 +48,26 @@ def parse_sweep(text: str) -> tuple[str, list[str]]:
     return key.strip(), items
 
 
+def count_settings(sweeps: Sequence[str]) -> int:
+    """The settings the sweeps make, counted from their lists' lengths (nothing expanded); more
+    than :data:`MAX_SETTINGS` is one :class:`ConfigError` naming the count."""
+    if len(sweeps) > MAX_SETTINGS:
+        raise ConfigError("--sweep", "-", f"given {len(sweeps):,} times: over the limit of "
+                                          f"{MAX_SETTINGS:,} settings a bench")
+    parsed = [parse_sweep(s) for s in sweeps]
+    count = math.prod(len(values) for _, values in parsed)
+    if count > MAX_SETTINGS:
+        lengths = " x ".join(f"{len(v):,}" for _, v in parsed)
+        raise ConfigError("--sweep", "-", f"the product of the --sweep lists is {lengths} = "
+                          f"{count:,} settings: over the limit of {MAX_SETTINGS:,} settings a "
+                          f"bench; split it (or use sweep, up to its own limit)")
+    return count
+
+
 def sweep_settings(sweeps: Sequence[str]) -> list[list[str]]:
-    """The cartesian product of the sweeps, as lists of ``key=value`` overrides."""
+    """The cartesian product of the sweeps, as lists of ``key=value`` overrides; counted first
+    (:func:`count_settings`), so a product over :data:`MAX_SETTINGS` is never made."""
+    count_settings(sweeps)
     parsed = [parse_sweep(s) for s in sweeps]
     return [[f"{k}={v}" for (k, _), v in zip(parsed, combo)]
             for combo in itertools.product(*[values for _, values in parsed])]
@@ -48,21 +82,29 @@ def run_bench(scene_path, out, *, overrides: Sequence[str] = (), sweeps: Sequenc
 
     from .methods import applies, method_module
     from .records import append_record, read_records, write_csv
-    from .render import check_out_folder, run_methods, run_record
+    from .render import run_methods, run_record
     from .scene import load_scene
 
     method_module(method)
-    out = check_out_folder(out)   # before any work: a file there is refused
     base = list(THESIS_PROTOCOL if thesis_protocol else ()) + list(overrides)
-    combos = sweep_settings(sweeps) or [[]]
-    scenes = [load_scene(scene_path, base + combo) for combo in combos]  # validate all first
-    for scene in scenes:
+    combos = sweep_settings(sweeps) or [[]]   # counted before the product is made
+    out = files.claim_output(out, "bench", _inputs(scene_path, base, combos))
+    _check_own_files(out)
+    for combo in combos:   # validate all first, holding one scene at a time
+        scene = load_scene(scene_path, base + combo)
         ok, why = applies(method, scene)
         if not ok:
             raise ConfigError(scene.config.source, method, f"does not apply: {why}")
-    out.mkdir(parents=True, exist_ok=True)
+        del scene
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CvctsError(out, "--out", f"cannot create the folder: {exc.strerror or exc}"
+                         ) from None
+    files.stamp(out, "bench")
     rows = []
-    for combo, scene in zip(tqdm(combos, desc="settings", disable=not progress), scenes):
+    for combo in tqdm(combos, desc="settings", disable=not progress):
+        scene = load_scene(scene_path, base + combo)
         result = run_methods(scene, [method])
         row = run_record(scene, result.runs[method], result.info, method=method,
                          command="bench", extras={"point": " ".join(combo)}).row()
@@ -72,6 +114,33 @@ def run_bench(scene_path, out, *, overrides: Sequence[str] = (), sweeps: Sequenc
     write_csv(every, out / "records.csv")
     write_summary(every, out / "summary.csv")
     return rows
+
+
+def _inputs(scene_path, base: Sequence[str], combos: Sequence[Sequence[str]]) -> list[Path]:
+    """The scene file and its meshes (as the file and every setting name them): ``--out`` may
+    neither be nor hold one."""
+    from .config import load_scene_config
+
+    inputs, seen = [Path(os.fspath(scene_path))], set()
+    for combo in combos:
+        mesh_overrides = tuple(o for o in (*base, *combo) if ".mesh=" in o)
+        if mesh_overrides in seen:
+            continue
+        seen.add(mesh_overrides)
+        try:
+            config = load_scene_config(scene_path, list(base) + list(combo))
+        except Exception:   # said in full when the settings are validated
+            continue
+        inputs += [obj.mesh for obj in config.objects if obj.mesh is not None]
+    return inputs
+
+
+def _check_own_files(out: Path) -> None:
+    """Refuse a bench folder whose own files are links, FIFOs or directories (nothing read or
+    written first)."""
+    if out.is_dir():
+        for name, what in OWN_FILES.items():
+            files.check_own_file(out / name, what=f"bench's {what}")
 
 
 def figure_names(rows: list[dict]) -> list[str]:

@@ -85,7 +85,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "Timings from software renderers are recorded but marked meaningless.")
     p.add_argument("--sweep", dest="sweeps", action="append", default=[],
                    metavar="SECTION.KEY=V1,V2,...",
-                   help="values to try for one setting; several --sweep give their product")
+                   help="values to try for one setting; several --sweep give their product "
+                        "(at most 1,000 settings)")
     p.add_argument("--method", choices=method_names(), default="cvcts",
                    help="the shadow technique to time (default: cvcts)")
     p.add_argument("--scene-protocol", action="store_true",
@@ -260,7 +261,44 @@ def _cmd_scaling(args) -> int:
     return 0
 
 
+def _one_line(text: str, limit: int = 400) -> str:
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def error_line(exc: BaseException) -> tuple[str, int]:
+    """The one line (without ``error: ``) and the exit status for ``exc``, an error that
+    reached the command line.
+
+    A :class:`CvctsError` says where and why itself (2, or 3 for a result check). An OS error
+    (a file that cannot be read or written, a full disk) names its file; a TOML or JSON error, a
+    value nested too deeply, an allocation too large and a refused network connection are
+    input problems too: exit status 2. Anything else is a fault of this tool: exit status 1, one
+    line naming it, and the traceback only with ``CVCTS_TRACEBACK=1``.
+    """
+    import tomllib
+
+    if isinstance(exc, CvctsError):
+        return str(exc), exc.exit_status
+    if isinstance(exc, OSError):
+        where = exc.filename if exc.filename is not None else "-"
+        other = f" -> {exc.filename2}" if getattr(exc, "filename2", None) else ""
+        reason = exc.strerror or _one_line(exc) or type(exc).__name__
+        return _one_line(f"{where}{other}: -: {reason}"), 2
+    if isinstance(exc, (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError)):
+        return _one_line(f"-: -: {type(exc).__name__}: {exc}"), 2
+    if isinstance(exc, RecursionError):
+        return "-: -: an input is nested too deeply to read", 2
+    if isinstance(exc, MemoryError):
+        return "-: -: out of memory (an input or a setting asks for more than this machine has)", 2
+    return _one_line(f"internal error: {type(exc).__name__}: {exc} (this is a fault of "
+                     f"cvcts-eval; run with CVCTS_TRACEBACK=1 for the traceback)"), 1
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run one command; every failure is one line on stderr (see :func:`error_line`)."""
+    import os
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -269,9 +307,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             # "" would be the current directory: never write there by accident
             raise CvctsError("--out", "-", "is empty: name the output folder")
         return args.func(args)
-    except CvctsError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return exc.exit_status
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:   # the edge: one line, never a traceback for a user
+        if os.environ.get("CVCTS_TRACEBACK") and not isinstance(exc, CvctsError):
+            raise
+        line, status = error_line(exc)
+        print(f"error: {line}", file=sys.stderr)
+        return status

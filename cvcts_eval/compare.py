@@ -20,9 +20,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .render import (check_out_folder, gbuffer_writers, json_writer, method_writers,
-                     records_writers, run_methods, run_record, timings_document,
-                     write_outputs_atomically)
+from .files import claim_output, write_folder
+from .raytrace import check_cache_dir
+from .render import (gbuffer_writers, json_writer, method_writers, records_writers,
+                     run_methods, run_record, scene_inputs, timings_document)
 
 __all__ = ["compare_to_folder", "compare_scene", "shade_reference", "Reference",
            "trace_reference", "score_run", "score_voxel_truth", "Comparison", "reference_inputs",
@@ -332,7 +333,9 @@ def compare_to_folder(scene, out, *, soft_rays: int = 16, progress: bool = False
     from .images import side_by_side, write_png
     from .methods import method_label
 
-    out = check_out_folder(out)
+    inputs = scene_inputs(scene)
+    out = claim_output(out, "compare", inputs)   # before any work
+    check_cache_dir()                            # a bad CVCTS_CACHE_DIR, before the frame
     c = compare_scene(scene, soft_rays=soft_rays, progress=progress, voxel_truth=voxel_truth)
     ref = c.reference
     writers = {**gbuffer_writers(c.gbuffer),
@@ -362,5 +365,5 @@ def compare_to_folder(scene, out, *, soft_rays: int = 16, progress: bool = False
                    for n in c.runs if f"diff_voxel_truth_{n}.png" in images})
     writers["side_by_side.png"] = lambda p: side_by_side(
         panels, p, title=f"{scene.config.name}: {c.info['renderer']}")
-    names = write_outputs_atomically(out, writers)
+    names = write_folder(out, writers, "compare", inputs)
     return {"outputs": names, "metrics": c.metrics, "records": [r.row() for r in c.records]}

@@ -23,8 +23,8 @@ from collections.abc import Iterator, Mapping, Sequence
 
 from .errors import ConfigError
 
-__all__ = ["worker_device", "ask_workers", "checked_devices", "check_worker_devices", "local_gpu_cluster",
-           "device_names", "MAX_GPUS"]
+__all__ = ["worker_device", "ask_workers", "checked_devices", "check_worker_devices",
+           "local_gpu_cluster", "device_names", "MAX_GPUS"]
 
 #: The largest --gpus accepted (a host with more would be new to this testbed).
 MAX_GPUS = 64
@@ -57,11 +57,21 @@ def ask_workers(client) -> dict[str, dict]:
     """``{address: worker_device() report}`` of every worker of ``client``'s cluster, each run
     as a task pinned to its worker: a GL context is current in the thread that made it, and a
     worker's tasks run in its executor thread (``client.run`` would use another one)."""
+    import time
+
     addresses = sorted(client.scheduler_info().get("workers", {}))
     futures = {a: client.submit(worker_device, workers=[a], allow_other_workers=False,
                                 pure=False, key=f"cvcts-device-check-{a}-{os.getpid()}")
                for a in addresses}
-    return {a: f.result(timeout=STARTUP_SECONDS) for a, f in futures.items()}
+    try:
+        # one deadline for all of them (not STARTUP_SECONDS a worker, one after another)
+        deadline = time.monotonic() + STARTUP_SECONDS
+        return {a: f.result(timeout=max(0.1, deadline - time.monotonic()))
+                for a, f in futures.items()}
+    except BaseException:
+        with contextlib.suppress(Exception):
+            client.cancel(list(futures.values()))
+        raise
 
 
 def checked_devices(client, *, source: str, value: str) -> list[dict]:
@@ -102,8 +112,9 @@ def check_worker_devices(reports: Mapping[str, Mapping], *, source: str = "--gpu
     for (host, _), addresses in sorted(by_device.items(), key=str):
         if len(addresses) > 1:
             first = reports[addresses[0]]
+            indices = ", ".join(str(reports[a].get("device_index")) for a in addresses)
             which = ("the default EGL device" if first.get("device_index") is None
-                     else f"one GPU (EGL {', '.join(str(reports[a].get('device_index')) for a in addresses)})")
+                     else f"one GPU (EGL {indices})")
             raise ConfigError(source, value, f"workers {', '.join(addresses)} on {host} share "
                               f"{which}, {first.get('renderer')}: give each worker its own GPU "
                               f"with CVCTS_GL_DEVICE=0, 1, ...")

@@ -49,6 +49,7 @@ off its surface by rounding. The shadow ray starts at ``p + offset * n`` with::
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -59,6 +60,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ArrayValidationError, CvctsError
+from .files import mode_name, os_reason
 from .transforms import pixel_rays
 
 __all__ = [
@@ -74,7 +76,9 @@ __all__ = [
     "cone_directions",
     "primary_hits",
     "check_gbuffer",
+    "CACHE_VERSION",
     "cache_dir",
+    "check_cache_dir",
     "cache_key",
     "cached",
     "hard_shadows_cached",
@@ -718,12 +722,105 @@ def check_gbuffer(scene, position, *, rel_tol: float = 1e-3, camera=None,
 
 # --------------------------------------------------------------------------------------------
 # the cache
+#
+# One file an entry, ``<cache_dir>/<kind>/<key>.cache``: a header line, then the array's bytes.
+# The header is a JSON object padded with spaces to a multiple of 64 bytes and ended by "\n":
+# ``{"format": "cvcts-eval-cache", "version": 3, "kind": ..., "key": ..., "dtype": "<f4",
+# "shape": [H, W], "nbytes": N, "sha256": ...}``, the sha256 of the N bytes that follow (the
+# array in C order). An entry is used only if every one of those agrees with the file and with
+# what its caller expects (shape, dtype, values); anything else is a bad entry: one line on
+# stderr, the result computed again and the entry replaced. Entries are never read through a
+# link, and a FIFO, device or directory in an entry's place is never read or waited on.
+
+#: The cache's storage format: part of every key (an entry of an older format is a miss) and of
+#: every entry's header. 3: one file an entry with its dtype, shape and sha256 (2: bare .npy).
+CACHE_VERSION = 3
+#: The file name ending of an entry.
+CACHE_SUFFIX = ".cache"
+#: The largest entry read when the caller does not say what shape and dtype it expects (bytes);
+#: an entry over it is a bad entry, never read.
+CACHE_ENTRY_LIMIT = 8 << 30
+
+_CACHE_FORMAT = "cvcts-eval-cache"
+_CACHE_SOURCE = "CVCTS_CACHE_DIR"
+_HEADER_LIMIT = 64 << 10
+_HEADER_ALIGN = 64
+_CACHE_DTYPE_KINDS = "biufc"
+
+
+def _cache_error(path, reason: str) -> CvctsError:
+    return CvctsError(_CACHE_SOURCE, str(path), reason)
 
 
 def cache_dir() -> Path:
-    """``$CVCTS_CACHE_DIR``, or ``~/.cache/cvcts_eval``."""
+    """``$CVCTS_CACHE_DIR``, or ``~/.cache/cvcts_eval`` (nothing is checked or created here:
+    :func:`check_cache_dir` does that)."""
     env = os.environ.get("CVCTS_CACHE_DIR")
-    return Path(env).expanduser() if env else Path.home() / ".cache" / "cvcts_eval"
+    if env:
+        return Path(env).expanduser()
+    try:
+        return Path.home() / ".cache" / "cvcts_eval"
+    except RuntimeError:   # no HOME and no passwd entry
+        raise _cache_error("-", "is not set and the home folder is unknown: set it to a "
+                                "folder the reference cache may write") from None
+
+
+def _folder(path: Path, *, create: bool, follow: bool) -> bool:
+    """Whether ``path`` is a folder (created when missing and ``create``); anything else in its
+    place is one :class:`CvctsError`. ``follow``: a link to a folder is taken (the cache's root,
+    which the user names) or refused (a folder inside the cache)."""
+    import stat
+
+    for attempt in (0, 1):
+        try:
+            st = os.stat(path) if follow else os.lstat(path)
+        except FileNotFoundError:
+            if not create:
+                return False
+            try:
+                path.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise _cache_error(path, f"cannot create the cache folder: {os_reason(exc)}") \
+                    from None
+            continue   # check what is there now (a link raced in, another process's mkdir)
+        except NotADirectoryError:
+            raise _cache_error(path, "is under a file, not a folder: the reference cache must "
+                                     "be a folder") from None
+        except OSError as exc:
+            raise _cache_error(path, f"cannot inspect the cache folder: {os_reason(exc)}") \
+                from None
+        if not stat.S_ISDIR(st.st_mode):
+            raise _cache_error(path, f"is {mode_name(st.st_mode)}, not a folder: the reference "
+                                     f"cache must be a folder (remove it or set "
+                                     f"CVCTS_CACHE_DIR elsewhere)")
+        return True
+    raise _cache_error(path, "cannot create the cache folder")   # pragma: no cover
+
+
+def _probe_writable(folder: Path) -> None:
+    """One :class:`CvctsError` unless a file can be made in ``folder`` (modes, a read-only
+    filesystem, a full disk's quota: whatever the kernel says)."""
+    import tempfile
+
+    try:
+        fd, name = tempfile.mkstemp(prefix=".probe-", suffix=".tmp", dir=folder)
+    except OSError as exc:
+        raise _cache_error(folder, f"cannot write in the cache folder: {os_reason(exc)}") \
+            from None
+    os.close(fd)
+    with contextlib.suppress(OSError):
+        os.unlink(name)
+
+
+def check_cache_dir() -> Path:
+    """The cache folder, created if missing and checked writable; a file in its place, a path
+    under a file, or a folder that cannot be created or written is one :class:`CvctsError`
+    (source ``CVCTS_CACHE_DIR``). Cheap (a temporary file made and removed): commands call it
+    before their expensive work, and :func:`cached` before it computes."""
+    root = cache_dir()
+    _folder(root, create=True, follow=True)
+    _probe_writable(root)
+    return root
 
 
 def _canonical(value):
@@ -754,16 +851,143 @@ def _canonical(value):
 
 
 def cache_key(kind: str, key_parts: dict) -> str:
-    """sha256 hex digest of ``kind``, :data:`RAYTRACE_VERSION`, the embreex version and parts."""
+    """sha256 hex digest of ``kind``, :data:`RAYTRACE_VERSION`, :data:`CACHE_VERSION`, the
+    embreex version and the parts."""
     from importlib.metadata import version
 
-    payload = {"kind": kind, "code": RAYTRACE_VERSION, "embreex": version("embreex"),
-               "parts": _canonical(dict(key_parts))}
+    payload = {"kind": kind, "code": RAYTRACE_VERSION, "cache": CACHE_VERSION,
+               "embreex": version("embreex"), "parts": _canonical(dict(key_parts))}
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def cached(kind: str, key_parts: dict, compute) -> np.ndarray:
+def _raw(a: np.ndarray):
+    """The bytes of C-contiguous ``a`` without a copy."""
+    return memoryview(a).cast("B") if a.size else b""
+
+
+def _entry_header(kind: str, key: str, a: np.ndarray) -> bytes:
+    doc = {"format": _CACHE_FORMAT, "version": CACHE_VERSION, "kind": kind, "key": key,
+           "dtype": a.dtype.str, "shape": [int(n) for n in a.shape], "nbytes": int(a.nbytes),
+           "sha256": hashlib.sha256(_raw(a)).hexdigest()}
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()
+    # padded so the data starts aligned (numpy reads it in place)
+    return text + b" " * (-(len(text) + 1) % _HEADER_ALIGN) + b"\n"
+
+
+def _entry_array(buf: bytearray, kind: str, key: str) -> tuple[np.ndarray | None, str | None]:
+    """The array of an entry's bytes, or why they are not a sound entry."""
+    end = buf.find(b"\n", 0, _HEADER_LIMIT)
+    if end < 0:
+        return None, "no header line (not a cache entry, or cut short)"
+    try:
+        head = json.loads(bytes(buf[:end]))
+    except (ValueError, RecursionError):
+        return None, "its header is not JSON (damaged, or not a cache entry)"
+    if not isinstance(head, dict) or head.get("format") != _CACHE_FORMAT:
+        return None, "not a cvcts-eval cache entry"
+    if head.get("version") != CACHE_VERSION:
+        return None, f"format version {head.get('version')!r}, expected {CACHE_VERSION}"
+    if head.get("kind") != kind or head.get("key") != key:
+        return None, "its header names another entry (copied or renamed)"
+    text, shape, nbytes, digest = (head.get(k) for k in ("dtype", "shape", "nbytes", "sha256"))
+    try:
+        dtype = np.dtype(text) if isinstance(text, str) else None
+    except (TypeError, ValueError):
+        dtype = None
+    if (dtype is None or dtype.str != text or dtype.kind not in _CACHE_DTYPE_KINDS
+            or dtype.fields is not None or dtype.subdtype is not None):
+        return None, f"its header's dtype {text!r} is not a plain numeric dtype"
+    if (not isinstance(shape, list) or len(shape) > 32
+            or not all(type(n) is int and n >= 0 for n in shape)):
+        return None, f"its header's shape {shape!r} is not a list of sizes"
+    size = math.prod(shape)
+    if type(nbytes) is not int or nbytes != size * dtype.itemsize:
+        return None, f"its header's byte count {nbytes!r} does not match shape {shape} of {text}"
+    if not (isinstance(digest, str) and len(digest) == 64):
+        return None, "its header has no sha256"
+    start = end + 1
+    have = len(buf) - start
+    if have != nbytes:
+        return None, (f"truncated: {have:,} of its {nbytes:,} bytes of data" if have < nbytes
+                      else f"{have - nbytes:,} bytes after its {nbytes:,} bytes of data")
+    if hashlib.sha256(memoryview(buf)[start:]).hexdigest() != digest:
+        return None, "checksum mismatch: its data changed after it was written"
+    if not size:
+        return np.empty(shape, dtype), None
+    a = np.frombuffer(buf, dtype=dtype, count=size, offset=start).reshape(shape)
+    return (a if a.flags.aligned else a.copy()), None
+
+
+def _read_entry(path: Path, kind: str, key: str,
+                limit: int) -> tuple[np.ndarray | None, str | None]:
+    """``(array, None)`` for a sound entry, ``(None, None)`` for none, ``(None, why)`` for a bad
+    one. Never follows a link, never waits on a FIFO, never reads more than ``limit`` bytes."""
+    import errno
+    import io
+    import stat
+
+    flags = (os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOFOLLOW", 0)
+             | getattr(os, "O_CLOEXEC", 0))
+    try:
+        fd = os.open(path, flags)
+    except FileNotFoundError:
+        return None, None
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            return None, "a symbolic link (the cache never follows one)"
+        return None, f"cannot be read: {os_reason(exc)}"
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            return None, f"{mode_name(st.st_mode)}, not a regular file"
+        if st.st_size > limit:
+            return None, f"{st.st_size:,} bytes, more than such an entry can be ({limit:,})"
+        buf = bytearray(st.st_size)
+        view, got = memoryview(buf), 0
+        with io.FileIO(fd, "rb", closefd=False) as fh:
+            while got < len(buf):
+                n = fh.readinto(view[got:])
+                if not n:
+                    break
+                got += n
+        if got < len(buf):
+            del buf[got:]
+    except OSError as exc:
+        return None, f"cannot be read: {os_reason(exc)}"
+    finally:
+        os.close(fd)
+    return _entry_array(buf, kind, key)
+
+
+def _unexpected(a: np.ndarray, shape, dtype, validate) -> str | None:
+    """Why ``a`` is not what the caller expects, or None."""
+    if dtype is not None and a.dtype != np.dtype(dtype):
+        return f"holds {a.dtype} where {np.dtype(dtype)} is expected"
+    if shape is not None and a.shape != tuple(shape):
+        return f"has shape {a.shape} where {tuple(shape)} is expected"
+    return None if validate is None else validate(a)
+
+
+def _store_entry(path: Path, kind: str, key: str, a: np.ndarray) -> None:
+    """Write ``a`` to a temporary beside ``path`` and rename it over ``path`` (a link or FIFO
+    there is replaced, never written through)."""
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.{time.monotonic_ns()}.tmp")
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+                     | getattr(os, "O_CLOEXEC", 0), 0o644)
+        with open(fd, "wb") as fh:
+            fh.write(_entry_header(kind, key, a))
+            fh.write(_raw(a))
+        os.replace(tmp, path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise _cache_error(path, f"cannot store the cache entry: {os_reason(exc)}") from None
+
+
+def cached(kind: str, key_parts: dict, compute, *, shape=None, dtype=None,
+           validate=None) -> np.ndarray:
     """Load ``kind``'s result for ``key_parts`` from the cache, or compute and store it.
 
     Parameters
@@ -773,29 +997,68 @@ def cached(kind: str, key_parts: dict, compute) -> np.ndarray:
     key_parts : dict
         Everything the result depends on (arrays, dataclasses, numbers, strings, nested).
     compute : callable
-        ``compute() -> np.ndarray``, called on a miss (or when the stored file is unreadable).
+        ``compute() -> np.ndarray``, called on a miss or a bad entry.
+    shape, dtype : optional
+        What the result must be. An entry of another shape or dtype is a bad entry.
+    validate : callable, optional
+        ``validate(array) -> str | None``: why a result of the right shape and dtype cannot be
+        right (values out of range, ...), or None.
 
     Returns
     -------
     np.ndarray
-        Stored as ``<cache_dir>/<kind>/<sha256>.npy``, written atomically.
+        Stored as ``<cache_dir>/<kind>/<key>.cache`` (see the comment above: header with
+        dtype, shape and sha256, then the bytes), written atomically. An entry that is damaged,
+        fails its checksum, is not what the caller expects, or is not a regular file (a link, a
+        FIFO, a directory: never followed or opened) is a bad entry: one ``note:`` line on
+        stderr names it and why, and the result is computed again and stored over it.
+
+    Raises
+    ------
+    CvctsError
+        Source ``CVCTS_CACHE_DIR``: the cache folder (or its ``kind`` sub-folder) is a file or
+        a link, lies under a file, or cannot be created or written -- before ``compute`` runs.
+    ArrayValidationError
+        ``compute`` returned an object array or a result that fails the same expectations.
     """
+    import sys
+
     if not kind or not all(c.isalnum() or c in "_-" for c in kind):
         raise _fail("kind", f"expected letters, digits, '_' or '-', got {kind!r}")
-    path = cache_dir() / kind / f"{cache_key(kind, key_parts)}.npy"
-    if path.is_file():
-        try:
-            return np.load(path, allow_pickle=False)
-        except (OSError, ValueError, EOFError):
-            pass  # damaged: recompute below
+    key = cache_key(kind, key_parts)
+    root = cache_dir()
+    folder = root / kind
+    path = folder / f"{key}{CACHE_SUFFIX}"
+    why, is_dir = None, False
+    if _folder(root, create=False, follow=True) and _folder(folder, create=False, follow=False):
+        limit = CACHE_ENTRY_LIMIT
+        if shape is not None and dtype is not None:
+            limit = _HEADER_LIMIT + math.prod(shape) * np.dtype(dtype).itemsize
+        found, why = _read_entry(path, kind, key, limit)
+        if found is not None:
+            why = _unexpected(found, shape, dtype, validate)
+            if why is None:
+                return found
+        is_dir = why is not None and os.path.isdir(path) and not os.path.islink(path)
+    # a miss or a bad entry: the folder must take the new entry, checked before the work
+    _folder(root, create=True, follow=True)
+    _folder(folder, create=True, follow=False)
+    _probe_writable(folder)
+    if why is not None:
+        tail = ("not stored: a directory is in its place (remove it)" if is_dir
+                else "the entry is replaced")
+        print(f"note: {path}: bad cache entry ({why}); computed again, {tail}", file=sys.stderr)
     result = np.asarray(compute())
-    if result.dtype == object:
-        raise _fail("compute", "returned an object array; only plain arrays can be cached")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.stem}.{os.getpid()}.{time.monotonic_ns()}.tmp")
-    with open(tmp, "wb") as fh:
-        np.save(fh, result, allow_pickle=False)
-    os.replace(tmp, path)
+    if result.dtype == object or result.dtype.kind not in _CACHE_DTYPE_KINDS \
+            or result.dtype.fields is not None:
+        raise _fail("compute", f"returned a {result.dtype} array; only plain numeric arrays can "
+                               "be cached")
+    wrong = _unexpected(result, shape, dtype, validate)
+    if wrong is not None:
+        raise _fail("compute", f"the {kind} result {wrong}")
+    result = np.ascontiguousarray(result)
+    if not is_dir:
+        _store_entry(path, kind, key, result)
     return result
 
 
@@ -805,36 +1068,105 @@ def _scene_key(scene) -> dict:
             "light": scene.config.light}
 
 
+def _geometry(position: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the pixels with geometry (all three coordinates finite)."""
+    return np.isfinite(position).all(axis=-1)
+
+
+def _gbuffer_shape(position: np.ndarray):
+    """(H, W) of a well-formed G-buffer, else None (the trace itself says what is wrong)."""
+    ok = position.ndim == 3 and position.shape[2] == 3 and position.dtype.kind in "fiu"
+    return tuple(position.shape[:2]) if ok else None
+
+
+def _hard_validator(position: np.ndarray):
+    def validate(a: np.ndarray) -> str | None:
+        top = int(a.max(initial=0))
+        if top > 1:
+            return f"holds {top} in a 0/1 mask ({int(np.count_nonzero(a > 1))} pixels)"
+        stray = int(np.count_nonzero(a[~_geometry(position)]))
+        if stray:
+            return f"marks {stray} pixels without geometry as shadowed"
+        return None
+    return validate
+
+
+def _soft_validator(position: np.ndarray, rays_per_pixel: int):
+    def validate(a: np.ndarray) -> str | None:
+        geometry = _geometry(position)
+        off = int(np.count_nonzero(~np.isnan(a[~geometry])))
+        if off:
+            return f"has {off} values where there is no geometry (NaN expected)"
+        on = a[geometry].astype(np.float64)
+        bad = ~(np.isfinite(on) & (on >= 0.0) & (on <= 1.0))
+        if bad.any():
+            return f"has {int(bad.sum())} fractions outside [0, 1] or not finite"
+        counts = on * rays_per_pixel
+        if np.any(np.abs(counts - np.rint(counts)) > max(1e-3, 1e-6 * rays_per_pixel)):
+            return f"has fractions that are no multiple of 1/{rays_per_pixel}"
+        return None
+    return validate
+
+
+def _primary_validator(faces: int):
+    def validate(a: np.ndarray) -> str | None:
+        prim = a[..., 7]
+        if not np.all(np.isfinite(prim) & (prim == np.rint(prim)) & (prim >= -1)
+                      & (prim < faces)):
+            return f"has face indices that are not integers in -1..{faces - 1}"
+        hit = prim >= 0
+        values = a[..., :7]
+        if not np.isfinite(values[hit]).all() or not np.isnan(values[~hit]).all():
+            return "has hits without finite values or misses without NaN"
+        norms = np.linalg.norm(a[..., 3:6][hit], axis=-1)
+        if np.any(np.abs(norms - 1.0) > 1e-6):
+            return "has normals that are not unit vectors"
+        return None
+    return validate
+
+
 def hard_shadows_cached(scene, position, normal, *, offset_scale=OFFSET_SCALE,
                         embree: EmbreeScene | None = None) -> np.ndarray:
     """:func:`hard_shadows` through :func:`cached` (keyed by geometry, light, the G-buffer
-    arrays, camera, size and offset constants)."""
+    arrays, camera, size and offset constants). An entry is used only if it is a uint8 0/1
+    mask of the G-buffer's shape, 0 wherever there is no geometry."""
     a, b = _offset_constants(offset_scale)
     position, normal = np.asarray(position), np.asarray(normal)
     parts = {**_scene_key(scene), "camera": scene.config.camera, "size": list(position.shape),
              "position": position, "normal": normal, "offset_scale": [a, b],
              "origin": None if embree is None else embree.origin}
+    shape = _gbuffer_shape(position)
     return cached("hard_shadows", parts, lambda: hard_shadows(
-        scene, position, normal, embree=embree, offset_scale=(a, b)))
+        scene, position, normal, embree=embree, offset_scale=(a, b)),
+        shape=shape, dtype=np.uint8, validate=None if shape is None else _hard_validator(position))
 
 
 def soft_shadows_cached(scene, position, normal, *, aperture_deg: float,
                         rays_per_pixel: int = 16, seed: int = 0, offset_scale=OFFSET_SCALE,
                         embree: EmbreeScene | None = None) -> np.ndarray:
-    """:func:`soft_shadows` through :func:`cached` (also keyed by aperture, rays, seed)."""
+    """:func:`soft_shadows` through :func:`cached` (also keyed by aperture, rays, seed). An
+    entry is used only if it is float32 of the G-buffer's shape, NaN exactly where there is no
+    geometry and elsewhere a multiple of ``1 / rays_per_pixel`` in [0, 1]."""
     a, b = _offset_constants(offset_scale)
     position, normal = np.asarray(position), np.asarray(normal)
     parts = {**_scene_key(scene), "camera": scene.config.camera, "size": list(position.shape),
              "position": position, "normal": normal, "offset_scale": [a, b],
              "aperture_deg": float(aperture_deg), "rays_per_pixel": int(rays_per_pixel),
              "seed": int(seed), "origin": None if embree is None else embree.origin}
+    shape = _gbuffer_shape(position)
+    validate = None
+    if shape is not None and int(rays_per_pixel) >= 1:
+        validate = _soft_validator(position, int(rays_per_pixel))
     return cached("soft_shadows", parts, lambda: soft_shadows(
         scene, position, normal, aperture_deg=aperture_deg, rays_per_pixel=rays_per_pixel,
-        seed=seed, embree=embree, offset_scale=(a, b)))
+        seed=seed, embree=embree, offset_scale=(a, b)),
+        shape=shape, dtype=np.float32, validate=validate)
 
 
 def primary_hits_cached(scene, camera, width: int, height: int) -> dict[str, np.ndarray]:
-    """:func:`primary_hits` through :func:`cached` (keyed by geometry, camera and size)."""
+    """:func:`primary_hits` through :func:`cached` (keyed by geometry, camera and size). An
+    entry is used only if it is float64 (height, width, 8), its face indices integers of the
+    scene's faces (-1 on a miss), finite values and unit normals on hits, NaN on misses."""
     parts = {"vertices": np.asarray(scene.vertices, np.float64),
              "faces": np.asarray(scene.faces, np.int64), "camera": camera,
              "size": [int(width), int(height)]}
@@ -844,6 +1176,7 @@ def primary_hits_cached(scene, camera, width: int, height: int) -> dict[str, np.
         return np.concatenate([r["position"], r["normal"], r["distance"][..., None],
                                r["prim_id"][..., None].astype(np.float64)], axis=-1)
 
-    packed = cached("primary_hits", parts, compute)
+    packed = cached("primary_hits", parts, compute, shape=(int(height), int(width), 8),
+                    dtype=np.float64, validate=_primary_validator(len(scene.faces)))
     return {"position": packed[..., 0:3], "normal": packed[..., 3:6], "distance": packed[..., 6],
             "prim_id": packed[..., 7].astype(np.int64)}

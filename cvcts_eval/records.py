@@ -50,12 +50,16 @@ import math
 import os
 import platform
 import socket
+import stat
 import statistics
 import subprocess
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
+
+from .errors import CvctsError
+from .files import LIMITS, check_own_file, open_append, read_bytes, write_text_atomic
 
 __all__ = ["RunRecord", "Provenance", "provenance", "git_revision", "flat_settings",
            "timing_columns", "metric_columns", "point_key", "scene_sha256", "STATUSES",
@@ -304,33 +308,85 @@ def json_default(value):
     raise TypeError(f"not JSON-serializable: {type(value).__name__}")
 
 
+#: The largest magnitude a number of a record may have. Every figure a run writes is far below
+#: it (bytes of memory ~1e11, placements up to 1e12); a larger one is a damaged or forged line,
+#: and would overflow the report's plots.
+RECORD_NUMBER_LIMIT = 1e18
+
+
+def _not_a_number(token: str):
+    raise ValueError(f"{token} is not a number a record can hold")
+
+
+def _short_number(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 24 else f"{text[:12]}...({len(text)} digits)"
+
+
+def _check_row(path: Path, number: int, row: Any) -> dict[str, Any]:
+    """``row`` (line ``number`` of ``path``) as a record, or one :class:`CvctsError`: a JSON
+    object whose ``record_id`` is a non-empty string, ``status`` one of :data:`STATUSES`, and
+    every value a string, a boolean, null or a finite number of magnitude at most
+    :data:`RECORD_NUMBER_LIMIT` (records are flat)."""
+    where = f"line {number}"
+    if not isinstance(row, dict):
+        raise CvctsError(path, where, f"not a run record (a JSON {type(row).__name__}, "
+                                      "expected an object)")
+    rid = row.get("record_id")
+    if not isinstance(rid, str) or not rid:
+        what = "missing" if "record_id" not in row else f"a {type(rid).__name__}"
+        raise CvctsError(path, f"{where}: record_id", f"is {what}: a run record's record_id is "
+                                                      "a non-empty string")
+    status = row.get("status", "ok")
+    if status not in STATUSES:
+        raise CvctsError(path, f"{where}: status", f"is {str(status)[:40]!r}: one of "
+                                                   f"{', '.join(STATUSES)}")
+    for key, value in row.items():
+        if value is None or isinstance(value, (str, bool)):
+            continue
+        if isinstance(value, (int, float)):
+            if not (abs(value) <= RECORD_NUMBER_LIMIT):
+                raise CvctsError(path, f"{where}: {key[:80]}",
+                                 f"{_short_number(value)} is out of range (a record's numbers "
+                                 f"are finite, at most {RECORD_NUMBER_LIMIT:.0e} in magnitude)")
+            continue
+        raise CvctsError(path, f"{where}: {key[:80]}",
+                         f"holds a {type(value).__name__}: a record's values are numbers, "
+                         "strings, booleans or null")
+    return row
+
+
 def read_records(path) -> list[dict[str, Any]]:
     """The whole lines of a records.jsonl file, in order. A last line without its newline (a
     write cut short by a kill) is not a record and is left out; any other bad line is an error.
     Records written before ``render.preset`` existed are read with today's columns (their named
-    point's ``preset`` as ``point_name``, and ``preset`` empty: unknown)."""
-    from .errors import CvctsError
+    point's ``preset`` as ``point_name``, and ``preset`` empty: unknown).
 
+    The file must be a regular file (a link to one is followed) of at most
+    ``files.LIMITS["records"]`` bytes, each line at most ``files.LIMITS["record_line"]``; every
+    line is checked by :func:`_check_row`. Anything else is one :class:`CvctsError` naming the
+    file and line."""
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
+    data = read_bytes(path, limit=LIMITS["records"], what="records file", missing_ok=True)
+    if data is None:
         return []
-    except OSError as exc:
-        raise CvctsError(path, "-", f"cannot read: {exc}") from None
     lines = data.split(b"\n")
     complete, tail = lines[:-1], lines[-1]   # tail is b"" when the file ends with a newline
     rows = []
     for number, line in enumerate(complete, 1):
         if not line.strip():
             continue
+        if len(line) > LIMITS["record_line"]:
+            raise CvctsError(path, f"line {number}", f"is {len(line):,} bytes long: not a run "
+                                                     "record")
         try:
-            row = json.loads(line)
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            row = json.loads(line, parse_constant=_not_a_number)
+        except RecursionError:
+            raise CvctsError(path, f"line {number}", "not a run record: nested too deeply") \
+                from None
+        except (ValueError, UnicodeDecodeError) as exc:
             raise CvctsError(path, f"line {number}", f"not a JSON record: {exc}") from None
-        if not isinstance(row, dict) or "record_id" not in row:
-            raise CvctsError(path, f"line {number}", "not a run record (no record_id)")
-        rows.append(_current_columns(row))
+        rows.append(_current_columns(_check_row(path, number, row)))
     del tail  # an unterminated last line: a record whose write was cut short
     return rows
 
@@ -346,8 +402,10 @@ def _current_columns(row: dict[str, Any]) -> dict[str, Any]:
 
 
 def write_csv(rows: list[Mapping[str, Any]], path) -> None:
-    """All rows as one CSV (the union of their columns, in first-seen order), written atomically."""
+    """All rows as one CSV (the union of their columns, in first-seen order), written atomically
+    (never through a link: a link or a directory at ``path`` is one :class:`CvctsError`)."""
     import csv
+    import io
 
     path = Path(path)
     columns: list[str] = []
@@ -357,23 +415,28 @@ def write_csv(rows: list[Mapping[str, Any]], path) -> None:
             if k not in seen:
                 seen.add(k)
                 columns.append(k)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
-        writer.writeheader()
-        for r in rows:
-            writer.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in columns})
-    os.replace(tmp, path)
+    fh = io.StringIO(newline="")
+    writer = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in columns})
+    write_text_atomic(path, fh.getvalue(), what="CSV table")
 
 
 def repair_tail(path: str | os.PathLike) -> int:
-    """Cut off a partial last line (a write cut short by a kill); return the bytes dropped."""
+    """Cut off a partial last line (a write cut short by a kill); return the bytes dropped.
+    Only a regular file of the folder is cut: a link (to a file outside, say) or anything else
+    at ``path`` is one :class:`CvctsError` and nothing is touched."""
     path = Path(path)
+    if not check_own_file(path, what="records file"):
+        return 0
     try:
-        fd = os.open(path, os.O_RDWR)
+        fd = os.open(path, os.O_RDWR | os.O_NOFOLLOW | os.O_NONBLOCK)
     except FileNotFoundError:
         return 0
     try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):   # replaced in between
+            raise CvctsError(path, "-", "is not a regular file: not a records file")
         size = os.fstat(fd).st_size
         if size == 0 or os.pread(fd, 1, size - 1) == b"\n":
             return 0
@@ -403,9 +466,9 @@ def append_record(path: str | os.PathLike, row: Mapping[str, Any]) -> None:
              for k, v in row.items()}
     data = (json.dumps(clean, default=json_default) + "\n").encode("utf-8")
     path = Path(path)
-    created = not path.exists()
+    created = not os.path.lexists(path)
     repair_tail(path)
-    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    fd = open_append(path, what="records file")
     try:
         written = os.write(fd, data)
         while written < len(data):   # only on a full disk or a signal; we are the only writer

@@ -19,10 +19,7 @@ G-buffer) by the scene's ``[timing]`` protocol and reads every buffer back once;
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import statistics
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,11 +28,12 @@ import numpy as np
 
 from .config import as_dict
 from .errors import CvctsError
+from .files import claim_output, write_folder
 from .records import json_default
 
 __all__ = ["run_protocol", "collect_frames", "summarize_frames", "run_methods", "MethodRun",
-           "FrameResult", "run_record", "render_to_folder", "write_outputs_atomically",
-           "json_writer", "records_writers", "FIGURES"]
+           "FrameResult", "run_record", "render_to_folder", "scene_inputs", "json_writer",
+           "records_writers", "FIGURES"]
 
 #: The thesis's five figures (section 4) every CVCTS record carries.
 FIGURES = ("total_draw_gpu_ms", "voxelization_ms", "deferred_rendering_ms", "cone_tracing_ms",
@@ -222,77 +220,15 @@ def timings_document(scene, run: MethodRun, info: dict, origin) -> dict:
     }
 
 
-def write_outputs_atomically(out: Path, writers: dict) -> list[str]:
-    """Write every file into a temporary folder beside ``out``, then swap it in for ``out``
-    whole: the old folder is renamed away, the new one in, the old one removed, so a reader
-    never sees files of two runs mixed (an earlier run's ``shadow_csm.npy`` does not survive a
-    run where CSM does not apply).
+def scene_inputs(scene) -> list[Path]:
+    """What a command reads for ``scene``, that its ``--out`` must not destroy: the scene file,
+    its mesh files and the Embree reference cache."""
+    from .raytrace import cache_dir
 
-    ``writers`` maps file names to functions ``f(path)``. If any writer fails, ``out`` does not
-    change. The swap holds a lock on the parent folder, so two runs into one folder at once
-    take turns (the later one's folder wins whole); temporaries left by a killed run are
-    removed then.
-    """
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-{os.getpid()}-", dir=out.parent))
-    try:
-        for name, write in writers.items():
-            write(tmp / name)
-        with _folder_lock(out.parent):
-            _remove_stale_temporaries(out)
-            old = None
-            if out.exists():
-                old = out.parent / f".{out.name}.old-{os.getpid()}-{tmp.name.rsplit('-', 1)[-1]}"
-                os.rename(out, old)
-            os.rename(tmp, out)
-            if old is not None:
-                shutil.rmtree(old, ignore_errors=True)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return list(writers)
-
-
-class _folder_lock:
-    """An exclusive flock on a folder for the length of a ``with`` block."""
-
-    def __init__(self, folder: Path):
-        self.folder = folder
-
-    def __enter__(self):
-        import fcntl
-
-        self.fd = os.open(self.folder, os.O_RDONLY)
-        fcntl.flock(self.fd, fcntl.LOCK_EX)
-        return self
-
-    def __exit__(self, *exc):
-        os.close(self.fd)   # closing releases the lock
-
-
-def _remove_stale_temporaries(out: Path) -> None:
-    """Remove the ``.NAME.tmp-PID-*`` and ``.NAME.old-PID-*`` folders of runs that are gone."""
-    import re
-
-    pattern = re.compile(rf"^\.{re.escape(out.name)}\.(?:tmp|old)-(\d+)-")
-    for entry in out.parent.iterdir():
-        m = pattern.match(entry.name)
-        if m is None or not entry.is_dir():
-            continue
-        try:
-            os.kill(int(m.group(1)), 0)
-            continue              # its run is alive: it is writing there
-        except ProcessLookupError:
-            shutil.rmtree(entry, ignore_errors=True)
-        except PermissionError:
-            continue              # alive, another user's
-
-
-def check_out_folder(out) -> Path:
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise CvctsError(out, "--out", "exists and is not a folder")
-    return out
+    paths = [Path(scene.config.source)] if scene.config.source else []
+    paths += [Path(o.mesh) for o in scene.config.objects if getattr(o, "mesh", None)]
+    paths.append(cache_dir())
+    return paths
 
 
 def json_writer(document) -> callable:
@@ -329,7 +265,8 @@ def render_to_folder(scene, out, *, method: str = "cvcts", progress: bool = Fals
     """Render ``scene`` with ``method`` by its ``[timing]`` protocol and write every output."""
     from .methods import applies
 
-    out = check_out_folder(out)
+    inputs = scene_inputs(scene)
+    out = claim_output(out, "render", inputs)   # before any work
     ok, why = applies(method, scene)
     if not ok:
         raise CvctsError(scene.config.source, method, f"does not apply: {why}")
@@ -342,5 +279,5 @@ def render_to_folder(scene, out, *, method: str = "cvcts", progress: bool = Fals
                "cascade_index.npy": lambda p: np.save(p, run.buffers["cascade_index"]),
                "timings.json": json_writer(document),
                **records_writers([record])}
-    document["outputs"] = write_outputs_atomically(out, writers)
+    document["outputs"] = write_folder(out, writers, "render", inputs)
     return document

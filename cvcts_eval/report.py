@@ -22,30 +22,35 @@ What the page holds, all derived from the records (nothing typed by hand):
 - findings: sentences generated from the numbers (:func:`compute_findings`).
 
 The baseline "default point" of a method (the CSM point that CVCTS points are held against) is,
-in this order: a record whose ``point_name`` (a grid's named point) is ``default``/``defaults``; else a record whose
-settings equal the method module's ``DEFAULT_POINT`` (for ``[csm]``: resolution 2048, 4
-cascades, pcf3), the one with the fewest overrides first; else a record whose ``point`` overrides
-nothing of the method's own section. When none qualifies the finding says so.
+in this order: a record whose ``point_name`` (a grid's named point) is ``default``/``defaults``;
+else a record whose settings equal the method module's ``DEFAULT_POINT`` (for ``[csm]``:
+resolution 2048, 4 cascades, pcf3), the one with the fewest overrides first; else a record whose
+``point`` overrides nothing of the method's own section. When none qualifies the finding says so.
+
+The report is linear in the number of records: what a label, a series key or a budget needs of
+a group of rows is computed once per group (:class:`PointLabels`), never per row.
 """
 
 from __future__ import annotations
 
 import base64
+import bisect
 import csv
 import datetime
+import functools
 import io
 import json
 import math
 import os
 import re
-import shutil
-import tempfile
+import stat
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from . import files
 from .errors import CvctsError
 from .records import STATUSES, latest_rows, read_records
 
@@ -155,15 +160,34 @@ class RecordSet:
     rows: list[dict] = field(default_factory=list)
 
 
+def _stat(path: Path, key: str, missing: str) -> os.stat_result:
+    try:
+        return os.stat(path)
+    except FileNotFoundError:
+        raise CvctsError(path, key, missing) from None
+    except (OSError, ValueError) as exc:   # a link loop, no permission, a NUL byte
+        reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+        raise CvctsError(path, key, f"cannot read: {reason}") from None
+
+
 def _records_file(path: Path) -> Path:
-    if path.is_dir():
+    """The records file an input names: a regular file, or a folder's ``records.jsonl`` (a
+    regular file). Anything else (missing, a FIFO, a device, a directory where the records file
+    should be) is one :class:`CvctsError`, checked before anything is opened."""
+    st = _stat(path, "-", "no such file or folder")
+    if stat.S_ISDIR(st.st_mode):
         inner = path / "records.jsonl"
-        if not inner.is_file():
+        if not os.path.lexists(inner):
             raise CvctsError(path, "records.jsonl", "folder holds no records.jsonl")
+        inner_st = _stat(inner, "-", "is a link to nothing (no such file)")
+        if not stat.S_ISREG(inner_st.st_mode):
+            raise CvctsError(inner, "-", f"is {files.mode_name(inner_st.st_mode)}, expected a "
+                                         "records file (a regular file)")
         return inner
-    if path.is_file():
-        return path
-    raise CvctsError(path, "-", "no such file or folder")
+    if not stat.S_ISREG(st.st_mode):
+        raise CvctsError(path, "-", f"is {files.mode_name(st.st_mode)}, expected a records "
+                                    "file or a sweep folder")
+    return path
 
 
 def _check_row(path: Path, row: dict) -> None:
@@ -272,11 +296,80 @@ def _ok(rows: Iterable[Mapping]) -> list[Mapping]:
 
 
 def _unique(values: Iterable) -> list:
+    """The distinct values in order of first appearance (as ``in`` on a list tells them apart),
+    in one pass: a set for hashable values, a list scan only for unhashable ones."""
     out: list = []
+    seen: set = set()
+    odd: list = []
     for v in values:
-        if v not in out:
-            out.append(v)
+        try:
+            if v in seen:
+                continue
+            seen.add(v)
+        except TypeError:   # a list or a dict: compared by ==
+            if v in odd:
+                continue
+            odd.append(v)
+        out.append(v)
     return out
+
+
+class _Grouped:
+    """Rows by ``key(row)`` in order of first appearance, equal keys together (by ``==``, as a
+    list comprehension comparing ``key(r) == k`` would group them), built in one pass."""
+
+    def __init__(self, rows: Iterable[Mapping], key):
+        self.keys: list = []
+        self.buckets: list[list[Mapping]] = []
+        self._index: dict = {}
+        self._odd: list[tuple[Any, int]] = []
+        for r in rows:
+            self._find(key(r), create=True)[1].append(r)
+
+    def _find(self, k: Any, create: bool = False) -> tuple[int | None, list[Mapping]]:
+        try:
+            i = self._index.get(k)
+            if i is None and create:
+                i = self._index[k] = len(self.keys)
+        except TypeError:   # unhashable
+            i = next((j for other, j in self._odd if other == k), None)
+            if i is None and create:
+                i = len(self.keys)
+                self._odd.append((k, i))
+        if i is None:
+            return None, []
+        if i == len(self.keys):
+            self.keys.append(k)
+            self.buckets.append([])
+        return i, self.buckets[i]
+
+    def find(self, k: Any) -> tuple[int | None, list[Mapping]]:
+        """(index, rows) of key ``k``; (None, []) when no row has it."""
+        return self._find(k)
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+    def items(self) -> list[tuple[Any, list[Mapping]]]:
+        return list(zip(self.keys, self.buckets))
+
+
+def _value_key(value: Any) -> Any:
+    """A hashable stand-in for ``json.dumps(value, sort_keys=True, default=str)``: two values
+    get equal keys exactly when they get equal texts, without encoding the common scalars."""
+    kind = type(value)
+    if kind is str or kind is int or kind is bool or value is None:
+        return kind, value
+    if kind is float:
+        return kind, float.__repr__(value)   # json writes a float by its repr (nan: NaN)
+    text = json.dumps(value, sort_keys=True, default=str)
+    try:
+        back = json.loads(text)
+    except ValueError:
+        return "json", text
+    if type(back) in (str, int, bool, float) or back is None:
+        return _value_key(back)   # a text that is a scalar's: that scalar's key
+    return "json", text
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -291,13 +384,33 @@ def _slug(text: str) -> str:
 
 
 def _setting_columns(rows: Iterable[Mapping]) -> list[str]:
-    cols = _unique(k for r in rows for k in r if "." in k and not k.startswith("_"))
-    return [c for c in cols if c.split(".", 1)[0] not in NOT_SETTINGS]
+    """The ``section.key`` columns of ``rows`` in order of first appearance (rows of one file
+    share their columns: each distinct column list is looked at once)."""
+    shapes = _unique(tuple(r) for r in rows)
+    return _unique(c for shape in shapes for c in _shape_columns(shape))
+
+
+@functools.lru_cache(maxsize=1024)
+def _shape_columns(shape: tuple) -> tuple[str, ...]:
+    """The setting columns among one row's column names ``shape``, in its order."""
+    return tuple(k for k in shape if "." in k and not k.startswith("_")
+                 and k.split(".", 1)[0] not in NOT_SETTINGS)
+
+
+@functools.lru_cache(maxsize=1024)
+def _sorted_columns(shape: tuple, leave_out: frozenset) -> tuple[str, ...]:
+    """:func:`_shape_columns` of ``shape`` without ``leave_out``, sorted."""
+    return tuple(sorted(c for c in _shape_columns(shape) if c not in leave_out))
+
+
+def _settings_key(row: Mapping, leave_out: frozenset = frozenset()) -> tuple:
+    """``row``'s setting columns but ``leave_out`` with their values, sorted by column: equal
+    exactly for rows equal in those settings (values compared as their JSON texts)."""
+    return tuple((c, _value_key(row.get(c))) for c in _sorted_columns(tuple(row), leave_out))
 
 
 def _varying(rows: Sequence[Mapping], columns: Iterable[str]) -> list[str]:
-    return [c for c in columns
-            if len({json.dumps(r.get(c), sort_keys=True, default=str) for r in rows}) > 1]
+    return [c for c in columns if len({_value_key(r.get(c)) for r in rows}) > 1]
 
 
 def method_sections(rows: Iterable[Mapping]) -> set[str]:
@@ -316,6 +429,21 @@ def _point_overrides(row: Mapping) -> dict:
         return dict(text)
     if not isinstance(text, str) or not text.strip():
         return {}
+    if len(text) <= _POINT_CACHE_TEXT:
+        return dict(_parsed_point(text))
+    return _parse_point(text)
+
+
+#: Point texts up to this length are parsed once (every section of the report reads them).
+_POINT_CACHE_TEXT = 4096
+
+
+@functools.lru_cache(maxsize=1 << 15)
+def _parsed_point(text: str) -> dict:
+    return _parse_point(text)
+
+
+def _parse_point(text: str) -> dict:
     try:
         value = json.loads(text)
         return value if isinstance(value, dict) else {}
@@ -346,17 +474,21 @@ class SceneGroup:
     slug: str
     rows: list[Mapping]
 
+    @functools.cached_property
+    def labels(self) -> "PointLabels":
+        """The point labels of the group's rows (:func:`_point_label` against ``rows``)."""
+        return PointLabels(self.rows)
+
 
 def _scene_groups(ok_rows: Sequence[Mapping]) -> list[SceneGroup]:
     """One group per scene content (name and content hash, in order of first appearance). Of
     several contents under one name (e.g. the vertex experiment's dragon counts) the first keeps
     the plain name, the others add their triangle count (or hash)."""
-    keys = _unique((r.get("scene"), r.get("scene_sha256")) for r in ok_rows)
+    grouped = _Grouped(ok_rows, lambda r: (r.get("scene"), r.get("scene_sha256")))
     groups: list[SceneGroup] = []
     names: set[str] = set()
     slugs: set[str] = set()
-    for key in keys:
-        rows = [r for r in ok_rows if (r.get("scene"), r.get("scene_sha256")) == key]
+    for key, rows in grouped.items():
         name = str(key[0])
         if name in names:
             name = f"{key[0]} · {rows[0].get('triangles')} triangles"
@@ -424,26 +556,83 @@ def _point_label(row: Mapping, group: Sequence[Mapping]) -> str:
     """What tells ``row`` from the other points of its method in ``group``: its own overrides
     (the ``point`` column, without the method's section prefix); for records without one, the
     settings that vary among its method's rows of its grid. The grid's name leads when
-    ``group`` holds several grids of the method."""
-    same_method = [r for r in group if r.get("method") == row.get("method")]
-    mine = [r for r in same_method if r.get("grid") == row.get("grid")] or [row]
-    own = method_sections(mine) | {str(row.get("method"))}
-    if any(r.get("point") for r in same_method):
-        items = list(_point_overrides(row).items())
-        empty = "scene settings"
-    else:
-        items = [(c, row.get(c)) for c in _varying(mine, _setting_columns(mine))]
-        empty = "its one point" if len(mine) == 1 else "common settings"
-    parts = []
-    for path, value in items:
-        section, _, key = path.partition(".")
-        parts.append(f"{key if section in own and key else path}={_value_text(value)}")
-    text = ", ".join(parts)
-    if row.get("point_name"):
-        text = f"point {row['point_name']}" + (f", {text}" if text else "")
-    if len({r.get("grid") for r in same_method}) > 1 and row.get("grid"):
-        text = f"{row['grid']}" + (f": {text}" if text else "")
-    return text or empty
+    ``group`` holds several grids of the method.
+
+    One label costs a pass over ``group``; to label many rows of one group, use one
+    :class:`PointLabels` (what this computes per method and grid, computed once)."""
+    return PointLabels(group).of(row)
+
+
+@dataclass
+class _GridLabels:
+    rows: list[Mapping]
+    own: set[str]
+    varying: list[str] | None = None   # computed when first needed
+
+
+@dataclass
+class _MethodLabels:
+    has_point: bool
+    grids: _Grouped
+    several_grids: bool
+    by_grid: dict[int, _GridLabels] = field(default_factory=dict)
+
+
+class PointLabels:
+    """:func:`_point_label` of any row against one group of rows: the group is split by method
+    and grid once, and each method's sections, whether it has ``point`` texts and the settings
+    that vary within each grid are computed once, so labelling every row of the group is linear
+    in its size."""
+
+    def __init__(self, group: Sequence[Mapping]):
+        self._methods = _Grouped(group, lambda r: r.get("method"))
+        self._info: dict[int, _MethodLabels] = {}
+
+    def _method(self, method: Any) -> _MethodLabels | None:
+        index, same_method = self._methods.find(method)
+        if index is None:
+            return None
+        info = self._info.get(index)
+        if info is None:
+            grids = _Grouped(same_method, lambda r: r.get("grid"))
+            info = self._info[index] = _MethodLabels(
+                any(r.get("point") for r in same_method), grids, len(grids) > 1)
+        return info
+
+    def _grid(self, info: _MethodLabels, grid: Any) -> _GridLabels | None:
+        index, mine = info.grids.find(grid)
+        if index is None:
+            return None
+        found = info.by_grid.get(index)
+        if found is None:
+            found = info.by_grid[index] = _GridLabels(mine, method_sections(mine))
+        return found
+
+    def of(self, row: Mapping) -> str:
+        """The label of ``row`` (see :func:`_point_label`)."""
+        info = self._method(row.get("method"))
+        grid = self._grid(info, row.get("grid")) if info is not None else None
+        if grid is None:   # a row of a method or grid the group does not hold: alone
+            grid = _GridLabels([row], method_sections([row]), [])
+        own = grid.own | {str(row.get("method"))}
+        if info is not None and info.has_point:
+            items = list(_point_overrides(row).items())
+            empty = "scene settings"
+        else:
+            if grid.varying is None:
+                grid.varying = _varying(grid.rows, _setting_columns(grid.rows))
+            items = [(c, row.get(c)) for c in grid.varying]
+            empty = "its one point" if len(grid.rows) == 1 else "common settings"
+        parts = []
+        for path, value in items:
+            section, _, key = path.partition(".")
+            parts.append(f"{key if section in own and key else path}={_value_text(value)}")
+        text = ", ".join(parts)
+        if row.get("point_name"):
+            text = f"point {row['point_name']}" + (f", {text}" if text else "")
+        if info is not None and info.several_grids and row.get("grid"):
+            text = f"{row['grid']}" + (f": {text}" if text else "")
+        return text or empty
 
 
 # ---------------------------------------------------------------------------------------------
@@ -492,26 +681,49 @@ def _budget_findings(group: SceneGroup, rows: Sequence[Mapping], cost: Cost, kin
         return []
     front = [rows[i] for i in pareto_front([_num(r, cost.column) for r in rows],
                                            [_num(r, IOU.column) for r in rows])]
-    methods = _unique(r["method"] for r in rows)
+    by_method = _Grouped(rows, lambda r: r["method"])
+    methods = by_method.keys
+    within = {i: _BestWithin(mine, cost.column) for i, mine in enumerate(by_method.buckets)}
+    labels = group.labels
     details = []
     for point in front:
         budget = _num(point, cost.column)
         others = []
-        for method in methods:
+        for i, method in enumerate(methods):
             if method == point["method"]:
                 continue
-            best = _best([r for r in rows if r["method"] == method
-                          and _num(r, cost.column) <= budget], IOU)
-            others.append(f"no {_label_of(rows, method)} point fits" if best is None else
+            best = within[i].best(budget)
+            others.append(f"no {_label(by_method.buckets[i][0])} point fits" if best is None else
                           f"the best {_label(best)} point reaches "
-                          f"{IOU.fmt(_num(best, IOU.column))} ({_point_label(best, group.rows)}"
+                          f"{IOU.fmt(_num(best, IOU.column))} ({labels.of(best)}"
                           f", {cost.fmt(_num(best, cost.column))})")
         text = (f"{group.name}{where}: at ≤ {cost.fmt(budget)} the best IoU is {_label(point)}'s "
-                f"{IOU.fmt(_num(point, IOU.column))} ({_point_label(point, group.rows)})"
+                f"{IOU.fmt(_num(point, IOU.column))} ({labels.of(point)})"
                 + (f"; {'; '.join(others)}" if others else "") + ".")
         details.append(_finding(kind, text, group.name, method=point["method"],
                                 budget=budget, unit=cost.unit, iou=_num(point, IOU.column)))
     return [_budget_summary(group, front, cost, kind, where)] + details
+
+
+class _BestWithin:
+    """The best-IoU row among ``rows`` whose cost is at most a budget (as :func:`_best` of
+    those rows: of equal IoU, the first in ``rows``), for many budgets: the rows sorted by cost
+    once, with the best of every prefix."""
+
+    def __init__(self, rows: Sequence[Mapping], column: str):
+        order = sorted(range(len(rows)), key=lambda i: _num(rows[i], column))
+        self.costs = [_num(rows[i], column) for i in order]
+        self.prefix: list[Mapping] = []
+        best, best_i, best_v = None, -1, -math.inf
+        for i in order:
+            value = _num(rows[i], IOU.column)
+            if best is None or value > best_v or (value == best_v and i < best_i):
+                best, best_i, best_v = rows[i], i, value
+            self.prefix.append(best)
+
+    def best(self, budget: float) -> Mapping | None:
+        n = bisect.bisect_right(self.costs, budget)
+        return self.prefix[n - 1] if n else None
 
 
 def _label_of(rows: Sequence[Mapping], method: str) -> str:
@@ -599,7 +811,7 @@ def _default_match_findings(group: SceneGroup) -> list[dict]:
         cheapest = min(good, key=lambda r: (_positive(r, MEMORY_COST) or math.inf,
                                             -_num(r, IOU.column)))
         text = (f"{group.name}: the cheapest {label} point that matches or beats {ref} is "
-                f"{_point_label(cheapest, group.rows)} at {MEMORY.fmt(_num(cheapest, MEMORY_COST))}"
+                f"{group.labels.of(cheapest)} at {MEMORY.fmt(_num(cheapest, MEMORY_COST))}"
                 f" (IoU {IOU.fmt(_num(cheapest, IOU.column))}, mismatch away from edges "
                 f"{MISMATCH_AWAY.fmt(_num(cheapest, MISMATCH_AWAY.column))})"
                 + _fastest_match(good, baseline) + f"; {len(good)} of {len(mine)} {label} "
@@ -614,7 +826,7 @@ def _no_match_finding(group: SceneGroup, mine: Sequence[Mapping], label: str, re
                       method: str) -> dict:
     best, lowest = _best(mine, IOU), _best(mine, MISMATCH_AWAY)
     text = (f"{group.name}: no {label} point matches or beats {ref}; the best {label} IoU is "
-            f"{IOU.fmt(_num(best, IOU.column))} ({_point_label(best, group.rows)}), its lowest "
+            f"{IOU.fmt(_num(best, IOU.column))} ({group.labels.of(best)}), its lowest "
             f"mismatch away from edges {MISMATCH_AWAY.fmt(_num(lowest, MISMATCH_AWAY.column))}.")
     return _finding("default_match", text, group.name, method=method, match=None)
 
@@ -639,6 +851,13 @@ def _pass_figures(rows: Iterable[Mapping]) -> list[str]:
     return [n for n in names if n not in TOTAL_FIGURES and n != GBUFFER]
 
 
+def _mean(values: list[float]) -> float:
+    """``np.mean`` of ``values`` as a float (one value: itself, exactly, without numpy)."""
+    import numpy as np
+
+    return float(values[0]) if len(values) == 1 else float(np.mean(values))
+
+
 def _loglog_slope(rows: Sequence[Mapping], x_col: str, y_col: str,
                   series_key) -> tuple[float, int, list[float]] | None:
     """A common log-log slope of ``y`` against ``x`` over series of rows of equal
@@ -657,7 +876,7 @@ def _loglog_slope(rows: Sequence[Mapping], x_col: str, y_col: str,
         if len(points) < 2:
             continue
         lx = np.log([x for x in points])
-        ly = np.log([float(np.mean(v)) for v in points.values()])
+        ly = np.log([_mean(v) for v in points.values()])
         dx += list(lx - lx.mean())
         dy += list(ly - ly.mean())
         xs |= set(points)
@@ -686,7 +905,7 @@ def _linear_slope(rows: Sequence[Mapping], x_col: str, y_col: str,
         if len(points) < 2:
             continue
         xs = np.array(list(points), np.float64)
-        ys = np.array([float(np.mean(v)) for v in points.values()])
+        ys = np.array([_mean(v) for v in points.values()])
         dx += list(xs - xs.mean())
         dy += list(ys - ys.mean())
     dx, dy = np.asarray(dx), np.asarray(dy)
@@ -699,17 +918,25 @@ def _linear_slope(rows: Sequence[Mapping], x_col: str, y_col: str,
     return slope, r2
 
 
-def _series_key(row: Mapping, x_col: str, rows: Sequence[Mapping]) -> str:
+def _series_key(row: Mapping, x_col: str, rows: Sequence[Mapping], *,
+                has_point: bool | None = None, columns: Sequence[str] | None = None) -> str:
     """What must be equal for two points to lie on one scaling series against ``x_col``: the
     grid, render size and the point's own overrides other than ``x_col`` (from ``point``; for
     records without one, every setting column other than ``x_col``), and the scene's content
-    unless ``x_col`` is ``triangles`` (whose points differ by scene or object copies)."""
-    if any(r.get("point") for r in rows):
+    unless ``x_col`` is ``triangles`` (whose points differ by scene or object copies).
+
+    ``has_point`` (whether any of ``rows`` has a ``point``) and ``columns``
+    (``_setting_columns(rows)``) are what the key needs of ``rows``: pass them when keying every
+    row of ``rows``, so that is not a pass over ``rows`` per row."""
+    if has_point is None:
+        has_point = any(r.get("point") for r in rows)
+    if has_point:
         own = {k: v for k, v in _point_overrides(row).items() if k != x_col
                and not (x_col == "triangles" and k.startswith("objects."))}
         key: list = [row.get("grid"), row.get("width_px"), row.get("height_px"), own]
     else:
-        key = [row.get(c) for c in _setting_columns(rows) if c != x_col
+        columns = _setting_columns(rows) if columns is None else columns
+        key = [row.get(c) for c in columns if c != x_col
                and not (x_col == "triangles" and c.startswith(("camera.", "light.")))]
     if x_col != "triangles":
         key += [row.get("scene"), row.get("scene_sha256")]
@@ -742,17 +969,20 @@ def _scaling_findings(ok_rows: Sequence[Mapping]) -> list[dict]:
             variables = [c for c in _varying(rows, settings)
                          if c.split(".", 1)[-1].endswith(SCALING_KEYS)
                          and all(_num(r, c) is not None for r in rows)] + ["triangles"]
+            has_point = any(r.get("point") for r in rows)
+            pass_figures = _pass_figures(rows)
             for x_col in variables:
-                figures = _pass_figures(rows) + ([GBUFFER] if x_col == "triangles" else [])
+                figures = pass_figures + ([GBUFFER] if x_col == "triangles" else [])
+                keys = {id(r): _series_key(r, x_col, rows, has_point=has_point, columns=settings)
+                        for r in rows} if figures else {}
+                series_key = (lambda r, keys=keys: keys[id(r)])
                 for figure in figures:
-                    fit = _loglog_slope(rows, x_col, f"{figure}_mean",
-                                        lambda r, x=x_col: _series_key(r, x, rows))
+                    fit = _loglog_slope(rows, x_col, f"{figure}_mean", series_key)
                     if fit is None:
                         continue
                     text = _scaling_sentence(_label(rows[0]), renderer, figure, x_col, fit)
                     extra = {}
-                    line = (_linear_slope(rows, x_col, f"{figure}_mean",
-                                          lambda r, x=x_col: _series_key(r, x, rows))
+                    line = (_linear_slope(rows, x_col, f"{figure}_mean", series_key)
                             if x_col == "triangles" else None)
                     if line is not None:
                         per_million = line[0] * 1e6
@@ -813,11 +1043,11 @@ def path_pairs(rows: Iterable[Mapping]) -> list[tuple[Mapping, Mapping]]:
         keys = preset_keys(method)
         on = {p: path_settings(method, p) for p in PATHS}
 
+        leave_out = frozenset(keys)
+
         def ident(r: Mapping) -> tuple:
-            rest = sorted((c, json.dumps(r.get(c), sort_keys=True, default=str))
-                          for c in _setting_columns([r]) if c not in keys)
             return (r.get("scene_sha256"), _renderer(r), r.get("gl_version"), r.get("host"),
-                    r.get("width_px"), r.get("height_px"), tuple(rest))
+                    r.get("width_px"), r.get("height_px"), _settings_key(r, leave_out))
 
         def is_on(r: Mapping, path: str) -> bool:
             return all(_same(r.get(k), v) for k, v in on[path].items())
@@ -969,8 +1199,8 @@ def _swept_value(row: Mapping, exp: ThesisExperiment) -> Any:
 
 def thesis_comparison_rows(rows: Iterable[Mapping], columns: Sequence[str]) -> list[dict]:
     """Our CVCTS records of the thesis experiments in the thesis CSV's ``columns`` (plus
-    ``renderer``, ``triangles``, ``preset``, ``point_name``): one row per record, our figures in its places
-    (``value`` is the swept value: count, size, resolution, or our vertex count)."""
+    ``renderer``, ``triangles``, ``preset``, ``point_name``): one row per record, our figures in
+    its places (``value`` is the swept value: count, size, resolution, or our vertex count)."""
     ok_rows = [r for r in _ok(rows) if r.get("thesis_experiment")
                and r.get("method") == _registry().SUBJECT]
     by_name = {e.name: e for e in THESIS_EXPERIMENTS}
@@ -1104,7 +1334,8 @@ def _save(fig, name: str, title: str) -> Plot:
     buf = io.BytesIO()
     try:
         with warnings.catch_warnings():   # a layout that does not fit is still a plot
-            warnings.filterwarnings("ignore", category=UserWarning, module="matplotlib")
+            # (matplotlib names the caller as the warning's module, hence no module filter)
+            warnings.filterwarnings("ignore", category=UserWarning)
             fig.savefig(buf, format="png", dpi=96)
     finally:
         plt.close(fig)
@@ -1158,13 +1389,13 @@ def _accuracy_plot(group: SceneGroup, series: Sequence[Series], cost: Cost, name
 
 
 def _pass_bars(rows: Sequence[Mapping], method_label: str, color_cycle: Sequence[str],
-               group_rows: Sequence[Mapping], name: str) -> Plot:
+               labels: PointLabels, name: str) -> Plot:
     plt = _pyplot()
     rows = sorted(rows, key=lambda r: _num(r, TIME_COST) or 0.0)[:MAX_BARS]
     figures = [GBUFFER] + _pass_figures(rows)
     split = len({_renderer(r) for r in rows}) > 1
-    labels = [_mpl(f"{_scene_name(r)} · {_point_label(r, group_rows)}"
-                   + (f" · {_renderer(r)}" if split else "")) for r in rows]
+    texts = [_mpl(f"{_scene_name(r)} · {labels.of(r)}"
+                  + (f" · {_renderer(r)}" if split else "")) for r in rows]
     fig, ax = plt.subplots(figsize=(10.0, 1.6 + 0.3 * len(rows)), layout="constrained")
     left = [0.0] * len(rows)
     for i, figure in enumerate(figures):
@@ -1174,7 +1405,7 @@ def _pass_bars(rows: Sequence[Mapping], method_label: str, color_cycle: Sequence
         ax.barh(range(len(rows)), widths, left=left, color=color_cycle[i % len(color_cycle)],
                 label=text)
         left = [a + b for a, b in zip(left, widths)]
-    ax.set_yticks(range(len(rows)), labels, fontsize=8)
+    ax.set_yticks(range(len(rows)), texts, fontsize=8)
     ax.invert_yaxis()
     ax.set_xlabel("GPU time per frame, mean (ms)")
     fig.suptitle(_mpl(f"{method_label}: mean GPU time per pass"), fontsize=11)
@@ -1193,12 +1424,12 @@ def _error_source_rows(ok_rows: Sequence[Mapping]) -> list[Mapping]:
     return [r for r in ok_rows if all(_num(r, c) is not None for c in SPLIT_COLUMNS)]
 
 
-def _split_bars(rows: Sequence[Mapping], group_rows: Sequence[Mapping], title: str,
+def _split_bars(rows: Sequence[Mapping], point_labels: PointLabels, title: str,
                 name: str) -> Plot:
     """Per point: 1 - IoU against the mesh, split into the voxels' part (the voxel truth against
     the mesh) and the tracer's (CVCTS against the voxel truth)."""
     plt = _pyplot()
-    labels = [_point_label(r, group_rows) for r in rows]
+    labels = [point_labels.of(r) for r in rows]
     labels = [_mpl(t if len(t) <= 64 else t[:61] + "...") for t in labels]   # the table: whole
     y = range(len(rows))
     fig, ax = plt.subplots(figsize=(11.0, 1.8 + 0.32 * len(rows)), layout="constrained")
@@ -1229,7 +1460,7 @@ def _error_sources_section(groups: Sequence[SceneGroup]) -> dict:
         if not rows:
             continue
         rows = sorted(rows, key=lambda r: -(_num(r, IOU.column) or 0.0))[:MAX_BARS]
-        lines = [{"method": _label(r), "point": _point_label(r, group.rows),
+        lines = [{"method": _label(r), "point": group.labels.of(r),
                   "iou": _fmt(_num(r, IOU.column)),
                   "representation_iou": _fmt(_num(r, "metric.representation_iou")),
                   "tracing_iou": _fmt(_num(r, "metric.tracing_iou")),
@@ -1239,7 +1470,7 @@ def _error_sources_section(groups: Sequence[SceneGroup]) -> dict:
                   "shift": _fmt(_num(r, "metric.boundary_shift_voxels"), 2),
                   "p95": _fmt(_num(r, "metric.boundary_p95_voxels"), 2)} for r in rows]
         scenes.append({"heading": group.heading, "lines": lines,
-                       "plot": _split_bars(rows, group.rows, f"{group.heading}: where the "
+                       "plot": _split_bars(rows, group.labels, f"{group.heading}: where the "
                                            "error comes from", f"error_split_{group.slug}.png")})
     return {"present": bool(scenes), "scenes": scenes}
 
@@ -1269,13 +1500,12 @@ def _elevation_series(ok_rows: Sequence[Mapping]) -> dict[str, list[list[Mapping
     """Per scene name, the series of records equal in everything but the sun's direction, with
     three elevations or more, each sorted by elevation."""
     out: dict[str, list[list[Mapping]]] = {}
-    for scene in _unique(r.get("scene") for r in ok_rows):
-        rows = [r for r in ok_rows if r.get("scene") == scene and sun_elevation_deg(r) is not None]
+    for scene, rows in _Grouped(ok_rows, lambda r: r.get("scene")).items():
+        rows = [r for r in rows if sun_elevation_deg(r) is not None]
         series: dict[tuple, list[Mapping]] = {}
         for r in rows:
-            key = (r.get("method"), _renderer(r), r.get("triangles"), tuple(sorted(
-                (c, json.dumps(r.get(c), sort_keys=True, default=str))
-                for c in _setting_columns([r]) if c != LIGHT_DIRECTION)))
+            key = (r.get("method"), _renderer(r), r.get("triangles"),
+                   _settings_key(r, frozenset({LIGHT_DIRECTION})))
             series.setdefault(key, []).append(r)
         kept = [sorted(v, key=sun_elevation_deg) for v in series.values()
                 if len({round(sun_elevation_deg(r), 6) for r in v}) >= 3]
@@ -1400,7 +1630,7 @@ def _scene_table(group: SceneGroup) -> dict:
         fronts |= {id(mine[i]) for i in pareto_front([_positive(r, MEMORY_COST) for r in mine],
                                                      [_num(r, IOU.column) for r in mine])}
     rows = sorted(group.rows, key=lambda r: (r["method"], _num(r, MEMORY_COST) or 0.0))
-    lines = [{"method": _label(r), "point": _point_label(r, group.rows),
+    lines = [{"method": _label(r), "point": group.labels.of(r),
               "renderer": _renderer(r), "memory": _fmt(_num(r, MEMORY_COST)),
               "time": _fmt(_num(r, TIME_COST)) if timings_meaningful(r) else "n/a (software)",
               "iou": IOU.fmt(_num(r, IOU.column)),
@@ -1419,7 +1649,7 @@ def _scene_sections(groups: Sequence[SceneGroup],
     for group in groups:
         if len(group.rows) < 2:
             r = group.rows[0]
-            singles.append(f"{group.heading}: one {_label(r)} point ({_point_label(r, group.rows)}"
+            singles.append(f"{group.heading}: one {_label(r)} point ({group.labels.of(r)}"
                            f", IoU {IOU.fmt(_num(r, IOU.column))}, "
                            f"{MEMORY.fmt(_num(r, MEMORY_COST))}), no front to draw.")
             continue
@@ -1442,13 +1672,15 @@ def _scene_sections(groups: Sequence[SceneGroup],
     return out, singles
 
 
-def _pass_section(ok_rows: Sequence[Mapping], palette: Palette) -> dict:
+def _pass_section(ok_rows: Sequence[Mapping], palette: Palette,
+                  labels: PointLabels | None = None) -> dict:
+    labels = labels or PointLabels(ok_rows)
     timed = [r for r in ok_rows if timings_meaningful(r)]
     plots = []
     for method in palette.methods:
         mine = [r for r in timed if r["method"] == method]
         if mine:
-            plots.append(_pass_bars(mine, _label(mine[0]), COLORS[::-1], ok_rows,
+            plots.append(_pass_bars(mine, _label(mine[0]), COLORS[::-1], labels,
                                     f"passes_{_slug(method)}.png"))
     notes = []
     if len(timed) < len(ok_rows):
@@ -1516,7 +1748,8 @@ def _gallery_files(folder: Path, method: str, label: str) -> list[tuple[str, str
     order += ["cascade_samples.png", "ray_distance.png"]
     captions = {"diff_legend.png": "diff legend",
                 f"diff_voxel_truth_{method}.png": "difference: the voxel truth (these voxels "
-                                                   "traced exactly) vs reference: the voxels' error",
+                                                   "traced exactly) vs reference: the voxels' "
+                                                   "error",
                 "cascade_samples.png": "samples per cascade (RGB: cascades 1-3; thesis Fig. 5.1)",
                 "ray_distance.png": "shadow-ray distance (thesis Fig. 5.2)"}
     out = []
@@ -1545,6 +1778,22 @@ def _is_png(data: bytes) -> bool:
         return False
 
 
+def _gallery_bytes(path: Path, room: int) -> bytes | None:
+    """The bytes of a gallery image, read only when it is a regular file that fits in the
+    ``room`` the gallery has left (None: it does not fit). A file that cannot be read is
+    ``b""`` (not a PNG: the gallery says so and leaves it out)."""
+    try:
+        size = os.stat(path).st_size
+    except (OSError, ValueError):
+        return b""
+    if size > room:
+        return None
+    try:
+        return files.read_bytes(path, limit=room, what="gallery image")
+    except CvctsError:   # gone, not a regular file any more, or grew past the room
+        return b""
+
+
 def _images_folder(row: Mapping) -> Path | None:
     """``images_dir`` relative to the records' folder (or absolute); a sweep folder that was
     moved since is looked in at ``images/<record_id>``."""
@@ -1555,7 +1804,8 @@ def _images_folder(row: Mapping) -> Path | None:
     return None
 
 
-def _gallery(ok_rows: Sequence[Mapping]) -> dict:
+def _gallery(ok_rows: Sequence[Mapping], labels: PointLabels | None = None) -> dict:
+    labels = labels or PointLabels(ok_rows)
     points, notes, total, missing, skipped = [], [], 0, 0, 0
     rows = sorted((r for r in ok_rows if r.get("images_dir")),
                   key=lambda r: (str(r.get("scene")), r["method"]))
@@ -1566,7 +1816,10 @@ def _gallery(ok_rows: Sequence[Mapping]) -> dict:
             continue
         images = []
         for name, caption in _gallery_files(folder, r["method"], _label(r)):
-            data = (folder / name).read_bytes()
+            data = _gallery_bytes(folder / name, MAX_GALLERY_BYTES - total)
+            if data is None:
+                skipped += 1
+                break
             if not _is_png(data):
                 notes.append(f"{folder / name} is not a readable PNG and is left out.")
                 continue
@@ -1579,7 +1832,7 @@ def _gallery(ok_rows: Sequence[Mapping]) -> dict:
                            "uri": "data:image/png;base64," + base64.b64encode(data).decode()})
         if images:
             points.append({"heading": f"{_scene_name(r)} · {_label(r)} · "
-                                      f"{_point_label(r, ok_rows)}",
+                                      f"{labels.of(r)}",
                            "iou": IOU.fmt(_num(r, IOU.column)), "id": _slug(str(r["record_id"])),
                            "images": images})
     if missing:
@@ -1622,6 +1875,7 @@ def _context(sets: Sequence[RecordSet], title: str | None) -> dict:
     rows = [r for s in sets for r in s.rows]
     ok_rows = _ok(rows)
     palette = Palette(ok_rows)
+    labels = PointLabels(ok_rows)
     groups = _scene_groups(ok_rows)
     for group in groups:
         for r in group.rows:
@@ -1642,12 +1896,12 @@ def _context(sets: Sequence[RecordSet], title: str | None) -> dict:
         "provenance": _provenance(sets),
         "scenes": scenes,
         "single_scenes": singles,
-        "passes": _pass_section(ok_rows, palette),
+        "passes": _pass_section(ok_rows, palette, labels),
         "paths": _paths_section(ok_rows),
         "thesis": _thesis_section(ok_rows),
         "error_sources": _error_sources_section(groups),
         "elevation": _elevation_section(ok_rows),
-        "gallery": _gallery(ok_rows),
+        "gallery": _gallery(ok_rows, labels),
         "software_why": SOFTWARE_WHY,
     }
 
@@ -1661,62 +1915,55 @@ def _plots(ctx: Mapping) -> list[Plot]:
     return plots
 
 
-def _write_folder(folder: Path, ctx: Mapping) -> None:
+def _writers(ctx: Mapping) -> dict[str, Any]:
+    """The report's files, name -> ``write(path)`` (names under ``gallery/ID/``), in the order
+    they are written: plots, gallery images, the two pages, the findings, the thesis CSV."""
+    out: dict[str, Any] = {}
+
+    def data(blob: bytes):
+        return lambda path: path.write_bytes(blob)
+
     for plot in _plots(ctx):
-        (folder / plot.name).write_bytes(plot.data)
+        out[plot.name] = data(plot.data)
     for point in ctx["gallery"]["points"]:
-        sub = folder / "gallery" / point["id"]
-        sub.mkdir(parents=True, exist_ok=True)
         for image in point["images"]:
-            (sub / image["name"]).write_bytes(image["data"])
-    (folder / "index.html").write_text(_environment(False).get_template("report.html.j2")
-                                       .render(**ctx), encoding="utf-8")
-    (folder / "index.md").write_text(_environment(True).get_template("report.md.j2")
-                                     .render(**ctx), encoding="utf-8")
-    (folder / "findings.json").write_text(json.dumps(ctx["findings"], indent=1,
-                                                     ensure_ascii=False) + "\n", encoding="utf-8")
+            out[f"gallery/{point['id']}/{image['name']}"] = data(image["data"])
+
+    def page(template: str, markdown: bool):
+        return lambda path: path.write_text(_environment(markdown).get_template(template)
+                                            .render(**ctx), encoding="utf-8")
+
+    out["index.html"] = page("report.html.j2", False)
+    out["index.md"] = page("report.md.j2", True)
+    out["findings.json"] = lambda path: path.write_text(
+        json.dumps(ctx["findings"], indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
     thesis = ctx["thesis"]
     if thesis.get("available"):
         columns = thesis["columns"] + ["renderer", "triangles", "preset", "point_name"]
-        _write_csv(folder / "thesis_comparison.csv", columns,
-                   thesis_comparison_rows(ctx["_rows"], thesis["columns"]))
-
-
-def _swap_in(tmp: Path, out: Path) -> None:
-    """Replace ``out`` by ``tmp``: the old folder is renamed away first and removed last."""
-    old = None
-    if out.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
-        os.rmdir(old)
-        os.replace(out, old)
-    try:
-        os.replace(tmp, out)
-    except OSError:
-        if old is not None:
-            os.replace(old, out)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+        out["thesis_comparison.csv"] = lambda path: _write_csv(
+            path, columns, thesis_comparison_rows(ctx["_rows"], thesis["columns"]))
+    return out
 
 
 def build_report(inputs: str | os.PathLike | Sequence[str | os.PathLike], out: str | os.PathLike,
                  *, title: str | None = None) -> Path:
     """Build the report of the record files (or sweep folders) ``inputs`` into the folder ``out``
-    (written whole or not at all) and return the path of its ``index.html``."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise CvctsError(out, "--out", "exists and is not a folder")
-    sets = load_record_sets(inputs)
-    ctx = _context(sets, title)
-    ctx["_rows"] = [r for s in sets for r in s.rows]
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    (written whole or not at all, through :func:`cvcts_eval.files.write_folder`) and return the
+    path of its ``index.html``.
+
+    ``out`` is claimed first (:func:`cvcts_eval.files.claim_output`), before a record is read:
+    an ``out`` that is or holds an input, the current directory, a folder cvcts-eval did not
+    make or one another kind of command made is refused with one :class:`CvctsError`, and
+    nothing is touched."""
+    items = [inputs] if isinstance(inputs, (str, os.PathLike)) else list(inputs)
+    out = files.claim_output(out, "report", items)
     try:
-        _write_folder(tmp, ctx)
-        _swap_in(tmp, out)
+        sets = load_record_sets(items)
+        ctx = _context(sets, title)
+        ctx["_rows"] = [r for s in sets for r in s.rows]
+        files.write_folder(out, _writers(ctx), "report", items)
     finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        _parsed_point.cache_clear()
     return out / "index.html"
 
 

@@ -16,8 +16,10 @@ record) and its ``records.jsonl``. Nothing is measured here; the figures come fr
   baseline's, as the median and the largest deviation from 1; the repeat baseline gives the same
   figures for one GPU against itself (the noise they are to be read against).
 
-Writes ``DIR/scaling.json`` (every figure), ``DIR/scaling.png`` and ``DIR/index.md``, whole or not
-at all.
+Writes ``DIR/scaling.json`` (every figure; never NaN or Infinity: null), ``DIR/scaling.png`` and
+``DIR/index.md``, whole or not at all (:func:`~cvcts_eval.files.write_folder`), into a ``DIR``
+claimed before anything is read (:func:`~cvcts_eval.files.claim_output`). Every line of a run
+log is checked (:func:`read_runs`): a bad one is one error naming the file, line and key.
 """
 
 from __future__ import annotations
@@ -30,64 +32,202 @@ from pathlib import Path
 
 from .errors import CvctsError
 
-__all__ = ["TIMING_KEYS", "folder_summary", "scaling_rows", "run_scaling",
-           "scaling_markdown"]
+__all__ = ["TIMING_KEYS", "RUN_KEYS", "read_runs", "folder_summary", "scaling_rows",
+           "run_scaling", "scaling_markdown"]
 
 #: The per-point timings compared across GPU counts (``<key>_mean`` columns of a record).
 TIMING_KEYS = ("total_draw_gpu_ms", "shadow_method_gpu_ms", "deferred_rendering_ms")
 
 
-def _lines(path: Path, what: str) -> list[dict]:
-    if not path.is_file():
-        raise CvctsError(path.parent, what, f"no {path.name}: not a sweep folder (made by "
-                                            f"cvcts-eval sweep)")
-    rows = []
-    for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
-        if line.strip():
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError as exc:
-                raise CvctsError(path, f"line {n}", f"not JSON: {exc.msg}") from None
-    return rows
+#: The keys every line of ``sweep_runs.jsonl`` has (``sweep._log_run`` has written them all
+#: from the start); the others are optional, each checked where present.
+RUN_KEYS = ("workers", "seconds", "done")
+#: The largest number a run line may hold (seconds, counts): sums and rates stay finite.
+NUMBER_LIMIT = 1e12
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _kind(v) -> str:
+    return "null" if v is None else {dict: "an object", list: "an array", str: "a string",
+                                     bool: "a boolean", int: "a number",
+                                     float: "a number"}.get(type(v), f"a {type(v).__name__}")
+
+
+def _show(v) -> str:
+    """A number as a reason quotes it: short, whatever its size."""
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) > 10**15:
+        return f"an integer of {len(str(abs(v)))} digits"
+    return json.dumps(v)[:40] if _is_number(v) else _kind(v)
+
+
+def _run_problem(run: dict) -> tuple[str, str] | None:
+    """(key, reason) for the first bad value of one run line, or None."""
+    for key in RUN_KEYS:
+        if key not in run:
+            return key, "is missing: every run line has workers, seconds and done"
+    checks = {
+        "workers": ("a positive integer (the GPU count)", "int", 1),
+        "gpus": ("a positive integer or null", "int?", 1),
+        "seconds": ("a finite number of seconds >= 0", "num", 0),
+        "first_record_seconds": ("a finite number of seconds >= 0, or null", "num?", 0),
+        "done": ("a count (an integer >= 0)", "int", 0),
+        "points": ("a count (an integer >= 0)", "int?", 0),
+        "failed": ("a count (an integer >= 0)", "int?", 0),
+        "skipped": ("a count (an integer >= 0)", "int?", 0),
+    }
+    for key, (expected, kind, least) in checks.items():
+        if key not in run:
+            continue
+        v = run[key]
+        if v is None and kind.endswith("?"):
+            continue
+        ok = _is_int(v) if kind.startswith("int") else _is_number(v)
+        if ok and not (isinstance(v, int) or math.isfinite(v)):
+            ok = False
+        if not ok or v < least:
+            return key, f"is {_show(v)}: expected {expected}"
+        if v > NUMBER_LIMIT:
+            return key, f"is {_show(v)}: out of range (at most {NUMBER_LIMIT:.0e})"
+    for key in ("utc_time", "grid", "executor"):
+        if run.get(key) is not None and not isinstance(run[key], str):
+            return key, f"is {_kind(run[key])}: expected a string or null"
+    if run.get("interrupted") is not None and not isinstance(run["interrupted"], bool):
+        return "interrupted", f"is {_kind(run['interrupted'])}: expected true, false or null"
+    devices = run.get("devices")
+    if devices is None:
+        return None
+    if not isinstance(devices, list):
+        return "devices", f"is {_kind(devices)}: expected an array of device objects"
+    for i, d in enumerate(devices):
+        if not isinstance(d, dict):
+            return f"devices[{i}]", f"is {_kind(d)}: expected a device object"
+        index = d.get("device_index")
+        if index is not None and not (_is_int(index) and index >= 0):
+            return (f"devices[{i}].device_index",
+                    f"is {_kind(index) if not _is_int(index) else index}: expected an EGL "
+                    "device index (an integer >= 0) or null")
+        for key in ("renderer", "host", "address", "device_uuid"):
+            if d.get(key) is not None and not isinstance(d[key], str):
+                return f"devices[{i}].{key}", f"is {_kind(d[key])}: expected a string or null"
+    return None
+
+
+def read_runs(path) -> list[dict]:
+    """The runs of a ``sweep_runs.jsonl``, each line checked (:func:`_run_problem`).
+
+    The file must be a regular file (a link to one is followed) of at most
+    ``files.LIMITS["run_log"]`` bytes. A last line without its newline that is not JSON is a
+    line cut short by a kill (``sweep`` appends one line a run) and is no run; any other bad
+    line is one :class:`CvctsError` naming the file, the line and the key."""
+    from .files import LIMITS, read_bytes
+
+    path = Path(path)
+    data = read_bytes(path, limit=LIMITS["run_log"], what="run log")
+    lines = data.split(b"\n")
+    runs = []
+    for number, line in enumerate(lines, 1):
+        last = number == len(lines)
+        if not line.strip():
+            continue
+        try:
+            run = json.loads(line.decode("utf-8"))
+        except RecursionError:
+            raise CvctsError(path, f"line {number}", "not a run: nested too deeply") from None
+        except UnicodeDecodeError as exc:
+            if last:
+                break   # cut short by a kill while it was written: no run
+            raise CvctsError(path, f"line {number}", f"not UTF-8 text (byte {exc.start})") \
+                from None
+        except ValueError as exc:
+            if last:
+                break   # cut short by a kill while it was written: no run
+            raise CvctsError(path, f"line {number}",
+                             f"not JSON: {getattr(exc, 'msg', exc)}") from None
+        if not isinstance(run, dict):
+            raise CvctsError(path, f"line {number}", f"is {_kind(run)}: a run line is a JSON "
+                                                     "object")
+        problem = _run_problem(run)
+        if problem is not None:
+            raise CvctsError(path, f"line {number}: {problem[0]}", problem[1])
+        runs.append(run)
+    return runs
+
+
+def _record_number(path: Path, record: Mapping, key: str):
+    """A record's ``key``: a number >= 0 or None; anything else is one :class:`CvctsError`."""
+    v = record.get(key)
+    if v is None:
+        return None
+    if not _is_number(v) or not (isinstance(v, int) or math.isfinite(v)) or v < 0:
+        raise CvctsError(path, f"{record.get('record_id')}: {key}",
+                         f"is {_show(v)}: expected a number >= 0 or null")
+    return v
+
+
+def _checked_records(path: Path, records: list[dict]) -> list[dict]:
+    """The ok records whose figures scaling reads are numbers where numbers are read."""
+    keys = [f"{k}_mean" for k in TIMING_KEYS] + ["reference.hard_seconds",
+                                                 "reference.soft_seconds"]
+    for r in records:
+        for key in keys:
+            _record_number(path, r, key)
+    return records
 
 
 def folder_summary(folder) -> dict:
     """One sweep folder's figures (see the module docstring); ``records`` holds its ok rows."""
+    import os
+
     from .records import read_records
     from .sweep import RUNS_FILE
 
     folder = Path(folder)
-    runs = _lines(folder / RUNS_FILE, "sweep_runs.jsonl")
+    runs_path, records_path = folder / RUNS_FILE, folder / "records.jsonl"
+    if not os.path.lexists(runs_path):
+        raise CvctsError(folder, RUNS_FILE, f"no {RUNS_FILE}: not a sweep folder (made by "
+                                            f"cvcts-eval sweep)")
+    runs = read_runs(runs_path)
     if not runs:
-        raise CvctsError(folder / RUNS_FILE, "-", "holds no run")
-    if not (folder / "records.jsonl").is_file():
+        raise CvctsError(runs_path, "-", "holds no run")
+    if not os.path.lexists(records_path):
         raise CvctsError(folder, "records.jsonl", "no records.jsonl: not a sweep folder (made "
                                                   "by cvcts-eval sweep)")
     # read_records: a last line cut short by a kill is not a record, as everywhere else
-    records = [r for r in read_records(folder / "records.jsonl") if r.get("status") == "ok"]
-    workers = {int(r.get("workers") or 1) for r in runs}
+    records = _checked_records(records_path, [r for r in read_records(records_path)
+                                              if r.get("status") == "ok"])
+    workers = {r["workers"] for r in runs}
     if len(workers) > 1:
-        raise CvctsError(folder / RUNS_FILE, "workers", f"runs with {sorted(workers)} workers "
+        raise CvctsError(runs_path, "workers", f"runs with {sorted(workers)} workers "
                          "in one folder: give each GPU count its own --out")
-    seconds = sum(float(r["seconds"]) for r in runs)
-    done = sum(int(r["done"]) for r in runs)
+    seconds = math.fsum(float(r["seconds"]) for r in runs)
+    done = sum(r["done"] for r in runs)
     ref = [(r.get("reference.hard_seconds") or 0.0) + (r.get("reference.soft_seconds") or 0.0)
            for r in records if r.get("reference.hard_seconds") is not None]
     traced = [bool(r.get("reference.hard_traced") or r.get("reference.soft_traced"))
               for r in records if r.get("reference.hard_traced") is not None]
     devices = [d for r in runs for d in r.get("devices") or []]
+    pph = done / seconds * 3600.0 if seconds > 0 else None
     return {
         "folder": str(folder), "workers": workers.pop(), "runs": len(runs),
         "points": done, "seconds": seconds,
-        "points_per_hour": done / seconds * 3600.0 if seconds > 0 else None,
+        "points_per_hour": pph if pph is None or math.isfinite(pph) else None,
         "first_record_seconds": runs[0].get("first_record_seconds"),
         "renderers": sorted({d.get("renderer") for d in devices if d.get("renderer")}
-                            or {r.get("gl_renderer") for r in records if r.get("gl_renderer")}),
-        "drivers": sorted({r.get("gl_version") for r in records if r.get("gl_version")}),
+                            or {r.get("gl_renderer") for r in records
+                                if isinstance(r.get("gl_renderer"), str) and r["gl_renderer"]}),
+        "drivers": sorted({r.get("gl_version") for r in records
+                           if isinstance(r.get("gl_version"), str) and r["gl_version"]}),
         "device_indices": sorted({d.get("device_index") for d in devices},
-                                 key=lambda v: (v is None, v)),
+                                 key=lambda v: (v is None, v or 0)),
         "software_renderer": any(r.get("software_renderer") for r in records),
-        "reference_seconds": sum(ref), "references_traced": sum(traced),
+        "reference_seconds": math.fsum(ref), "references_traced": sum(traced),
         "references_cached": len(traced) - sum(traced),
         "records": records,
     }
@@ -185,26 +325,47 @@ def _draw(rows):
         base = next(r for r in rows if r["role"] == "baseline")
         pts = sorted((r["workers"], r["points_per_hour"]) for r in rows
                      if r["points_per_hour"] is not None)
-        ax.plot(*zip(*pts), "o", label="measured")
+        if pts:
+            ax.plot(*zip(*pts), "o", label="measured")
         most = max(r["workers"] for r in rows)
-        ax.plot([1, most], [base["points_per_hour"], base["points_per_hour"] * most], "--",
-                color="grey", label="ideal (1-GPU rate x GPUs)")
+        if base["points_per_hour"] is not None:
+            ax.plot([1, most], [base["points_per_hour"], base["points_per_hour"] * most], "--",
+                    color="grey", label="ideal (1-GPU rate x GPUs)")
         ax.set_xlabel("GPUs (one Dask worker each)")
         ax.set_ylabel("points per hour")
-        ax.legend(fontsize=8)
+        if pts or base["points_per_hour"] is not None:
+            ax.legend(fontsize=8)
         return fig
     return draw
 
 
+def _finite(value):
+    """``value`` with every float that is not finite replaced by None (JSON has no NaN)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, Mapping):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
 def run_scaling(folders: Sequence, out) -> list[dict]:
-    """Build ``out`` from ``folders`` (see the module docstring); return the rows."""
-    from .render import check_out_folder, json_writer, write_outputs_atomically
+    """Build ``out`` from ``folders`` (see the module docstring); return the rows.
+
+    ``out`` is claimed (:func:`~cvcts_eval.files.claim_output`) before anything is read, and
+    written whole (:func:`~cvcts_eval.files.write_folder`); ``scaling.json`` never holds NaN
+    or Infinity (null instead)."""
+    from . import files
     from .stress_report import save_figure
 
-    out = check_out_folder(out)
-    rows = scaling_rows([Path(f) for f in folders])
-    writers = {"scaling.json": json_writer({"rows": rows}),
+    folders = [Path(f) for f in folders]
+    out = files.claim_output(out, "scaling", folders)
+    rows = scaling_rows(folders)
+    text = json.dumps(_finite({"rows": rows}), indent=2, allow_nan=False) + "\n"
+    page = scaling_markdown(rows)
+    writers = {"scaling.json": lambda p: p.write_text(text, encoding="utf-8"),
                "scaling.png": lambda p: save_figure(_draw(rows), p),
-               "index.md": lambda p: p.write_text(scaling_markdown(rows))}
-    write_outputs_atomically(Path(out), writers)
+               "index.md": lambda p: p.write_text(page, encoding="utf-8")}
+    files.write_folder(out, writers, "scaling", folders)
     return rows

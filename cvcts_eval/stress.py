@@ -734,11 +734,15 @@ def run_stress(out, cases: Sequence[str] = (), *, full: bool = False,
                progress: bool = True) -> list[dict]:
     """Every case (or ``cases``) into ``out``: ``stress.json``, a figure a case, ``index.md``;
     the folder is written whole or not at all."""
-    from .render import check_out_folder, json_writer, write_outputs_atomically
+    from .files import claim_output, write_folder
+    from .render import json_writer
+    from .raytrace import cache_dir, check_cache_dir
     from .stress_report import figure_writers, index_markdown
 
     names = _check_cases(list(cases) or list(CASES))
-    out = check_out_folder(out)
+    inputs = [scene_dir(), cache_dir()]
+    out = claim_output(out, "stress", inputs)   # before any work
+    check_cache_dir()
     size = FULL if full else QUICK
     rows = []
     for n in names:
@@ -748,6 +752,6 @@ def run_stress(out, cases: Sequence[str] = (), *, full: bool = False,
                 "renderer": ", ".join(renderers) or None, "rows": rows}
     writers = {"stress.json": json_writer(document), **figure_writers(rows),
                "index.md": lambda p: p.write_text(index_markdown(document))}
-    write_outputs_atomically(Path(out), writers)
+    write_folder(out, writers, "stress", inputs)
     return rows
 

@@ -25,8 +25,9 @@ the union of their products. A vector setting is swept with a list of lists
 
 Overrides are applied in this order: the timing protocol (``thesis``: 110 frames of which the
 first 10 are dropped, 3 repetitions; ``quick``, or ``--quick``: 2 frames timed after 1
-dropped, 1 repetition; ``scene``: none, the scene's own ``[timing]``), then ``[fixed]``, then ``--set``, then
-the point's own values (a preset may override [fixed]; ``--set`` may not fix a swept key).
+dropped, 1 repetition; ``scene``: none, the scene's own ``[timing]``), then ``[fixed]``, then
+``--set``, then the point's own values (a preset may override [fixed]; ``--set`` may not fix a
+swept key).
 
 Rules a rerun relies on:
 
@@ -46,6 +47,22 @@ Rules a rerun relies on:
 - each run that measured something appends one line to ``sweep_runs.jsonl``: its wall time, its
   points, its time to the first record, the executor and the Dask workers' GL devices (what
   ``cvcts-eval scaling`` reads).
+
+Limits, checked before anything is expanded, read or written (a dry run included):
+
+- a sweep has at most :data:`MAX_POINTS` (10,000) points, all its scenes together, counted from
+  the lengths of the grid's lists (the product of each method table's lists, plus the presets,
+  times the scenes); a larger grid is refused with its count;
+- a grid file is a regular file of at most 1 MiB (:data:`cvcts_eval.files.LIMITS`);
+- ``--out`` is claimed first (:func:`cvcts_eval.files.claim_output`): a folder that is or holds a
+  scene, a mesh or the grid, the current directory, a folder this tool did not make, or another
+  command's folder is refused; the folder's own files (:data:`OWN_FILES`) must be regular files
+  (no link, FIFO or directory in their place), and ``images/`` a folder of its own;
+- ``--scheduler`` is an address (``tcp://host:port``, ``host:port``, ``tls://``, ``inproc://``);
+  connecting and the scheduler's first answer must come within Dask's
+  ``distributed.comm.timeouts.connect`` (30 s unless configured, e.g.
+  ``DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=10s``), else one line, and a folder this call
+  made is removed again.
 """
 
 from __future__ import annotations
@@ -66,13 +83,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from . import files
 from .errors import ConfigError, CvctsError
 from .records import append_record, latest_rows, repair_tail
 
 __all__ = ["Grid", "Preset", "PlannedPoint", "SweepSummary", "SweepInterrupted",
            "THESIS_PROTOCOL", "QUICK_PROTOCOL", "PROTOCOLS", "THESIS_EXPERIMENTS",
            "shipped_grids", "load_grid", "parse_grid", "toml_value", "expand_points",
-           "prepare_points", "run_sweep",
+           "prepare_points", "run_sweep", "MAX_POINTS", "OWN_FILES",
            "add_sweep_parser"]
 
 #: Thesis section 4: 110 frames, the first 10 dropped, three repetitions averaged.
@@ -85,6 +103,10 @@ THESIS_EXPERIMENTS = ("cascade_count", "cascade_size", "cascade_resolution", "ve
                       "defaults", "texture_size")
 IMAGE_CHOICES = ("first", "all", "none")
 EXECUTORS = ("local", "dask")
+#: The most points one sweep may have: every scene's points together, counted from the lengths
+#: of the grid's lists before any point is made (each point is at least a frame, an Embree trace
+#: and a validation of tens of milliseconds; 10,000 is days of GPU time by the thesis's protocol).
+MAX_POINTS = 10_000
 
 _GRID_KEYS = ("name", "description", "thesis_experiment", "protocol", "methods", "fixed",
               "presets")
@@ -117,6 +139,11 @@ class Product:
     axes: tuple[tuple[str, tuple[Any, ...]], ...]
     written: tuple[tuple[str, str], ...] = ()
 
+    @property
+    def count(self) -> int:
+        """The number of points: the product of the lists' lengths (1 for an empty table)."""
+        return math.prod(len(values) for _, values in self.axes)
+
     def combinations(self) -> list[tuple[tuple[str, Any], ...]]:
         paths = [p for p, _ in self.axes]
         return [tuple(zip(paths, combo))
@@ -137,6 +164,10 @@ class Grid:
     protocol: str = "thesis"
     description: str = ""
     thesis_experiment: str | None = None
+
+    def point_count(self) -> int:
+        """Points a scene (before equal points are merged), from the lists' lengths alone."""
+        return sum(prod.count for prod in self.products) + len(self.presets)
 
     def swept_paths(self, method: str) -> set[str]:
         """Every dotted key a point of ``method`` sets itself."""
@@ -166,16 +197,20 @@ def shipped_grids() -> list[str]:
 
 
 def _read_grid(grid: str | os.PathLike) -> tuple[str, str]:
-    """(source label, text) of a grid file path or shipped grid name."""
+    """(source label, text) of a grid file path or shipped grid name. A path that exists must be
+    a regular file (a link to one is followed) of at most ``files.LIMITS["grid"]`` bytes: a FIFO,
+    a device, a directory or a huge file is one line, checked before a byte is read."""
     text_arg = os.fspath(grid)
+    if not text_arg.strip() or "\0" in text_arg:
+        raise ConfigError("--grid", "-", "is empty or holds a NUL byte: name a grid file or a "
+                                         "shipped grid")
     path = Path(text_arg)
-    if path.is_file():
+    if os.path.lexists(path):
+        data = files.read_bytes(path, limit=files.LIMITS["grid"], what="grid file (.toml)")
         try:
-            return str(path), path.read_bytes().decode("utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigError(path, "-", f"cannot read grid file: {exc}") from None
-    if path.is_dir():
-        raise ConfigError(path, "-", "is a directory, expected a grid file (.toml)")
+            return str(path), data.decode("utf-8-sig")
+        except UnicodeDecodeError as exc:
+            raise ConfigError(path, "-", f"is not UTF-8 text (byte {exc.start})") from None
     if re.fullmatch(r"[A-Za-z0-9_.-]+", text_arg) and not text_arg.endswith(".toml"):
         resource = importlib.resources.files("cvcts_eval") / "experiments" / f"{text_arg}.toml"
         if resource.is_file():
@@ -189,9 +224,11 @@ def load_grid(grid: str | os.PathLike) -> Grid:
     source, text = _read_grid(grid)
     try:
         data = tomllib.loads(text)
+        return parse_grid(data, source, text=text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(source, "-", f"invalid TOML: {exc}") from None
-    return parse_grid(data, source, text=text)
+    except RecursionError:   # arrays nested hundreds deep
+        raise ConfigError(source, "-", "nests arrays or tables too deeply") from None
 
 
 def _describe(value: Any) -> str:
@@ -298,9 +335,10 @@ def parse_grid(data: Mapping[str, Any], source: str | os.PathLike, *, text: str 
         raise ConfigError(source, "protocol", f"must be one of {', '.join(map(repr, PROTOCOLS))}, "
                                               f"got {_describe(protocol)}")
 
-    # method tables
+    # method tables; the points are counted from the lists' lengths as they are read
     products: list[Product] = []
     table_methods: list[str] = []
+    total = 0
     for method in [k for k in data if k in registry]:
         raw = data[method]
         tables = raw if isinstance(raw, list) else [raw]
@@ -312,8 +350,8 @@ def parse_grid(data: Mapping[str, Any], source: str | os.PathLike, *, text: str 
         for index, table in enumerate(tables):
             label = method if len(tables) == 1 else f"{method}[{index}]"
             axes, written = [], []
-            for path, key, values in _setting_paths(source, label, table, sections[method],
-                                                    foreign):
+            entries = _setting_paths(source, label, table, sections[method], foreign)
+            for path, key, values in entries:
                 where = f"{label}.{key}"
                 if not isinstance(values, list):
                     raise ConfigError(source, where, f"expected a list of values (one point "
@@ -321,13 +359,25 @@ def parse_grid(data: Mapping[str, Any], source: str | os.PathLike, *, text: str 
                                       f"[{toml_value(values) if _is_value(values) else '...'}]")
                 if not values:
                     raise ConfigError(source, where, "is an empty list: no points")
+            # counted from the lengths alone, before a value is looked at
+            count = math.prod(len(values) for _, _, values in entries)
+            if total + count > MAX_POINTS:
+                lengths = " x ".join(f"{len(values):,}" for _, _, values in entries)
+                _check_total(source, label, total + count,
+                             f"its {count:,} points ({lengths} values)")
+            for path, key, values in entries:
+                where = f"{label}.{key}"
                 _check_value(source, where, values)
-                for i, v in enumerate(values):
-                    if any(_same(v, w) for w in values[:i]):
+                seen_values: set = set()
+                for v in values:
+                    same = _same_key(v)
+                    if same in seen_values:
                         raise ConfigError(source, where, f"lists the value {toml_value(v)} twice")
+                    seen_values.add(same)
                 axes.append((path, tuple(values)))
                 written.append((path, key))
             products.append(Product(method, label, tuple(axes), tuple(written)))
+            total += products[-1].count
 
     # presets
     presets: list[Preset] = []
@@ -335,6 +385,7 @@ def parse_grid(data: Mapping[str, Any], source: str | os.PathLike, *, text: str 
     if not isinstance(raw_presets, dict):
         raise ConfigError(source, "presets", f"expected tables [presets.NAME], got "
                                              f"{_describe(raw_presets)}")
+    _check_total(source, "presets", total + len(raw_presets))
     for pname, table in raw_presets.items():
         label = f"presets.{pname}"
         if not isinstance(table, dict):
@@ -398,9 +449,30 @@ def parse_grid(data: Mapping[str, Any], source: str | os.PathLike, *, text: str 
     if not methods:
         raise ConfigError(source, "-", "the grid has no points: add a method table ("
                           + ", ".join(f"[{m}]" for m in registry) + ") or a [presets.NAME]")
+    _check_total(source, "-", sum(prod.count for prod in products) + len(presets))
     return Grid(name=name, source=source, text=text, methods=methods, products=tuple(products),
                 presets=tuple(presets), fixed=tuple(fixed), protocol=protocol,
                 description=description, thesis_experiment=experiment)
+
+
+def _check_total(source: str, key: str, count: int, what: str = "") -> None:
+    """Refuse a grid whose points (counted, not made) pass :data:`MAX_POINTS`."""
+    if count > MAX_POINTS:
+        raise ConfigError(source, key, f"{what + ' make' if what else 'makes'} the grid at "
+                          f"least {count:,} points a scene (each method table the product of "
+                          f"its lists' lengths, plus the presets): over the limit of "
+                          f"{MAX_POINTS:,} points a sweep; split the grid")
+
+
+def _same_key(value: Any) -> Any:
+    """A hashable key equal for values :func:`_same` calls equal (1 and 1.0; not True and 1)."""
+    if isinstance(value, bool):
+        return ("bool", value)
+    if isinstance(value, (int, float)):
+        return ("number", value)
+    if isinstance(value, list):
+        return ("list", tuple(_same_key(v) for v in value))
+    return (type(value).__name__, value)
 
 
 def _is_value(value: Any) -> bool:
@@ -502,10 +574,29 @@ def _cli_paths(overrides: Sequence[str]) -> dict[str, str]:
     return out
 
 
+def check_point_count(grid: Grid, scenes: int) -> int:
+    """The points of ``grid`` on ``scenes`` scenes, counted from its lists' lengths; more than
+    :data:`MAX_POINTS` is one :class:`ConfigError` naming the count."""
+    each = grid.point_count()
+    total = each * scenes
+    if total > MAX_POINTS:
+        if scenes == 1:
+            raise ConfigError(grid.source, "-", f"has {each:,} points: over the limit of "
+                                                f"{MAX_POINTS:,} points a sweep; split the grid")
+        raise ConfigError("sweep", "SCENE", f"{scenes:,} scenes x {each:,} points of grid "
+                          f"{grid.name!r} make {total:,} points: over the limit of "
+                          f"{MAX_POINTS:,} points a sweep; split the scenes or the grid")
+    return total
+
+
 def expand_points(grid: Grid, scene_paths: Sequence[str | os.PathLike], *, quick: bool = False,
                   overrides: Sequence[str] = ()) -> list[PlannedPoint]:
     """Every point of every scene, in order (scene, method, its products, its presets); not
-    validated yet. ``overrides`` are extra fixed ``--set`` overrides (applied after [fixed])."""
+    validated yet. ``overrides`` are extra fixed ``--set`` overrides (applied after [fixed]).
+
+    The points are counted first (:meth:`Grid.point_count` times the scenes): more than
+    :data:`MAX_POINTS` is a :class:`ConfigError` with the count, and nothing is made."""
+    check_point_count(grid, len(scene_paths))
     protocol = QUICK_PROTOCOL if quick else PROTOCOLS[grid.protocol]
     cli = _cli_paths(overrides)
     for method in grid.methods:
@@ -566,8 +657,9 @@ def _fallback_id(scene_path: str, method: str, overrides: Sequence[str]) -> str:
     from .records import point_key
 
     try:
-        scene_hash = hashlib.sha256(Path(scene_path).read_bytes()).hexdigest()
-    except OSError:
+        scene_hash = hashlib.sha256(files.read_bytes(scene_path, limit=files.LIMITS["scene"],
+                                                     what="scene file")).hexdigest()
+    except CvctsError:
         scene_hash = f"unreadable:{scene_path}"
     return point_key(scene_hash, method, {"overrides": list(overrides)},
                      extra={"refused_at_validation": True})
@@ -642,25 +734,80 @@ def _choose_images(points: list[PlannedPoint], images: str) -> None:
 # the record file
 
 
+#: The lock file of a sweep folder (an flock on it: one driver a folder).
+LOCK_FILE = ".sweep.lock"
+#: One line per sweep invocation that measured something: when, how long, how many points, on
+#: which executor and devices, and the time to the first record (issue 11's scaling figures).
+RUNS_FILE = "sweep_runs.jsonl"
+#: The Dask workers of the current or last run (their device reports, pids included), written
+#: when the cluster is checked, before any point runs.
+WORKERS_FILE = "workers.json"
+#: The files a sweep keeps in its folder, each with what it is (for messages). Each must be a
+#: regular file of the folder, or absent: a link (to a file outside, to ``/dev/zero``), a FIFO
+#: or a directory in its place is refused before anything is read, written or truncated.
+OWN_FILES = {"records.jsonl": "record file", "records.csv": "record table",
+             "grid.toml": "copy of the grid", RUNS_FILE: "run log",
+             WORKERS_FILE: "list of workers", LOCK_FILE: "lock file"}
+#: The gallery folder: a folder of the sweep folder itself (never a link out of it).
+IMAGES_DIR = "images"
+
+
+def _check_own_files(out: Path) -> None:
+    """Refuse (one :class:`CvctsError`) a sweep folder whose own files are not regular files of
+    it, or whose ``images`` is not a folder of it; nothing is read or written first."""
+    import stat
+
+    if not out.is_dir():
+        return
+    for name, what in OWN_FILES.items():
+        files.check_own_file(out / name, what=f"sweep's {what}")
+    images = out / IMAGES_DIR
+    try:
+        mode = os.lstat(images).st_mode
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise CvctsError(images, "-", f"cannot inspect the gallery folder: "
+                                      f"{exc.strerror or exc}") from None
+    if stat.S_ISLNK(mode):
+        raise CvctsError(images, "-", "is a symbolic link: the sweep's gallery folder must be a "
+                                      "folder of its own (images are never written through a "
+                                      "link)")
+    if not stat.S_ISDIR(mode):
+        raise CvctsError(images, "-", "is not a folder: the sweep writes its gallery there")
+
+
 def _write_text_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    files.write_text_atomic(path, text, what=f"sweep's {OWN_FILES.get(path.name, 'file')}")
 
 
 class _Lock:
-    """One driver per sweep folder: an exclusive flock on DIR/.sweep.lock (freed by a kill)."""
+    """One driver per sweep folder: an exclusive flock on DIR/.sweep.lock (freed by a kill).
+    The lock file is never opened through a link (``O_NOFOLLOW``) and never a FIFO."""
 
     def __init__(self, folder: Path):
-        self.path = folder / ".sweep.lock"
+        self.path = folder / LOCK_FILE
         self.fd = None
 
     def __enter__(self):
+        import stat
+
         try:
             import fcntl
         except ImportError:   # pragma: no cover - not Linux
             return self
-        self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        what = "sweep's lock file"
+        files.check_own_file(self.path, what=what)
+        try:
+            self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK
+                              | getattr(os, "O_CLOEXEC", 0), 0o644)
+        except OSError as exc:
+            raise CvctsError(self.path, "-", f"cannot open the {what}: "
+                                             f"{exc.strerror or exc}") from None
+        if not stat.S_ISREG(os.fstat(self.fd).st_mode):   # raced in after the check
+            os.close(self.fd)
+            self.fd = None
+            raise CvctsError(self.path, "-", f"is not a regular file, expected the {what}")
         try:
             fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -670,9 +817,15 @@ class _Lock:
                                                      "folder (its .sweep.lock is held)") from None
         return self
 
+    def remove(self) -> None:
+        """Delete the lock file while it is held (a folder this call made and leaves again)."""
+        with contextlib.suppress(OSError):
+            os.unlink(self.path)
+
     def __exit__(self, *exc):
         if self.fd is not None:
             os.close(self.fd)   # closing releases the lock
+            self.fd = None
         return False
 
 
@@ -779,10 +932,19 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
     dry_run : bool
         Validate and count, run and write nothing.
 
+    Before any point is validated: the points are counted from the grid's lists (more than
+    :data:`MAX_POINTS` on all scenes together is refused), ``out`` is claimed
+    (:func:`cvcts_eval.files.claim_output`: not a scene's, mesh's or the grid's folder, not a
+    folder this tool did not make) and its own files (:data:`OWN_FILES`) checked; a dry run too.
+
     Raises
     ------
+    CvctsError
+        For a ``--out`` refused, or a sweep folder whose own files are links, FIFOs or folders.
     ConfigError
-        For a wrong grid file, scene file, [fixed] or ``--set`` (before anything runs).
+        For a wrong grid file, scene file, [fixed] or ``--set`` (before anything runs), a grid
+        of more than :data:`MAX_POINTS` points, a ``--scheduler`` that is no address or does not
+        answer as a Dask scheduler in time.
     SweepInterrupted
         On Ctrl-C; the records finished so far are kept and ``records.csv`` is rebuilt.
     """
@@ -810,17 +972,23 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
         if scheduler is None and gpus is None:
             raise ConfigError("--scheduler", "-", "--executor dask needs --scheduler ADDRESS "
                                                   "(e.g. tcp://host:8786) or --gpus N")
+        if scheduler is not None and not _is_client(scheduler):
+            scheduler = check_scheduler_address(scheduler)   # its form, before any work
     if not scene_paths:
         raise ConfigError("sweep", "SCENE", "give at least one scene file")
     if progress is None:
         progress = sys.stderr.isatty()
     if not isinstance(grid, Grid):
-        grid = load_grid(grid)
+        grid = load_grid(grid)   # a regular file of at most 1 MiB
     out = Path(out)
     records_path, csv_path = out / "records.jsonl", out / "records.csv"
     summary = SweepSummary(records=records_path, csv=csv_path, dry_run=dry_run, started=started)
 
+    # counted from the grid's lists before any point is made (MAX_POINTS), then --out claimed
+    # and its own files checked before any point is validated, read, written or run
     planned = expand_points(grid, scene_paths, quick=quick, overrides=overrides)
+    files.claim_output(out, "sweep", _inputs(scene_paths, grid, planned))
+    _check_own_files(out)
     planned = prepare_points(grid, planned, quick=quick, overrides=overrides, progress=progress,
                              soft_rays=soft_rays)
     _choose_images(planned, images)
@@ -837,17 +1005,68 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
         summary.seconds = time.monotonic() - started
         return summary
 
-    created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
+    from .raytrace import check_cache_dir
+
+    check_cache_dir()   # a bad CVCTS_CACHE_DIR is one line here, not a failure in every point
+    created = not os.path.lexists(out)
     try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CvctsError(out, "--out", f"cannot create the folder: {exc.strerror or exc}"
+                         ) from None
+    try:
+        files.stamp(out, "sweep")
         return _sweep_locked(out, grid, planned, summary, executor=executor,
                              scheduler=scheduler, gpus=gpus, soft_rays=soft_rays,
                              progress=progress, voxel_truth=voxel_truth, created=created)
-    except ConfigError:
-        if created:   # refused before anything was written: the emptied folder goes too
-            with contextlib.suppress(OSError):
-                out.rmdir()
+    except BaseException:
+        if created:   # refused before anything was written: the folder this call made goes too
+            _remove_if_untouched(out)
         raise
+
+
+def _remove_if_untouched(out: Path) -> None:
+    """Remove ``out`` (made by this call) if it holds nothing but its marker."""
+    with contextlib.suppress(OSError):
+        if set(os.listdir(out)) <= {files.MARKER}:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(out / files.MARKER)
+            out.rmdir()
+
+
+def _inputs(scene_paths: Sequence[str | os.PathLike], grid: Grid,
+            planned: Sequence[PlannedPoint]) -> list[Path]:
+    """What a sweep reads, which its ``--out`` may neither be nor hold: the scene files, their
+    meshes (as the scene files, ``--set``, ``[fixed]`` and the points name them) and the grid."""
+    from .config import load_scene_config, parse_override
+
+    inputs = [Path(os.fspath(s)) for s in scene_paths]
+    if grid.source.startswith("experiments/"):
+        shipped = importlib.resources.files("cvcts_eval") / grid.source
+        if isinstance(shipped, Path):
+            inputs.append(shipped)
+    else:
+        inputs.append(Path(grid.source))
+    for scene in dict.fromkeys(os.fspath(s) for s in scene_paths):
+        try:
+            config = load_scene_config(scene)
+        except Exception:   # said in full when the points are validated
+            continue
+        inputs += [obj.mesh for obj in config.objects if obj.mesh is not None]
+    seen = set()
+    for point in planned:
+        for text in point.overrides:
+            if ".mesh=" not in text or (point.scene_path, text) in seen:
+                continue
+            seen.add((point.scene_path, text))
+            try:
+                path, value = parse_override(text)
+            except CvctsError:
+                continue
+            if (len(path) == 3 and str(path[0]) == "objects" and str(path[2]) == "mesh"
+                    and isinstance(value, str) and value and "\0" not in value):
+                inputs.append(Path(point.scene_path).parent / value)
+    return inputs
 
 
 def _sweep_locked(out: Path, grid: Grid, planned: list[PlannedPoint], summary: SweepSummary, *,
@@ -856,69 +1075,68 @@ def _sweep_locked(out: Path, grid: Grid, planned: list[PlannedPoint], summary: S
     from .records import read_records, write_csv
 
     records_path, csv_path = summary.records, summary.csv
-    with _Lock(out):
-        summary.repaired_bytes = repair_tail(records_path)
-        existing = read_records(records_path)
-        done_ids = {r["record_id"] for r in existing if r.get("status") in ("ok", "not_applicable")}
-        refused_before = {(r["record_id"], r.get("error")) for r in existing
-                          if r.get("status") == "failed"}
-        pending = [p for p in planned if p.record_id not in done_ids and not p.error]
+    with _Lock(out) as lock:
         stack = contextlib.ExitStack()
-        client, owned = None, False
-        if executor == "dask" and pending:   # a cluster that is not there fails here, early
-            try:
-                if gpus is not None:
-                    from .gpu_cluster import local_gpu_cluster
+        client = None
+        try:
+            _check_own_files(out)   # again, now that no other sweep can change them
+            summary.repaired_bytes = repair_tail(records_path)
+            existing = read_records(records_path)
+            done_ids = {r["record_id"] for r in existing
+                        if r.get("status") in ("ok", "not_applicable")}
+            refused_before = {(r["record_id"], r.get("error")) for r in existing
+                              if r.get("status") == "failed"}
+            pending = [p for p in planned if p.record_id not in done_ids and not p.error]
+            if executor == "dask" and pending:   # a cluster that is not there fails here, early
+                from .gpu_cluster import checked_devices, local_gpu_cluster
 
+                if gpus is not None:
                     client, summary.devices = stack.enter_context(local_gpu_cluster(gpus))
                 else:
                     client, owned = _dask_client(scheduler)
-                    summary.devices = _worker_devices(client, owned, scheduler)
-            except ConfigError:
-                if created:   # this call made the folder and wrote nothing: leave none
-                    (out / ".sweep.lock").unlink(missing_ok=True)   # still ours: held here
-                raise
-            _write_text_atomic(out / WORKERS_FILE, json.dumps(
-                summary.devices, indent=2, default=str) + "\n")
-        try:
-            _write_text_atomic(out / "grid.toml", grid.text or _grid_as_comment(grid))
-            for point in planned:
-                if point.record_id in done_ids:
-                    summary.skipped += 1
-                elif point.error:
-                    # refused at validation: recorded once, again only if the refusal changes
-                    summary.failed += 1
-                    summary.failures.append((point.label, point.error))
-                    if (point.record_id, point.error) not in refused_before:
-                        append_record(records_path, _points().failed_row(
-                            point.scene_path, point.method, point.overrides, point.error,
-                            record_id=point.record_id, extras=_extras(grid, point)))
-            if client is not None:
-                _run_dask(pending, grid, out, summary, soft_rays=soft_rays, progress=progress,
-                          client=client, voxel_truth=voxel_truth)
-            elif pending:
-                _run_local(pending, grid, out, summary, soft_rays=soft_rays, progress=progress,
-                           voxel_truth=voxel_truth)
-        except KeyboardInterrupt:
-            summary.interrupted = True
-            raise SweepInterrupted(summary) from None
-        finally:
-            if owned:
-                client.close()
+                    if owned:
+                        stack.callback(_close_client, client)
+                    summary.devices = checked_devices(
+                        client, source="--scheduler",
+                        value=scheduler if isinstance(scheduler, str) else "client")
+        except BaseException:
             stack.close()
-            write_csv([dict(r) for r in latest_rows(read_records(records_path))], csv_path)
-            summary.seconds = time.monotonic() - summary.started
-            if pending:   # a run that measured nothing is no run to scale from
-                _log_run(out, summary, executor=executor, gpus=gpus, grid=grid)
+            if created:   # this call made the folder and wrote nothing: leave none
+                lock.remove()   # still ours: held here
+            raise
+        with stack:
+            if summary.devices:
+                _write_text_atomic(out / WORKERS_FILE, json.dumps(
+                    summary.devices, indent=2, default=str) + "\n")
+            try:
+                _write_text_atomic(out / "grid.toml", grid.text or _grid_as_comment(grid))
+                for point in planned:
+                    if point.record_id in done_ids:
+                        summary.skipped += 1
+                    elif point.error:
+                        # refused at validation: recorded once, again only if the refusal
+                        # changes
+                        summary.failed += 1
+                        summary.failures.append((point.label, point.error))
+                        if (point.record_id, point.error) not in refused_before:
+                            append_record(records_path, _points().failed_row(
+                                point.scene_path, point.method, point.overrides, point.error,
+                                record_id=point.record_id, extras=_extras(grid, point)))
+                if client is not None:
+                    _run_dask(pending, grid, out, summary, soft_rays=soft_rays,
+                              progress=progress, client=client, voxel_truth=voxel_truth)
+                elif pending:
+                    _run_local(pending, grid, out, summary, soft_rays=soft_rays,
+                               progress=progress, voxel_truth=voxel_truth)
+            except KeyboardInterrupt:
+                summary.interrupted = True
+                raise SweepInterrupted(summary) from None
+            finally:
+                write_csv([dict(r) for r in latest_rows(read_records(records_path))], csv_path)
+                summary.seconds = time.monotonic() - summary.started
+                if pending:   # a run that measured nothing is no run to scale from
+                    _log_run(out, summary, executor=executor, gpus=gpus, grid=grid)
     return summary
-
-
-#: One line per sweep invocation that measured something: when, how long, how many points, on
-#: which executor and devices, and the time to the first record (issue 11's scaling figures).
-RUNS_FILE = "sweep_runs.jsonl"
-#: The Dask workers of the current or last run (their device reports, pids included), written
-#: when the cluster is checked, before any point runs.
-WORKERS_FILE = "workers.json"
 
 
 def _log_run(out: Path, summary: SweepSummary, *, executor: str, gpus: int | None,
@@ -934,22 +1152,17 @@ def _log_run(out: Path, summary: SweepSummary, *, executor: str, gpus: int | Non
             "interrupted": summary.interrupted,
             "devices": [{k: d.get(k) for k in ("address", "host", "device_index", "device_uuid",
                                                 "renderer", "pid")} for d in summary.devices]}
-    with open(out / RUNS_FILE, "a", encoding="utf-8") as f:
-        f.write(json.dumps(line, separators=(",", ":")) + "\n")
-
-
-def _worker_devices(client, owned: bool, scheduler) -> list[dict]:
-    """Every worker's device report, checked (:func:`~cvcts_eval.gpu_cluster.checked_devices`);
-    closes an owned client before a refusal."""
-    from .gpu_cluster import checked_devices
-
+    data = (json.dumps(line, separators=(",", ":")) + "\n").encode("utf-8")
+    fd = files.open_append(out / RUNS_FILE, what=f"sweep's {OWN_FILES[RUNS_FILE]}")
     try:
-        return checked_devices(client, source="--scheduler",
-                               value=scheduler if isinstance(scheduler, str) else "client")
-    except BaseException:
-        if owned:
-            client.close()
-        raise
+        written = os.write(fd, data)
+        while written < len(data):
+            written += os.write(fd, data[written:])
+    except OSError as exc:
+        raise CvctsError(out / RUNS_FILE, "-", f"cannot write the sweep's run log: "
+                                               f"{exc.strerror or exc}") from None
+    finally:
+        os.close(fd)
 
 
 def _grid_as_comment(grid: Grid) -> str:
@@ -1014,28 +1227,225 @@ def _require_distributed():
     return distributed
 
 
+#: HOST:PORT of a scheduler address (a name, an IPv4 address or a bracketed IPv6 one).
+_HOST_PORT = re.compile(r"(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_](?:[A-Za-z0-9_.-]{0,252}[A-Za-z0-9_])?)"
+                        r":([0-9]{1,5})")
+_ADDRESS_EXAMPLE = "a scheduler address such as tcp://host:8786 (or host:8786)"
+
+
+def _shown(text: str) -> str:
+    """``text`` for an error's key: on one line and short."""
+    shown = text if text.isprintable() else ascii(text)
+    return shown if len(shown) <= 120 else shown[:117] + "..."
+
+
+def _is_client(scheduler: Any) -> bool:
+    distributed = sys.modules.get("distributed")
+    return distributed is not None and isinstance(scheduler, distributed.Client)
+
+
+def check_scheduler_address(address: Any) -> str:
+    """A ``--scheduler`` address as Dask connects to it (``host:port`` gets ``tcp://``), checked
+    before any connection: anything else is one :class:`ConfigError`."""
+    if not isinstance(address, str):
+        raise ConfigError("--scheduler", _shown(repr(address)), f"expected {_ADDRESS_EXAMPLE}")
+    key = _shown(address)
+    text = address.strip()
+    if not text or len(text) > 1000 or any(c.isspace() or not c.isprintable() for c in text):
+        raise ConfigError("--scheduler", key, f"is not {_ADDRESS_EXAMPLE}")
+    scheme, sep, rest = text.partition("://")
+    if not sep:
+        scheme, rest = "tcp", text
+    if not re.fullmatch(r"[a-z][a-z0-9+.-]{0,19}", scheme):
+        raise ConfigError("--scheduler", key, f"is not {_ADDRESS_EXAMPLE}")
+    if scheme == "inproc":   # a scheduler of this process (LocalCluster(processes=False))
+        if not re.fullmatch(r"[A-Za-z0-9_.:/\[\]-]+", rest):
+            raise ConfigError("--scheduler", key, f"is not {_ADDRESS_EXAMPLE}")
+        return text
+    from distributed.comm.registry import backends, get_backend
+
+    try:
+        get_backend(scheme)
+    except (ValueError, ImportError):
+        raise ConfigError("--scheduler", key, f"has the scheme {scheme}://, which this Dask "
+                          f"does not know (it knows {', '.join(sorted(backends))})") from None
+    match = _HOST_PORT.fullmatch(rest)
+    if match is None:
+        raise ConfigError("--scheduler", key, f"is not {_ADDRESS_EXAMPLE}: expected "
+                                              f"HOST:PORT after {scheme}://")
+    if not 1 <= int(match.group(2)) <= 65535:
+        raise ConfigError("--scheduler", key, f"has the port {match.group(2)}: a port is 1 to "
+                                              f"65535")
+    return f"{scheme}://{rest}"
+
+
+def connect_timeout() -> float:
+    """Seconds a scheduler has to accept the connection and answer (Dask's
+    ``distributed.comm.timeouts.connect``, 30 s unless configured)."""
+    import dask.config
+    from dask.utils import parse_timedelta
+
+    value = dask.config.get("distributed.comm.timeouts.connect", 30)
+    try:
+        seconds = parse_timedelta(value, "s")
+    except (TypeError, ValueError, KeyError):
+        seconds = None
+    if not isinstance(seconds, (int, float)) or not 0 < seconds <= 86400:
+        raise ConfigError("distributed.comm.timeouts.connect", _shown(str(value)),
+                          "must be a duration of more than 0 s and at most a day (Dask's "
+                          "config, e.g. DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=30s)")
+    return float(seconds)
+
+
+def _within(seconds: float, fn, *args, **kwargs) -> tuple[bool, Any, BaseException | None]:
+    """Run ``fn`` in a daemon thread for at most ``seconds``: ``(finished, result, error)``.
+    A call still running then is left behind (it cannot keep the process alive)."""
+    import threading
+
+    box: dict[str, Any] = {}
+
+    def run():
+        try:
+            box["result"] = fn(*args, **kwargs)
+        except BaseException as exc:   # handed to the caller
+            box["error"] = exc
+
+    thread = threading.Thread(target=run, name="cvcts-scheduler-connect", daemon=True)
+    thread.start()
+    thread.join(seconds)
+    if thread.is_alive():
+        return False, None, None
+    return True, box.get("result"), box.get("error")
+
+
+def _ask_identity(address: str, timeout: float) -> Any:
+    """Connect to ``address`` and ask who answers there, all within ``timeout`` seconds (Dask's
+    own connect bounds the TCP connection but not the handshake after it: a port that accepts
+    and never answers would wait for ever)."""
+    import asyncio
+
+    from distributed.comm import connect
+    from distributed.security import Security
+
+    args = Security().get_connection_args("client")
+
+    async def ask():
+        comm = await connect(address, timeout=timeout, **args)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    async def bounded():
+        # a second over Dask's own connect timeout: its "timed out" wins while connecting
+        return await asyncio.wait_for(ask(), timeout + 1)
+
+    return asyncio.run(bounded())
+
+
+def _forget_half_made(error: BaseException) -> None:
+    """A ``distributed.Client`` whose constructor raised is left half made, referenced from the
+    error's traceback: when it is collected at exit its ``__del__`` waits twice its timeout for
+    an event loop that is gone and prints a traceback. Close it now, while its loop runs."""
+    from distributed import Client
+
+    tb, seen = error.__traceback__, set()
+    while tb is not None:
+        obj = tb.tb_frame.f_locals.get("self")
+        if isinstance(obj, Client) and id(obj) not in seen:
+            seen.add(id(obj))
+            _close_client(obj, timeout=5)
+            with contextlib.suppress(Exception):
+                obj.status = "closed"   # its __del__ then has nothing to do
+        tb = tb.tb_next
+    error.__traceback__ = None
+
+
+def _make_client(address: str, timeout: float, state: dict):
+    """``distributed.Client(address)``, run in a thread of its own by :func:`_connect`; a client
+    made after :func:`_connect` gave up on it (``state["abandoned"]``) is closed again."""
+    from distributed import Client
+
+    try:
+        client = Client(address, timeout=timeout, set_as_default=False)
+    except BaseException as exc:
+        _forget_half_made(exc)
+        raise
+    if state.get("abandoned"):
+        _close_client(client)
+        return None
+    return client
+
+
+def _close_client(client, timeout: float = 10) -> None:
+    with contextlib.suppress(Exception):
+        client.close(timeout=timeout)
+
+
+def _connect(address: str, timeout: float):
+    """A ``distributed.Client`` of the scheduler at ``address`` (checked by
+    :func:`check_scheduler_address`), or one :class:`ConfigError` within about ``timeout`` s:
+    the scheduler is asked who it is first (bounded), then the client is made (bounded too)."""
+    _require_distributed()
+    key = _shown(address)
+    started = time.monotonic()
+    if not address.startswith("inproc://"):
+        finished, reply, error = _within(timeout + 5, _ask_identity, address, timeout)
+        if not finished or isinstance(error, TimeoutError):
+            raise ConfigError("--scheduler", key, f"no Dask scheduler answered within "
+                              f"{timeout:g} s: the port accepts connections but does not speak "
+                              f"Dask's protocol (the wait is Dask's "
+                              f"distributed.comm.timeouts.connect)")
+        if isinstance(error, OSError):   # refused, unreachable, closed, timed out connecting
+            raise ConfigError("--scheduler", key, f"cannot connect: {_one_line(error)}")
+        if error is not None:   # garbage for a handshake (an HTTP server), a broken backend
+            raise ConfigError("--scheduler", key, f"cannot talk to a Dask scheduler there: "
+                                                  f"{_one_line(error)}")
+        if not isinstance(reply, dict) or "workers" not in reply:
+            kind = reply.get("type") if isinstance(reply, dict) else None
+            what = (f"a Dask {str(kind).lower()}, not the scheduler: give the scheduler's "
+                    f"address" if kind in ("Worker", "Nanny")
+                    else "something answers there, but not a Dask scheduler")
+            raise ConfigError("--scheduler", key, what)
+    remaining = max(5.0, timeout - (time.monotonic() - started))
+    state: dict = {}
+    finished, client, error = _within(remaining + 10, _make_client, address, remaining, state)
+    if not finished:
+        state["abandoned"] = True
+        raise ConfigError("--scheduler", key, f"the scheduler answered, but a client could not "
+                                              f"connect within {remaining:g} s")
+    if error is not None:
+        if isinstance(error, Exception):
+            raise ConfigError("--scheduler", key, f"cannot connect: {_one_line(error)}")
+        raise error
+    return client
+
+
 def _dask_client(scheduler: Any):
     """``(client, owned)`` for ``scheduler`` (an address or a ``distributed.Client``), checked:
     every worker must run one task at a time (one GL context per process)."""
-    Client = _require_distributed().Client
-    if isinstance(scheduler, Client):
+    if _is_client(scheduler):
         client, owned = scheduler, False
     else:
-        try:
-            client, owned = Client(scheduler, timeout=30, set_as_default=False), True
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise ConfigError("--scheduler", str(scheduler), f"cannot connect: {_one_line(exc)}"
-                              ) from None
-    workers = client.scheduler_info().get("workers", {})
+        address = check_scheduler_address(scheduler)
+        client, owned = _connect(address, connect_timeout()), True
+    try:
+        workers = client.scheduler_info().get("workers", {})
+    except Exception as exc:
+        if owned:
+            _close_client(client)
+        raise ConfigError("--scheduler", _shown(str(scheduler)), f"the scheduler did not list "
+                          f"its workers: {_one_line(exc)}") from None
     crowded = [(addr, w.get("nthreads")) for addr, w in workers.items()
                if (w.get("nthreads") or 1) > 1]
     if crowded:
         if owned:
-            client.close()
+            _close_client(client)
         addr, n = crowded[0]
-        raise ConfigError("--scheduler", str(scheduler), f"worker {addr} runs {n} threads; each "
-                          "worker process holds one GL context and must run one task at a time: "
-                          "start workers with --nthreads 1")
+        raise ConfigError("--scheduler", _shown(str(scheduler)), f"worker {addr} runs {n} "
+                          "threads; each worker process holds one GL context and must run one "
+                          "task at a time: start workers with --nthreads 1")
     return client, owned
 
 
@@ -1050,7 +1460,8 @@ def _run_dask(pending: list[PlannedPoint], grid: Grid, out: Path, summary: Sweep
     futures = {}
     for point in pending:
         future = client.submit(run_point, point.spec, soft_rays=soft_rays,
-                               voxel_truth=voxel_truth, images_dir=_images_dir(out, point), extras=_extras(grid, point),
+                               voxel_truth=voxel_truth, images_dir=_images_dir(out, point),
+                               extras=_extras(grid, point),
                                command="sweep", pure=False)
         futures[future] = point
     with _bar(len(pending), grid, progress) as bar:
@@ -1085,7 +1496,10 @@ def add_sweep_parser(subparsers) -> None:
                     "point to DIR/records.jsonl as soon as it is done, and rebuild "
                     "DIR/records.csv. A rerun skips points already recorded and retries failed "
                     "ones; a failing point is recorded and the sweep goes on. Exit status 1 "
-                    "when a point failed, 2 for bad input.")
+                    f"when a point failed, 2 for bad input. At most {MAX_POINTS:,} points a "
+                    "sweep (all scenes together, counted from the grid's lists before anything "
+                    "runs, --dry-run included); a grid file is at most 1 MiB; DIR must be a new "
+                    "or empty folder or a sweep folder, and may not hold a scene, mesh or grid.")
     p.add_argument("scenes", nargs="+", metavar="SCENE", help="scene files (.toml)")
     p.add_argument("--grid", required=True, metavar="GRID",
                    help=f"grid file (.toml) or the name of a shipped grid ({shipped})")
@@ -1096,7 +1510,9 @@ def add_sweep_parser(subparsers) -> None:
                    help="run points in this process (default) or on a Dask cluster")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="the Dask scheduler (tcp://host:8786) for --executor dask; workers need "
-                        "--nthreads 1 and cvcts_eval[distributed] installed")
+                        "--nthreads 1 and cvcts_eval[distributed] installed. It must answer "
+                        "within Dask's distributed.comm.timeouts.connect (30 s; e.g. "
+                        "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=10s)")
     p.add_argument("--gpus", type=int, default=None, metavar="N",
                    help="with --executor dask and no --scheduler: start a cluster on this host "
                         "with one worker per GPU (worker i renders on EGL device i, "

@@ -11,7 +11,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import io
-import signal
 from pathlib import Path
 
 import pytest
@@ -22,6 +21,7 @@ from cvcts_eval.cli import main
 from cvcts_eval.config import (CameraConfig, CsmConfig, CvctsConfig, ObjectConfig, RenderConfig,
                                TimingConfig)
 
+from _alarm import alarm
 from _scenes import ROOT
 
 BOX = ROOT / "scenes" / "box_plane.toml"
@@ -53,27 +53,9 @@ OVERRIDES = st.lists(st.tuples(st.sampled_from(KEYS), st.sampled_from(VALUES)), 
                      max_size=3)
 
 
-class _Hang(Exception):
-    pass
-
-
-@contextlib.contextmanager
-def _alarm(seconds: int):
-    def fire(signum, frame):
-        raise _Hang(f"no answer in {seconds} s")
-
-    old = signal.signal(signal.SIGALRM, fire)
-    signal.alarm(seconds)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, old)
-
-
 def _run(args, seconds: int) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
-    with _alarm(seconds), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+    with alarm(seconds), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         status = main(list(args))   # any exception but SystemExit fails the case
     return status, out.getvalue(), err.getvalue()
 

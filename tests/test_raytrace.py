@@ -620,7 +620,7 @@ def test_cached_hits_and_misses(cache):
     first = rt.cached("demo", parts, compute)
     again = rt.cached("demo", dict(parts), compute)
     assert len(calls) == 1 and np.array_equal(first, again) and again.dtype == np.float32
-    assert len(list((cache / "demo").glob("*.npy"))) == 1
+    assert len(list((cache / "demo").glob("*.cache"))) == 1
     changes = [{"a": np.arange(4.0) + [0, 0, 0, 1e-12]}, {"a": np.arange(4.0).astype(np.float32)},
                {"a": np.arange(4.0).reshape(2, 2)}, {"n": 4}, {"x": 0.1 + 1e-16},
                {"light": scene(light=directional(1.0)).config.light}, {"extra": None}]
@@ -642,7 +642,7 @@ def test_cache_key_holds_the_code_version_and_survives_damage(cache, monkeypatch
     monkeypatch.setattr(rt, "RAYTRACE_VERSION", "raytrace-test")
     rt.cached("demo", {"k": 1}, compute)
     assert len(calls) == 2
-    for f in (cache / "demo").glob("*.npy"):
+    for f in (cache / "demo").glob("*.cache"):
         f.write_bytes(b"not an npy file")
     assert np.array_equal(rt.cached("demo", {"k": 1}, compute), np.ones(3)) and len(calls) == 3
     assert np.array_equal(rt.cached("demo", {"k": 1}, compute), np.ones(3)) and len(calls) == 3
@@ -700,6 +700,6 @@ def test_primary_hits_cached(cache):
         got = rt.primary_hits_cached(sc, sc.config.camera, 40, 30)
         for k in direct:
             np.testing.assert_array_equal(got[k], direct[k])
-    assert len(list((cache / "primary_hits").glob("*.npy"))) == 1
+    assert len(list((cache / "primary_hits").glob("*.cache"))) == 1
     rt.primary_hits_cached(sc, sc.config.camera, 40, 31)
-    assert len(list((cache / "primary_hits").glob("*.npy"))) == 2
+    assert len(list((cache / "primary_hits").glob("*.cache"))) == 2

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
 import pytest
 
 from cvcts_eval.cli import main
+from cvcts_eval.files import MARKER
 from cvcts_eval.gl.timing import plausible_ns
-from cvcts_eval.render import FIGURES, run_protocol, write_outputs_atomically
+from cvcts_eval.render import FIGURES, run_protocol
 
 from _scenes import ROOT
 
@@ -20,7 +20,7 @@ SMALL = ["--set", "render.width=96", "--set", "render.height=80",
          "--set", "timing.warmup=1", "--quiet"]
 OUTPUTS = {"position.npy", "normal.npy", "shadow_cvcts.npy", "cascade_index.npy",
            "image_cvcts.png", "cascade_samples.png", "ray_distance.png", "timings.json",
-           "records.jsonl", "records.csv"}
+           "records.jsonl", "records.csv", MARKER}
 
 
 def test_render_writes_the_whole_contract(ctx, tmp_path, capsys):
@@ -58,23 +58,6 @@ def test_render_writes_the_whole_contract(ctx, tmp_path, capsys):
     assert np.all(index[geometry & inside_top & lit_side] >= 0)
     assert np.all(index[geometry & ~lit_side] == -1)
     assert np.any(geometry & (index == -1))
-
-
-def test_a_failed_render_leaves_the_output_folder_untouched(tmp_path):
-    out = tmp_path / "out"
-    out.mkdir()
-    (out / "shadow_cvcts.npy").write_bytes(b"old")
-
-    def boom(path):
-        raise OSError("disk full")
-
-    with pytest.raises(OSError):
-        write_outputs_atomically(out, {"shadow_cvcts.npy": lambda p: p.write_bytes(b"new"),
-                                       "timings.json": boom})
-    assert (out / "shadow_cvcts.npy").read_bytes() == b"old"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]   # no temporary left behind
-    write_outputs_atomically(out, {"shadow_cvcts.npy": lambda p: p.write_bytes(b"new")})
-    assert (out / "shadow_cvcts.npy").read_bytes() == b"new"
 
 
 def test_resolution_over_the_gl_limit_is_refused_before_allocation(ctx, tmp_path, capsys):
@@ -133,53 +116,3 @@ def test_timer_queries_are_plausible_on_a_real_gpu(real_gpu, tmp_path):
     assert record["timing"]["rejected_results"] == 0
     assert 0 < record["voxelization_ms"] < 1000 and 0 < record["cone_tracing_ms"] < 1000
     assert record["total_draw_cpu_ms"] >= record["total_draw_gpu_ms"] * 0.9
-
-
-def test_an_output_folder_is_replaced_whole(tmp_path):
-    """A second run into the folder leaves only its own files: the first run's
-    ``shadow_csm.npy`` (a method that applied then and not now) is gone, not kept beside a
-    metrics.json saying CSM does not apply."""
-    out = tmp_path / "out"
-    write_outputs_atomically(out, {"shadow_cvcts.npy": lambda p: p.write_bytes(b"1"),
-                                   "shadow_csm.npy": lambda p: p.write_bytes(b"1")})
-    write_outputs_atomically(out, {"shadow_cvcts.npy": lambda p: p.write_bytes(b"2")})
-    assert sorted(p.name for p in out.iterdir()) == ["shadow_cvcts.npy"]
-    assert (out / "shadow_cvcts.npy").read_bytes() == b"2"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
-
-
-def test_temporaries_of_a_killed_run_are_removed_and_a_live_runs_kept(tmp_path):
-    """A kill leaves ``.out.tmp-PID-*``: the next run removes it when PID is gone, and keeps a
-    temporary whose run is alive (it is still writing)."""
-    import subprocess
-
-    gone = subprocess.Popen(["true"])
-    gone.wait()
-    dead = tmp_path / f".out.tmp-{gone.pid}-abc"
-    live = tmp_path / f".out.tmp-{os.getppid()}-xyz"
-    for folder in (dead, live):
-        folder.mkdir()
-        (folder / "half.npy").write_bytes(b"x")
-    write_outputs_atomically(tmp_path / "out", {"a.npy": lambda p: p.write_bytes(b"1")})
-    assert not dead.exists() and live.exists()
-
-
-def test_two_runs_into_one_folder_at_once_leave_one_whole(tmp_path):
-    """Writers in two threads at once: the folder ends as one run's files, never a mix."""
-    import threading
-
-    out = tmp_path / "out"
-    names = [[f"{k}_{i}.npy" for i in range(20)] for k in ("a", "b")]
-
-    def run(files):
-        for _ in range(5):
-            write_outputs_atomically(out, {n: (lambda p: p.write_bytes(b"x")) for n in files})
-
-    threads = [threading.Thread(target=run, args=(files,)) for files in names]
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join()
-    got = sorted(p.name for p in out.iterdir())
-    assert got in (sorted(names[0]), sorted(names[1]))
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]

@@ -513,7 +513,7 @@ def test_bad_inputs_are_one_line_errors(tmp_path):
     odd.write_text(json.dumps(record("csm", {}) | {"status": "maybe"}) + "\n")
     with pytest.raises(CvctsError) as e:
         report.build_report(odd, tmp_path / "out")
-    assert "status must be one of" in _one_line(e.value)
+    assert "status: is 'maybe': one of ok, failed, not_applicable" in _one_line(e.value)
     assert not (tmp_path / "out").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out")]
 

@@ -483,6 +483,9 @@ def test_ctrl_c_keeps_what_is_written(tmp_path, scene, fake, monkeypatch):
 def test_one_driver_per_folder(tmp_path, scene, fake):
     out = tmp_path / "out"
     out.mkdir()
+    from cvcts_eval import files
+
+    files.stamp(out, "sweep")   # a sweep's folder, as the sweep holding the lock made it
     with sweep._Lock(out):
         with pytest.raises(ConfigError, match="another sweep is writing records"):
             sweep.run_sweep([scene], grid_file(tmp_path, SMALL), out)

@@ -18,12 +18,10 @@ from __future__ import annotations
 
 import itertools
 import math
-import os
 from collections.abc import Sequence
-from pathlib import Path
 
 from . import files
-from .errors import ConfigError, CvctsError
+from .errors import ConfigError
 from .sweep import THESIS_PROTOCOL
 
 __all__ = ["parse_sweep", "sweep_settings", "run_bench", "THESIS_PROTOCOL", "MAX_SETTINGS",
@@ -80,6 +78,7 @@ def run_bench(scene_path, out, *, overrides: Sequence[str] = (), sweeps: Sequenc
     record per combination to ``DIR/records.jsonl`` and rewrite the derived tables."""
     from tqdm import tqdm
 
+    from .config import scene_files
     from .methods import applies, method_module
     from .records import append_record, read_records, write_csv
     from .render import run_methods, run_record
@@ -88,19 +87,16 @@ def run_bench(scene_path, out, *, overrides: Sequence[str] = (), sweeps: Sequenc
     method_module(method)
     base = list(THESIS_PROTOCOL if thesis_protocol else ()) + list(overrides)
     combos = sweep_settings(sweeps) or [[]]   # counted before the product is made
-    out = files.claim_output(out, "bench", _inputs(scene_path, base, combos))
-    _check_own_files(out)
+    out = files.claim_output(out, "bench", scene_files(
+        scene_path, [[*base, *combo] for combo in combos]))
+    files.check_own_files(out, OWN_FILES, "bench")
     for combo in combos:   # validate all first, holding one scene at a time
         scene = load_scene(scene_path, base + combo)
         ok, why = applies(method, scene)
         if not ok:
             raise ConfigError(scene.config.source, method, f"does not apply: {why}")
         del scene
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CvctsError(out, "--out", f"cannot create the folder: {exc.strerror or exc}"
-                         ) from None
+    files.make_folder(out)
     files.stamp(out, "bench")
     rows = []
     for combo in tqdm(combos, desc="settings", disable=not progress):
@@ -114,33 +110,6 @@ def run_bench(scene_path, out, *, overrides: Sequence[str] = (), sweeps: Sequenc
     write_csv(every, out / "records.csv")
     write_summary(every, out / "summary.csv")
     return rows
-
-
-def _inputs(scene_path, base: Sequence[str], combos: Sequence[Sequence[str]]) -> list[Path]:
-    """The scene file and its meshes (as the file and every setting name them): ``--out`` may
-    neither be nor hold one."""
-    from .config import load_scene_config
-
-    inputs, seen = [Path(os.fspath(scene_path))], set()
-    for combo in combos:
-        mesh_overrides = tuple(o for o in (*base, *combo) if ".mesh=" in o)
-        if mesh_overrides in seen:
-            continue
-        seen.add(mesh_overrides)
-        try:
-            config = load_scene_config(scene_path, list(base) + list(combo))
-        except Exception:   # said in full when the settings are validated
-            continue
-        inputs += [obj.mesh for obj in config.objects if obj.mesh is not None]
-    return inputs
-
-
-def _check_own_files(out: Path) -> None:
-    """Refuse a bench folder whose own files are links, FIFOs or directories (nothing read or
-    written first)."""
-    if out.is_dir():
-        for name, what in OWN_FILES.items():
-            files.check_own_file(out / name, what=f"bench's {what}")
 
 
 def figure_names(rows: list[dict]) -> list[str]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 
@@ -297,8 +298,6 @@ def error_line(exc: BaseException) -> tuple[str, int]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; every failure is one line on stderr (see :func:`error_line`)."""
-    import os
-
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

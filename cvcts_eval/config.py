@@ -29,6 +29,7 @@ from typing import Any
 
 from .cascades import total_memory_bytes
 from .errors import ConfigError
+from .files import LIMITS
 
 __all__ = [
     "CameraConfig",
@@ -126,7 +127,7 @@ def check_soft_rays(value) -> int:
         raise ConfigError("--soft-rays", "-", f"must be 0 to {SOFT_RAYS_MAX}, got {value}")
     return value
 #: The largest scene file read (a scene is a few hundred lines; meshes are separate files).
-SCENE_MAX_BYTES = 1 << 20
+SCENE_MAX_BYTES = LIMITS["scene"]
 #: The most pixels a render may have (16384^2 was accepted and then failed with "framebuffer
 #: not complete"): the G-buffer (RGBA32F position and normal, albedo, depth), each method's
 #: outputs (shadow, image, samples, ray) and the read-backs take about this many bytes a pixel.
@@ -939,6 +940,26 @@ def load_scene_config(path: str | Path, overrides: Sequence[str] = ()) -> SceneC
         raise ConfigError(path, "-", f"invalid TOML: {exc}") from None
     data, keys = apply_overrides(data, overrides)
     return parse_scene_config(data, path, overridden=keys, overrides=overrides)
+
+
+def scene_files(path: str | Path, override_lists: Iterable[Sequence[str]] = ((),)) -> list[Path]:
+    """The scene file and the mesh files it names, under each of ``override_lists`` (the
+    settings of the points a command will run): what a command reads, which its ``--out`` may
+    neither be nor hold. One load per distinct set of ``objects.N.mesh`` overrides; a set that
+    does not load names no mesh (its error is said in full where the scene is validated)."""
+    path = Path(path)
+    out, seen = [path], set()
+    for overrides in override_lists:
+        meshes = tuple(o for o in overrides if ".mesh=" in o)
+        if meshes in seen:
+            continue
+        seen.add(meshes)
+        try:
+            config = load_scene_config(path, list(meshes))
+        except Exception:   # any refusal: the validation of the points says it in full
+            continue
+        out += [obj.mesh for obj in config.objects if obj.mesh is not None]
+    return out
 
 
 def as_dict(obj: Any) -> Any:

@@ -38,9 +38,9 @@ from pathlib import Path
 
 from .errors import CvctsError
 
-__all__ = ["MARKER", "KINDS", "LIMITS", "read_bytes", "read_text", "check_own_file",
-           "open_append", "write_text_atomic", "claim_output", "write_folder", "folder_lock",
-           "read_marker", "marker_document", "output_kind", "mode_name", "os_reason"]
+__all__ = ["MARKER", "KINDS", "LIMITS", "read_bytes", "check_own_file", "check_own_files",
+           "open_append", "write_all", "write_text_atomic", "claim_output", "make_folder",
+           "stamp", "write_folder", "folder_lock", "read_marker", "mode_name", "os_reason"]
 
 #: The marker file in every folder this tool writes.
 MARKER = ".cvcts-eval.json"
@@ -50,19 +50,15 @@ MARKER = ".cvcts-eval.json"
 KINDS = {"render": "frame", "compare": "frame", "report": "report", "stress": "stress",
          "scaling": "scaling", "sweep": "sweep", "bench": "bench"}
 
-#: Kinds whose folder is added to (records appended), never replaced whole.
-APPEND_KINDS = frozenset({"sweep", "bench"})
-
 #: Size limits (bytes) of each kind of file the tool reads. A file over its limit is refused
 #: before it is read.
 LIMITS = {
-    "scene": 1 << 20,          # scene TOML (config.py keeps its own copy of this figure)
+    "scene": 1 << 20,          # scene TOML (config.SCENE_MAX_BYTES)
     "grid": 1 << 20,           # a grid TOML
     "records": 1 << 30,        # records.jsonl: 20,000 records are ~100 MB
     "record_line": 4 << 20,    # one record line
     "run_log": 64 << 20,       # sweep_runs.jsonl
     "marker": 64 << 10,        # .cvcts-eval.json
-    "json": 64 << 20,          # workers.json and other small JSON documents
 }
 
 #: The file names (fnmatch patterns) a command's folder held before markers existed, and the
@@ -159,15 +155,6 @@ def read_bytes(path, *, limit: int, what: str = "file", key: str = "-",
         os.close(fd)
 
 
-def read_text(path, *, limit: int, what: str = "file", key: str = "-") -> str:
-    """:func:`read_bytes` decoded as UTF-8 (a byte-order mark is dropped)."""
-    data = read_bytes(path, limit=limit, what=what, key=key)
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        _fail(path, key, f"is not UTF-8 text (byte {exc.start})")
-
-
 # ---------------------------------------------------------------------------------------------
 # a command's own files
 
@@ -182,7 +169,7 @@ def check_own_file(path, *, what: str = "file") -> bool:
     except FileNotFoundError:
         return False
     except NotADirectoryError:
-        _fail(path, "-", f"is under a file, not a folder")
+        _fail(path, "-", "is under a file, not a folder")
     except OSError as exc:
         _fail(path, "-", f"cannot inspect the {what}: {os_reason(exc)}")
     if stat.S_ISLNK(st.st_mode):
@@ -191,6 +178,15 @@ def check_own_file(path, *, what: str = "file") -> bool:
     if not stat.S_ISREG(st.st_mode):
         _fail(path, "-", f"is {mode_name(st.st_mode)}, expected the {what} (a regular file)")
     return True
+
+
+def check_own_files(folder, names: Mapping[str, str], owner: str) -> None:
+    """:func:`check_own_file` of each of ``names`` (file name -> what it is) in ``folder``, if
+    the folder exists: before a command reads or writes any of them."""
+    folder = Path(folder)
+    if folder.is_dir():
+        for name, what in names.items():
+            check_own_file(folder / name, what=f"{owner}'s {what}")
 
 
 def open_append(path, *, what: str = "file") -> int:
@@ -206,6 +202,13 @@ def open_append(path, *, what: str = "file") -> int:
         os.close(fd)
         _fail(path, "-", f"is {mode_name(st.st_mode)}, expected the {what}")
     return fd
+
+
+def write_all(fd: int, data: bytes) -> None:
+    """Write all of ``data`` to ``fd`` (a short write, on a full disk or a signal, goes on)."""
+    written = os.write(fd, data)
+    while written < len(data):
+        written += os.write(fd, data[written:])
 
 
 def write_text_atomic(path, text: str, *, what: str = "file") -> None:
@@ -233,21 +236,14 @@ def write_text_atomic(path, text: str, *, what: str = "file") -> None:
 # output folders
 
 
-def output_kind(command: str) -> str:
-    return KINDS[command]
-
-
-def marker_document(command: str) -> dict:
+def marker_text(command: str) -> str:
+    """The marker of a folder ``command`` writes: made by, command, kind, version, UTC time."""
     from . import __version__
 
-    return {"made_by": "cvcts-eval", "command": command, "kind": KINDS[command],
-            "version": __version__,
-            "utc_time": datetime.datetime.now(datetime.timezone.utc).isoformat(
-                timespec="seconds")}
-
-
-def marker_text(command: str) -> str:
-    return json.dumps(marker_document(command), indent=1) + "\n"
+    doc = {"made_by": "cvcts-eval", "command": command, "kind": KINDS[command],
+           "version": __version__,
+           "utc_time": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+    return json.dumps(doc, indent=1) + "\n"
 
 
 def read_marker(folder) -> dict | None:
@@ -296,8 +292,6 @@ def _within(inner: Path, outer: Path) -> bool:
 
 def _check_out_path(out: Path) -> None:
     text = os.fspath(out)
-    if not text.strip():
-        _fail("--out", "-", "is empty: name the output folder")
     if "\0" in text:
         _fail("--out", "-", "holds a NUL byte")
     if len(os.fsencode(text)) > 3000:
@@ -378,6 +372,17 @@ def claim_output(out, command: str, inputs: Iterable = ()) -> Path:
                                     f"{marker['kind']} folder); '{command}' writes a {kind} "
                                     f"folder: name another")
     return out
+
+
+def make_folder(out: Path) -> bool:
+    """Create ``out`` (and its parents) for a command that adds to it; True if this call made
+    it. A folder that cannot be made is one :class:`CvctsError`."""
+    created = not os.path.lexists(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        _fail(out, "--out", f"cannot create the folder: {os_reason(exc)}")
+    return created
 
 
 def stamp(folder, command: str) -> None:

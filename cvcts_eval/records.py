@@ -59,12 +59,13 @@ from pathlib import Path
 from typing import Any
 
 from .errors import CvctsError
-from .files import LIMITS, check_own_file, open_append, read_bytes, write_text_atomic
+from .files import (LIMITS, check_own_file, open_append, read_bytes, write_all,
+                    write_text_atomic)
 
 __all__ = ["RunRecord", "Provenance", "provenance", "git_revision", "flat_settings",
            "timing_columns", "metric_columns", "point_key", "scene_sha256", "STATUSES",
            "read_records", "write_csv", "json_default", "append_record", "repair_tail",
-           "latest_rows"]
+           "latest_rows", "cpu_name"]
 
 STATUSES = ("ok", "failed", "not_applicable")
 
@@ -94,7 +95,8 @@ def git_revision() -> str | None:
         return None
 
 
-def _cpu_name() -> str:
+def cpu_name() -> str:
+    """The CPU's model name (``/proc/cpuinfo``), else what ``platform`` says."""
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
@@ -133,7 +135,7 @@ def provenance(gl_info: Mapping[str, Any] | None) -> Provenance:
     return Provenance(
         project_version=__version__, git_revision=git_revision(),
         gl_renderer=gl.get("renderer"), gl_vendor=gl.get("vendor"), gl_version=gl.get("version"),
-        software_renderer=gl.get("software_renderer"), cpu=_cpu_name(), host=socket.gethostname(),
+        software_renderer=gl.get("software_renderer"), cpu=cpu_name(), host=socket.gethostname(),
         python_version=platform.python_version(),
         utc_time=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         gl_device_index=gl.get("device_index"))
@@ -470,9 +472,7 @@ def append_record(path: str | os.PathLike, row: Mapping[str, Any]) -> None:
     repair_tail(path)
     fd = open_append(path, what="records file")
     try:
-        written = os.write(fd, data)
-        while written < len(data):   # only on a full disk or a signal; we are the only writer
-            written += os.write(fd, data[written:])
+        write_all(fd, data)   # we are the only writer
         os.fsync(fd)
     finally:
         os.close(fd)

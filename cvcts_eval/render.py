@@ -226,7 +226,7 @@ def scene_inputs(scene) -> list[Path]:
     from .raytrace import cache_dir
 
     paths = [Path(scene.config.source)] if scene.config.source else []
-    paths += [Path(o.mesh) for o in scene.config.objects if getattr(o, "mesh", None)]
+    paths += [o.mesh for o in scene.config.objects if o.mesh is not None]
     paths.append(cache_dir())
     return paths
 

@@ -654,10 +654,11 @@ def _is_mesh_error(exc) -> bool:
 
 def _fallback_id(scene_path: str, method: str, overrides: Sequence[str]) -> str:
     """A stable id for a point refused at validation (no resolved settings to hash)."""
+    from .config import SCENE_MAX_BYTES
     from .records import point_key
 
     try:
-        scene_hash = hashlib.sha256(files.read_bytes(scene_path, limit=files.LIMITS["scene"],
+        scene_hash = hashlib.sha256(files.read_bytes(scene_path, limit=SCENE_MAX_BYTES,
                                                      what="scene file")).hexdigest()
     except CvctsError:
         scene_hash = f"unreadable:{scene_path}"
@@ -757,10 +758,7 @@ def _check_own_files(out: Path) -> None:
     it, or whose ``images`` is not a folder of it; nothing is read or written first."""
     import stat
 
-    if not out.is_dir():
-        return
-    for name, what in OWN_FILES.items():
-        files.check_own_file(out / name, what=f"sweep's {what}")
+    files.check_own_files(out, OWN_FILES, "sweep")
     images = out / IMAGES_DIR
     try:
         mode = os.lstat(images).st_mode
@@ -768,7 +766,7 @@ def _check_own_files(out: Path) -> None:
         return
     except OSError as exc:
         raise CvctsError(images, "-", f"cannot inspect the gallery folder: "
-                                      f"{exc.strerror or exc}") from None
+                                      f"{files.os_reason(exc)}") from None
     if stat.S_ISLNK(mode):
         raise CvctsError(images, "-", "is a symbolic link: the sweep's gallery folder must be a "
                                       "folder of its own (images are never written through a "
@@ -1008,12 +1006,7 @@ def run_sweep(scene_paths: Sequence[str | os.PathLike], grid: Grid | str | os.Pa
     from .raytrace import check_cache_dir
 
     check_cache_dir()   # a bad CVCTS_CACHE_DIR is one line here, not a failure in every point
-    created = not os.path.lexists(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CvctsError(out, "--out", f"cannot create the folder: {exc.strerror or exc}"
-                         ) from None
+    created = files.make_folder(out)
     try:
         files.stamp(out, "sweep")
         return _sweep_locked(out, grid, planned, summary, executor=executor,
@@ -1038,7 +1031,7 @@ def _inputs(scene_paths: Sequence[str | os.PathLike], grid: Grid,
             planned: Sequence[PlannedPoint]) -> list[Path]:
     """What a sweep reads, which its ``--out`` may neither be nor hold: the scene files, their
     meshes (as the scene files, ``--set``, ``[fixed]`` and the points name them) and the grid."""
-    from .config import load_scene_config, parse_override
+    from .config import scene_files
 
     inputs = [Path(os.fspath(s)) for s in scene_paths]
     if grid.source.startswith("experiments/"):
@@ -1047,25 +1040,11 @@ def _inputs(scene_paths: Sequence[str | os.PathLike], grid: Grid,
             inputs.append(shipped)
     else:
         inputs.append(Path(grid.source))
-    for scene in dict.fromkeys(os.fspath(s) for s in scene_paths):
-        try:
-            config = load_scene_config(scene)
-        except Exception:   # said in full when the points are validated
-            continue
-        inputs += [obj.mesh for obj in config.objects if obj.mesh is not None]
-    seen = set()
-    for point in planned:
-        for text in point.overrides:
-            if ".mesh=" not in text or (point.scene_path, text) in seen:
-                continue
-            seen.add((point.scene_path, text))
-            try:
-                path, value = parse_override(text)
-            except CvctsError:
-                continue
-            if (len(path) == 3 and str(path[0]) == "objects" and str(path[2]) == "mesh"
-                    and isinstance(value, str) and value and "\0" not in value):
-                inputs.append(Path(point.scene_path).parent / value)
+    overrides: dict[str, list[Sequence[str]]] = {}
+    for point in planned:   # the points' scene paths are absolute
+        overrides.setdefault(point.scene_path, []).append(point.overrides)
+    for scene, lists in overrides.items():
+        inputs += scene_files(scene, lists)
     return inputs
 
 
@@ -1155,12 +1134,10 @@ def _log_run(out: Path, summary: SweepSummary, *, executor: str, gpus: int | Non
     data = (json.dumps(line, separators=(",", ":")) + "\n").encode("utf-8")
     fd = files.open_append(out / RUNS_FILE, what=f"sweep's {OWN_FILES[RUNS_FILE]}")
     try:
-        written = os.write(fd, data)
-        while written < len(data):
-            written += os.write(fd, data[written:])
+        files.write_all(fd, data)
     except OSError as exc:
         raise CvctsError(out / RUNS_FILE, "-", f"cannot write the sweep's run log: "
-                                               f"{exc.strerror or exc}") from None
+                                               f"{files.os_reason(exc)}") from None
     finally:
         os.close(fd)
 

@@ -247,8 +247,15 @@ def test_replacing_a_folder_never_follows_a_link_out_of_it(tmp_path):
 def test_stamp_marks_an_appended_folder_once(tmp_path):
     stamp(tmp_path, "sweep")
     first = read_marker(tmp_path)
+    assert first["kind"] == "sweep" and first["command"] == "sweep"
+    marker = tmp_path / MARKER
+    aged = json.dumps({**first, "utc_time": "2000-01-01T00:00:00+00:00"})
+    marker.write_text(aged)      # a marker written long ago is kept as it is
     stamp(tmp_path, "sweep")
-    assert read_marker(tmp_path) == first and first["kind"] == "sweep"
+    assert marker.read_text() == aged
+    marker.write_text("{not json")   # twin: no marker (a damaged one) is written anew
+    stamp(tmp_path, "sweep")
+    assert read_marker(tmp_path)["kind"] == "sweep"
 
 
 # ---------------------------------------------------------------------------------------------

@@ -271,8 +271,17 @@ def test_a_damaged_record_line_is_one_line_naming_file_line_and_key(tmp_path, ca
     assert [r["record_id"] for r in read_records(path)] == ["abc"]
 
 
-def test_the_largest_number_a_record_holds_is_read():
-    assert RECORD_NUMBER_LIMIT >= 1e15   # bytes of 3 x 4096^3 voxels are 2e11
+def test_the_largest_number_a_record_holds_is_read(tmp_path):
+    """The bound is far above any figure a run writes (bytes of 3 x 4096^3 voxels are 2e11, a
+    placement up to 1e12), and holds at the limit itself; one step past it is refused."""
+    path = tmp_path / "records.jsonl"
+    big = {**RECORD, "memory_allocated_bytes": 3 * 4096 ** 3, "render_origin_x": -1e12,
+           "at_limit": RECORD_NUMBER_LIMIT}
+    path.write_text(json.dumps(big) + "\n")
+    assert read_records(path)[0]["at_limit"] == RECORD_NUMBER_LIMIT
+    path.write_text(json.dumps({**big, "at_limit": RECORD_NUMBER_LIMIT * (1 + 1e-15)}) + "\n")
+    with pytest.raises(CvctsError, match="at_limit: .* is out of range"):
+        read_records(path)
 
 
 @pytest.mark.parametrize("case", ["record_id a list", "deep nesting", "1e308", "NaN"])

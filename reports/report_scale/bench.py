@@ -38,6 +38,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from cvcts_eval.records import cpu_name
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 SOURCES = ("reports/h100/sweeps", "reports/llvmpipe/sweeps", "reports/accuracy/sweeps")
@@ -125,16 +127,6 @@ def _git_revision(tree: Path) -> str:
     return rev + ("-dirty (working tree)" if dirty else "")
 
 
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown"
-
-
 def time_report(folders: list[Path], out: Path, tree: Path, timeout: float) -> float | None:
     env = dict(os.environ, PYTHONPATH=str(tree))
     start = time.perf_counter()
@@ -172,7 +164,7 @@ def main(argv=None) -> int:
     p.add_argument("--keep", type=Path, default=None, help="keep the records and reports here")
     args = p.parse_args(argv)
     codes = dict(args.code or [("after", ROOT)])
-    common = {"nproc": os.cpu_count(), "affinity": len(os.sched_getaffinity(0)), "cpu": _cpu(),
+    common = {"nproc": os.cpu_count(), "affinity": len(os.sched_getaffinity(0)), "cpu": cpu_name(),
               "python": sys.version.split()[0]}
     rows = []
     stopped: set[str] = set()

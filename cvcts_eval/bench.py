@@ -20,8 +20,16 @@ import itertools
 import math
 from collections.abc import Sequence
 
+from tqdm import tqdm
+
 from . import files
+from .config import scene_files
 from .errors import ConfigError
+from .methods import SUBJECT, applies, method_module
+from .records import append_record, read_records, write_csv
+from .runs.frames import run_methods
+from .runs.record import run_record
+from .scene import load_scene
 from .sweep import THESIS_PROTOCOL
 
 __all__ = ["parse_sweep", "sweep_settings", "run_bench", "THESIS_PROTOCOL", "MAX_SETTINGS",
@@ -73,17 +81,9 @@ def sweep_settings(sweeps: Sequence[str]) -> list[list[str]]:
 
 def run_bench(scene_path, out, *, overrides: Sequence[str] = (), sweeps: Sequence[str] = (),
               thesis_protocol: bool = True, progress: bool = True,
-              method: str = "cvcts") -> list[dict]:
+              method: str = SUBJECT) -> list[dict]:
     """Time every combination of ``sweeps`` with ``method`` (a registry name); append one
     record per combination to ``DIR/records.jsonl`` and rewrite the derived tables."""
-    from tqdm import tqdm
-
-    from .config import scene_files
-    from .methods import applies, method_module
-    from .records import append_record, read_records, write_csv
-    from .render import run_methods, run_record
-    from .scene import load_scene
-
     method_module(method)
     base = list(THESIS_PROTOCOL if thesis_protocol else ()) + list(overrides)
     combos = sweep_settings(sweeps) or [[]]   # counted before the product is made
@@ -123,8 +123,6 @@ def figure_names(rows: list[dict]) -> list[str]:
 
 def write_summary(rows: list[dict], path) -> None:
     """The thesis's figures, one row per record (all records of the file)."""
-    from .records import write_csv
-
     figures = figure_names(rows)
     keep = ["utc_time", "gl_renderer", "timings_meaningful", "scene", "method", "point",
             "triangles", *figures, "memory_theoretical_mb"]

@@ -10,9 +10,21 @@ import argparse
 import json
 import os
 import sys
+import tomllib
 from collections.abc import Sequence
 
-from .errors import CvctsError
+from . import __version__
+from .config import check_soft_rays
+from .errors import CvctsError, one_line
+from .methods import SUBJECT, method_label, method_names, method_section
+from .methods.cvcts.voxel_format import BRICK_SLOT_BYTES, SPARSE_FORMATS
+from .report.command import add_report_parser
+from .sweep.command import add_sweep_parser
+
+# Each command's engine is imported inside its ``_cmd_*`` function, on purpose: building the
+# parser loads only the settings and the registry (milliseconds), so ``--help`` and a refused
+# argument answer at once, and a command loads only what it runs (GL, Embree and scipy take
+# about 0.9 s together).
 
 __all__ = ["main", "build_parser"]
 
@@ -20,7 +32,8 @@ __all__ = ["main", "build_parser"]
 def _add_set(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a scene setting, validated like the file "
-                        "(e.g. --set cvcts.cascade_resolution=256; objects.0.color=[1,0,0]); repeatable")
+                        f"(e.g. --set {method_section(SUBJECT)}.cascade_resolution=256; "
+                        "objects.0.color=[1,0,0]); repeatable")
 
 
 def _scene_command(sub, name: str, help: str, description: str) -> argparse.ArgumentParser:
@@ -35,9 +48,6 @@ def _scene_command(sub, name: str, help: str, description: str) -> argparse.Argu
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
-    from .methods import method_names
-
     parser = argparse.ArgumentParser(
         prog="cvcts-eval",
         description="Cascaded Voxel Cone-Traced Shadows testbed: render, time and check scenes.")
@@ -60,26 +70,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(func=_cmd_scene_check)
 
-    p = _scene_command(sub, "render", "render a scene with CVCTS and write its buffers and timings",
-                       "Render a scene with CVCTS (or --method): G-buffer, voxel cascades, "
+    _add_method_commands(sub)
+    _add_suite_commands(sub)
+    add_sweep_parser(sub)
+    add_report_parser(sub)
+    return parser
+
+
+def _add_method_commands(sub) -> None:
+    """``render``, ``compare`` and ``bench``: the commands that run the shadow methods."""
+    subject = method_label(SUBJECT)
+    labels = ", ".join(method_label(m) for m in method_names())
+    every = " and ".join(method_label(m) for m in method_names())
+    p = _scene_command(sub, "render", f"render a scene with {subject} and write its buffers and "
+                                      "timings",
+                       f"Render a scene with {subject} (or --method): G-buffer, voxel cascades, "
                        "cone-traced shadows, per-pass GPU timings, a run record. Outputs are "
                        "written whole or not at all.")
-    p.add_argument("--method", choices=method_names(), default="cvcts",
-                   help="the shadow technique to render (default: cvcts)")
+    p.add_argument("--method", choices=method_names(), default=SUBJECT,
+                   help=f"the shadow technique to render (default: {SUBJECT})")
     p.set_defaults(func=_cmd_render)
 
-    p = _scene_command(sub, "compare", "score CVCTS and CSM against Embree ray-traced shadows",
-                       "Render the scene with CVCTS and with cascaded shadow maps, trace Embree "
+    p = _scene_command(sub, "compare", f"score {every} against Embree ray-traced shadows",
+                       f"Render the scene with every shadow method ({labels}), trace Embree "
                        "shadow rays from the same G-buffer points, and write the buffers, "
                        "metrics.json and diff images. Outputs are written whole or not at all.")
     p.add_argument("--soft-rays", type=int, default=16, metavar="N",
                    help="rays per pixel of the soft (cone) reference; 0 skips it (default 16)")
     p.add_argument("--no-voxel-truth", dest="voxel_truth", action="store_false",
-                   help="do not trace CVCTS's voxel truth (Embree through its own voxels, which "
-                        "splits its error into the voxels' part and the tracer's)")
+                   help=f"do not trace {subject}'s voxel truth (Embree through its own voxels, "
+                        "which splits its error into the voxels' part and the tracer's)")
     p.set_defaults(func=_cmd_compare)
 
-    p = _scene_command(sub, "bench", "time CVCTS settings by the thesis's protocol",
+    p = _scene_command(sub, "bench", f"time {subject} settings by the thesis's protocol",
                        "Render each combination of the sweeps by the thesis's protocol (110 frames, "
                        "first 10 dropped, 3 repeats) and append run records to DIR/records.jsonl; "
                        "DIR/records.csv and DIR/summary.csv are derived from the whole file. "
@@ -88,17 +111,20 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="SECTION.KEY=V1,V2,...",
                    help="values to try for one setting; several --sweep give their product "
                         "(at most 1,000 settings)")
-    p.add_argument("--method", choices=method_names(), default="cvcts",
-                   help="the shadow technique to time (default: cvcts)")
+    p.add_argument("--method", choices=method_names(), default=SUBJECT,
+                   help=f"the shadow technique to time (default: {SUBJECT})")
     p.add_argument("--scene-protocol", action="store_true",
                    help="use the scene's [timing] section instead of the thesis's protocol")
     p.set_defaults(func=_cmd_bench)
 
+
+def _add_suite_commands(sub) -> None:
+    """``stress`` and ``scaling``: the suites over many scenes or folders."""
     p = sub.add_parser("stress", help="the numerical stress suite: scale, far origin, sun "
                                       "elevation, thin walls, cascade seams, camera path",
-                       description="Render each stress case with CVCTS and CSM, score every frame "
-                                   "against Embree and write DIR/stress.json, a figure a case and "
-                                   "DIR/index.md (written whole or not at all). Small by default "
+                       description="Render each stress case with every shadow method, score "
+                                   "every frame against Embree and write DIR/stress.json, a "
+                                   "figure a case and DIR/index.md (written whole or not at all). Small by default "
                                    "(96 x 96, 128^3 voxels: llvmpipe's size).")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--case", dest="cases", action="append", default=[], metavar="NAME",
@@ -119,13 +145,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("folders", nargs="+", metavar="FOLDER", help="sweep folders")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.set_defaults(func=_cmd_scaling)
-
-    from .report import add_report_parser
-    from .sweep import add_sweep_parser
-
-    add_sweep_parser(sub)
-    add_report_parser(sub)
-    return parser
 
 
 def _cmd_info(args) -> int:
@@ -149,8 +168,8 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_scene_check(args) -> int:
-    from .summary import scene_summary
     from .scene import load_scene
+    from .summary import scene_summary
 
     summary = scene_summary(load_scene(args.file, args.overrides))
     if args.json:
@@ -168,9 +187,10 @@ def _cmd_scene_check(args) -> int:
         centre = ", ".join(f"{v:.6g}" for v in c["center"])
         print(f"  {c['label']:<10} {c['size']:6g} {c['resolution']:5d}  {c['voxel_size']:<11.6g} "
               f"[{centre}]{'':4} {c['memory_bytes'] / (1 << 20):g} MB")
-    cv = summary["cvcts"]
-    if cv["voxel_format"] == "bricks":
-        store = f"sparse bricks, {summary['brick_capacity']:,} slots of 68 bytes a cascade"
+    cv = summary[method_section(SUBJECT)]
+    if cv["voxel_format"] in SPARSE_FORMATS:
+        store = (f"sparse bricks, {summary['brick_capacity']:,} slots of {BRICK_SLOT_BYTES} bytes "
+                 "a cascade")
     else:
         store = f"{cv['voxel_format']}, resolution^3 voxels a cascade, as the thesis counts"
     print(f"memory     {summary['memory_bytes_total'] / (1 << 20):g} MB in total (theoretical: "
@@ -193,8 +213,6 @@ def _cmd_compare(args) -> int:
     from .compare import compare_to_folder
     from .scene import load_scene
 
-    from .config import check_soft_rays
-
     check_soft_rays(args.soft_rays)
     scene = load_scene(args.file, args.overrides)
     result = compare_to_folder(scene, args.out, soft_rays=args.soft_rays, progress=not args.quiet,
@@ -211,8 +229,6 @@ def format_metrics(metrics: dict) -> str:
                "boundary_mean_px": "edge mean px", "boundary_p95_px": "edge p95 px",
                "boundary_signed_mean_voxels": "edge signed vx", "ssim": "SSIM"}
     keys = tuple(columns)
-    from .methods import method_names
-
     lines = [f"{'method':<8}" + "".join(f"{h:>15}" for h in columns.values())]
     for method in method_names():
         m = metrics.get(method, {})
@@ -240,8 +256,7 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_stress(args) -> int:
-    from .stress import run_stress
-    from .stress_report import headlines
+    from .stress import headlines, run_stress
 
     rows = run_stress(args.out, args.cases, full=args.full, progress=not args.quiet)
     for line in headlines(rows):
@@ -262,11 +277,6 @@ def _cmd_scaling(args) -> int:
     return 0
 
 
-def _one_line(text: str, limit: int = 400) -> str:
-    text = " ".join(str(text).split())
-    return text if len(text) <= limit else text[:limit - 3] + "..."
-
-
 def error_line(exc: BaseException) -> tuple[str, int]:
     """The one line (without ``error: ``) and the exit status for ``exc``, an error that
     reached the command line.
@@ -277,22 +287,20 @@ def error_line(exc: BaseException) -> tuple[str, int]:
     input problems too: exit status 2. Anything else is a fault of this tool: exit status 1, one
     line naming it, and the traceback only with ``CVCTS_TRACEBACK=1``.
     """
-    import tomllib
-
     if isinstance(exc, CvctsError):
         return str(exc), exc.exit_status
     if isinstance(exc, OSError):
         where = exc.filename if exc.filename is not None else "-"
         other = f" -> {exc.filename2}" if getattr(exc, "filename2", None) else ""
-        reason = exc.strerror or _one_line(exc) or type(exc).__name__
-        return _one_line(f"{where}{other}: -: {reason}"), 2
+        reason = exc.strerror or one_line(exc) or type(exc).__name__
+        return one_line(f"{where}{other}: -: {reason}"), 2
     if isinstance(exc, (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError)):
-        return _one_line(f"-: -: {type(exc).__name__}: {exc}"), 2
+        return one_line(f"-: -: {type(exc).__name__}: {exc}"), 2
     if isinstance(exc, RecursionError):
         return "-: -: an input is nested too deeply to read", 2
     if isinstance(exc, MemoryError):
         return "-: -: out of memory (an input or a setting asks for more than this machine has)", 2
-    return _one_line(f"internal error: {type(exc).__name__}: {exc} (this is a fault of "
+    return one_line(f"internal error: {type(exc).__name__}: {exc} (this is a fault of "
                      f"cvcts-eval; run with CVCTS_TRACEBACK=1 for the traceback)"), 1
 
 

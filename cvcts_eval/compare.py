@@ -16,19 +16,30 @@ its voxel truth (:mod:`cvcts_eval.voxel_truth`): ``shadow_voxel_truth_<m>.npy``,
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .errors import ResultError
 from .files import claim_output, write_folder
-from .raytrace import check_cache_dir
-from .render import (gbuffer_writers, json_writer, method_writers, records_writers,
-                     run_methods, run_record, scene_inputs, timings_document)
+from .gl.gbuffer import BACKGROUND
+from .images import diff_image, save_diff_legend, side_by_side, write_png
+from .methods import applies, method_label, method_names
+from .metrics import evaluated_mask, light_directions, mask_rates, shadow_metrics
+from .records import flat_settings, point_key, scene_sha256
+from .reference.cache import check_cache_dir
+from .reference.embree import EmbreeScene
+from .reference.primary_rays import check_gbuffer
+from .reference.shadow_rays import hard_shadows_cached, soft_shadows_cached
+from .reference.voxel_truth import voxel_truth_shadows
+from .render import gbuffer_writers, json_writer, method_writers, records_writers, scene_inputs
+from .runs.frames import run_methods
+from .runs.record import run_record, timings_document
 
 __all__ = ["compare_to_folder", "compare_scene", "shade_reference", "Reference",
            "trace_reference", "score_run", "score_voxel_truth", "Comparison", "reference_inputs",
            "diff_images", "diff_writers", "receivers", "RECEIVER_KINDS",
-           "EVALUATION_VOXEL_WORLD"]
+           "EVALUATION_VOXEL_WORLD", "reference_key", "shared_reference", "forget_shared"]
 
 
 def shade_reference(albedo, normal, to_light, occlusion, background) -> np.ndarray:
@@ -66,29 +77,25 @@ def trace_reference(scene, gbuffer: dict, *, soft_rays: int = 16) -> Reference:
     """Trace the reference from the read-back G-buffer (cached by content hash: a sweep traces
     it once per scene, camera, light and size). The soft reference's cone has the scene's
     ``cvcts.cone_aperture_deg``."""
-    from . import raytrace
-    from .gl.gbuffer import BACKGROUND
-    from .metrics import light_directions
-
     cfg = scene.config
     position, normal = gbuffer["position"], gbuffer["normal"]
     start = time.perf_counter()
-    embree = raytrace.EmbreeScene(scene)
-    hard = raytrace.hard_shadows_cached(scene, position, normal, embree=embree)
+    embree = EmbreeScene(scene)
+    hard = hard_shadows_cached(scene, position, normal, embree=embree)
     seconds = time.perf_counter() - start
     hard_traced = embree.last_rays_per_second is not None   # None: it came from the cache
     soft, soft_traced = None, None
     start_soft = time.perf_counter()
     if soft_rays > 0:
         before, embree.last_rays_per_second = embree.last_rays_per_second, None
-        soft = raytrace.soft_shadows_cached(scene, position, normal,
+        soft = soft_shadows_cached(scene, position, normal,
                                             aperture_deg=cfg.cvcts.cone_aperture_deg,
                                             rays_per_pixel=soft_rays, embree=embree)
         soft_traced = embree.last_rays_per_second is not None
         if not soft_traced:
             embree.last_rays_per_second = before
     soft_seconds = time.perf_counter() - start_soft if soft_rays > 0 else None
-    check = raytrace.check_gbuffer(scene, position)
+    check = check_gbuffer(scene, position)
     light = cfg.light
     to_light = light_directions(position, light.type,
                                 light.direction if light.type == "directional" else light.position)
@@ -147,8 +154,6 @@ def reference_inputs(scene, soft_rays: int) -> dict:
 
 def score_run(scene, run, reference: Reference) -> dict:
     """:func:`cvcts_eval.metrics.shadow_metrics` of one method's run against the reference."""
-    from .metrics import shadow_metrics
-
     cfg = scene.config
     b = run.buffers
     return shadow_metrics(b["shadow"], reference.hard, position=b["position"], normal=b["normal"],
@@ -165,9 +170,6 @@ def score_voxel_truth(scene, run, reference: Reference, origin, *, threshold: fl
     of the voxel truth against the mesh truth, ``tracing_<rate>`` of the method against the
     voxel truth, for the rates of :func:`cvcts_eval.metrics.mask_rates` over the evaluated
     pixels. Sets ``run.buffers["shadow_voxel_truth"]`` (uint8) and frees ``run.voxels``."""
-    from .metrics import evaluated_mask, mask_rates
-    from .voxel_truth import voxel_truth_shadows
-
     b = run.buffers
     start = time.perf_counter()
     evaluated = evaluated_mask(b["shadow"], position=b["position"], normal=b["normal"],
@@ -231,8 +233,6 @@ def check_results(scene, gbuffer: dict, runs: dict, reference: Reference) -> Non
     the G-buffer disagrees with Embree's primary rays beyond rounding (an object lost to float32,
     a depth range the depth buffer cannot hold), or a method's shadow buffer is empty (NaN) on
     G-buffer pixels that hold geometry."""
-    from .errors import ResultError
-
     check = reference.gbuffer_check
     pixels = int(np.asarray(check["disagree_mask"]).size)
     allowed = max(GBUFFER_DISAGREE_ALLOWED, int((1.0 - GBUFFER_AGREE_MIN) * pixels))
@@ -256,20 +256,99 @@ def check_results(scene, gbuffer: dict, runs: dict, reference: Reference) -> Non
                 f"would be right")
 
 
-def compare_scene(scene, *, soft_rays: int = 16, progress: bool = False,
-                  methods=None, command: str = "compare", voxel_truth: bool = True) -> Comparison:
+# --- one frame's G-buffer and reference, shared by the next frame of the same pixels
+
+#: The last shared frame of this process: ``(key, G-buffer, Reference)``, or empty. One is
+#: enough: a sweep's points of one scene come one after another.
+_LAST_FRAME: dict = {}
+
+
+def reference_key(scene, soft_rays: int, scene_hash: str | None = None) -> str:
+    """What a :class:`Reference` depends on besides the G-buffer's pixels, as a hash: the record
+    identity of the scene without a method (its content, :func:`~cvcts_eval.records.
+    scene_sha256`; the common sections camera, light, render and timing; :func:`reference_inputs`)
+    and the objects' labels (the receivers). No method's own section is in it."""
+    extra = {**reference_inputs(scene, soft_rays), "labels": [o.label for o in scene.objects]}
+    return point_key(scene_hash or scene_sha256(scene), "", flat_settings(scene.config, None),
+                     extra=extra)
+
+
+def _same_pixels(a: dict, b: dict) -> bool:
+    """Whether two read-back G-buffers hold the same arrays, bit for bit (NaN and -0.0 too)."""
+    if a.keys() != b.keys():
+        return False
+    for name, x in a.items():
+        x, y = np.ascontiguousarray(x), np.ascontiguousarray(b[name])
+        if x.dtype != y.dtype or x.shape != y.shape or not np.array_equal(
+                x.reshape(-1).view(np.uint8), y.reshape(-1).view(np.uint8)):
+            return False
+    return True
+
+
+def _freeze(*groups) -> None:
+    """Make the shared frame's arrays read-only: a later writer fails instead of changing what
+    the next point is scored against."""
+    for group in groups:
+        for a in group:
+            if isinstance(a, np.ndarray):
+                a.flags.writeable = False
+
+
+def _reused(reference: Reference, seconds: float) -> Reference:
+    """The last frame's reference, for a frame of the same pixels: nothing traced, nothing read
+    from the disk cache (``reference.hard_traced`` False, the seconds those of the lookup)."""
+    soft = reference.soft is not None
+    summary = {**reference.summary, "rays_per_second": None, "seconds_including_cache": seconds,
+               "soft_seconds_including_cache": 0.0 if soft else None,
+               "hard_traced": False, "soft_traced": False if soft else None}
+    return replace(reference, summary=summary)
+
+
+def shared_reference(scene, gbuffer: dict, *, soft_rays: int, key: str) -> Reference:
+    """:func:`trace_reference`, or the last shared frame's reference when ``key``
+    (:func:`reference_key`) and every G-buffer array are the same: then the reference, its
+    primary-ray check, shading and receivers would be the same too. The frame traced here is
+    kept (read-only) for the next one."""
+    start = time.perf_counter()
+    last = _LAST_FRAME.get("frame")
+    if last is not None and last[0] == key and _same_pixels(last[1], gbuffer):
+        return _reused(last[2], time.perf_counter() - start)
+    forget_shared()   # free the last frame before this one is traced
+    reference = trace_reference(scene, gbuffer, soft_rays=soft_rays)
+    _freeze(gbuffer.values(), (reference.hard, reference.soft, reference.image,
+                               reference.to_light), reference.gbuffer_check.values(),
+            reference.receivers.values())
+    _LAST_FRAME["frame"] = (key, gbuffer, reference)
+    return reference
+
+
+def forget_shared() -> None:
+    """Drop the shared frame (:func:`shared_reference`)."""
+    _LAST_FRAME.clear()
+
+
+def compare_scene(scene, *, soft_rays: int = 16, progress: bool = False, methods=None,
+                  command: str = "compare", voxel_truth: bool = True, share_gbuffer: bool = False,
+                  record_ids: dict | None = None, scene_hash: str | None = None) -> Comparison:
     """Run every registered method (or ``methods``) that applies in the same frames, trace the
     reference, score each; methods that do not apply are reported with their reason.
     ``voxel_truth``: also trace the voxel truth of each method that has voxels and split its
-    error into the voxels' part and the tracer's (:func:`score_voxel_truth`)."""
-    from .methods import applies, method_names
-
+    error into the voxels' part and the tracer's (:func:`score_voxel_truth`).
+    ``share_gbuffer``: take the reference of the last such frame of the same scene and pixels
+    (:func:`shared_reference`; the frames are drawn and timed all the same). ``record_ids``
+    (method -> id) and ``scene_hash``: already known, not computed again."""
     names = tuple(methods or method_names())
     verdicts = {name: applies(name, scene) for name in names}
     running = [name for name in names if verdicts[name][0]]
     not_applicable = {name: why for name, (ok, why) in verdicts.items() if not ok}
+    scene_hash = scene_hash or scene_sha256(scene)
+    record_ids = record_ids or {}
     result = run_methods(scene, running, progress=progress, voxels=voxel_truth)
-    reference = trace_reference(scene, result.gbuffer, soft_rays=soft_rays)
+    if share_gbuffer:
+        reference = shared_reference(scene, result.gbuffer, soft_rays=soft_rays,
+                                     key=reference_key(scene, soft_rays, scene_hash))
+    else:
+        reference = trace_reference(scene, result.gbuffer, soft_rays=soft_rays)
     check_results(scene, result.gbuffer, result.runs, reference)
     metrics = {}
     records = []
@@ -281,7 +360,8 @@ def compare_scene(scene, *, soft_rays: int = 16, progress: bool = False,
             metrics[name] = {"applies": False, "reason": not_applicable[name]}
             records.append(run_record(scene, None, result.info, method=name, command=command,
                                       status="not_applicable", error=not_applicable[name],
-                                      reference_inputs=inputs))
+                                      reference_inputs=inputs, scene_hash=scene_hash,
+                                      record_id=record_ids.get(name)))
             continue
         run = result.runs[name]
         metrics[name] = score_run(scene, run, reference)
@@ -290,7 +370,8 @@ def compare_scene(scene, *, soft_rays: int = 16, progress: bool = False,
                                                    threshold=metrics[name]["threshold"]))
         records.append(run_record(scene, run, result.info, method=name, command=command,
                                   metrics=metrics[name], reference=ref_columns,
-                                  reference_inputs=inputs, extras=frame))
+                                  reference_inputs=inputs, extras=frame, scene_hash=scene_hash,
+                                  record_id=record_ids.get(name)))
     metrics["reference"] = reference.summary
     metrics["renderer"] = result.info["renderer"]
     return Comparison(scene, result.gbuffer, result.runs, not_applicable, reference, metrics,
@@ -301,9 +382,6 @@ def diff_images(comparison: Comparison) -> dict:
     """File name -> diff image: ``diff_<m>.png`` per method against the mesh truth, and
     ``diff_voxel_truth_<m>.png`` per method with a voxel truth (its voxels' own error: the voxel
     truth against the mesh truth)."""
-    from .images import diff_image
-    from .metrics import evaluated_mask
-
     g, ref = comparison.gbuffer, comparison.reference
     images = {}
     for name, run in comparison.runs.items():
@@ -319,8 +397,6 @@ def diff_images(comparison: Comparison) -> dict:
 def diff_writers(comparison: Comparison, images: dict | None = None) -> tuple[dict, dict]:
     """Writers of :func:`diff_images` (``images``, computed when omitted) and
     ``diff_legend.png``; also each method's diff image by method name."""
-    from .images import save_diff_legend, write_png
-
     images = diff_images(comparison) if images is None else images
     writers = {file: (lambda d: lambda p: write_png(p, d))(d) for file, d in images.items()}
     writers["diff_legend.png"] = lambda p: save_diff_legend(p)
@@ -330,9 +406,6 @@ def diff_writers(comparison: Comparison, images: dict | None = None) -> tuple[di
 def compare_to_folder(scene, out, *, soft_rays: int = 16, progress: bool = False,
                       voxel_truth: bool = True) -> dict:
     """Run :func:`compare_scene` and write every output, whole or not at all."""
-    from .images import side_by_side, write_png
-    from .methods import method_label
-
     inputs = scene_inputs(scene)
     out = claim_output(out, "compare", inputs)   # before any work
     check_cache_dir()                            # a bad CVCTS_CACHE_DIR, before the frame

@@ -8,9 +8,14 @@ check, so no figure is reported).
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Iterable
 from pathlib import Path
 
 __all__ = [
+    "one_line",
+    "exception_text",
+    "did_you_mean",
     "CvctsError",
     "ConfigError",
     "MeshError",
@@ -72,3 +77,24 @@ class ResultError(CvctsError):
     reported (exit status 3)."""
 
     exit_status = 3
+
+
+# One helper each for what every error message needs ------------------------------------------
+
+def one_line(text: object, limit: int = 400) -> str:
+    """``text`` on one line (runs of whitespace, newlines included, become one space), cut to
+    ``limit`` characters with ``...``."""
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def exception_text(exc: BaseException) -> str:
+    """``Type: message`` of ``exc`` on one line (``Type`` alone when it has no message)."""
+    text = one_line(exc, limit=10**9)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def did_you_mean(name: str, known: Iterable[str]) -> str:
+    """`` (did you mean 'x'?)`` for the known name closest to ``name``, or ``""``."""
+    close = difflib.get_close_matches(name, sorted(known), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""

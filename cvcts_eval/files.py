@@ -36,7 +36,13 @@ import tempfile
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 
-from .errors import CvctsError
+from . import __version__
+from .errors import ConfigError, CvctsError
+
+try:
+    import fcntl
+except ImportError:   # pragma: no cover - not POSIX: no lock
+    fcntl = None
 
 __all__ = ["MARKER", "KINDS", "LIMITS", "read_bytes", "check_own_file", "check_own_files",
            "open_append", "write_all", "write_text_atomic", "claim_output", "make_folder",
@@ -238,8 +244,6 @@ def write_text_atomic(path, text: str, *, what: str = "file") -> None:
 
 def marker_text(command: str) -> str:
     """The marker of a folder ``command`` writes: made by, command, kind, version, UTC time."""
-    from . import __version__
-
     doc = {"made_by": "cvcts-eval", "command": command, "kind": KINDS[command],
            "version": __version__,
            "utc_time": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
@@ -393,20 +397,60 @@ def stamp(folder, command: str) -> None:
 
 
 class folder_lock:
-    """An exclusive flock on a folder for the length of a ``with`` block (freed by a kill)."""
+    """An exclusive flock for the length of a ``with`` block (freed by a kill).
 
-    def __init__(self, folder: Path):
+    On the folder itself by default, waiting for the holder: the lock a command takes to swap a
+    folder in whole. With ``name``, on that file inside the folder (created, never opened through
+    a link nor as a FIFO: :func:`check_own_file`); with ``wait=False`` a held lock is at once one
+    :class:`ConfigError` saying ``busy`` (a sweep: a second driver of one folder would run the
+    same points). :meth:`remove` deletes the lock file while it is held.
+    """
+
+    def __init__(self, folder: Path, *, name: str | None = None, wait: bool = True,
+                 what: str = "lock file", busy: str = "another command holds this folder's lock"):
         self.folder = Path(folder)
+        self.path = self.folder / name if name else self.folder
+        self.wait, self.what, self.busy = wait, what, busy
+        self.fd = None
+
+    def _open(self) -> int:
+        if self.path == self.folder:
+            return os.open(self.folder, os.O_RDONLY | os.O_DIRECTORY)
+        check_own_file(self.path, what=self.what)
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK
+                         | getattr(os, "O_CLOEXEC", 0), 0o644)
+        except OSError as exc:
+            raise CvctsError(self.path, "-", f"cannot open the {self.what}: "
+                                             f"{exc.strerror or exc}") from None
+        if not stat.S_ISREG(os.fstat(fd).st_mode):   # raced in after the check
+            os.close(fd)
+            raise CvctsError(self.path, "-", f"is not a regular file, expected the {self.what}")
+        return fd
 
     def __enter__(self):
-        import fcntl
-
-        self.fd = os.open(self.folder, os.O_RDONLY | os.O_DIRECTORY)
-        fcntl.flock(self.fd, fcntl.LOCK_EX)
+        if fcntl is None:   # pragma: no cover - not POSIX: no lock
+            return self
+        self.fd = self._open()
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | (0 if self.wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            os.close(self.fd)
+            self.fd = None
+            raise ConfigError(self.folder, "-", self.busy) from None
         return self
 
+    def remove(self) -> None:
+        """Delete the lock file while it is held (a folder this call made and leaves again)."""
+        if self.path != self.folder:
+            with contextlib.suppress(OSError):
+                os.unlink(self.path)
+
     def __exit__(self, *exc):
-        os.close(self.fd)   # closing releases the lock
+        if self.fd is not None:
+            os.close(self.fd)   # closing releases the lock
+            self.fd = None
+        return False
 
 
 def _remove_stale_temporaries(out: Path) -> None:

@@ -13,9 +13,10 @@ import html
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 __all__ = ["write_png", "samples_image", "distance_image", "shadow_image", "DIFF_LEGEND", "DIFF_DESCRIPTIONS", "diff_image", "legend_html", "save_diff_legend",
-           "side_by_side"]
+           "side_by_side", "pyplot", "save_figure"]
 
 #: name -> RGB of each class of :func:`diff_image`, in legend order.
 DIFF_LEGEND: dict[str, tuple[int, int, int]] = {
@@ -38,8 +39,6 @@ DIFF_DESCRIPTIONS: dict[str, str] = {
 
 def write_png(path, rgb: np.ndarray) -> None:
     """An (H, W, 3) uint8 image as PNG (row 0 at the top)."""
-    from PIL import Image
-
     Image.fromarray(np.ascontiguousarray(rgb, dtype=np.uint8), "RGB").save(path)
 
 
@@ -52,7 +51,7 @@ def samples_image(samples: np.ndarray) -> np.ndarray:
 
 def distance_image(distance: np.ndarray, max_distance: float) -> np.ndarray:
     """Ray distance travelled before stopping, viridis (thesis Figure 5.2); black: no geometry."""
-    from matplotlib import colormaps
+    from matplotlib import colormaps   # matplotlib loads late on purpose (heavy; see pyplot)
 
     t = np.clip(np.nan_to_num(distance, nan=0.0) / max_distance, 0, 1)
     rgb = (colormaps["viridis"](t)[..., :3] * 255).round().astype(np.uint8)
@@ -118,7 +117,28 @@ def legend_html() -> str:
         + "\n".join(items) + "\n</ul>"
 
 
+def pyplot():
+    """matplotlib's pyplot on the Agg backend: the one place it is loaded."""
+    # matplotlib loads late on purpose: it is heavy, and only drawing a figure needs it
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_figure(draw, path) -> None:
+    """``draw(pyplot)`` returns a figure; lay it out, save it as PNG at ``path``, close it."""
+    plt = pyplot()
+    fig = draw(plt)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def _new_figure(width_in: float, height_in: float, dpi: float):
+    # matplotlib loads late on purpose (heavy; see pyplot)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -129,7 +149,7 @@ def _new_figure(width_in: float, height_in: float, dpi: float):
 
 def save_diff_legend(path, *, dpi: float = 100) -> Path:
     """Write a small PNG legend of :data:`DIFF_LEGEND` to ``path``; returns the path."""
-    from matplotlib.patches import Patch
+    from matplotlib.patches import Patch   # matplotlib loads late on purpose (see pyplot)
 
     path = Path(path)
     fig = _new_figure(4.8, 0.32 * len(DIFF_LEGEND) + 0.2, dpi)

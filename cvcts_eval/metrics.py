@@ -66,6 +66,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from skimage.metrics import structural_similarity
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
@@ -356,8 +357,6 @@ def ssim_rgb(image_method, image_reference) -> float:
     scikit-image's default 7x7 window; images smaller than that use the largest odd window that
     fits (at least 3x3).
     """
-    from skimage.metrics import structural_similarity
-
     a = _as_uint8_rgb("image_method", image_method)
     b = _as_uint8_rgb("image_reference", image_reference)
     if a.shape != b.shape:
@@ -386,7 +385,7 @@ def flip_mean(image_method, image_reference) -> tuple[float | None, str | None, 
     if a.shape != b.shape:
         raise ValueError(f"image_method {a.shape} and image_reference {b.shape} differ in shape")
     try:
-        import flip_evaluator
+        import flip_evaluator   # optional at run time: a missing one is a reason, not a crash
     except Exception as exc:  # ImportError, or a broken binary wheel
         return None, f"flip_evaluator is not available ({type(exc).__name__}: {exc}); " \
                      "install it with `pip install flip-evaluator`", None
@@ -411,6 +410,58 @@ def _check_bands(distance_bands) -> tuple[float, ...]:
 
 # --------------------------------------------------------------------------------------------
 # the metrics
+
+
+def _contour_figures(method_mask, reference_mask, evaluated, p, finest_voxel_size) -> dict:
+    """The contour distances (image space, pixels) and the signed displacement of
+    :func:`shadow_metrics`."""
+    out = {}
+    method_contour = shadow_boundary(method_mask, evaluated, two_sided=False)
+    reference_contour = shadow_boundary(reference_mask, evaluated, two_sided=False)
+    out["boundary_pixels_method"] = int(np.count_nonzero(method_contour))
+    out["boundary_pixels_reference"] = int(np.count_nonzero(reference_contour))
+    if method_contour.any() and reference_contour.any():
+        d = ndimage.distance_transform_edt(~reference_contour)[method_contour]
+        out["boundary_mean_px"] = float(np.mean(d))
+        out["boundary_p95_px"] = float(np.percentile(d, 95))
+        out["boundary_max_px"] = float(np.max(d))
+    else:
+        out["boundary_mean_px"] = out["boundary_p95_px"] = out["boundary_max_px"] = None
+    out.update(signed_boundary_displacement(method_contour, reference_contour, reference_mask,
+                                            p, finest_voxel_size))
+    return out
+
+
+def _per_cascade(cascade_index, cascades, shape, evaluated, method_mask, reference_mask) -> list:
+    """``per_cascade`` of :func:`shadow_metrics` ([] without ``cascade_index``)."""
+    per_cascade = []
+    if cascade_index is not None:
+        ci = _same_shape("cascade_index", cascade_index, shape)
+        if not np.issubdtype(ci.dtype, np.integer):
+            raise ValueError(f"cascade_index must be an integer array, got {ci.dtype}")
+        by_index = {int(c["index"]): c for c in (cascades or ())}
+        for index in np.unique(ci[evaluated]).tolist():
+            entry = {"cascade": int(index)}
+            if int(index) in by_index:
+                entry["size"] = _json_float(by_index[int(index)]["size"])
+                entry["voxel_size"] = _json_float(by_index[int(index)]["voxel_size"])
+            entry.update(mask_rates(method_mask, reference_mask, evaluated & (ci == index)))
+            per_cascade.append(entry)
+    return per_cascade
+
+
+def _per_band(p, camera, edges, evaluated, method_mask, reference_mask) -> list:
+    """``per_distance_band`` of :func:`shadow_metrics`: every band of camera distance."""
+    with np.errstate(invalid="ignore"):
+        distance = np.linalg.norm(p - camera, axis=-1)
+    per_band = []
+    for lo, hi in zip(edges, edges[1:]):
+        with np.errstate(invalid="ignore"):
+            sel = evaluated & (distance >= lo) & (distance < hi)
+        entry = {"distance_min_world": lo, "distance_max_world": _json_float(hi)}
+        entry.update(mask_rates(method_mask, reference_mask, sel))
+        per_band.append(entry)
+    return per_band
 
 
 def shadow_metrics(shadow_method, shadow_reference, *, position, normal, to_light,
@@ -474,6 +525,8 @@ def shadow_metrics(shadow_method, shadow_reference, *, position, normal, to_ligh
         ``receiver_*`` scalars, ``ssim``, ``flip``, ``flip_note``, ``flip_ppd``. Rates are fractions of the evaluated pixels (of the subset, for the
         per-cascade and per-band entries); see the module docstring for the definitions.
     """
+    # Over 80 lines with its docstring (half of it): the body is one dict built in its documented
+    # key order, its parts in the helpers above.
     shape = _image_shape(shadow_method)
     s = np.asarray(shadow_method, dtype=np.float64)
     ref = _same_shape("shadow_reference", shadow_reference, shape)
@@ -509,20 +562,7 @@ def shadow_metrics(shadow_method, shadow_reference, *, position, normal, to_ligh
     out["false_lit_of_shadow_away_from_edges"] = away_rates["false_lit_of_shadow"]
     out["false_shadow_away_from_edges"] = away_rates["false_shadow"]
 
-    # --- contour distance (image space, pixels)
-    method_contour = shadow_boundary(method_mask, evaluated, two_sided=False)
-    reference_contour = shadow_boundary(reference_mask, evaluated, two_sided=False)
-    out["boundary_pixels_method"] = int(np.count_nonzero(method_contour))
-    out["boundary_pixels_reference"] = int(np.count_nonzero(reference_contour))
-    if method_contour.any() and reference_contour.any():
-        d = ndimage.distance_transform_edt(~reference_contour)[method_contour]
-        out["boundary_mean_px"] = float(np.mean(d))
-        out["boundary_p95_px"] = float(np.percentile(d, 95))
-        out["boundary_max_px"] = float(np.max(d))
-    else:
-        out["boundary_mean_px"] = out["boundary_p95_px"] = out["boundary_max_px"] = None
-    out.update(signed_boundary_displacement(method_contour, reference_contour, reference_mask,
-                                            p, finest_voxel_size))
+    out.update(_contour_figures(method_mask, reference_mask, evaluated, p, finest_voxel_size))
 
     # --- unthresholded errors
     n_eval = int(np.count_nonzero(evaluated))
@@ -536,33 +576,10 @@ def shadow_metrics(shadow_method, shadow_reference, *, position, normal, to_ligh
         out["soft_pixels"] = int(np.count_nonzero(sel))
         out["mae_soft"] = float(np.mean(np.abs(s[sel] - soft[sel]))) if sel.any() else None
 
-    # --- per cascade
-    per_cascade = []
-    if cascade_index is not None:
-        ci = _same_shape("cascade_index", cascade_index, shape)
-        if not np.issubdtype(ci.dtype, np.integer):
-            raise ValueError(f"cascade_index must be an integer array, got {ci.dtype}")
-        by_index = {int(c["index"]): c for c in (cascades or ())}
-        for index in np.unique(ci[evaluated]).tolist():
-            entry = {"cascade": int(index)}
-            if int(index) in by_index:
-                entry["size"] = _json_float(by_index[int(index)]["size"])
-                entry["voxel_size"] = _json_float(by_index[int(index)]["voxel_size"])
-            entry.update(mask_rates(method_mask, reference_mask, evaluated & (ci == index)))
-            per_cascade.append(entry)
-    out["per_cascade"] = per_cascade
+    out["per_cascade"] = _per_cascade(cascade_index, cascades, shape, evaluated, method_mask,
+                                      reference_mask)
 
-    # --- per camera-distance band
-    with np.errstate(invalid="ignore"):
-        distance = np.linalg.norm(p - camera, axis=-1)
-    per_band = []
-    for lo, hi in zip(edges, edges[1:]):
-        with np.errstate(invalid="ignore"):
-            sel = evaluated & (distance >= lo) & (distance < hi)
-        entry = {"distance_min_world": lo, "distance_max_world": _json_float(hi)}
-        entry.update(mask_rates(method_mask, reference_mask, sel))
-        per_band.append(entry)
-    out["per_distance_band"] = per_band
+    out["per_distance_band"] = _per_band(p, camera, edges, evaluated, method_mask, reference_mask)
 
     # --- per receiver kind
     per_receiver = []

@@ -1,11 +1,16 @@
 """One measured point of a sweep: (scene, method, overrides) -> one run record row.
 
-:func:`prepare_point` validates the point and computes its identity without GL (so a sweep can
-skip points already measured); :func:`run_point` renders the shared G-buffer and the method by the
-scene's ``[timing]`` protocol, traces (or reuses, by content hash) the Embree reference from the
-same G-buffer points, scores the method and returns its :meth:`RunRecord.row`. Both are plain
-top-level functions of picklable arguments, so a Dask worker can run them (one GL context per
-worker process, made on first use).
+A point flows one way. :func:`prepare_point` builds the point's scene once, validates it and
+computes its record id once, without GL (so a sweep can skip points already measured); the scene
+stays in this process for :func:`run_point` (up to :data:`CARRY_MAX_TRIANGLES` of them
+together). :func:`run_point` runs one frame of the method
+(:func:`cvcts_eval.compare.compare_scene`: the shared G-buffer and the method by the scene's
+``[timing]`` protocol, the Embree reference from the same G-buffer points, the scores) and
+returns its :meth:`RunRecord.row`. Points of one scene that differ only in method settings
+draw and time their own frames but share one reference (``share_gbuffer``:
+:func:`cvcts_eval.compare.shared_reference`). Both are plain top-level functions of picklable
+arguments, so a Dask worker can run them (one GL context per worker process, made on first use;
+the worker builds the scene from the spec and checks that its record id is the spec's).
 """
 
 from __future__ import annotations
@@ -14,7 +19,15 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["PointSpec", "prepare_point", "run_point", "failed_row"]
+from .compare import compare_scene, diff_writers, reference_inputs
+from .images import save_diff_legend, shadow_image, write_png
+from .methods import REGISTRY, method_label, method_module
+from .records import RunRecord, flat_settings, point_key, provenance, scene_sha256
+from .runs.record import run_record
+from .scene import load_scene
+
+__all__ = ["PointSpec", "prepare_point", "run_point", "failed_row", "CARRY_MAX_TRIANGLES",
+           "forget_carried"]
 
 
 @dataclass(frozen=True)
@@ -26,17 +39,45 @@ class PointSpec:
     scene_name: str
 
 
-def _load(scene_path, overrides):
-    from .scene import load_scene
+#: The most triangles of the scenes :func:`prepare_point` keeps for :func:`run_point`, all
+#: together (about 50-60 bytes each: vertices, normals, faces). A sweep prepares every point
+#: before it runs the first, so a point past the budget (or run in another process) builds its
+#: scene again.
+CARRY_MAX_TRIANGLES = 2_000_000
 
-    return load_scene(scene_path, list(overrides))
+
+class _Carried:
+    """The scenes prepared in this process, by ``(spec, soft_rays)``, until run (or forgotten)."""
+
+    def __init__(self):
+        self.scenes: dict = {}
+        self.triangles = 0
+
+    def keep(self, key, scene, scene_hash: str) -> None:
+        self.take(key)
+        if self.triangles + scene.triangle_count <= CARRY_MAX_TRIANGLES:
+            self.scenes[key] = (scene, scene_hash)
+            self.triangles += scene.triangle_count
+
+    def take(self, key):
+        """``(scene, scene hash)``, no longer kept; None when it was not."""
+        entry = self.scenes.pop(key, None)
+        if entry is not None:
+            self.triangles -= entry[0].triangle_count
+        return entry
 
 
-def _identity(scene, method: str, soft_rays: int) -> str:
-    from .compare import reference_inputs
-    from .records import flat_settings, point_key, scene_sha256
+_CARRIED = _Carried()
 
-    return point_key(scene_sha256(scene), method, flat_settings(scene.config, method),
+
+def forget_carried() -> None:
+    """Drop every scene :func:`prepare_point` kept for :func:`run_point`."""
+    _CARRIED.scenes.clear()
+    _CARRIED.triangles = 0
+
+
+def _identity(scene, method: str, soft_rays: int, scene_hash: str) -> str:
+    return point_key(scene_hash, method, flat_settings(scene.config, method),
                      extra=reference_inputs(scene, soft_rays))
 
 
@@ -44,19 +85,45 @@ def prepare_point(scene_path, method: str, overrides: Sequence[str] = (), *,
                   soft_rays: int = 16) -> PointSpec:
     """Load and validate the point's scene (CvctsError on bad input); its record id (scene
     content, method, every resolved setting, and what the scores depend on: ``soft_rays``).
-    No GL."""
-    from .methods import method_module
-
+    No GL. The scene is kept for :func:`run_point` in this process."""
     method_module(method)   # an unknown method is a ConfigError here, before anything runs
-    scene = _load(scene_path, overrides)
-    return PointSpec(str(scene_path), method, tuple(overrides),
-                     _identity(scene, method, soft_rays), scene.config.name)
+    scene = load_scene(scene_path, list(overrides))
+    scene_hash = scene_sha256(scene)
+    spec = PointSpec(str(scene_path), method, tuple(overrides),
+                     _identity(scene, method, soft_rays, scene_hash), scene.config.name)
+    _CARRIED.keep((spec, int(soft_rays)), scene, scene_hash)
+    return spec
+
+
+def _scene_of(spec: PointSpec, soft_rays: int):
+    """The point's scene and its hash: the one :func:`prepare_point` built in this process, or
+    (another process, a scene past the budget) built again here, whose record id must then be
+    the spec's (RuntimeError: the scene file or its meshes changed since)."""
+    carried = _CARRIED.take((spec, int(soft_rays)))
+    if carried is not None:
+        return carried
+    scene = load_scene(spec.scene_path, list(spec.overrides))
+    scene_hash = scene_sha256(scene)
+    record_id = _identity(scene, spec.method, soft_rays, scene_hash)
+    if record_id != spec.record_id:
+        raise RuntimeError(f"record id changed between prepare ({spec.record_id}) and run "
+                           f"({record_id})")
+    return scene, scene_hash
+
+
+#: ``diff_legend.png``'s bytes once drawn (the same for every point; matplotlib takes ~0.3 s).
+_LEGEND_PNG: list[bytes] = []
+
+
+def _write_legend(path: Path) -> None:
+    if _LEGEND_PNG:
+        path.write_bytes(_LEGEND_PNG[0])
+    else:
+        save_diff_legend(path)
+        _LEGEND_PNG.append(path.read_bytes())
 
 
 def _write_images(folder: Path, comparison, name: str) -> None:
-    from .compare import diff_writers
-    from .images import save_diff_legend, shadow_image, write_png
-
     run = comparison.runs[name]
     ref = comparison.reference
     folder.mkdir(parents=True, exist_ok=True)
@@ -65,7 +132,7 @@ def _write_images(folder: Path, comparison, name: str) -> None:
                "image_reference.png": lambda p: write_png(p, ref.image),
                "shadow_reference.png": lambda p: write_png(p, shadow_image(
                    ref.hard.astype("float32"))),
-               "diff_legend.png": lambda p: save_diff_legend(p),
+               "diff_legend.png": _write_legend,
                **run.writers}
     diff_files, _ = diff_writers(comparison)
     for key in (f"diff_{name}.png", f"diff_voxel_truth_{name}.png"):
@@ -77,25 +144,24 @@ def _write_images(folder: Path, comparison, name: str) -> None:
 
 def run_point(spec: PointSpec, *, soft_rays: int = 16, images_dir=None,
               extras: Mapping | None = None, command: str = "sweep",
-              voxel_truth: bool = True) -> dict:
+              voxel_truth: bool = True, share_gbuffer: bool = True) -> dict:
     """Render, score and record one point; returns its row (status ``ok``, or
     ``not_applicable`` when the method cannot render the scene). Raises CvctsError for a setting
-    the driver refuses (the caller records it as a failed row)."""
-    from .compare import compare_scene
-
-    scene = _load(spec.scene_path, spec.overrides)
+    the driver refuses (the caller records it as a failed row). ``share_gbuffer``: score against
+    the last point's reference when this point's scene and G-buffer pixels are the same
+    (:func:`cvcts_eval.compare.shared_reference`; the rows are the same either way)."""
+    scene, scene_hash = _scene_of(spec, soft_rays)
     extras = dict(extras or {})
     comparison = compare_scene(scene, soft_rays=soft_rays, methods=[spec.method],
-                               command=command, voxel_truth=voxel_truth)
+                               command=command, voxel_truth=voxel_truth,
+                               share_gbuffer=share_gbuffer, scene_hash=scene_hash,
+                               record_ids={spec.method: spec.record_id})
     record = comparison.records[0]
     if images_dir is not None and spec.method in comparison.runs:
         _write_images(Path(images_dir), comparison, spec.method)
         extras["images_dir"] = str(images_dir)
     row = record.row()
-    row.update({k: v for k, v in extras.items()})
-    if row["record_id"] != spec.record_id:   # the identity is computed twice: must agree
-        raise RuntimeError(f"record id changed between prepare ({spec.record_id}) and run "
-                           f"({row['record_id']})")
+    row.update(extras)
     return row
 
 
@@ -104,22 +170,16 @@ def failed_row(scene_path, method: str, overrides: Sequence[str], error: str, *,
                command: str = "sweep") -> dict:
     """The row of a point that failed (bad setting, refused by the driver, crashed): status
     ``failed`` with the one-line error; the scene columns are filled in when it loads."""
-    from .records import RunRecord, provenance
-
     error = " ".join(str(error).split())
     try:
-        scene = _load(scene_path, overrides)
+        scene = load_scene(scene_path, list(overrides))
     except Exception:   # the failure may be the scene itself: record what is known
         scene = None
     if scene is not None:
-        from .render import run_record
-
         record = run_record(scene, None, None, method=method, command=command,
                             status="failed", error=error, extras=dict(extras or {}),
                             record_id=record_id)
         return record.row()
-    from .methods import REGISTRY, method_label
-
     record = RunRecord(
         record_id=record_id or "", status="failed", command=command,
         provenance=provenance(None), scene=Path(str(scene_path)).stem,

@@ -18,7 +18,7 @@ Column names (units in the names):
 - scene: ``scene``, ``scene_file``, ``scene_sha256``, ``width_px``, ``height_px``, ``triangles``,
   ``vertices``, ``objects``;
 - method: ``method``, ``method_label``, ``preset`` (``optimized`` or ``thesis``: the path whose
-  defaults it ran with, see :data:`cvcts_eval.config.PRESETS`), and every resolved setting as ``<section>.<key>``
+  defaults it ran with, see :data:`cvcts_eval.methods.presets.PRESETS`), and every resolved setting as ``<section>.<key>``
   (``cvcts.cascade_resolution``, ``render.width``, ``timing.frames``, ...); lists become JSON text;
 - memory: ``memory_theoretical_mb``, ``memory_allocated_mb`` (the storage allocated as GL was
   asked: texels, and the brick tables' buffer of ``voxel_format = "bricks"``),
@@ -43,8 +43,10 @@ Column names (units in the names):
 
 from __future__ import annotations
 
+import csv
 import datetime
 import hashlib
+import io
 import json
 import math
 import os
@@ -58,9 +60,12 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from . import __version__
+from .config import as_dict
 from .errors import CvctsError
 from .files import (LIMITS, check_own_file, open_append, read_bytes, write_all,
                     write_text_atomic)
+from .methods import method_section
 
 __all__ = ["RunRecord", "Provenance", "provenance", "git_revision", "flat_settings",
            "timing_columns", "metric_columns", "point_key", "scene_sha256", "STATUSES",
@@ -129,8 +134,6 @@ class Provenance:
 def provenance(gl_info: Mapping[str, Any] | None) -> Provenance:
     """Where a record comes from; ``gl_info`` as :func:`cvcts_eval.gl.context.gl_info` returns
     it (None when no GL context was made, e.g. a point that failed before rendering)."""
-    from . import __version__
-
     gl = gl_info or {}
     return Provenance(
         project_version=__version__, git_revision=git_revision(),
@@ -160,9 +163,6 @@ def flat_settings(config, method: str | None) -> dict[str, Any]:
     The common sections (camera, light, render, timing) and the method's own section; another
     method's section is left out (it does not change this method's result).
     """
-    from .config import as_dict
-    from .methods import method_section
-
     out: dict[str, Any] = {}
     sections = ["camera", "light", "render", "timing"]
     if method is not None:
@@ -217,8 +217,6 @@ def _canonical_json(value: Any) -> str:
 def scene_sha256(scene) -> str:
     """Content hash of what a scene renders: placed geometry (float64 vertices, faces, colours),
     camera, light and render size. Equal for equal content, whatever the file is called."""
-    from .config import as_dict
-
     h = hashlib.sha256()
     for obj in scene.objects:
         for array in (obj.vertices, obj.faces):
@@ -406,9 +404,6 @@ def _current_columns(row: dict[str, Any]) -> dict[str, Any]:
 def write_csv(rows: list[Mapping[str, Any]], path) -> None:
     """All rows as one CSV (the union of their columns, in first-seen order), written atomically
     (never through a link: a link or a directory at ``path`` is one :class:`CvctsError`)."""
-    import csv
-    import io
-
     path = Path(path)
     columns: list[str] = []
     seen = set()

@@ -16,12 +16,19 @@ from pathlib import Path
 
 import numpy as np
 
+from .compare import compare_scene
+from .methods import method_module, method_names, method_section
+from .scene import load_scene
+
 __all__ = ["CI_OVERRIDES", "TOLERANCES", "figures_for", "check_against_golden", "golden_path",
            "write_golden"]
 
-#: The CI-sized setting every golden figure is made at (small enough for llvmpipe on 2 cores).
-CI_OVERRIDES = ("render.width=160", "render.height=160", "cvcts.cascade_resolution=128",
-                "csm.resolution=1024", "timing.frames=1", "timing.warmup=0", "timing.repeats=1")
+#: The CI-sized setting every golden figure is made at (small enough for llvmpipe on 2 cores):
+#: each method's own ``CI_SETTINGS``, between the shared render size and frame protocol.
+CI_OVERRIDES = ("render.width=160", "render.height=160",
+                *(f"{method_section(m)}.{key}={value}" for m in method_names()
+                  for key, value in getattr(method_module(m), "CI_SETTINGS", {}).items()),
+                "timing.frames=1", "timing.warmup=0", "timing.repeats=1")
 SOFT_RAYS = 4
 
 #: figure -> (direction, absolute tolerance). "lower": an error (may not grow by more than the
@@ -45,10 +52,6 @@ def golden_path(scene_path, root=None) -> Path:
 
 def figures_for(scene_path) -> tuple[dict, dict]:
     """Recompute the figures of one scene at the CI setting: ``(figures, result)``."""
-    from .compare import compare_scene
-    from .methods import method_names
-    from .scene import load_scene
-
     scene = load_scene(scene_path, CI_OVERRIDES)
     result = compare_scene(scene, soft_rays=SOFT_RAYS)
     m = result.metrics

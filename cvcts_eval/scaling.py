@@ -26,11 +26,17 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import statistics
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from . import files
 from .errors import CvctsError
+from .files import LIMITS, read_bytes
+from .images import save_figure
+from .records import read_records
+from .sweep import RUNS_FILE
 
 __all__ = ["TIMING_KEYS", "RUN_KEYS", "read_runs", "folder_summary", "scaling_rows",
            "run_scaling", "scaling_markdown"]
@@ -39,7 +45,7 @@ __all__ = ["TIMING_KEYS", "RUN_KEYS", "read_runs", "folder_summary", "scaling_ro
 TIMING_KEYS = ("total_draw_gpu_ms", "shadow_method_gpu_ms", "deferred_rendering_ms")
 
 
-#: The keys every line of ``sweep_runs.jsonl`` has (``sweep._log_run`` has written them all
+#: The keys every line of ``sweep_runs.jsonl`` has (``sweep.run_log.log_run`` has written them all
 #: from the start); the others are optional, each checked where present.
 RUN_KEYS = ("workers", "seconds", "done")
 #: The largest number a run line may hold (seconds, counts): sums and rates stay finite.
@@ -126,7 +132,6 @@ def read_runs(path) -> list[dict]:
     ``files.LIMITS["run_log"]`` bytes. A last line without its newline that is not JSON is a
     line cut short by a kill (``sweep`` appends one line a run) and is no run; any other bad
     line is one :class:`CvctsError` naming the file, the line and the key."""
-    from .files import LIMITS, read_bytes
 
     path = Path(path)
     data = read_bytes(path, limit=LIMITS["run_log"], what="run log")
@@ -183,10 +188,7 @@ def _checked_records(path: Path, records: list[dict]) -> list[dict]:
 
 def folder_summary(folder) -> dict:
     """One sweep folder's figures (see the module docstring); ``records`` holds its ok rows."""
-    import os
 
-    from .records import read_records
-    from .sweep import RUNS_FILE
 
     folder = Path(folder)
     runs_path, records_path = folder / RUNS_FILE, folder / "records.jsonl"
@@ -356,8 +358,6 @@ def run_scaling(folders: Sequence, out) -> list[dict]:
     ``out`` is claimed (:func:`~cvcts_eval.files.claim_output`) before anything is read, and
     written whole (:func:`~cvcts_eval.files.write_folder`); ``scaling.json`` never holds NaN
     or Infinity (null instead)."""
-    from . import files
-    from .stress_report import save_figure
 
     folders = [Path(f) for f in folders]
     out = files.claim_output(out, "scaling", folders)

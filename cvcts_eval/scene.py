@@ -12,6 +12,7 @@ binary files, the minimum byte size they imply) and every loaded array is checke
 from __future__ import annotations
 
 import functools
+import io
 import math
 import re
 from dataclasses import dataclass
@@ -20,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import ObjectConfig, SceneConfig, load_scene_config
-from .errors import MeshError
+from .errors import ConfigError, MeshError
 
 __all__ = ["SceneObject", "Scene", "load_scene", "build_scene", "rotation_matrix_deg",
            "read_ply_header", "load_mesh_file"]
@@ -201,10 +202,16 @@ def _check_obj_indices(path: Path, key: str, data: bytes) -> None:
                                            f"start at 1)")
 
 
-def load_mesh_file(path: Path, key: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
-    """Load a triangle mesh as ``(vertices (n, 3) float64, faces (m, 3) int64)``, validated."""
+def _trimesh():
+    """trimesh, loaded on first use on purpose: its import takes over a second, and commands
+    that read no mesh (report, scaling, --help) must not pay it."""
     import trimesh
 
+    return trimesh
+
+
+def load_mesh_file(path: Path, key: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
+    """Load a triangle mesh as ``(vertices (n, 3) float64, faces (m, 3) int64)``, validated."""
     path = Path(path)
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise MeshError(path, key, f"unsupported mesh format {path.suffix!r} "
@@ -239,9 +246,7 @@ def load_mesh_file(path: Path, key: str = "mesh") -> tuple[np.ndarray, np.ndarra
         except MeshError as exc:  # name the scene key, not "-"
             raise MeshError(path, key, exc.reason) from None
     try:
-        import io
-
-        mesh = trimesh.load(io.BytesIO(data), file_type=path.suffix.lower()[1:], force="mesh",
+        mesh = _trimesh().load(io.BytesIO(data), file_type=path.suffix.lower()[1:], force="mesh",
                             process=False)
     except Exception as exc:  # trimesh raises many types for damaged files
         raise MeshError(path, key, f"cannot parse mesh: {type(exc).__name__}: {exc}") from None
@@ -283,8 +288,7 @@ def rotation_matrix_deg(angles_deg) -> np.ndarray:
 
 def _primitive(obj: ObjectConfig) -> tuple[np.ndarray, np.ndarray, bool]:
     """(vertices, faces, smooth) of a primitive in its own frame."""
-    import trimesh
-
+    trimesh = _trimesh()
     if obj.primitive == "plane":
         hx, hz = obj.size[0] / 2.0, obj.size[1] / 2.0
         v = np.array([[-hx, 0, -hz], [hx, 0, -hz], [hx, 0, hz], [-hx, 0, hz]], dtype=np.float64)
@@ -328,9 +332,7 @@ def _mesh(path: Path, key: str, subdivide: int) -> tuple[np.ndarray, np.ndarray]
 def _load_subdivided(path: Path, key: str, subdivide: int, stamp) -> tuple[np.ndarray, np.ndarray]:
     vertices, faces = load_mesh_file(path, key)
     if subdivide:
-        import trimesh
-
-        vertices, faces = trimesh.remesh.subdivide_loop(vertices, faces, iterations=subdivide)
+        vertices, faces = _trimesh().remesh.subdivide_loop(vertices, faces, iterations=subdivide)
     return _frozen(np.asarray(vertices, np.float64)), _frozen(np.asarray(faces))
 
 
@@ -415,8 +417,6 @@ def check_precision(scene: Scene) -> None:
 
     Each refusal is a :class:`ConfigError` naming the key to change (``--set`` when an override
     gave it)."""
-    from .errors import ConfigError
-
     cfg = scene.config
     if not scene.objects or not len(scene.vertices):
         return
@@ -465,8 +465,6 @@ def check_triangle_budget(config: SceneConfig) -> None:
     """Refuse, before subdividing anything, a scene over :data:`SCENE_MAX_TRIANGLES`: each
     mesh's own faces x 4^subdivide (Loop subdivision) x copies (primitives are a few thousand
     at most and not counted)."""
-    from .errors import ConfigError
-
     total = 0
     for i, obj in enumerate(config.objects):
         if obj.mesh is None:

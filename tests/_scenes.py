@@ -6,6 +6,7 @@ import copy
 from pathlib import Path
 
 import numpy as np
+from _renderers import CvctsRenderer
 
 from cvcts_eval.config import parse_scene_config
 from cvcts_eval.scene import Scene, SceneObject, _vertex_normals, build_scene
@@ -67,9 +68,7 @@ def render_once(sc, ctx=None, renderer_class=None, **kwargs):
 
     The renderer is released (its ``cascades`` and settings stay readable).
     """
-    if renderer_class is None:
-        from cvcts_eval.gl.pipeline import CvctsRenderer as renderer_class
-    renderer = renderer_class(sc, ctx, **kwargs)
+    renderer = (renderer_class or CvctsRenderer)(sc, ctx, **kwargs)
     try:
         renderer.frame()
         return renderer.read_outputs(), renderer

@@ -17,15 +17,16 @@ import os
 import time
 from pathlib import Path
 
+from cvcts_eval.config import as_dict, load_scene_config
+from cvcts_eval.points import PointSpec  # the real one: only prepare/run are faked
+from cvcts_eval.records import point_key
+
 SLEEP = 0.0
 FAIL: tuple[str, ...] = ()
 FAIL_ONCE: tuple[str, ...] = ()
 FAIL_ONCE_DIR: str | None = None
 #: record ids of the points run in this process, in order
 RUN: list[str] = []
-
-
-from cvcts_eval.points import PointSpec  # the real one: only prepare/run are faked
 
 
 def _switch(name: str):
@@ -41,9 +42,6 @@ def _switch(name: str):
 
 
 def prepare_point(scene_path, method, overrides=(), *, soft_rays=16) -> PointSpec:
-    from cvcts_eval.config import as_dict, load_scene_config
-    from cvcts_eval.records import point_key
-
     config = load_scene_config(scene_path, list(overrides))
     settings = {s: as_dict(getattr(config, s)) for s in ("camera", "light", "render", "timing",
                                                          method)}

@@ -1,4 +1,4 @@
-"""The Embree reference cache is never trusted blindly (issue 22, cvcts_eval/raytrace.py).
+"""The Embree reference cache is never trusted blindly (issue 22, cvcts_eval/reference/cache.py).
 
 Every entry carries its dtype, shape and the sha256 of its bytes, and is checked on load against
 them and against what its caller expects (hard shadows: a uint8 0/1 mask of the G-buffer's shape,
@@ -16,6 +16,7 @@ import hashlib
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -27,8 +28,11 @@ import numpy as np
 import pytest
 from _scenes import scene
 
-from cvcts_eval import raytrace as rt
+from cvcts_eval.cli import main
 from cvcts_eval.errors import ArrayValidationError, CvctsError
+from cvcts_eval.reference import cache as store
+from cvcts_eval.reference import primary_rays as primary
+from cvcts_eval.reference import shadow_rays as shadows
 
 ROOT = Path(__file__).resolve().parents[1]
 PLANE = {"primitive": "plane", "size": [40.0, 40.0]}
@@ -69,7 +73,7 @@ def frame():
     pos = np.stack([x, np.zeros_like(x), z], axis=-1).astype(np.float32)
     pos[:3] = np.nan
     nrm = np.broadcast_to(np.float32([0, 1, 0]), pos.shape).copy()
-    fresh = rt.hard_shadows(sc, pos, nrm)
+    fresh = shadows.hard_shadows(sc, pos, nrm)
     assert 0 < fresh.sum() < fresh[3:].size   # both shadow and light
     return sc, pos, nrm, fresh
 
@@ -78,18 +82,19 @@ def frame():
 def traces(monkeypatch):
     """The calls of the tracers behind the cached functions."""
     calls = []
-    for name in ("hard_shadows", "soft_shadows", "primary_hits"):
-        real = getattr(rt, name)
+    for module, name in ((shadows, "hard_shadows"), (shadows, "soft_shadows"),
+                         (primary, "primary_hits")):
+        real = getattr(module, name)
 
         def counted(*a, _real=real, _name=name, **k):
             calls.append(_name)
             return _real(*a, **k)
-        monkeypatch.setattr(rt, name, counted)
+        monkeypatch.setattr(module, name, counted)
     return calls
 
 
 def _entry(cache: Path, kind: str) -> Path:
-    (path,) = (cache / kind).glob(f"*{rt.CACHE_SUFFIX}")
+    (path,) = (cache / kind).glob(f"*{store.CACHE_SUFFIX}")
     return path
 
 
@@ -107,7 +112,7 @@ def _rewrite(path: Path, array) -> None:
     """A consistent entry (header and checksum recomputed) holding ``array``."""
     head = _header(path)
     path.unlink()
-    rt._store_entry(path, head["kind"], head["key"], np.ascontiguousarray(array))
+    store._store_entry(path, head["kind"], head["key"], np.ascontiguousarray(array))
 
 
 def _with_data(path: Path, change) -> None:
@@ -126,7 +131,7 @@ def _stored(path: Path) -> np.ndarray:
 
 def _hard(frame):
     sc, pos, nrm, _ = frame
-    return rt.hard_shadows_cached(sc, pos, nrm)
+    return shadows.hard_shadows_cached(sc, pos, nrm)
 
 
 def _one_note(capsys, entry: Path, reason: str) -> str:
@@ -138,14 +143,14 @@ def _one_note(capsys, entry: Path, reason: str) -> str:
 
 def _checksum_off(monkeypatch) -> None:
     """The checksum check switched off: each entry's sha256 taken as whatever its data is."""
-    real = rt._entry_array
+    real = store._entry_array
 
     def unchecked(buf, kind, key):
         end = buf.index(b"\n")
         head, data = json.loads(bytes(buf[:end])), bytes(buf[end + 1:])
         head["sha256"] = hashlib.sha256(data).hexdigest()
         return real(bytearray(json.dumps(head).encode() + b"\n" + data), kind, key)
-    monkeypatch.setattr(rt, "_entry_array", unchecked)
+    monkeypatch.setattr(store, "_entry_array", unchecked)
 
 
 def _inverted(data: bytes) -> bytes:
@@ -168,7 +173,7 @@ def test_a_good_entry_is_used_without_tracing(cache, frame, traces, capsys):
     np.testing.assert_array_equal(again, frame[3])
     assert again.dtype == np.uint8 and again.flags.writeable
     head = _header(_entry(cache, "hard_shadows"))
-    assert head["version"] == rt.CACHE_VERSION and head["shape"] == list(first.shape)
+    assert head["version"] == store.CACHE_VERSION and head["shape"] == list(first.shape)
     assert head["dtype"] == "|u1" and len(head["sha256"]) == 64
     assert (len(_split(_entry(cache, "hard_shadows"))[0]) % 64) == 0   # data starts aligned
 
@@ -229,7 +234,7 @@ def test_without_its_check_the_bad_entry_gives_a_wrong_answer(cache, frame, trac
     if off == "checksum":
         _checksum_off(monkeypatch)
     else:
-        monkeypatch.setattr(rt, off, lambda position: None)
+        monkeypatch.setattr(shadows, off, lambda position: None)
     got = _hard(frame)
     assert traces == ["hard_shadows"] and capsys.readouterr().err == ""
     assert got.shape != frame[3].shape or not np.array_equal(got, frame[3])
@@ -293,20 +298,20 @@ def test_an_entry_of_another_key_or_version_is_bad(cache, traces, capsys):
             return np.full(4, value, np.float64)
         return f
 
-    rt.cached("demo", {"k": 1}, compute(1.0))
-    rt.cached("demo", {"k": 2}, compute(2.0))
-    one = cache / "demo" / f"{rt.cache_key('demo', {'k': 1})}{rt.CACHE_SUFFIX}"
-    two = cache / "demo" / f"{rt.cache_key('demo', {'k': 2})}{rt.CACHE_SUFFIX}"
+    store.cached("demo", {"k": 1}, compute(1.0))
+    store.cached("demo", {"k": 2}, compute(2.0))
+    one = cache / "demo" / f"{store.cache_key('demo', {'k': 1})}{store.CACHE_SUFFIX}"
+    two = cache / "demo" / f"{store.cache_key('demo', {'k': 2})}{store.CACHE_SUFFIX}"
     one.write_bytes(two.read_bytes())   # sound in itself, but key 2's
     capsys.readouterr()
-    assert rt.cached("demo", {"k": 1}, compute(1.0))[0] == 1.0
+    assert store.cached("demo", {"k": 1}, compute(1.0))[0] == 1.0
     _one_note(capsys, one, "names another entry")
     head, data = _split(two)
     doc = json.loads(head)
-    doc["version"] = rt.CACHE_VERSION - 1
+    doc["version"] = store.CACHE_VERSION - 1
     two.write_bytes(json.dumps(doc).encode() + b"\n" + data)
-    assert rt.cached("demo", {"k": 2}, compute(2.0))[0] == 2.0
-    _one_note(capsys, two, f"format version {rt.CACHE_VERSION - 1}")
+    assert store.cached("demo", {"k": 2}, compute(2.0))[0] == 2.0
+    _one_note(capsys, two, f"format version {store.CACHE_VERSION - 1}")
     assert traces == [1.0, 2.0, 1.0, 2.0]
 
 
@@ -314,20 +319,20 @@ def test_the_cache_version_is_part_of_the_key_and_old_entries_are_misses(cache, 
                                                                          capsys):
     calls = []
     (cache / "demo").mkdir(parents=True)
-    old = cache / "demo" / f"{rt.cache_key('demo', {'k': 1})}.npy"   # a version-2 entry
+    old = cache / "demo" / f"{store.cache_key('demo', {'k': 1})}.npy"   # a version-2 entry
     np.save(old, np.zeros(3))
-    assert rt.cached("demo", {"k": 1}, lambda: calls.append(1) or np.ones(3))[0] == 1.0
+    assert store.cached("demo", {"k": 1}, lambda: calls.append(1) or np.ones(3))[0] == 1.0
     assert calls == [1] and capsys.readouterr().err == ""   # a miss, not a bad entry
-    key = rt.cache_key("demo", {"k": 1})
-    monkeypatch.setattr(rt, "CACHE_VERSION", rt.CACHE_VERSION + 1)
-    assert rt.cache_key("demo", {"k": 1}) != key
+    key = store.cache_key("demo", {"k": 1})
+    monkeypatch.setattr(store, "CACHE_VERSION", store.CACHE_VERSION + 1)
+    assert store.cache_key("demo", {"k": 1}) != key
 
 
 def test_soft_shadow_entries_are_checked(cache, frame, traces, capsys):
     sc, pos, nrm, _ = frame
 
     def soft():
-        return rt.soft_shadows_cached(sc, pos, nrm, aperture_deg=5.0, rays_per_pixel=4)
+        return shadows.soft_shadows_cached(sc, pos, nrm, aperture_deg=5.0, rays_per_pixel=4)
 
     fresh = soft()
     entry = _entry(cache, "soft_shadows")
@@ -352,7 +357,7 @@ def test_primary_hit_entries_are_checked(cache, frame, traces, capsys):
     camera = replace(sc.config.camera, position=(0.0, 1.0, 10.0), target=(0.0, 1.0, 0.0))
 
     def hits():
-        return rt.primary_hits_cached(sc, camera, 24, 16)
+        return primary.primary_hits_cached(sc, camera, 24, 16)
 
     fresh = hits()
     entry = _entry(cache, "primary_hits")
@@ -384,11 +389,11 @@ def test_primary_hit_entries_are_checked(cache, frame, traces, capsys):
 
 def test_a_compute_that_breaks_the_expectation_is_an_error_not_an_entry(cache):
     with pytest.raises(ArrayValidationError, match="has shape"):
-        rt.cached("demo", {"k": 1}, lambda: np.zeros(3, np.uint8), shape=(4,), dtype=np.uint8)
+        store.cached("demo", {"k": 1}, lambda: np.zeros(3, np.uint8), shape=(4,), dtype=np.uint8)
     with pytest.raises(ArrayValidationError, match="out of range"):
-        rt.cached("demo", {"k": 1}, lambda: np.zeros(4, np.uint8), shape=(4,), dtype=np.uint8,
+        store.cached("demo", {"k": 1}, lambda: np.zeros(4, np.uint8), shape=(4,), dtype=np.uint8,
                   validate=lambda a: "out of range")
-    assert not list((cache / "demo").glob(f"*{rt.CACHE_SUFFIX}"))
+    assert not list((cache / "demo").glob(f"*{store.CACHE_SUFFIX}"))
 
 
 # --------------------------------------------------------------------------------------------
@@ -426,37 +431,37 @@ def test_a_cache_folder_that_is_no_folder_is_one_error_before_any_work(tmp_path,
     monkeypatch.setenv("CVCTS_CACHE_DIR", str(where))
     calls = []
     with pytest.raises(CvctsError) as info:
-        rt.cached("demo", {"k": 1}, lambda: calls.append(1) or np.ones(3))
+        store.cached("demo", {"k": 1}, lambda: calls.append(1) or np.ones(3))
     _refused(info.value, words)
     assert calls == []   # refused before the work
     if layout in ("file", "under a file"):
         with pytest.raises(CvctsError) as info:
-            rt.check_cache_dir()
+            store.check_cache_dir()
         _refused(info.value, words)
 
 
 def test_a_good_cache_folder_passes_and_is_made(tmp_path, monkeypatch):
     """The twin: a missing folder is created, a link to a folder (the user's) is taken."""
     monkeypatch.setenv("CVCTS_CACHE_DIR", str(tmp_path / "new" / "cache"))
-    assert rt.check_cache_dir() == tmp_path / "new" / "cache"
+    assert store.check_cache_dir() == tmp_path / "new" / "cache"
     assert (tmp_path / "new" / "cache").is_dir()
     assert list((tmp_path / "new" / "cache").iterdir()) == []   # the probe is gone
     (tmp_path / "link").symlink_to(tmp_path / "new" / "cache")
     monkeypatch.setenv("CVCTS_CACHE_DIR", str(tmp_path / "link"))
-    assert rt.cached("demo", {"k": 1}, lambda: np.ones(3))[0] == 1.0
+    assert store.cached("demo", {"k": 1}, lambda: np.ones(3))[0] == 1.0
 
 
 _UNWRITABLE = """
 import json, sys
 import numpy as np
-from cvcts_eval import raytrace as rt
 from cvcts_eval.errors import CvctsError
+from cvcts_eval.reference import cache as store
 calls = []
 out = {}
-out["hit"] = float(rt.cached("demo", {"k": 1}, lambda: calls.append(1) or np.zeros(3))[0])
-for name, call in (("miss", lambda: rt.cached("demo", {"k": 2},
-                                              lambda: calls.append(2) or np.zeros(3))),
-                   ("check", rt.check_cache_dir)):
+out["hit"] = float(store.cached("demo", {"k": 1}, lambda: calls.append(1) or np.zeros(3))[0])
+for name, call in (("miss", lambda: store.cached("demo", {"k": 2},
+                                                 lambda: calls.append(2) or np.zeros(3))),
+                   ("check", store.check_cache_dir)):
     try:
         call()
         out[name] = None
@@ -471,8 +476,6 @@ def test_an_unwritable_cache_folder_is_one_error_before_any_work(tmp_path):
     """A read-only folder (mode 0o500) still serves its entries, but a miss is refused before
     its work, in one line. Root ignores modes, so as root the check runs without the
     capabilities that let it (setpriv; the /sys case below needs none)."""
-    import shutil
-
     prefix = []
     if os.geteuid() == 0:
         if shutil.which("setpriv") is None:
@@ -480,8 +483,8 @@ def test_an_unwritable_cache_folder_is_one_error_before_any_work(tmp_path):
         prefix = ["setpriv", "--bounding-set=-dac_override,-dac_read_search,-fowner", "--"]
     cache = tmp_path / "cache"
     env = {**os.environ, "CVCTS_CACHE_DIR": str(cache), "PYTHONPATH": str(ROOT)}
-    subprocess.run([sys.executable, "-c", "from cvcts_eval import raytrace as rt; import "
-                    "numpy as np; rt.cached('demo', {'k': 1}, lambda: np.ones(3))"],
+    subprocess.run([sys.executable, "-c", "from cvcts_eval.reference import cache as store; "
+                    "import numpy as np; store.cached('demo', {'k': 1}, lambda: np.ones(3))"],
                    env=env, check=True, timeout=60)
     try:
         for folder in (cache / "demo", cache):
@@ -522,10 +525,10 @@ def test_a_folder_even_root_cannot_write_is_one_error_before_any_work(monkeypatc
     monkeypatch.setenv("CVCTS_CACHE_DIR", "/sys")
     calls = []
     with pytest.raises(CvctsError) as info:
-        rt.cached("demo", {"k": 1}, lambda: calls.append(1) or np.ones(3))
+        store.cached("demo", {"k": 1}, lambda: calls.append(1) or np.ones(3))
     _refused(info.value, "cannot create the cache folder")
     with pytest.raises(CvctsError) as info:
-        rt.check_cache_dir()
+        store.check_cache_dir()
     _refused(info.value, "cannot write in the cache folder")
     assert calls == []
 
@@ -554,8 +557,6 @@ def test_compare_on_an_inverted_entry_retraces_and_scores_the_same(ctx, cache, t
     """The issue's case end to end: an inverted reference entry. Traced again (one note), the
     scores are the fresh ones; the twin, with the checksum check off, scores the inverted
     reference with exit 0 and not a word (what the cache did before)."""
-    from cvcts_eval.cli import main
-
     assert main(_compare(tmp_path / "a")) == 0
     entry = _entry(cache, "hard_shadows")
     good = entry.read_bytes()
@@ -576,8 +577,6 @@ def test_compare_on_an_inverted_entry_retraces_and_scores_the_same(ctx, cache, t
 
 
 def test_compare_with_the_cache_folder_a_file_is_one_line(ctx, tmp_path, monkeypatch, capsys):
-    from cvcts_eval.cli import main
-
     (tmp_path / "cachefile").write_text("x")
     monkeypatch.setenv("CVCTS_CACHE_DIR", str(tmp_path / "cachefile"))
     assert main(_compare(tmp_path / "out")) == 2

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import assume, example, given
 from hypothesis import strategies as st
 
-from cvcts_eval.cascades import (MIB, build_cascades, cascade_memory_bytes, cascade_sides,
+from cvcts_eval.methods.cvcts.cascades import (MIB, build_cascades, cascade_memory_bytes, cascade_sides,
                                  select_cascade, snap_to_grid, total_memory_bytes, voxel_index_of)
 
 REFERENCE = Path(__file__).resolve().parents[1] / "reference"
@@ -151,7 +151,7 @@ def test_memory_matches_the_formula(res, count, bpv):
 def test_one_bit_voxels_take_an_eighth(res, count):
     from fractions import Fraction
 
-    from cvcts_eval.config import VOXEL_FORMATS
+    from cvcts_eval.methods.cvcts.voxel_format import VOXEL_FORMATS
 
     bit = VOXEL_FORMATS["r1"]
     assert bit == Fraction(1, 8) and VOXEL_FORMATS["r8"] == 1
@@ -171,7 +171,7 @@ def test_sparse_bricks_memory_is_their_table(res, count, capacity):
     resolution; "auto" leaves room for four layers of bricks across the cascade."""
     from fractions import Fraction
 
-    from cvcts_eval.config import auto_brick_capacity, bytes_per_voxel
+    from cvcts_eval.methods.cvcts.voxel_format import auto_brick_capacity, bytes_per_voxel
 
     slots = auto_brick_capacity(res) if capacity is None else capacity
     if capacity is None:
@@ -187,7 +187,7 @@ def test_sparse_bricks_memory_is_their_table(res, count, capacity):
 
 
 def test_sparse_bricks_fit_2048_cubed_in_tens_of_mb():
-    from cvcts_eval.config import bytes_per_voxel
+    from cvcts_eval.methods.cvcts.voxel_format import bytes_per_voxel
 
     # 3 cascades of 2048^3 in 2^17 slots each (the compact grid's point): 25.5 MB, where r1
     # needs 3 GB and r8 24 GB

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from cvcts_eval import __version__
 from cvcts_eval.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,8 +59,6 @@ def test_help(capsys, args, expect):
 
 
 def test_version(capsys):
-    from cvcts_eval import __version__
-
     with pytest.raises(SystemExit) as info:
         main(["--version"])
     assert info.value.code == 0

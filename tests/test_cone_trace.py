@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 from _scenes import render_once, scene
 
+from cvcts_eval.gl.context import get_context
+
 
 HALF = 1.0          # the box is 2 x 0.5 x 2, its bottom 2 units above the plane
 GAP = 2.0
@@ -69,8 +71,6 @@ def test_box_shadow_matches_its_footprint_with_one_bit_voxels(ctx, voxel_format)
 def test_footprint_check_fails_for_a_tilted_light():
     """The discriminating twin: with the sun 30 degrees off vertical the shadow moves by more
     than a unit, and the same footprint check must report it."""
-    from cvcts_eval.gl.context import get_context
-
     ctx = get_context()
     tilt = math.radians(30.0)
     out, cascades = render(ctx, floating_box(light=(math.sin(tilt), math.cos(tilt), 0.0)))

@@ -4,6 +4,7 @@ with exit status 2 (issue point 4); good input loads into the documented values.
 from __future__ import annotations
 
 import copy
+import json
 import math
 import os
 import struct
@@ -13,9 +14,12 @@ import numpy as np
 import pytest
 
 from cvcts_eval.cli import main
-from cvcts_eval.config import (CameraConfig, CvctsConfig, LightConfig, RenderConfig, TimingConfig,
-                               load_scene_config)
+from cvcts_eval.config import (CameraConfig, LightConfig, RenderConfig, TimingConfig,
+                               load_scene_config, parse_scene_config)
 from cvcts_eval.errors import ConfigError, CvctsError, MeshError
+from cvcts_eval.methods import path_settings, preset_keys
+from cvcts_eval.methods.cvcts.settings import CONE_SAMPLES_MAX, CvctsConfig
+from cvcts_eval.records import scene_sha256
 from cvcts_eval.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -115,8 +119,6 @@ OBJ_TET = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3
 
 
 def _stl_binary(vertices, faces) -> bytes:
-    import struct
-
     out = bytearray(b"\0" * 80) + struct.pack("<I", len(faces))
     for f in faces:
         out += struct.pack("<3f", 0.0, 0.0, 0.0)
@@ -644,7 +646,6 @@ def test_set_point_light_on_a_file_without_direction(tmp_path):
 
 
 def test_overrides_recorded_and_applied(tmp_path, capsys):
-    import json
 
     path = write_scene(tmp_path)
     sets = ["cvcts.cascade_resolution=128", "objects.0.color=[1,0,0]", "cvcts.snap=false",
@@ -810,8 +811,6 @@ def test_sphere_radius(tmp_path):
 
 
 def test_presets_give_defaults_and_the_scene_wins(tmp_path):
-    from cvcts_eval.config import load_scene_config, parse_scene_config
-    from cvcts_eval.methods import preset_keys
 
     path = write_scene(tmp_path, copy.deepcopy(BASE))
     optimized = load_scene_config(path)
@@ -840,8 +839,6 @@ def test_presets_give_defaults_and_the_scene_wins(tmp_path):
     doc.setdefault("render", {})["preset"] = "thesis"
     assert parse_scene_config(doc, path).cvcts.reuse
     # a path is not scene content: the scene's hash (and so its Embree reference) is shared
-    from cvcts_eval.records import scene_sha256
-
     assert scene_sha256(load_scene(path)) == scene_sha256(load_scene(path, ["render.preset=thesis"]))
     assert scene_sha256(load_scene(path)) != scene_sha256(load_scene(path, ["render.width=64"]))
     # what the report pairs thesis and optimized records on
@@ -853,8 +850,6 @@ def test_presets_give_defaults_and_the_scene_wins(tmp_path):
 
 
 def test_the_gbuffer_kind_is_a_render_key_its_preset_defaults(tmp_path):
-    from cvcts_eval.config import RenderConfig, load_scene_config
-    from cvcts_eval.methods import path_settings
 
     path = write_scene(tmp_path, copy.deepcopy(BASE))
     assert load_scene_config(path).render.gbuffer == RenderConfig.gbuffer
@@ -909,8 +904,6 @@ def test_a_scene_over_the_triangle_budget_is_refused_before_subdividing(tmp_path
 
 def test_the_smallest_step_the_sample_budget_allows_loads(tmp_path):
     """The twin of "step-factor-tiny": 3 cascades of 64^3 (BASE) at the budget exactly load."""
-    from cvcts_eval.config import CONE_SAMPLES_MAX
-
     path = write_scene(tmp_path)
     step = 3 * 64 / CONE_SAMPLES_MAX
     assert load_scene_config(path, [f"cvcts.step_factor={step!r}"]).cvcts.step_factor == step

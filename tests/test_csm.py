@@ -6,12 +6,17 @@ import math
 
 import numpy as np
 import pytest
+from _renderers import CsmRenderer
 from _scenes import render_once, scene
 from hypothesis import given
 from hypothesis import strategies as st
 
 from cvcts_eval.config import CameraConfig
-from cvcts_eval.csm_math import fit_cascades, light_basis, practical_splits
+from cvcts_eval.errors import ConfigError, GLResourceError
+from cvcts_eval.gl.frame import FrameRenderer
+from cvcts_eval.methods.csm.csm_math import (fit_cascades, frustum_slice_corners, light_basis,
+                                             practical_splits)
+from cvcts_eval.methods.csm.passes import depth as depth_module
 
 
 @given(st.floats(0.01, 10), st.floats(1.5, 1e4), st.integers(1, 8), st.floats(0, 1))
@@ -69,8 +74,6 @@ def test_unstable_cascades_move_by_fractions_of_a_texel():
 
 
 def test_slices_lie_inside_their_cascade_window():
-    from cvcts_eval.csm_math import frustum_slice_corners
-
     cam = camera([3.0, 6.0, 10.0], [0.0, 1.0, 0.0])
     basis = light_basis(LIGHT)
     for c in fit(cam):
@@ -82,8 +85,6 @@ def test_slices_lie_inside_their_cascade_window():
 # -- GL ------------------------------------------------------------------------------------------
 
 def render_csm(ctx, sc):
-    from cvcts_eval.gl.csm import CsmRenderer
-
     return render_once(sc, ctx, CsmRenderer)
 
 
@@ -113,8 +114,6 @@ def test_csm_box_shadow_matches_its_footprint(ctx, filt):
 
 
 def test_one_frame_draws_one_g_buffer_shared_by_every_method(ctx):
-    from cvcts_eval.gl.frame import FrameRenderer
-
     sc = box_scene()
     r = FrameRenderer(sc, ("cvcts", "csm"), ctx)
     try:
@@ -141,9 +140,6 @@ def test_one_frame_draws_one_g_buffer_shared_by_every_method(ctx):
 
 
 def test_csm_refuses_point_lights(ctx):
-    from cvcts_eval.errors import ConfigError
-    from cvcts_eval.gl.csm import CsmRenderer
-
     sc = scene(light={"type": "point", "position": [0.0, 5.0, 0.0]})
     with pytest.raises(ConfigError, match="directional lights only"):
         CsmRenderer(sc, ctx)
@@ -167,7 +163,7 @@ def slab_scene(depth_pass, **csm):
 def test_compute_depth_pass_gives_the_raster_pass_shadows(ctx):
     raster, _ = render_csm(ctx, slab_scene("raster"))
     compute, r = render_csm(ctx, slab_scene("compute"))
-    assert r.method.memory()["texture_format"] == "r32ui" and r.method.capacity > 100
+    assert r.method.memory()["texture_format"] == "r32ui" and r.method.depth.capacity > 100
     a, b = raster["shadow"], compute["shadow"]
     counted = np.isfinite(a)
     assert np.array_equal(counted, np.isfinite(b))
@@ -182,12 +178,9 @@ def test_compute_depth_pass_gives_the_raster_pass_shadows(ctx):
 def test_compute_depth_queue_overflow_is_caught_and_would_lose_shadows(ctx, monkeypatch):
     """The twin of the test above: with a queue too small for the slab's tiles the check raises,
     and what the pass drew without them loses the slab's shadow, which the comparison sees."""
-    from cvcts_eval.errors import GLResourceError
-    from cvcts_eval.gl import csm as csm_module
-
     raster, _ = render_csm(ctx, slab_scene("raster"))
-    monkeypatch.setattr(csm_module, "depth_tile_capacity", lambda *args: 1)
-    renderer = csm_module.CsmRenderer(slab_scene("compute"), ctx)
+    monkeypatch.setattr(depth_module, "depth_tile_capacity", lambda *args: 1)
+    renderer = CsmRenderer(slab_scene("compute"), ctx)
     try:
         renderer.frame()
         with pytest.raises(GLResourceError, match="over its capacity of 1"):

@@ -18,8 +18,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from cvcts_eval.cli import main
-from cvcts_eval.config import (CameraConfig, CsmConfig, CvctsConfig, ObjectConfig, RenderConfig,
-                               TimingConfig)
+from cvcts_eval.config import CameraConfig, ObjectConfig, RenderConfig, TimingConfig
+from cvcts_eval.methods.csm.settings import CsmConfig
+from cvcts_eval.methods.cvcts.settings import CvctsConfig
 
 from _alarm import alarm
 from _scenes import ROOT

@@ -6,8 +6,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _scenes import render_once, scene
+from _renderers import CsmRenderer, CvctsRenderer
+from _scenes import render_once, scene, triangle_scene
 
+from cvcts_eval.errors import GLResourceError
+from cvcts_eval.gl.gbuffer import GBufferSettings, gbuffer_pass
+from cvcts_eval.gl.geometry import SceneBuffers
 from cvcts_eval.transforms import pixel_rays
 
 
@@ -51,9 +55,6 @@ def test_reconstructed_positions_beat_interpolation_on_a_huge_plane(ctx, reconst
     """Positions are rebuilt from the pixel ray and the triangle's plane; the twin interpolates
     them across the two triangles of a 2000-unit plane and misses the same bound (by 10x on
     llvmpipe; NVIDIA's interpolation was 1.6e-4 of the distance on a 40-unit plane)."""
-    from cvcts_eval.gl.gbuffer import GBufferSettings, gbuffer_pass
-    from cvcts_eval.gl.geometry import SceneBuffers
-
     sc = scene(camera={"position": [3.0, 6.0, 9.0], "target": [0.0, 0.0, 0.0], "fov_y_deg": 60.0,
                        "far": 5000.0},
                render={"width": 96, "height": 64},
@@ -156,11 +157,6 @@ def test_the_compute_gbuffer_is_watertight_where_rays_pass_exactly_through_edges
     """A grid of triangles whose vertices, edges (vertical, horizontal) and every other cell's
     diagonal hold pixel-centre rays exactly (dyadic coordinates: e = 0 in the edge test): every
     pixel is covered. The twin rejects rays exactly on an edge (no owner) and shows the holes."""
-    from cvcts_eval.gl.gbuffer import GBufferSettings, gbuffer_pass
-    from cvcts_eval.gl.geometry import SceneBuffers
-
-    from _scenes import triangle_scene
-
     # a 16 x 16 image at fov 90 looking down -z from the origin: pixel i's centre ray meets
     # z = -1 at (2 i - 15) / 16; the grid's lines lie on every other pixel's
     xs = [(4 * a - 15) / 16 for a in range(-1, 10)]
@@ -193,10 +189,6 @@ def test_the_compute_gbuffer_is_watertight_where_rays_pass_exactly_through_edges
 
 
 def test_the_compute_gbuffer_queue_bound_holds_and_its_check_fires(ctx):
-    from cvcts_eval.errors import GLResourceError
-    from cvcts_eval.gl.gbuffer import GBufferSettings, gbuffer_pass
-    from cvcts_eval.gl.geometry import SceneBuffers
-
     sc = _objects_scene("compute", camera={"position": [0.0, 0.6, 3.0],
                                            "target": [0.0, 0.3, 0.0], "near": 0.05})
     buffers = SceneBuffers(ctx, sc)
@@ -216,11 +208,6 @@ def test_the_compute_gbuffer_queue_bound_holds_and_its_check_fires(ctx):
 
 @pytest.mark.parametrize("method", ["cvcts", "csm"])
 def test_shadows_are_the_same_on_either_gbuffer(method):
-    from cvcts_eval.gl.csm import CsmRenderer
-    from cvcts_eval.gl.pipeline import CvctsRenderer
-
-    from _scenes import render_once
-
     cls = CsmRenderer if method == "csm" else CvctsRenderer
     out = {kind: render_once(_objects_scene(
         kind, light={"type": "directional", "direction": [0.4, 0.8, 0.3]},

@@ -6,12 +6,18 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import threading
+import time
 
 import pytest
 
-from cvcts_eval import gpu_cluster, sweep
+import _sweep_fake_points as fake
+from cvcts_eval import sweep
+from cvcts_eval.sweep import cluster as sweep_cluster
+from cvcts_eval.sweep import plan
 from cvcts_eval.errors import ConfigError, GLUnavailableError
 from cvcts_eval.gl import context
 
@@ -58,12 +64,12 @@ def test_worker_device_refuses_a_context_on_another_device_than_asked(ctx, monke
     """The process's context was made on the default device; a worker told to use device 0 that
     finds that context reports the mismatch instead of rendering on it."""
     monkeypatch.setenv(context.DEVICE_ENV, "")
-    assert gpu_cluster.worker_device()["ok"]
+    assert sweep_cluster.worker_device()["ok"]
     monkeypatch.setenv(context.DEVICE_ENV, "0")
-    report = gpu_cluster.worker_device()
+    report = sweep_cluster.worker_device()
     assert not report["ok"] and "not 0" in report["error"]
     with pytest.raises(ConfigError, match="not 0"):
-        gpu_cluster.check_worker_devices({"tcp://w:1": report})
+        sweep_cluster.check_worker_devices({"tcp://w:1": report})
 
 
 def _report(device, renderer="NVIDIA H100 PCIe/PCIe/SSE2", software=False, host="node1",
@@ -78,29 +84,29 @@ LLVMPIPE = "llvmpipe (LLVM 15.0.6, 256 bits)"
 
 def test_two_workers_on_one_gpu_are_refused_and_software_renderers_may_share():
     one_each = {"tcp://a:1": _report(1), "tcp://b:1": _report(0)}
-    assert [d["device_index"] for d in gpu_cluster.check_worker_devices(one_each)] == [0, 1]
+    assert [d["device_index"] for d in sweep_cluster.check_worker_devices(one_each)] == [0, 1]
     for shared in ({"tcp://a:1": _report(0), "tcp://b:1": _report(0)},
                    {"tcp://a:1": _report(None), "tcp://b:1": _report(None)},
                    # two EGL indices of one physical device: the UUID tells
                    {"tcp://a:1": _report(0, uuid="ab12"), "tcp://b:1": _report(1, uuid="ab12")}):
         with pytest.raises(ConfigError, match="share") as info:
-            gpu_cluster.check_worker_devices(shared)
+            sweep_cluster.check_worker_devices(shared)
         assert "CVCTS_GL_DEVICE" in info.value.reason
     # the twins: device 0 of two hosts is two GPUs; the same pairing on a CPU rasterizer is no
     # shared GPU
     hosts = {"tcp://a:1": _report(0, host="node1"), "tcp://b:1": _report(0, host="node2")}
-    assert len(gpu_cluster.check_worker_devices(hosts)) == 2
+    assert len(sweep_cluster.check_worker_devices(hosts)) == 2
     llvmpipe = {a: _report(None, LLVMPIPE, True) for a in ("tcp://a:1", "tcp://b:1")}
-    assert len(gpu_cluster.check_worker_devices(llvmpipe)) == 2
+    assert len(sweep_cluster.check_worker_devices(llvmpipe)) == 2
     with pytest.raises(ConfigError, match="no workers"):
-        gpu_cluster.check_worker_devices({})
+        sweep_cluster.check_worker_devices({})
 
 
 def test_a_software_renderer_beside_gpu_workers_is_refused():
     """An EGL device list with llvmpipe after the GPUs would put a --gpus worker on the CPU."""
     mixed = {"tcp://a:1": _report(0), "tcp://b:1": _report(1, LLVMPIPE, True)}
     with pytest.raises(ConfigError, match="software renderer") as info:
-        gpu_cluster.check_worker_devices(mixed)
+        sweep_cluster.check_worker_devices(mixed)
     assert "tcp://b:1" in info.value.reason
 
 
@@ -178,16 +184,9 @@ def test_a_worker_killed_mid_sweep_loses_and_doubles_no_point(tmp_path, monkeypa
     second each); one is killed (SIGKILL) once the first record is written. Its Nanny starts it
     again with the same environment (so the same device), Dask reruns its lost task, and the
     sweep ends with every point recorded exactly once and none failed."""
-    import signal
-    import threading
-    import time
-
     distributed = pytest.importorskip("distributed", reason="install cvcts_eval[distributed]")
     _software_only(gl_ctx)   # two workers on the one device: allowed for a CPU rasterizer only
-    import _sweep_fake_points as fake
-
-
-    monkeypatch.setattr(sweep, "_points", lambda: fake)
+    monkeypatch.setattr(plan, "points_module", lambda: fake)
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(ROOT / "tests"), os.environ.get("PYTHONPATH",
                                                                                   "")]))
     monkeypatch.setenv("FAKE_SLEEP", "0.5")
@@ -242,9 +241,7 @@ def test_a_cluster_that_does_not_start_is_one_line_and_leaves_no_folder(tmp_path
 def test_a_rerun_with_nothing_to_measure_logs_no_run(tmp_path, monkeypatch):
     """sweep_runs.jsonl holds the runs that measured points: a rerun of a finished folder adds
     no line (it would read as a run of one worker and no time)."""
-    import _sweep_fake_points as fake
-
-    monkeypatch.setattr(sweep, "_points", lambda: fake)
+    monkeypatch.setattr(plan, "points_module", lambda: fake)
     monkeypatch.setattr(fake, "RUN", [])
     grid = tmp_path / "g.toml"
     grid.write_text(TINY)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 
@@ -10,8 +11,17 @@ import numpy as np
 import pytest
 
 from cvcts_eval import methods
+from cvcts_eval.compare import compare_scene
 from cvcts_eval.errors import ConfigError
-from cvcts_eval.records import RunRecord, point_key, provenance, read_records, timing_columns
+from cvcts_eval.gl.frame import FrameRenderer
+from cvcts_eval.methods.csm.settings import CSM_AUTO_MAX_DISTANCE, CsmConfig
+from cvcts_eval.methods.cvcts.settings import CvctsConfig
+from cvcts_eval.points import prepare_point, run_point
+from cvcts_eval.records import (ADDED_SETTINGS, RunRecord, append_record, point_key, provenance,
+                                read_records, timing_columns, write_csv)
+from cvcts_eval.report import build_report
+from cvcts_eval.scene import load_scene
+from cvcts_eval.sweep import run_sweep
 
 from _scenes import ROOT, config, scene
 
@@ -42,14 +52,29 @@ def test_a_new_method_brings_its_own_validated_section(toy_registered):
         config(toy={"shiny": True})
 
 
+def test_the_baseline_shadow_distance_is_cvcts_main_setting_and_names_no_method():
+    """CSM's automatic distance is a constant of its own settings (it imports no other method),
+    equal to CVCTS's ray distance at its defaults (the thesis's main setting, 3 cascades from a
+    side of 32)."""
+    assert CSM_AUTO_MAX_DISTANCE == CvctsConfig().resolved_max_distance() == 128.0
+    assert CsmConfig().resolved_max_distance() == CSM_AUTO_MAX_DISTANCE
+    assert config(cvcts={"cascade_size": 4.0}).csm.resolved_max_distance() == 128.0
+
+
+def test_a_method_checks_its_settings_against_the_shared_sections():
+    """``check_scene`` of a method's module runs once every section is read: CSM's distance
+    must pass the camera's near plane (named as the scene's key)."""
+    with pytest.raises(ConfigError, match=r"csm.max_distance: must be greater than camera.near"):
+        config(csm={"max_distance": 0.05})
+    assert config(csm={"max_distance": 0.2}).csm.max_distance == 0.2
+
+
 def test_without_its_registry_line_the_section_is_an_unknown_key():
     with pytest.raises(ConfigError, match="toy: unknown key"):
         config(toy={"brightness": 0.5})
 
 
 def test_a_new_method_is_compared_and_recorded_with_no_other_change(ctx, toy_registered):
-    from cvcts_eval.compare import compare_scene
-
     sc = scene(objects=[{"primitive": "plane", "size": [20.0, 20.0]},
                         {"primitive": "box", "extents": [2.0, 1.0, 2.0], "translate": [0, 2, 0]}],
                cvcts={"cascade_size": 32.0})
@@ -89,8 +114,6 @@ def test_a_setting_added_later_keeps_the_earlier_points_keys():
     """A record written before ``cvcts.tracer`` existed measured the cone: the same point with
     tracer "cone" keeps its key (a resumed sweep does not measure it again); "dda" is another
     point. The twin: any other new key changes it."""
-    from cvcts_eval.records import ADDED_SETTINGS
-
     base = {"cvcts.cascade_resolution": 64, "render.width": 32}
     k = point_key("abc", "cvcts", base)
     assert ADDED_SETTINGS["cvcts.tracer"] == "cone"
@@ -122,8 +145,6 @@ def test_a_record_row_is_flat_scalars():
 
 def test_record_files_read_back_with_pandas(tmp_path):
     pd = pytest.importorskip("pandas")
-    from cvcts_eval.records import append_record, write_csv
-
     rows = [_record(record_id=str(i)).row() for i in range(3)]
     for row in rows:
         append_record(tmp_path / "r.jsonl", row)
@@ -136,8 +157,6 @@ def test_record_files_read_back_with_pandas(tmp_path):
 
 
 def test_a_line_cut_short_by_a_kill_is_dropped_by_readers_and_by_the_next_append(tmp_path):
-    from cvcts_eval.records import append_record
-
     path = tmp_path / "r.jsonl"
     append_record(path, _record(record_id="a").row())
     with open(path, "ab") as fh:
@@ -168,8 +187,6 @@ def _revision_seen_from(package_parent):
 
 
 def test_git_revision_is_never_that_of_a_repository_the_copy_sits_inside(tmp_path):
-    import shutil
-
     outer = tmp_path / "outer"
     copy = outer / "vendored" / "cvcts_eval_copy"
     shutil.copytree(ROOT / "cvcts_eval", copy / "cvcts_eval",
@@ -188,8 +205,6 @@ def test_git_revision_is_never_that_of_a_repository_the_copy_sits_inside(tmp_pat
 
 
 def test_run_point_joins_time_and_error_in_one_row(ctx, tmp_path):
-    from cvcts_eval.points import prepare_point, run_point
-
     overrides = ("render.width=48", "render.height=48", "cvcts.cascade_resolution=32",
                  "timing.frames=2", "timing.warmup=0", "timing.repeats=1")
     spec = prepare_point(DRAGON, "cvcts", overrides, soft_rays=0)
@@ -217,10 +232,6 @@ def test_a_csm_point_does_not_depend_on_cvcts_settings_except_its_reference(ctx)
     """CSM's shadow distance and the evaluation band are the scene's, not CVCTS's: sweeping
     CVCTS settings must not change (or re-identify) a CSM point; the soft reference's cone
     (cvcts.cone_aperture_deg) does re-identify it, since the CSM record's mae_soft uses it."""
-    from cvcts_eval.compare import compare_scene
-    from cvcts_eval.points import prepare_point
-    from cvcts_eval.scene import load_scene
-
     base = ["render.width=64", "render.height=64", "csm.resolution=512", "timing.frames=1",
             "timing.warmup=0"]
     moved = base + ["cvcts.cascade_size=64", "cvcts.cascade_count=2"]
@@ -239,8 +250,6 @@ def test_a_csm_point_does_not_depend_on_cvcts_settings_except_its_reference(ctx)
 def test_methods_in_one_frame_give_what_each_gives_alone(ctx):
     """No GL state leaks between methods sharing a frame: every shadow buffer equals the one the
     method renders in frames of its own, in either order."""
-    from cvcts_eval.gl.frame import FrameRenderer
-
     sc = scene(objects=[{"primitive": "plane", "size": [20.0, 20.0]},
                         {"primitive": "box", "extents": [2.0, 1.0, 2.0], "translate": [0, 2, 0]}],
                cvcts={"cascade_size": 32.0, "voxelization": "conservative"})
@@ -260,3 +269,24 @@ def test_methods_in_one_frame_give_what_each_gives_alone(ctx):
             np.testing.assert_array_equal(together[name][0], alone[name][0])
             np.testing.assert_array_equal(together[name][1], alone[name][1])
     assert np.nanmax(alone["cvcts"][0]) > 0.5 and np.nanmax(alone["csm"][0]) > 0.5
+
+
+def test_a_new_method_is_swept_and_reported_with_no_other_change(ctx, toy_registered, tmp_path):
+    """The toy method's registry line is all it takes: a grid sweeps it, its records hold its
+    own settings and label, and the report draws it beside the others."""
+    grid = tmp_path / "toy.toml"
+    grid.write_text('name = "toy"\nprotocol = "quick"\nmethods = ["cvcts", "toy"]\n'
+                    '[cvcts]\ncascade_resolution = [32]\n[toy]\nbrightness = [1.0, 0.5]\n'
+                    '[fixed]\n"render.width" = 64\n"render.height" = 64\n')
+    summary = run_sweep([ROOT / "scenes" / "box_plane.toml"], grid, tmp_path / "sweep",
+                        quick=True, progress=False, images="none", voxel_truth=False,
+                        soft_rays=0)
+    assert summary.failed == 0
+    rows = [json.loads(line) for line in
+            (tmp_path / "sweep" / "records.jsonl").read_text().splitlines()]
+    toys = [r for r in rows if r["method"] == "toy"]
+    assert sorted(r["toy.brightness"] for r in toys) == [0.5, 1.0]
+    assert {r["method_label"] for r in toys} == {"Unshadowed"} and len(rows) == 3
+    build_report([str(tmp_path / "sweep")], tmp_path / "report")
+    page = (tmp_path / "report" / "index.md").read_text()
+    assert "Unshadowed" in page and "CVCTS" in page

@@ -1,4 +1,4 @@
-"""The Embree ground truth (cvcts_eval.raytrace): closed-form shadows, validation, watertightness,
+"""The Embree ground truth (cvcts_eval.reference): closed-form shadows, validation, watertightness,
 the shadow-ray offset at large coordinates, primary hits against the GPU G-buffer, soft shadows,
 and the result cache."""
 
@@ -9,12 +9,16 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from _scenes import scene, triangle_scene
+from _scenes import render_once, scene, triangle_scene
 
-from cvcts_eval import raytrace as rt
 from cvcts_eval.config import LightConfig
 from cvcts_eval.errors import ArrayValidationError
+from cvcts_eval.reference import cache as store
+from cvcts_eval.reference import primary_rays as primary
+from cvcts_eval.reference import shadow_rays as shadows
+from cvcts_eval.reference.embree import EmbreeScene
 from cvcts_eval.scene import Scene, SceneObject, rotation_matrix_deg
+from cvcts_eval.transforms import pixel_rays
 
 
 def directional(zenith_deg: float, azimuth_deg: float = 0.0) -> dict:
@@ -57,7 +61,7 @@ def test_square_over_plane_matches_closed_form(zenith):
     light = directional(zenith)
     sc = triangle_scene(quad(-20, 20, 0.0, -20, 20) + quad(-1, 1, h, -1, 1), light=light)
     pos, nrm = ground_grid(4.0, spacing)
-    got = rt.hard_shadows(sc, pos, nrm)
+    got = shadows.hard_shadows(sc, pos, nrm)
     lx, ly, lz = light["direction"]
     # the ray from (x, 0, z) toward the light reaches height h at x + h lx / ly
     xs, zs = pos[..., 0] + h * lx / ly, pos[..., 2] + h * lz / ly
@@ -79,7 +83,7 @@ def test_sphere_over_plane_matches_closed_form(zenith):
     sc = scene(light=light, objects=[PLANE, {"primitive": "sphere", "radius": r,
                                              "subdivisions": 4, "translate": list(centre)}])
     pos, nrm = ground_grid(4.0, spacing)
-    got = rt.hard_shadows(sc, pos, nrm).astype(bool)
+    got = shadows.hard_shadows(sc, pos, nrm).astype(bool)
     d = line_distance(pos, centre, np.asarray(light["direction"]))
     truth = d < r
     boundary = np.abs(d - r) < spacing  # d is 1-Lipschitz in the ground point
@@ -98,7 +102,7 @@ def test_point_light_shadows_end_at_the_light():
     tri = triangle_scene(occluder, light={"type": "point", "position": list(lp)})
     sc = Scene(base.config, base.objects + tri.objects)
     pos, nrm = ground_grid(4.0, spacing)
-    got = rt.hard_shadows(sc, pos, nrm).astype(bool)
+    got = shadows.hard_shadows(sc, pos, nrm).astype(bool)
     # distance from the centre to the segment ground point -> light (1-Lipschitz in the point)
     seg = lp - pos
     t = np.clip(np.einsum("hwk,hwk->hw", centre - pos, seg) / np.einsum("hwk,hwk->hw", seg, seg),
@@ -111,15 +115,15 @@ def test_point_light_shadows_end_at_the_light():
     # the twin: a directional light the same way shadows everything under the square
     toward = tuple((lp - centre) / np.linalg.norm(lp - centre))
     lit_dir = Scene(replace(sc.config, light=LightConfig("directional", toward, None)), sc.objects)
-    assert rt.hard_shadows(lit_dir, pos, nrm).all()
+    assert shadows.hard_shadows(lit_dir, pos, nrm).all()
 
 
 def test_pixels_facing_away_from_the_light_still_get_a_ray():
     # the plane seen from below (normals facing the viewer, -y) with the light above: shadowed
     sc = scene(objects=[PLANE])
     pos, nrm = ground_grid(3.0, 0.25)
-    assert not rt.hard_shadows(sc, pos, nrm).any()
-    assert rt.hard_shadows(sc, pos, -nrm).all()
+    assert not shadows.hard_shadows(sc, pos, nrm).any()
+    assert shadows.hard_shadows(sc, pos, -nrm).all()
 
 
 def test_no_geometry_pixels_are_zero_and_nan_in_soft_shadows():
@@ -127,9 +131,9 @@ def test_no_geometry_pixels_are_zero_and_nan_in_soft_shadows():
     pos, nrm = ground_grid(2.0, 0.1)
     pos[:5] = np.nan
     nrm[:5] = np.nan  # normals are not read where there is no geometry
-    hard = rt.hard_shadows(sc, pos, nrm)
+    hard = shadows.hard_shadows(sc, pos, nrm)
     assert (hard[:5] == 0).all() and hard[5:].any()
-    soft = rt.soft_shadows(sc, pos, nrm, aperture_deg=5.0, rays_per_pixel=4)
+    soft = shadows.soft_shadows(sc, pos, nrm, aperture_deg=5.0, rays_per_pixel=4)
     assert np.isnan(soft[:5]).all() and np.isfinite(soft[5:]).all()
     assert soft.dtype == np.float32
 
@@ -142,7 +146,7 @@ def test_no_geometry_pixels_are_zero_and_nan_in_soft_shadows():
 def slab():
     """A triangle of the plane y = 1 over the origin, and its Embree scene."""
     sc = triangle_scene([[[-5, 1, -5], [0, 1, 5], [5, 1, -5]]])
-    return rt.EmbreeScene(sc)
+    return EmbreeScene(sc)
 
 
 def test_occluded_basics(slab):
@@ -211,7 +215,7 @@ def _scene_with(vertices, faces):
 def test_embree_scene_validates_geometry(vertices, faces, key):
     sc = _scene_with(vertices, faces)
     with pytest.raises(ArrayValidationError) as info:
-        rt.EmbreeScene(sc, origin=(0.0, 0.0, 0.0))
+        EmbreeScene(sc, origin=(0.0, 0.0, 0.0))
     assert info.value.key == key
 
 
@@ -222,7 +226,7 @@ def test_gbuffer_inputs_are_validated():
                                   (pos, nrm[:1], "normal"),
                                   (pos.reshape(-1, 3), nrm.reshape(-1, 3), "position")]:
         with pytest.raises(ArrayValidationError) as info:
-            rt.hard_shadows(sc, bad_pos, bad_nrm)
+            shadows.hard_shadows(sc, bad_pos, bad_nrm)
         assert info.value.key == key
     partial = pos.copy()
     partial[0, 0, 1] = np.nan
@@ -232,17 +236,17 @@ def test_gbuffer_inputs_are_validated():
     nan_n[2, 2, 0] = np.nan
     for p, n, key in [(partial, nrm, "position"), (pos, zero_n, "normal"), (pos, nan_n, "normal")]:
         with pytest.raises(ArrayValidationError) as info:
-            rt.hard_shadows(sc, p, n)
+            shadows.hard_shadows(sc, p, n)
         assert info.value.key == key
     for kwargs, key in [({"aperture_deg": 180.0}, "aperture_deg"),
                         ({"aperture_deg": -1.0}, "aperture_deg"),
                         ({"aperture_deg": 5.0, "rays_per_pixel": 0}, "rays_per_pixel"),
                         ({"aperture_deg": 5.0, "rays_per_pixel": 2.5}, "rays_per_pixel")]:
         with pytest.raises(ArrayValidationError) as info:
-            rt.soft_shadows(sc, pos, nrm, **kwargs)
+            shadows.soft_shadows(sc, pos, nrm, **kwargs)
         assert info.value.key == key
     with pytest.raises(ArrayValidationError):
-        rt.hard_shadows(sc, pos, nrm, offset_scale=(0.0, 0.0))
+        shadows.hard_shadows(sc, pos, nrm, offset_scale=(0.0, 0.0))
 
 
 # --------------------------------------------------------------------------------------------
@@ -281,7 +285,7 @@ def _leaks(embree, centre, targets):
 def test_robust_mode_rays_through_edges_and_vertices_do_not_leak(name, shift):
     obj = {**CLOSED[name], "translate": [0.1 + shift, 0.2 + shift, 0.3 + shift]}
     sc = scene(objects=[obj])
-    embree = rt.EmbreeScene(sc)
+    embree = EmbreeScene(sc)
     assert embree.robust
     centre = sc.vertices.mean(axis=0)
     vertices, on_edges = _vertex_and_edge_targets(sc)
@@ -299,7 +303,7 @@ def test_robust_mode_rays_through_edges_and_vertices_do_not_leak(name, shift):
 def test_without_robust_mode_rays_do_leak():
     # the twin: the same probes leak without RTC_SCENE_FLAG_ROBUST, so the test above can fail
     sc = scene(objects=[CLOSED["icosphere4"]])
-    embree = rt.EmbreeScene(sc, robust=False)
+    embree = EmbreeScene(sc, robust=False)
     centre = sc.vertices.mean(axis=0)
     vertices, on_edges = _vertex_and_edge_targets(sc)
     inside, entry, _ = _leaks(embree, centre, on_edges)
@@ -312,16 +316,17 @@ def test_without_robust_mode_rays_do_leak():
 
 def test_offset_formula():
     sc = scene(objects=[{"primitive": "plane", "size": [30.0, 10.0]}])
-    e = rt.scene_extent(sc)
+    e = shadows.scene_extent(sc)
     assert e == 30.0
     p = np.array([[0.0, 0.0, 0.0], [1e6, -3.0, 2.0], [5.0, -4e5, 0.0]])
-    a, b = rt.OFFSET_SCALE
+    a, b = shadows.OFFSET_SCALE
     want = a * np.array([30.0, 1e6, 4e5]) * 2.0**-23 + b * 30.0
-    np.testing.assert_allclose(rt.shadow_ray_offset(sc, p.astype(np.float32)), want, rtol=1e-15)
+    np.testing.assert_allclose(shadows.shadow_ray_offset(sc, p.astype(np.float32)), want,
+                               rtol=1e-15)
     # float64 positions (the G-buffer read-back's, exact but for the b term's errors): their
     # own rounding, 2^-52 |p|, wherever they are
     want64 = a * np.array([30.0, 1e6, 4e5]) * 2.0**-52 + b * 30.0
-    np.testing.assert_allclose(rt.shadow_ray_offset(sc, p), want64, rtol=1e-15)
+    np.testing.assert_allclose(shadows.shadow_ray_offset(sc, p), want64, rtol=1e-15)
     # the float32 rounding of a world position moves it by at most 0.87 * 2**-23 |p|_inf
     # along any unit normal: a = 2 covers it twice over
     assert a >= 2 * math.sqrt(3) / 2
@@ -345,14 +350,14 @@ def _scaled_scene(shift: float, zenith: float):
     return sc, sphere_centre
 
 
-def _self_hits(shift, zenith, offset_scale=rt.OFFSET_SCALE):
+def _self_hits(shift, zenith, offset_scale=shadows.OFFSET_SCALE):
     """(false shadows on lit pixels, lit pixels checked, missed true shadows, shadows checked)."""
     sc, centre = _scaled_scene(shift, zenith)
-    embree = rt.EmbreeScene(sc)
-    hits = rt.primary_hits(sc, sc.config.camera, 160, 120, embree=embree)
+    embree = EmbreeScene(sc)
+    hits = primary.primary_hits(sc, sc.config.camera, 160, 120, embree=embree)
     pos32 = hits["position"].astype(np.float32)   # what position.npy holds
     nrm32 = hits["normal"].astype(np.float32)
-    shadow = rt.hard_shadows(sc, pos32, nrm32, embree=embree, offset_scale=offset_scale)
+    shadow = shadows.hard_shadows(sc, pos32, nrm32, embree=embree, offset_scale=offset_scale)
     light = np.asarray(sc.config.light.direction)
     on_plane = (hits["prim_id"] >= 0) & (hits["prim_id"] < 2)
     on_sphere = hits["prim_id"] >= 2
@@ -380,20 +385,20 @@ def test_a_fixed_tiny_offset_self_shadows_far_from_the_origin(shift):
     # the discriminating twin: 1e-6 is a fine offset near the origin but not at 1e5 or 1e6,
     # where float32 world positions carry rounding of ~ulp32(|p|) / 2 = 0.004 or 0.03
     sc, _ = _scaled_scene(shift, 30.0)
-    fixed = (0.0, 1e-6 / rt.scene_extent(sc))
+    fixed = (0.0, 1e-6 / shadows.scene_extent(sc))
     false_shadows, lit, _, _ = _self_hits(shift, 30.0, fixed)
     assert false_shadows > 0.05 * lit
     # the extent term alone (a = 0) fails too: the ulp term is needed
-    false_shadows, lit, _, _ = _self_hits(shift, 30.0, (0.0, rt.OFFSET_EXTENT_FACTOR))
+    false_shadows, lit, _, _ = _self_hits(shift, 30.0, (0.0, shadows.OFFSET_EXTENT_FACTOR))
     assert false_shadows > 0.05 * lit
     # and a = 0.25, under the 0.87 bound of the rounding, is not enough either
-    false_shadows, lit, _, _ = _self_hits(shift, 30.0, (0.25, rt.OFFSET_EXTENT_FACTOR))
+    false_shadows, lit, _, _ = _self_hits(shift, 30.0, (0.25, shadows.OFFSET_EXTENT_FACTOR))
     assert false_shadows > 0.01 * lit
 
 
 def test_a_fixed_tiny_offset_is_fine_at_the_origin():
     sc, _ = _scaled_scene(0.0, 30.0)
-    false_shadows, lit, _, _ = _self_hits(0.0, 30.0, (0.0, 1e-6 / rt.scene_extent(sc)))
+    false_shadows, lit, _, _ = _self_hits(0.0, 30.0, (0.0, 1e-6 / shadows.scene_extent(sc)))
     assert false_shadows == 0 and lit > 5000
 
 
@@ -404,9 +409,7 @@ def test_a_fixed_tiny_offset_is_fine_at_the_origin():
 def test_primary_hits_match_ray_plane_intersections():
     cam = {"position": [3.0, 6.0, 9.0], "target": [0.0, 0.0, 0.0], "fov_y_deg": 60.0}
     sc = scene(camera=cam, objects=[{"primitive": "plane", "size": [40.0, 40.0]}])
-    hits = rt.primary_hits(sc, sc.config.camera, 96, 64)
-    from cvcts_eval.transforms import pixel_rays
-
+    hits = primary.primary_hits(sc, sc.config.camera, 96, 64)
     o, d = pixel_rays(sc.config.camera, 96, 64)
     t = -o[..., 1] / d[..., 1]
     truth = o + t[..., None] * d
@@ -422,7 +425,7 @@ def test_primary_hits_match_ray_plane_intersections():
     # seen from below, the geometric normal faces the ray
     below = scene(camera={"position": [1.0, -5.0, 2.0], "target": [0.0, 0.0, 0.0]},
                   objects=[{"primitive": "plane", "size": [40.0, 40.0]}])
-    h = rt.primary_hits(below, below.config.camera, 32, 32)
+    h = primary.primary_hits(below, below.config.camera, 32, 32)
     np.testing.assert_array_equal(h["normal"][32 // 2, 32 // 2], [0.0, -1.0, 0.0])
 
 
@@ -435,7 +438,7 @@ def test_primary_hits_clip_to_near_and_far():
                                      "translate": [0.0, 4.6, 0.0]},
                                     {"primitive": "box", "extents": [1.0, 1.0, 1.0],
                                      "translate": [0.0, 2.0, 0.0]}])
-    h = rt.primary_hits(sc, sc.config.camera, 33, 33)
+    h = primary.primary_hits(sc, sc.config.camera, 33, 33)
     centre = h["position"][16, 16]
     np.testing.assert_allclose(centre, [0.0, 2.5, 0.0], atol=1e-12)  # top of the far box
     assert np.isnan(h["position"][0, 0]).all()  # the plane lies 5 away: beyond far
@@ -445,15 +448,15 @@ def test_check_gbuffer_reports_disagreements():
     sc = scene(camera={"position": [3.0, 6.0, 9.0], "target": [0.0, 0.5, 0.0]},
                objects=[PLANE, {"primitive": "sphere", "translate": [0, 1, 0]},
                         {"primitive": "box", "translate": [2.5, 0.5, 0]}])
-    ref = rt.primary_hits(sc, sc.config.camera, 64, 48)
+    ref = primary.primary_hits(sc, sc.config.camera, 64, 48)
     pos = ref["position"].astype(np.float32)
-    same = rt.check_gbuffer(sc, pos, reference=ref)
+    same = primary.check_gbuffer(sc, pos, reference=ref)
     assert same["agree_fraction"] == 1.0 and same["disagree_count"] == 0
     assert same["max_rel_error"] < 1e-6
     bad = pos.astype(np.float64)
     bad[10, 5:15] += 0.01 * ref["distance"][10, 5:15, None] * np.array([1.0, 0.0, 0.0])
     bad[20, 3] = np.nan      # the GPU missed where the ray tracer hit
-    got = rt.check_gbuffer(sc, bad)  # computes its own reference
+    got = primary.check_gbuffer(sc, bad)  # computes its own reference
     assert got["disagree_count"] == 11 and got["reference_only_hits"] == 1
     assert got["disagree_mask"][10, 5:15].all() and got["disagree_mask"][20, 3]
     np.testing.assert_allclose(got["max_rel_error"], 0.01, rtol=1e-3)
@@ -465,8 +468,6 @@ def test_check_gbuffer_reports_disagreements():
 
 
 def _render_gbuffer(ctx, sc):
-    from _scenes import render_once
-
     return render_once(sc, ctx)[0]
 
 
@@ -484,10 +485,10 @@ def _small_scene(box_at=(2.5, 0.75, -0.5), gbuffer="raster"):
 def test_gpu_gbuffer_agrees_with_primary_hits(ctx, gbuffer):
     sc = _small_scene(gbuffer=gbuffer)
     out = _render_gbuffer(ctx, sc)
-    got = rt.check_gbuffer(sc, out["position"])
+    got = primary.check_gbuffer(sc, out["position"])
     assert got["agree_fraction"] >= 0.995, got
     # the twin: the same G-buffer against a scene whose box has moved by 0.5 disagrees
-    moved = rt.check_gbuffer(_small_scene(box_at=(3.0, 0.75, -0.5)), out["position"])
+    moved = primary.check_gbuffer(_small_scene(box_at=(3.0, 0.75, -0.5)), out["position"])
     assert moved["agree_fraction"] < 0.99 and moved["disagree_count"] > 100
 
 
@@ -501,15 +502,16 @@ def test_gpu_gbuffer_off_surface_error_is_covered_by_the_offset(ctx, shift):
                          "translate": list(t)},
                         {"primitive": "sphere", "translate": list(t + [0.0, 2.5, 0.0])}])
     out = _render_gbuffer(ctx, sc)
-    ref = rt.primary_hits(sc, sc.config.camera, 128, 96)
+    ref = primary.primary_hits(sc, sc.config.camera, 128, 96)
     plane = (ref["prim_id"] >= 0) & (ref["prim_id"] < 2) & np.isfinite(out["position"][..., 0])
     n = rotation_matrix_deg(rot) @ [0.0, 1.0, 0.0]
     off_surface = np.abs((out["position"][plane].astype(np.float64) - t) @ n)
-    offset = rt.shadow_ray_offset(sc, out["position"][plane])
+    offset = shadows.shadow_ray_offset(sc, out["position"][plane])
     assert plane.sum() > 5000
     assert np.all(off_surface < offset / 4), np.max(off_surface / offset)
-    gpu = rt.hard_shadows(sc, out["position"], out["normal"])
-    cpu = rt.hard_shadows(sc, ref["position"].astype(np.float32), ref["normal"].astype(np.float32))
+    gpu = shadows.hard_shadows(sc, out["position"], out["normal"])
+    cpu = shadows.hard_shadows(sc, ref["position"].astype(np.float32),
+                               ref["normal"].astype(np.float32))
     assert (gpu != cpu).mean() < 0.005
     # lit plane pixels far from the sphere's shadow are lit in the GPU-fed reference
     light = np.asarray(sc.config.light.direction)
@@ -526,7 +528,7 @@ def test_cone_directions_are_stratified_and_uniform_over_the_solid_angle():
     axis = rng.normal(size=(3000, 3))
     axis /= np.linalg.norm(axis, axis=1, keepdims=True)
     aperture = 24.0
-    d = rt.cone_directions(axis, aperture, 16, rng)
+    d = shadows.cone_directions(axis, aperture, 16, rng)
     assert d.shape == (16, 3000, 3)
     np.testing.assert_allclose(np.linalg.norm(d, axis=-1), 1.0, atol=1e-12)
     cos = np.einsum("skc,kc->sk", d, axis)
@@ -536,7 +538,7 @@ def test_cone_directions_are_stratified_and_uniform_over_the_solid_angle():
     cell = np.floor((1 - cos) / (1 - cos_max) * 4).clip(0, 3)
     np.testing.assert_array_equal(cell, np.repeat(np.arange(4), 4)[:, None] * np.ones((1, 3000)))
     # ... and phi in cell j (relative to sample j = 0 of its row: within one cell width)
-    t, s = rt._orthonormal_basis(axis)
+    t, s = shadows._orthonormal_basis(axis)
     phi = np.arctan2(np.einsum("skc,kc->sk", d, s), np.einsum("skc,kc->sk", d, t))
     for i in range(4):
         rel = ((phi[4 * i:4 * i + 4] - phi[4 * i]) % (2 * np.pi)) / (np.pi / 2)
@@ -558,7 +560,7 @@ def test_soft_shadows_of_a_half_plane_match_the_closed_form_penumbra():
     x, z = np.meshgrid(xs, zs)
     pos = np.stack([x, np.zeros_like(x), z], axis=-1)
     nrm = np.broadcast_to([0.0, 1.0, 0.0], pos.shape)
-    got = rt.soft_shadows(sc, pos, nrm, aperture_deg=aperture, rays_per_pixel=16, seed=1)
+    got = shadows.soft_shadows(sc, pos, nrm, aperture_deg=aperture, rays_per_pixel=16, seed=1)
     # closed form: the direction (sin t cos p, cos t, sin t sin p) reaches y = h at
     # x + h tan t cos p: occluded where that is < 0; cos t uniform, p uniform
     cos_max = math.cos(math.radians(aperture / 2))
@@ -570,8 +572,8 @@ def test_soft_shadows_of_a_half_plane_match_the_closed_form_penumbra():
     assert (got[:, xs < -h * math.tan(math.radians(aperture / 2)) - 0.05] == 1).all()
     assert (got[:, xs > h * math.tan(math.radians(aperture / 2)) + 0.05] == 0).all()
     # seeded: the same seed repeats exactly, another seed differs in the penumbra
-    again = rt.soft_shadows(sc, pos, nrm, aperture_deg=aperture, rays_per_pixel=16, seed=1)
-    other = rt.soft_shadows(sc, pos, nrm, aperture_deg=aperture, rays_per_pixel=16, seed=2)
+    again = shadows.soft_shadows(sc, pos, nrm, aperture_deg=aperture, rays_per_pixel=16, seed=1)
+    other = shadows.soft_shadows(sc, pos, nrm, aperture_deg=aperture, rays_per_pixel=16, seed=2)
     np.testing.assert_array_equal(got, again)
     assert (got != other).any()
 
@@ -580,8 +582,8 @@ def test_soft_shadows_with_zero_aperture_are_the_hard_shadows():
     sc = scene(light=directional(30.0, 10.0),
                objects=[PLANE, {"primitive": "sphere", "translate": [0, 1.5, 0]}])
     pos, nrm = ground_grid(3.0, 0.1)
-    hard = rt.hard_shadows(sc, pos, nrm)
-    soft = rt.soft_shadows(sc, pos, nrm, aperture_deg=0.0, rays_per_pixel=3)
+    hard = shadows.hard_shadows(sc, pos, nrm)
+    soft = shadows.soft_shadows(sc, pos, nrm, aperture_deg=0.0, rays_per_pixel=3)
     np.testing.assert_array_equal(soft, hard.astype(np.float32))
     assert hard.any()
 
@@ -592,10 +594,10 @@ def test_soft_shadows_with_zero_aperture_are_the_hard_shadows():
 
 def test_rays_per_second_is_recorded():
     sc = scene(objects=[PLANE, {"primitive": "sphere", "translate": [0, 1.5, 0]}])
-    embree = rt.EmbreeScene(sc)
+    embree = EmbreeScene(sc)
     assert embree.last_rays_per_second is None
     pos, nrm = ground_grid(3.0, 0.1)
-    rt.hard_shadows(sc, pos, nrm, embree=embree)
+    shadows.hard_shadows(sc, pos, nrm, embree=embree)
     assert embree.last_rays_per_second > 0
 
 
@@ -617,17 +619,17 @@ def test_cached_hits_and_misses(cache):
         return np.arange(len(calls) + 3, dtype=np.float32)
 
     parts = {"a": np.arange(4.0), "light": scene().config.light, "n": 3, "x": 0.1}
-    first = rt.cached("demo", parts, compute)
-    again = rt.cached("demo", dict(parts), compute)
+    first = store.cached("demo", parts, compute)
+    again = store.cached("demo", dict(parts), compute)
     assert len(calls) == 1 and np.array_equal(first, again) and again.dtype == np.float32
     assert len(list((cache / "demo").glob("*.cache"))) == 1
     changes = [{"a": np.arange(4.0) + [0, 0, 0, 1e-12]}, {"a": np.arange(4.0).astype(np.float32)},
                {"a": np.arange(4.0).reshape(2, 2)}, {"n": 4}, {"x": 0.1 + 1e-16},
                {"light": scene(light=directional(1.0)).config.light}, {"extra": None}]
     for change in changes:
-        rt.cached("demo", {**parts, **change}, compute)
+        store.cached("demo", {**parts, **change}, compute)
     assert len(calls) == 1 + len(changes)
-    rt.cached("other", parts, compute)  # another kind
+    store.cached("other", parts, compute)  # another kind
     assert len(calls) == 2 + len(changes)
 
 
@@ -638,20 +640,20 @@ def test_cache_key_holds_the_code_version_and_survives_damage(cache, monkeypatch
         calls.append(1)
         return np.ones(3)
 
-    rt.cached("demo", {"k": 1}, compute)
-    monkeypatch.setattr(rt, "RAYTRACE_VERSION", "raytrace-test")
-    rt.cached("demo", {"k": 1}, compute)
+    store.cached("demo", {"k": 1}, compute)
+    monkeypatch.setattr(store, "TRACER_VERSION", "raytrace-test")
+    store.cached("demo", {"k": 1}, compute)
     assert len(calls) == 2
     for f in (cache / "demo").glob("*.cache"):
         f.write_bytes(b"not an npy file")
-    assert np.array_equal(rt.cached("demo", {"k": 1}, compute), np.ones(3)) and len(calls) == 3
-    assert np.array_equal(rt.cached("demo", {"k": 1}, compute), np.ones(3)) and len(calls) == 3
+    assert np.array_equal(store.cached("demo", {"k": 1}, compute), np.ones(3)) and len(calls) == 3
+    assert np.array_equal(store.cached("demo", {"k": 1}, compute), np.ones(3)) and len(calls) == 3
 
 
 def test_cache_dir_default(monkeypatch, tmp_path):
     monkeypatch.delenv("CVCTS_CACHE_DIR", raising=False)
     monkeypatch.setenv("HOME", str(tmp_path))
-    assert rt.cache_dir() == tmp_path / ".cache" / "cvcts_eval"
+    assert store.cache_dir() == tmp_path / ".cache" / "cvcts_eval"
 
 
 def test_hard_and_soft_shadows_cached(cache, monkeypatch):
@@ -660,14 +662,16 @@ def test_hard_and_soft_shadows_cached(cache, monkeypatch):
     pos, nrm = ground_grid(2.0, 0.1)
     pos32, nrm32 = pos.astype(np.float32), nrm.astype(np.float32)
     calls = []
-    real_hard, real_soft = rt.hard_shadows, rt.soft_shadows
-    monkeypatch.setattr(rt, "hard_shadows", lambda *a, **k: calls.append("h") or real_hard(*a, **k))
-    monkeypatch.setattr(rt, "soft_shadows", lambda *a, **k: calls.append("s") or real_soft(*a, **k))
+    real_hard, real_soft = shadows.hard_shadows, shadows.soft_shadows
+    monkeypatch.setattr(shadows, "hard_shadows",
+                        lambda *a, **k: calls.append("h") or real_hard(*a, **k))
+    monkeypatch.setattr(shadows, "soft_shadows",
+                        lambda *a, **k: calls.append("s") or real_soft(*a, **k))
 
-    hard = rt.hard_shadows_cached(sc, pos32, nrm32)
+    hard = shadows.hard_shadows_cached(sc, pos32, nrm32)
     np.testing.assert_array_equal(hard, real_hard(sc, pos32, nrm32))
     assert hard.dtype == np.uint8
-    rt.hard_shadows_cached(sc, pos32, nrm32)
+    shadows.hard_shadows_cached(sc, pos32, nrm32)
     assert calls == ["h"]
     moved = pos32.copy()
     moved[3, 3, 0] += 1e-3
@@ -675,31 +679,31 @@ def test_hard_and_soft_shadows_cached(cache, monkeypatch):
                                                                   "translate": [0, 1.5, 0]}])
     other_geometry = scene(light=directional(20.0), objects=[PLANE, {
         "primitive": "sphere", "translate": [0, 1.5000001, 0]}])
-    rt.hard_shadows_cached(sc, moved, nrm32)
-    rt.hard_shadows_cached(other_light, pos32, nrm32)
-    rt.hard_shadows_cached(other_geometry, pos32, nrm32)
-    rt.hard_shadows_cached(sc, pos32, nrm32, offset_scale=(2.0, 2.0**-16))
-    rt.hard_shadows_cached(sc, pos, nrm)  # float64 positions: other bytes
+    shadows.hard_shadows_cached(sc, moved, nrm32)
+    shadows.hard_shadows_cached(other_light, pos32, nrm32)
+    shadows.hard_shadows_cached(other_geometry, pos32, nrm32)
+    shadows.hard_shadows_cached(sc, pos32, nrm32, offset_scale=(2.0, 2.0**-16))
+    shadows.hard_shadows_cached(sc, pos, nrm)  # float64 positions: other bytes
     assert calls == ["h"] * 6
 
-    soft = rt.soft_shadows_cached(sc, pos32, nrm32, aperture_deg=5.0, rays_per_pixel=4)
+    soft = shadows.soft_shadows_cached(sc, pos32, nrm32, aperture_deg=5.0, rays_per_pixel=4)
     np.testing.assert_array_equal(soft, real_soft(sc, pos32, nrm32, aperture_deg=5.0,
                                                   rays_per_pixel=4))
-    rt.soft_shadows_cached(sc, pos32, nrm32, aperture_deg=5.0, rays_per_pixel=4)
+    shadows.soft_shadows_cached(sc, pos32, nrm32, aperture_deg=5.0, rays_per_pixel=4)
     assert calls.count("s") == 1
-    rt.soft_shadows_cached(sc, pos32, nrm32, aperture_deg=5.0, rays_per_pixel=4, seed=1)
-    rt.soft_shadows_cached(sc, pos32, nrm32, aperture_deg=5.0, rays_per_pixel=9)
-    rt.soft_shadows_cached(sc, pos32, nrm32, aperture_deg=6.0, rays_per_pixel=4)
+    shadows.soft_shadows_cached(sc, pos32, nrm32, aperture_deg=5.0, rays_per_pixel=4, seed=1)
+    shadows.soft_shadows_cached(sc, pos32, nrm32, aperture_deg=5.0, rays_per_pixel=9)
+    shadows.soft_shadows_cached(sc, pos32, nrm32, aperture_deg=6.0, rays_per_pixel=4)
     assert calls.count("s") == 4
 
 
 def test_primary_hits_cached(cache):
     sc = scene(objects=[PLANE, {"primitive": "sphere", "translate": [0, 1.0, 0]}])
-    direct = rt.primary_hits(sc, sc.config.camera, 40, 30)
+    direct = primary.primary_hits(sc, sc.config.camera, 40, 30)
     for _ in range(2):
-        got = rt.primary_hits_cached(sc, sc.config.camera, 40, 30)
+        got = primary.primary_hits_cached(sc, sc.config.camera, 40, 30)
         for k in direct:
             np.testing.assert_array_equal(got[k], direct[k])
     assert len(list((cache / "primary_hits").glob("*.cache"))) == 1
-    rt.primary_hits_cached(sc, sc.config.camera, 40, 31)
+    primary.primary_hits_cached(sc, sc.config.camera, 40, 31)
     assert len(list((cache / "primary_hits").glob("*.cache"))) == 2

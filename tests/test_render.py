@@ -10,7 +10,7 @@ import pytest
 from cvcts_eval.cli import main
 from cvcts_eval.files import MARKER
 from cvcts_eval.gl.timing import plausible_ns
-from cvcts_eval.render import FIGURES, run_protocol
+from cvcts_eval.runs.frames import FIGURES, run_protocol
 
 from _scenes import ROOT
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import importlib.resources
 import json
 import math
 import re
@@ -24,6 +25,7 @@ from PIL import Image
 
 from cvcts_eval import report
 from cvcts_eval.errors import CvctsError
+from cvcts_eval.methods import path_settings
 
 ROOT = Path(__file__).resolve().parents[1]
 H100 = "NVIDIA H100 80GB HBM3/PCIe/SSE2"
@@ -230,7 +232,7 @@ def test_the_markdown_twin_and_its_plot_files(built):
     assert "Cascade resolution" in md and "Table 5.1" in md
     findings = json.loads((built / "findings.json").read_text())
     for f in findings:
-        assert report._md(f["text"]) in md
+        assert report.write._md(f["text"]) in md
 
 
 def test_provenance_lists_every_set_and_the_failed_points(built):
@@ -339,7 +341,8 @@ def test_thesis_tables_show_ratios_and_the_figures_are_redrawn(built):
 
 
 def test_without_the_thesis_tables_the_sections_are_skipped(sweeps, tmp_path, monkeypatch):
-    monkeypatch.setattr(report, "THESIS_TABLES", tmp_path / "absent" / "thesis_tables.csv")
+    monkeypatch.setattr(report.thesis_tables, "THESIS_TABLES",
+                        tmp_path / "absent" / "thesis_tables.csv")
     out = tmp_path / "no_thesis"
     report.build_report(sweeps["gpu"], out)
     assert not (out / "thesis_comparison.csv").exists()
@@ -438,13 +441,13 @@ def test_findings_json_is_written_and_matches_compute_findings(built):
 def test_point_overrides_read_both_the_sweep_text_and_json():
     sweep_text = ('cvcts.cascade_resolution=256 cvcts.voxelization="msaa" '
                   'light.direction=[0.0, 1.0, 0.5] cvcts.cone_aperture_deg=1.5 objects.0.copies=3')
-    assert report._point_overrides({"point": sweep_text}) == {
+    assert report.settings._point_overrides({"point": sweep_text}) == {
         "cvcts.cascade_resolution": 256, "cvcts.voxelization": "msaa",
         "light.direction": [0.0, 1.0, 0.5], "cvcts.cone_aperture_deg": 1.5,
         "objects.0.copies": 3}
-    assert report._point_overrides({"point": '{"csm.resolution": 1024}'}) == {
+    assert report.settings._point_overrides({"point": '{"csm.resolution": 1024}'}) == {
         "csm.resolution": 1024}
-    assert report._point_overrides({"point": ""}) == {} == report._point_overrides({})
+    assert report.settings._point_overrides({"point": ""}) == {} == report.settings._point_overrides({})
 
 
 def test_a_moved_sweep_folder_still_finds_its_images(tmp_path):
@@ -529,7 +532,7 @@ def test_the_output_is_replaced_whole_or_not_at_all(sweeps, tmp_path, monkeypatc
     def broken(*args, **kwargs):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(report, "_write_csv", broken)
+    monkeypatch.setattr(report.write, "_write_csv", broken)
     with pytest.raises(RuntimeError):
         report.build_report(sweeps["gpu"], out)     # fails while writing the thesis CSV
     assert (out / "index.html").read_bytes() == before
@@ -557,16 +560,12 @@ def test_cli_subcommand_prints_the_index_and_imports_no_gl(sweeps, tmp_path):
 
 
 def test_the_templates_ship_inside_the_package():
-    import importlib.resources
-
-    base = importlib.resources.files("cvcts_eval") / "templates"
+    base = importlib.resources.files("cvcts_eval.report") / "templates"
     assert (base / "report.html.j2").is_file() and (base / "report.md.j2").is_file()
 
 
 def _on_path(path: str, slower: float = 1.0, renderer: str = H100, **changes) -> dict:
     """A default CVCTS record on one path (``render.preset``), its times scaled by ``slower``."""
-    from cvcts_eval.methods import path_settings
-
     r = record("cvcts", {}, renderer=renderer, point=f"render.preset={path}", grid="perf")
     r |= path_settings("cvcts", path) | {"render.preset": path, "preset": path}
     r["record_id"] += f"-{path}-{renderer[:4]}-{len(changes)}"
@@ -581,14 +580,14 @@ def test_paths_pair_one_point_measured_on_both_paths_and_show_their_ratio(tmp_pa
     by_hand = _on_path("optimized", **{"cvcts.reuse": False})   # a skip off: on neither path
     assert report.path_pairs([thesis, by_hand, other, optimized]) == [(thesis, optimized)]
     assert report.path_pairs([thesis, by_hand, other]) == []
-    section = report._paths_section([thesis, optimized, other])
+    section = report.paths._paths_section([thesis, optimized, other])
     line = section["lines"][0]
     assert line["point"] == "scene settings"
     total = line["cells"][0]
     assert total["value"] == pytest.approx(3.0) and total["ratio"] == "3.00×"
     assert "voxelization" in section["figures"]
     # a software renderer's pair is left out of the times, with a note
-    soft = report._paths_section([_on_path("thesis", 3.0, LLVMPIPE), _on_path("optimized",
+    soft = report.paths._paths_section([_on_path("thesis", 3.0, LLVMPIPE), _on_path("optimized",
                                                                                renderer=LLVMPIPE)])
     assert soft["present"] and not soft["lines"] and "software" in soft["notes"][0]
     finding = [f for f in report.compute_findings([thesis, optimized]) if f["kind"] == "paths"]
@@ -650,11 +649,11 @@ def test_sun_elevation_series(tmp_path):
     assert report.sun_elevation_deg({"light.type": "directional",
                                      "light.direction": [0, 1, 1]}) == pytest.approx(45.0)
     assert report.sun_elevation_deg({"light.type": "point", "light.direction": [0, 1, 0]}) is None
-    series = report._elevation_series(rows)
+    series = report.elevation._elevation_series(rows)
     assert [len(s) for s in series["dragon_plane"]] == [4, 4]
     out = tmp_path / "report"
     report.build_report(write_sweep(tmp_path / "sweep", rows), out)
     assert (out / "sun_elevation_dragon_plane.png").is_file()
     assert "## Error against the sun's elevation" in (out / "index.md").read_text()
     # two elevations are no series
-    assert report._elevation_series(rows[:4]) == {}
+    assert report.elevation._elevation_series(rows[:4]) == {}

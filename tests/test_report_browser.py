@@ -19,6 +19,7 @@ import pytest
 from PIL import Image
 
 from cvcts_eval import report
+from cvcts_eval.cli import main
 from test_report import LLVMPIPE, cost_sweep, gpu_rows, write_sweep
 
 
@@ -107,8 +108,6 @@ def test_the_page_paints(page, tmp_path):
 
 def test_a_real_quick_sweep_reports_and_loads_in_the_browser(ctx, tmp_path, capsys):
     """What `make report` does on a CPU, end to end and smaller: sweep, report, open."""
-    from cvcts_eval.cli import main
-
     root = Path(__file__).resolve().parents[1]
     sweep_dir, out = tmp_path / "sweep", tmp_path / "report"
     assert main(["sweep", str(root / "scenes" / "dragon_plane.toml"), "--grid", "quick", "--quick",

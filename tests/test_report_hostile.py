@@ -22,7 +22,7 @@ from cvcts_eval import files, report
 from cvcts_eval.errors import CvctsError
 
 #: The tree whose cvcts_eval this test imports (the CLI runs the same code).
-ROOT = Path(report.__file__).resolve().parents[1]
+ROOT = Path(report.__file__).resolve().parents[2]
 
 
 def _small_rows() -> list[dict]:
@@ -77,7 +77,7 @@ def _refused_in_one_line(done: subprocess.CompletedProcess) -> str:
 def test_out_the_sweep_folder_is_refused_and_the_sweep_is_untouched(sweep, monkeypatch):
     before = _snapshot(sweep)
     calls = []
-    monkeypatch.setattr(report, "load_record_sets",
+    monkeypatch.setattr(report.write, "load_record_sets",
                         lambda *a, **k: calls.append(a) or pytest.fail("records were read"))
     with pytest.raises(CvctsError) as e:
         report.build_report(sweep, sweep)
@@ -242,7 +242,7 @@ def test_a_gallery_image_larger_than_the_gallery_is_not_read(tmp_path, monkeypat
     sweep = write_sweep(tmp_path / "sweep", rows, images_for=1)
     image = Path(rows[0]["images_dir"]) / "image_cvcts.png"
     with open(image, "r+b") as fh:      # sparse: costs no disk
-        fh.truncate(report.MAX_GALLERY_BYTES + 1)
+        fh.truncate(report.gallery.MAX_GALLERY_BYTES + 1)
     read = []
     real = files.read_bytes
     monkeypatch.setattr(files, "read_bytes", lambda p, **k: read.append(Path(p)) or real(p, **k))
@@ -309,13 +309,13 @@ def _reads(n: int, monkeypatch) -> int:
     """How often the whole report (every section and finding, plots drawn but not rendered to
     PNG) looks into its ``n`` records."""
     def no_png(fig, name, title):
-        report._pyplot().close(fig)
-        return report.Plot(name, title, b"")
+        report.plots.pyplot().close(fig)
+        return report.plots.Plot(name, title, b"")
 
-    monkeypatch.setattr(report, "_save", no_png)
+    monkeypatch.setattr(report.plots, "_save", no_png)
     rows = [CountingRow(r, _set=0, _dir=".") for r in _week_of_sweeps(n)]
     CountingRow.reads = 0
-    report._context([report.RecordSet(Path("records.jsonl"), rows)], "scale")
+    report.write._context([report.RecordSet(Path("records.jsonl"), rows)], "scale")
     return CountingRow.reads
 
 
@@ -344,7 +344,7 @@ def test_twin_a_label_that_scans_its_group_per_row_is_caught(monkeypatch):
         mine = [r for r in same_method if r.get("grid") == row.get("grid")] or [row]
         report.method_sections(mine)
         if not any(r.get("point") for r in same_method):
-            report._varying(mine, report._setting_columns(mine))
+            report.settings._varying(mine, report.settings._setting_columns(mine))
         return fast(self, row)
 
     fast = report.PointLabels.of

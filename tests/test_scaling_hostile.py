@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _run(n=1, **extra) -> dict:
-    """A run line of ``n`` workers, as sweep._log_run writes it, with ``extra`` keys replaced."""
+    """A run line of ``n`` workers, as sweep.run_log.log_run writes it, with ``extra`` keys replaced."""
     devices = [{"address": f"tcp://w{i}", "host": "h", "device_index": i,
                 "device_uuid": f"GPU-{i}", "renderer": "NVIDIA H100 80GB HBM3/PCIe/SSE2",
                 "pid": 100 + i} for i in range(n)]
@@ -254,7 +254,7 @@ def test_out_is_claimed_before_anything_is_read(tmp_path, baseline, capsys):
 def test_a_failing_write_leaves_no_half_folder(tmp_path, baseline, capsys, monkeypatch):
     def broken(draw, path):
         raise OSError(28, "No space left on device")
-    monkeypatch.setattr("cvcts_eval.stress_report.save_figure", broken)
+    monkeypatch.setattr("cvcts_eval.scaling.save_figure", broken)
     two = _sweep(tmp_path, "gpus-2", 2)
     out = tmp_path / "out"
     _refused(capsys, [baseline, two, "--out", out], "No space left on device")

@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _renderers import CsmRenderer, CvctsRenderer
 from _scenes import render_once, scene
 
+from cvcts_eval.gl.geometry import CHUNK_TRIANGLES
 from cvcts_eval.metrics import evaluated_mask
 
 pytestmark = pytest.mark.gl
@@ -65,8 +67,6 @@ def renderer_frames(renderer, positions):
 
 
 def cvcts_run(sc, ctx, positions, before_frame=None):
-    from cvcts_eval.gl.pipeline import CvctsRenderer
-
     renderer = CvctsRenderer(sc, ctx)
     try:
         frames = []
@@ -119,8 +119,6 @@ def test_reuse_check_detects_stale_cascades(ctx):
 def csm_run(sc, ctx, frames, between=None):
     """``frames`` frames of the CSM renderer: per frame, its outputs and record extras.
     ``between(i, renderer)`` runs before frame i (to move geometry or spoil a map)."""
-    from cvcts_eval.gl.csm import CsmRenderer
-
     renderer = CsmRenderer(sc, ctx)
     try:
         out = []
@@ -157,7 +155,7 @@ def test_shadow_map_reuse_keeps_what_the_maps_hold(ctx):
     with reuse off the same spoiling is drawn over."""
     def spoil_maps_at_1(i, renderer):
         if i == 1:
-            for fbo in renderer.method.fbos:
+            for fbo in renderer.method.depth.fbos:
                 fbo.clear(depth=1.0)
 
     reused = csm_run(spheres_under_a_low_sun("static"), ctx, 2, spoil_maps_at_1)
@@ -185,8 +183,6 @@ def spheres_spread_out(**csm):
 
 @pytest.mark.parametrize("depth_pass", ["raster", "compute"])
 def test_shadow_maps_draw_only_objects_in_their_window_and_change_nothing(ctx, depth_pass):
-    from cvcts_eval.gl.csm import CsmRenderer
-
     on, r_on = render_once(spheres_spread_out(depth_pass=depth_pass), ctx, CsmRenderer)
     off, r_off = render_once(spheres_spread_out(cull_objects=False, depth_pass=depth_pass), ctx,
                              CsmRenderer)
@@ -217,8 +213,6 @@ def spheres_in_a_grid(cull=True, variant="msaa"):
 
 @pytest.mark.parametrize("variant", ["msaa", "compute"])
 def test_chunks_of_a_large_object_outside_a_cascade_are_not_voxelized(ctx, variant):
-    from cvcts_eval.gl.geometry import CHUNK_TRIANGLES
-
     on = cvcts_run(spheres_in_a_grid(True, variant), ctx, [None])[0]
     off = cvcts_run(spheres_in_a_grid(False, variant), ctx, [None])[0]
     (out_on, extras_on, voxels_on), (out_off, extras_off, voxels_off) = on, off
@@ -235,8 +229,6 @@ def test_chunks_of_a_large_object_outside_a_cascade_are_not_voxelized(ctx, varia
 
 
 def test_chunks_outside_a_shadow_map_window_are_not_drawn(ctx):
-    from cvcts_eval.gl.csm import CsmRenderer
-
     on, r_on = render_once(spheres_in_a_grid(True), ctx, CsmRenderer)
     off, r_off = render_once(spheres_in_a_grid(False), ctx, CsmRenderer)
     extras_on, extras_off = r_on.method.record_extras(), r_off.method.record_extras()
@@ -263,8 +255,6 @@ def _bricks_of(voxels: np.ndarray, brick: int = 8) -> np.ndarray:
 @pytest.mark.parametrize("variant,shader", [("msaa", "compute"), ("compute", "compute"),
                                             ("compute", "fragment")])
 def test_empty_bricks_take_no_fetch_and_change_nothing(ctx, variant, shader):
-    from cvcts_eval.gl.pipeline import CvctsRenderer
-
     def run(empty_skip, **options):
         # the coarse level is the dense formats' (the sparse format's table is its own skip)
         sc = spheres_under_a_low_sun(empty_skip=empty_skip, voxelization=variant,

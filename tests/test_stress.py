@@ -6,10 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cvcts_eval.gl.csm import CsmRenderer
-from cvcts_eval.gl.pipeline import CvctsRenderer
+from cvcts_eval.compare import compare_scene
+from cvcts_eval.reference.shadow_rays import hard_shadows
 from cvcts_eval.scene import load_scene
 
+from _renderers import CsmRenderer, CvctsRenderer
 from _scenes import ROOT, render_once
 
 SMALL = ["render.width=128", "render.height=128", "cvcts.cascade_resolution=128",
@@ -63,8 +64,6 @@ def _box_moved(x: float, z: float) -> list[str]:
 
 
 def _compare(sets):
-    from cvcts_eval.compare import compare_scene
-
     return compare_scene(load_scene(BOX, BOX_SMALL + sets), soft_rays=0, voxel_truth=False)
 
 
@@ -85,8 +84,6 @@ def test_twin_a_reference_from_float32_world_positions_drifts(ctx):
     """The twin: the same G-buffer at 1e7, its positions rounded to float32 world coordinates
     (steps of one unit there) before the shadow rays are traced, changes a quarter of the
     shadow or more (measured: 123 of its 271 pixels)."""
-    from cvcts_eval.raytrace import hard_shadows
-
     far = _compare(_box_moved(1e7, -2e7))
     g = far.gbuffer
     exact = hard_shadows(far.scene, g["position"], g["normal"])

@@ -1,15 +1,23 @@
-"""Issue 10's numerical stress suite (cvcts_eval/stress.py) at llvmpipe's size: each check and its
+"""Issue 10's numerical stress suite (cvcts_eval/stress/) at llvmpipe's size: each check and its
 discriminating twin (the feature that makes it hold, turned off)."""
 
 from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
+import zipfile
 
 import numpy as np
 import pytest
 
-from cvcts_eval import stress
+import cvcts_eval.methods.cvcts.passes.voxelize as voxelize
+from cvcts_eval import methods, stress
+from cvcts_eval.cli import main
+from cvcts_eval.compare import compare_scene
+from cvcts_eval.methods.csm.csm_math import fit_cascades
+from cvcts_eval.methods.cvcts.cascades import build_cascades, select_cascade
 from cvcts_eval.scene import load_scene
 
 from _scenes import ROOT
@@ -24,6 +32,58 @@ def _rows(case, **kw):
 def _of(rows, method, **match):
     (row,) = [r for r in rows if r["method"] == method and all(r[k] == v for k, v in match.items())]
     return row
+
+
+# -- the methods: the registry's, a third one included ----------------------------------------
+
+@pytest.fixture
+def toy_registered(monkeypatch):
+    """A third method added the way the README says: one module (tests/_toy_method.py) and one
+    registry line; nothing in cvcts_eval.stress changes."""
+    monkeypatch.syspath_prepend(str(ROOT / "tests"))
+    monkeypatch.setitem(methods.REGISTRY, "toy", "_toy_method")
+
+
+def _job_methods(job) -> tuple:
+    return tuple(job.methods) if hasattr(job, "methods") else (job.method,)
+
+
+def test_a_third_method_joins_every_case_that_needs_nothing_of_it(toy_registered):
+    """The toy method, registered and nothing else changed, is planned in every case that varies
+    none of a method's own settings (scale, far-origin, the elevation's defaults, the moving
+    camera) and in none of those that vary a setting it does not export (its thin wall, seams,
+    grazing remedies, snapping); cvcts and csm keep exactly their frames."""
+    planned = {name: [_job_methods(j) for j in case.run(stress.QUICK)]
+               for name, case in stress.CASES.items()}
+    with_toy = {name: {m for ms in jobs for m in ms} for name, jobs in planned.items()}
+    assert {n for n, ms in with_toy.items() if "toy" in ms} == {"scale", "far-origin",
+                                                               "elevation", "camera-path"}
+    assert {ms for ms in planned["elevation"] if "toy" in ms} == {("cvcts", "csm", "toy")}
+    assert ("cvcts",) in planned["elevation"]                  # its remedies: its own
+    assert all(ms == ("cvcts",) for ms in planned["thin-wall"])
+    assert {ms for ms in planned["seams"]} == {("cvcts",), ("csm",)}
+    assert "render.width=96" in stress.QUICK
+
+
+def test_without_its_registry_line_no_case_plans_the_third_method():
+    """The twin: the same cases without the registry line plan cvcts and csm only."""
+    found = {m for case in stress.CASES.values() for job in case.run(stress.QUICK)
+             for m in _job_methods(job)}
+    assert found == {"cvcts", "csm"}
+
+
+def test_a_third_method_is_scored_and_reported_by_the_suite(ctx, toy_registered):
+    """A tiny render: the scale case scores the toy (it shadows nothing: no false shadow, all of
+    the true shadow false lit) beside cvcts and csm, and the page and headlines report it."""
+    rows = _rows("scale", scales=(1e-3, 1.0))
+    assert [r["method"] for r in rows] == ["cvcts", "csm", "toy"] * 2
+    toy = [r for r in rows if r["method"] == "toy"]
+    assert all(r["false_shadow"] == 0 and r["false_lit_of_shadow"] == 1.0 for r in toy)
+    page = stress.index_markdown({"size": "quick", "overrides": list(stress.QUICK),
+                                  "renderer": "x", "rows": rows})
+    assert "| 0.001 | toy |" in page
+    assert any(h.startswith("scale: toy's mismatch moves by at most")
+               for h in stress.headlines(rows))
 
 
 # -- scale -----------------------------------------------------------------------------------
@@ -61,8 +121,6 @@ def test_a_scaled_scene_scores_as_at_scale_one(ctx):
 def test_twin_without_vertex_snapping_a_small_scene_voxelizes_otherwise(ctx, monkeypatch):
     """The twin: with the voxelizer's grid snap off, the box's faces, which lie on voxel planes,
     fall on either side by float32 rounding at scale 1e-3 (measured: IoU 0.727 against 0.772)."""
-    import cvcts_eval.gl.voxelize as voxelize
-
     monkeypatch.setattr(voxelize, "GRID_SNAP", 0)
     rows = _rows("scale", scales=(1e-3, 1.0))
     small, one = _of(rows, "cvcts", scale=1e-3), _of(rows, "cvcts", scale=1.0)
@@ -85,7 +143,7 @@ def test_far_from_the_origin_the_scores_hold_and_beyond_the_bound_it_is_refused(
 def _acne(elevations, *extra):
     return [r for e in elevations
             for r in stress.score(stress.PLANE, [*stress.QUICK, *stress.ONE_FRAME,
-                                                 f"light.direction={stress._vec(stress.sun(e))}",
+                                                 f"light.direction={stress.vec(stress.sun(e))}",
                                                  *extra], elevation_deg=e)]
 
 
@@ -157,8 +215,6 @@ def test_the_wall_is_measured_in_the_cascade_it_names(ctx):
     the shadow's interior started its cone there. The twin: the cascades centred on the scene's
     camera (what the suite did before) hold the wall in cascade 0 but its shadow on the ground
     in cascade 1 (the camera is 9 units up, the finest box 8 units a side from it)."""
-    from cvcts_eval.cascades import build_cascades, select_cascade
-
     rows = _rows("thin-wall", thicknesses=(0.5,), orientations=((0.0, 45.0, 0.0),), phases=(0.0,),
                  variants=(("conservative", "r8"),))
     assert [(r["cascade"], r["in_cascade"]) for r in rows] == [(0, 1.0), (1, 1.0), (2, 1.0)]
@@ -182,8 +238,6 @@ def test_the_anchor_puts_the_walls_centre_at_its_phase_of_the_voxel_grid(phase):
     """With ``cvcts.snap = false`` the boxes are centred on the anchor, so the wall's centre lies
     ``phase`` of a voxel past a voxel boundary in every cascade. The twin: with snapping on
     (the default), the same anchors put it on a voxel plane whatever the phase asked."""
-    from cvcts_eval.cascades import build_cascades
-
     config = load_scene(stress.WALL, list(stress.QUICK)).config
     cv = config.cvcts
     wall_x = config.objects[1].translate[0]
@@ -211,8 +265,6 @@ def test_leak_onset_is_the_thinnest_wall_from_which_on_nothing_leaks():
 # -- the command -----------------------------------------------------------------------------
 
 def test_stress_command_writes_the_rows_figures_and_page(ctx, tmp_path, capsys):
-    from cvcts_eval.cli import main
-
     out = tmp_path / "stress"
     assert main(["stress", "--out", str(out), "--case", "scale", "--quiet"]) == 0
     doc = json.loads((out / "stress.json").read_text())
@@ -228,8 +280,6 @@ def test_stress_command_writes_the_rows_figures_and_page(ctx, tmp_path, capsys):
     (["--case", "scale", "--out", "FILE"], "exists and is not a folder"),
 ])
 def test_stress_command_refuses_bad_arguments_in_one_line(tmp_path, capsys, argv, needle):
-    from cvcts_eval.cli import main
-
     (tmp_path / "FILE").write_text("x")
     argv = [a.replace("FILE", str(tmp_path / "FILE")) for a in argv]
     if "--out" not in argv:
@@ -286,7 +336,7 @@ def test_cascade_blending_removes_the_seam_and_changes_nothing_outside_its_band(
     up across the boundary (measured +1.18 points, IoU -0.12, at 256 x 256 and 3 x 128^3); with
     cascade_blend 0.1 the step is under half of that (measured +0.29 points: the band ramps from
     one cascade's shadow to the next one's); pixels outside the band are bit-identical."""
-    rows = _rows("seams", settings={"cvcts": ("cvcts.cascade_blend", (0.0, 0.1))})
+    rows = _rows("seams", blends={"cvcts": (0.0, 0.1)})
     off = [r for r in rows if r["blend"] == 0.0]
     on = [r for r in rows if r["blend"] == 0.1]
     jump_off, jump_on = stress.seam_jump(off), stress.seam_jump(on)
@@ -312,10 +362,6 @@ def test_seam_distance_is_signed_in_voxels_of_the_finer_cascade():
 def test_the_wheel_carries_the_stress_scenes(tmp_path):
     """An installed wheel finds the stress suite's scenes (and the dragon mesh the shipped scenes
     read) inside the package: ``cvcts-eval stress`` runs from a wheel, not only a checkout."""
-    import subprocess
-    import sys
-    import zipfile
-
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
                     "-q", "-w", str(tmp_path), str(ROOT)], check=True, capture_output=True)
     wheel = next(tmp_path.glob("cvcts_eval-*.whl"))
@@ -356,8 +402,6 @@ def test_every_case_builds_its_frames_at_both_sizes(size):
 def test_the_walls_light_scores_are_those_of_the_full_metrics(ctx):
     """mask_scores (the thin wall's scoring, no SSIM or FLIP) gives every one of SCORES exactly
     as compare's score_run does, on the same frame."""
-    from cvcts_eval.compare import compare_scene
-
     scene = load_scene(stress.WALL, [*stress.QUICK, *stress.ONE_FRAME,
                                      "objects.1.rotate_deg=[20.0,30.0,20.0]"])
     c = compare_scene(scene, soft_rays=0, voxel_truth=False, methods=("cvcts", "csm"))
@@ -367,14 +411,11 @@ def test_the_walls_light_scores_are_those_of_the_full_metrics(ctx):
         assert 0 < light["reference_shadowed"] and light["iou"] > 0.5
 
 
-def test_csm_seam_distance_changes_sign_where_the_csm_pass_changes_cascade(ctx):
-    """Every pixel csm_seam_distance puts before its nearest split (< 0) the CSM pass shaded from
+def test_depth_seam_distance_changes_sign_where_the_csm_pass_changes_cascade(ctx):
+    """Every pixel depth_seam_distance puts before its nearest split (< 0) the CSM pass shaded from
     the finer cascade of that split, every pixel after it (> 0) from a coarser one; and CSM,
     without blending, shows no seam on the fence (the step across is 0 at 256 x 256 and
     1024^2 texels: its texels are far finer than the fence)."""
-    from cvcts_eval.compare import compare_scene
-    from cvcts_eval.csm_math import fit_cascades
-
     scene = load_scene(stress.SEAMS, [*stress.QUICK, "render.width=256", "render.height=256",
                                       *stress.ONE_FRAME])
     c = compare_scene(scene, soft_rays=0, voxel_truth=False, methods=("csm",))
@@ -383,7 +424,7 @@ def test_csm_seam_distance_changes_sign_where_the_csm_pass_changes_cascade(ctx):
                             count=st.cascade_count, split_lambda=st.split_lambda,
                             max_distance=st.resolved_max_distance(), resolution=st.resolution,
                             stable=st.stable)
-    s = stress.csm_seam_distance(c.gbuffer["position"], cfg.camera, cascades)
+    s = stress.depth_seam_distance(c.gbuffer["position"], cfg.camera, cascades)
     index = c.runs["csm"].buffers["cascade_index"]
     p = np.asarray(c.gbuffer["position"], np.float64)
     cam = np.asarray(cfg.camera.position)
@@ -394,5 +435,5 @@ def test_csm_seam_distance_changes_sign_where_the_csm_pass_changes_cascade(ctx):
     sel = np.isfinite(s) & (np.abs(s) > 0.5) & (index >= 0)
     assert np.count_nonzero(sel & (s < 0)) > 1000 and np.count_nonzero(sel & (s > 0)) > 1000
     assert np.array_equal(index[sel] > nearest[sel], s[sel] > 0)
-    rows = _rows("seams", settings={"csm": ("csm.blend_band", (0.0,))})
+    rows = _rows("seams", blends={"csm": (0.0,)})
     assert stress.seam_jump(rows) == 0.0

@@ -9,6 +9,7 @@ real scene validation, no GL); the kill test on llvmpipe and one shipped-grid ch
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import os
 import signal
@@ -16,6 +17,7 @@ import subprocess
 import sys
 import textwrap
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -24,10 +26,16 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import _sweep_fake_points
-from cvcts_eval import records, sweep
+import cvcts_eval.scene as scene_module
+from cvcts_eval import files, points, records, sweep
+from cvcts_eval.cli import build_parser
 from cvcts_eval.config import load_scene_config, parse_override
 from cvcts_eval.errors import ConfigError
+from cvcts_eval.methods import method_module
 from cvcts_eval.records import read_records
+from cvcts_eval.scene import load_scene
+from cvcts_eval.sweep import plan as sweep_plan
+from cvcts_eval.sweep.lock import sweep_lock
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -72,7 +80,7 @@ def fake(monkeypatch):
     for name, value in (("SLEEP", 0.0), ("FAIL", ()), ("FAIL_ONCE", ()), ("FAIL_ONCE_DIR", None),
                         ("RUN", [])):
         monkeypatch.setattr(fp, name, value)
-    monkeypatch.setattr(sweep, "_points", lambda: fp)
+    monkeypatch.setattr(sweep_plan, "points_module", lambda: fp)
     return fp
 
 
@@ -394,8 +402,6 @@ def test_sweep_writes_records_csv_grid_and_extras(tmp_path, scene, fake):
     assert rows[1]["point"] == "cvcts.cascade_resolution=16 cvcts.cone_aperture_deg=4.0"
     assert all(r["pid"] == os.getpid() for r in rows)
     assert (out / "grid.toml").read_text() == path.read_text()
-    import csv
-
     with open(out / "records.csv") as fh:
         table = list(csv.DictReader(fh))
     assert [r["record_id"] for r in table] == [r["record_id"] for r in rows]
@@ -450,8 +456,6 @@ def test_csv_is_derived_from_the_whole_record_file(tmp_path, scene, fake):
                                        "a.toml"), out)
     sweep.run_sweep([scene], grid_file(tmp_path, 'name = "b"\n[csm]\ncascade_count = [1, 2]\n',
                                        "b.toml"), out)
-    import csv
-
     with open(out / "records.csv") as fh:
         table = list(csv.DictReader(fh))
     assert [r["grid"] for r in table] == ["a", "a", "b", "b"]
@@ -483,10 +487,8 @@ def test_ctrl_c_keeps_what_is_written(tmp_path, scene, fake, monkeypatch):
 def test_one_driver_per_folder(tmp_path, scene, fake):
     out = tmp_path / "out"
     out.mkdir()
-    from cvcts_eval import files
-
     files.stamp(out, "sweep")   # a sweep's folder, as the sweep holding the lock made it
-    with sweep._Lock(out):
+    with sweep_lock(out):
         with pytest.raises(ConfigError, match="another sweep is writing records"):
             sweep.run_sweep([scene], grid_file(tmp_path, SMALL), out)
 
@@ -585,8 +587,9 @@ FAKE_DRIVER = """\
 import sys
 sys.path.insert(0, {tests!r})
 import _sweep_fake_points as fake
-from cvcts_eval import records, sweep
-sweep._points = lambda: fake
+from cvcts_eval import sweep
+from cvcts_eval.sweep import plan
+plan.points_module = lambda: fake
 print(sweep.run_sweep([{scene!r}], {grid!r}, {out!r}, progress=False).line())
 """
 
@@ -643,8 +646,6 @@ def test_sigkill_then_rerun_records_every_point_once(tmp_path, scene):
 def _cli_command() -> list[str]:
     """``python -m cvcts_eval sweep`` once the CLI has the subcommand; until then a driver that
     builds the same parser with :func:`sweep.add_sweep_parser`."""
-    from cvcts_eval.cli import build_parser
-
     try:
         build_parser().parse_args(["sweep", "x", "--grid", "g", "--out", "o"])
         return [sys.executable, "-m", "cvcts_eval", "sweep"]
@@ -684,8 +685,6 @@ def test_real_cli_sigkill_on_llvmpipe(tmp_path, ctx, capfd):
     assert [r["status"] for r in rows] == ["ok"] * 5
     assert {r["timing.frames"] for r in rows} == {2}
     assert all(r["metric.iou"] is not None for r in rows)
-    import csv
-
     with open(out / "records.csv") as fh:
         assert len(list(csv.DictReader(fh))) == 5
     galleries = sorted(p.name for p in (out / "images").iterdir())
@@ -786,8 +785,6 @@ SHIPPED_POINTS = {"thesis-count": 3, "thesis-defaults": 1, "thesis-size": 5,
 
 
 def _memory_mb(cfg, method) -> float:
-    from cvcts_eval.methods import method_module
-
     return method_module(method).theoretical_memory_bytes(cfg) / 2**20
 
 
@@ -815,7 +812,7 @@ def test_shipped_grid_expands_on_the_default_scene(name, fake):
         assert variants == {"raster", "msaa", "conservative"}
     if name in ("cvcts-vs-csm", "defaults-vs-thesis", "perf"):
         # the defaults are one of the points, and the grid's named default is that point
-        from cvcts_eval.config import CvctsConfig
+        from cvcts_eval.methods.cvcts.settings import CvctsConfig
 
         default = [p for p, c in configs if p.method == "cvcts" and c.cvcts == CvctsConfig()]
         assert default
@@ -833,8 +830,6 @@ def test_shipped_grid_expands_on_the_default_scene(name, fake):
 
 def test_shipped_grids_with_the_real_points_module():
     """The real prepare_point (no GL) accepts the first point of every shipped grid."""
-    from cvcts_eval import points
-
     for name in sweep.shipped_grids():
         grid = sweep.load_grid(name)
         first = sweep.expand_points(grid, [DRAGON])[0]
@@ -845,8 +840,6 @@ def test_shipped_grids_with_the_real_points_module():
 @pytest.mark.slow
 def test_the_wheel_carries_the_grids(tmp_path):
     """Shipped grids are found through importlib.resources inside an installed wheel."""
-    import zipfile
-
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
                     "-q", "-w", str(tmp_path), str(ROOT)], check=True, capture_output=True)
     wheel = next(tmp_path.glob("cvcts_eval-*.whl"))
@@ -867,8 +860,6 @@ def test_the_wheel_carries_the_grids(tmp_path):
 
 
 def _box_scene(tmp_path, extra="", overrides=()):
-    from cvcts_eval.scene import load_scene
-
     return load_scene(write(tmp_path / "b.toml", BOX_SCENE.format(extra=extra)), list(overrides))
 
 
@@ -896,8 +887,6 @@ def test_copy_spacing(tmp_path):
 
 
 def test_nine_dragons(tmp_path):
-    from cvcts_eval.scene import load_scene
-
     one = load_scene(DRAGON)
     nine = load_scene(DRAGON, ["objects.0.copies=9"])
     assert nine.objects[0].faces.shape[0] == 9 * one.objects[0].faces.shape[0]
@@ -928,8 +917,6 @@ def test_copies_override_names_set(tmp_path):
 
 
 def test_copies_change_the_record_id():
-    from cvcts_eval import points
-
     a = points.prepare_point(DRAGON, "cvcts", ["objects.0.copies=1"])
     b = points.prepare_point(DRAGON, "cvcts", ["objects.0.copies=2"])
     c = points.prepare_point(DRAGON, "cvcts", [])
@@ -937,8 +924,6 @@ def test_copies_change_the_record_id():
 
 
 def test_records_written_before_presets_are_read_with_todays_columns(tmp_path):
-    from cvcts_eval.records import read_records
-
     f = tmp_path / "records.jsonl"
     f.write_text(json.dumps({"record_id": "old", "grid": "g", "preset": "csm_default"}) + "\n"
                  + json.dumps({"record_id": "new", "grid": "g", "preset": "thesis",
@@ -955,8 +940,6 @@ def test_a_point_float32_cannot_hold_is_a_failed_row(tmp_path, scene, ctx, monke
     with that refusal off, failed after its frame by the G-buffer check (status 3's error); the
     sweep records it as failed and goes on, and the ordinary point is scored."""
     if not refuse_at_load:
-        import cvcts_eval.scene as scene_module
-
         monkeypatch.setattr(scene_module, "check_precision", lambda s: None)
     path = grid_file(tmp_path, """\
         name = "g"

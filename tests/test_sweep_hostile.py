@@ -6,7 +6,7 @@ accepts and never answers): exit status 2, exactly one line on stderr, ``error: 
 reason``, and nothing changed on disk. Each twin (the good input beside it) works.
 
 - budgets: a grid's points are counted from its lists' lengths before anything is expanded
-  (:data:`cvcts_eval.sweep.MAX_POINTS`, times the scenes), a dry run too; ``bench``'s ``--sweep``
+  (:data:`cvcts_eval.sweep.grid.MAX_POINTS`, times the scenes), a dry run too; ``bench``'s ``--sweep``
   product likewise (:data:`cvcts_eval.bench.MAX_SETTINGS`); a grid file is a regular file of at
   most 1 MiB;
 - ``--scheduler``: its form is checked before connecting, and the scheduler must answer within
@@ -32,6 +32,8 @@ import pytest
 
 from cvcts_eval import bench, files, sweep
 from cvcts_eval.cli import main
+from cvcts_eval.errors import ConfigError
+from cvcts_eval.sweep import grid as sweep_grid
 from test_sweep import (BOX_SCENE, SMALL, TESTS, fake, grid_file, lines_of,  # noqa: F401
                         scene, write)
 
@@ -43,9 +45,9 @@ DRIVER = """\
 import sys
 sys.path.insert(0, {tests!r})
 import _sweep_fake_points as fake
-from cvcts_eval import sweep
 from cvcts_eval.cli import main
-sweep._points = lambda: fake
+from cvcts_eval.sweep import plan
+plan.points_module = lambda: fake
 sys.exit(main(sys.argv[1:]))
 """
 
@@ -126,7 +128,7 @@ def test_a_grid_of_a_million_points_is_refused_at_once(tmp_path, scene, fake, ca
 @pytest.mark.parametrize("dry_run", [True, False])
 def test_a_grid_at_the_limit_runs_and_one_point_more_is_refused(tmp_path, scene, fake, capsys,
                                                                 monkeypatch, dry_run):
-    monkeypatch.setattr(sweep, "MAX_POINTS", 12)
+    monkeypatch.setattr(sweep_grid, "MAX_POINTS", 12)
     at_limit = 'name = "g"\nprotocol = "quick"\n[cvcts]\ncascade_count = [1, 2, 3]\n' \
                '"render.width" = [16, 24, 32, 40]\n'
     flag = ["--dry-run"] if dry_run else []
@@ -144,7 +146,7 @@ def test_a_grid_at_the_limit_runs_and_one_point_more_is_refused(tmp_path, scene,
 
 
 def test_the_scenes_multiply_the_points(tmp_path, scene, fake, capsys, monkeypatch):
-    monkeypatch.setattr(sweep, "MAX_POINTS", 12)
+    monkeypatch.setattr(sweep_grid, "MAX_POINTS", 12)
     path = grid_file(tmp_path, 'name = "seven"\n[cvcts]\ncascade_count = [1, 2, 3, 4, 5, 6, 7]\n')
     status, _, err = _main(capsys, "sweep", scene, "--grid", path, "--out", tmp_path / "one",
                            "--dry-run")
@@ -176,7 +178,7 @@ def test_ten_thousand_values_are_checked_for_repeats_in_one_pass(tmp_path):
     assert grid.point_count() == 10_000 and time.monotonic() - started < 5
     repeat = grid_file(tmp_path, f'name = "g"\n[cvcts]\ncone_aperture_deg = '
                                  f'[{", ".join(values[:-1])}, 1]\n', "repeat.toml")
-    with pytest.raises(sweep.ConfigError, match="lists the value 1 twice"):
+    with pytest.raises(ConfigError, match="lists the value 1 twice"):
         sweep.load_grid(repeat)
     mixed = grid_file(tmp_path, 'name = "g"\n[csm]\n"render.width" = [1, true, "1", [1]]\n',
                       "mixed.toml")
@@ -403,7 +405,7 @@ def test_the_connect_timeout_is_dasks_and_must_be_a_duration(monkeypatch):
     with dask_config.set({"distributed.comm.timeouts.connect": "7s"}):
         assert sweep.connect_timeout() == 7.0
     with dask_config.set({"distributed.comm.timeouts.connect": "soon"}):
-        with pytest.raises(sweep.ConfigError, match="must be a duration"):
+        with pytest.raises(ConfigError, match="must be a duration"):
             sweep.connect_timeout()
 
 

@@ -1,4 +1,4 @@
-"""Tests for cvcts_eval.voxel_reference (exact CPU voxelization ground truth)."""
+"""Tests for tests/_voxel_reference.py (exact CPU voxelization ground truth, test-only)."""
 
 import os
 from fractions import Fraction
@@ -6,15 +6,10 @@ from itertools import product
 
 import numpy as np
 import pytest
+import _voxel_reference as vr
+from _voxel_reference import triangle_box_overlap, voxelize_center_sample, voxelize_conservative
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from cvcts_eval import voxel_reference as vr
-from cvcts_eval.voxel_reference import (
-    triangle_box_overlap,
-    voxelize_center_sample,
-    voxelize_conservative,
-)
 
 HSET = settings(
     max_examples=int(os.environ.get("VOXREF_EXAMPLES", "150")),

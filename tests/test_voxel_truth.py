@@ -1,5 +1,5 @@
-"""The voxel truth (cvcts_eval.voxel_truth): the voxels as solid boxes, the cone's path, and the
-split of CVCTS's error into the voxels' part and the tracer's."""
+"""The voxel truth (cvcts_eval.reference.voxel_truth): the voxels as solid boxes, the cone's
+path, and the split of CVCTS's error into the voxels' part and the tracer's."""
 
 from __future__ import annotations
 
@@ -7,11 +7,15 @@ import math
 
 import numpy as np
 import pytest
+from _scenes import scene
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cvcts_eval.cascades import build_cascades
-from cvcts_eval.voxel_truth import VoxelOccluder, _select, occupancy_faces, ray_pieces
+from cvcts_eval.compare import compare_scene
+from cvcts_eval.methods.cvcts import THESIS_ALGORITHM as THESIS
+from cvcts_eval.methods.cvcts.cascades import build_cascades
+from cvcts_eval.reference.voxel_truth import (Occupancy, VoxelOccluder, _select, occupancy_faces,
+                                              ray_pieces)
 
 
 def _exposed_faces(occ):
@@ -161,8 +165,6 @@ def test_pieces_are_where_the_march_samples_and_in_the_cascade_it_reads(seed, bi
 
 
 def _box_over_plane(resolution, light=None, **cvcts):
-    from _scenes import scene
-
     tilt = math.radians(35.0)
     light = light or {"type": "directional", "direction": [math.sin(tilt), math.cos(tilt), 0.3]}
     return scene(camera={"position": [0.0, 9.0, 6.0], "target": [0.0, 0.0, 0.0], "fov_y_deg": 45.0},
@@ -176,8 +178,6 @@ def _box_over_plane(resolution, light=None, **cvcts):
 
 
 def _split(sc):
-    from cvcts_eval.compare import compare_scene
-
     c = compare_scene(sc, soft_rays=0, methods=["cvcts"])
     return c.metrics["cvcts"], c.runs["cvcts"].buffers["shadow_voxel_truth"]
 
@@ -187,8 +187,6 @@ def test_voxel_truth_takes_the_blame_for_coarse_voxels(ctx):
     the mesh's, and CVCTS's follows its voxels (tracing IoU far above IoU against the mesh). At 128^3 the voxels' shadow
     comes much closer to the mesh's (measured here: representation IoU 0.35 and 0.67, tracing
     IoU 0.89 and 0.98, IoU 0.32 and 0.67)."""
-    from cvcts_eval.methods.cvcts import THESIS_ALGORITHM as THESIS
-
     coarse, truth = _split(_box_over_plane(32, **THESIS))
     assert truth.any()
     assert coarse["tracing_iou"] > coarse["iou"] + 0.3
@@ -202,8 +200,6 @@ def test_voxel_truth_follows_the_start_rule(ctx):
     """With no offset at all every receiver lies in its own voxels: the voxel truth is shadow
     everywhere it traces (the representation is at fault, and CVCTS, the thesis's tracer here,
     agrees with it). The light offset clears them."""
-    from cvcts_eval.methods.cvcts import THESIS_ALGORITHM as THESIS
-
     m, truth = _split(_box_over_plane(64, **{**THESIS, "start_bias_voxels": 0.0}))
     assert m["representation_false_shadow"] > 0.5          # measured 0.90
     assert m["tracing_mismatch"] < 0.01                    # 0.001
@@ -236,8 +232,6 @@ def test_the_cone_is_not_the_voxel_truth(ctx):
 def test_sparse_indices_give_the_dense_grids_boxes():
     """The voxel truth of a sparse cascade (indices read from its brick table) is that of the
     same voxels as a dense grid."""
-    from cvcts_eval.voxel_truth import Occupancy
-
     rng = np.random.default_rng(3)
     occ = rng.random((12, 12, 12)) < 0.2
     dense_v, dense_f = occupancy_faces(occ, (0.5, -1.0, 2.0), 0.25)

@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _renderers import CvctsRenderer
 from _scenes import dragon_triangles, scene, triangle_scene
+from _voxel_reference import (snap_grid, triangle_box_overlap, voxelize_center_sample,
+                              voxelize_conservative)
 
-from cvcts_eval.gl.pipeline import CvctsRenderer
-from cvcts_eval.gl.voxelize import GRID_SNAP
-from cvcts_eval.voxel_reference import snap_grid, voxelize_center_sample, voxelize_conservative
+from cvcts_eval.errors import ConfigError, GLResourceError
+from cvcts_eval.methods.cvcts.passes import voxelize as voxelize_module
+from cvcts_eval.methods.cvcts.passes.voxelize import GRID_SNAP
+from cvcts_eval.runs.record import allocated_bytes
 
 R = 32
 SIZE = 4.0          # cascade side: voxel = 1/8
@@ -61,6 +65,7 @@ Z = 10.0
 ])
 @pytest.mark.parametrize("voxel_format", ["r8", "r1", "bricks"])
 @pytest.mark.parametrize("variant", ["conservative", "compute"])
+@pytest.mark.slow   # the exact CPU voxelizer of tests/_voxel_reference.py: 7-8 s a case
 def test_conservative_equals_exact_overlap(ctx, triangles, variant, voxel_format):
     """The exact CPU voxelizer checks each voxel format (r1 and the sparse bricks store bits)."""
     gpu, grid = voxelize_gpu(ctx, triangles, variant, voxel_format=voxel_format)
@@ -75,14 +80,13 @@ def test_conservative_equals_exact_overlap(ctx, triangles, variant, voxel_format
 
 def is_near_tie(grid, voxel, eps=1e-4) -> bool:
     """Whether some triangle touches the voxel grown by ``eps`` but not the voxel shrunk by it."""
-    from cvcts_eval.voxel_reference import triangle_box_overlap
-
     lo = np.asarray(voxel, np.float64)
     grown = triangle_box_overlap(grid, lo[None] - eps, 0.5 + eps)
     shrunk = triangle_box_overlap(grid, lo[None] + eps, 0.5 - eps)
     return bool(np.any(np.asarray(grown) & ~np.asarray(shrunk)))
 
 
+@pytest.mark.slow   # the exact CPU voxelizer: about 15 s
 def test_plain_raster_is_inside_the_exact_overlap_and_loses_slivers(ctx):
     dragon = dragon_triangles(3.0, offset=(0.03, 0.01, Z))
     gpu, grid = voxelize_gpu(ctx, dragon, "raster")
@@ -101,6 +105,7 @@ def test_plain_raster_is_inside_the_exact_overlap_and_loses_slivers(ctx):
     assert gpu.sum() <= 2
 
 
+@pytest.mark.slow   # the exact CPU voxelizer: about 8 s
 def test_msaa_lies_between_raster_and_exact(ctx):
     dragon = dragon_triangles(3.0, offset=(0.03, 0.01, Z))
     msaa, grid = voxelize_gpu(ctx, dragon, "msaa", msaa_samples=4)
@@ -234,9 +239,6 @@ def test_the_compute_voxelizer_refuses_to_drop_what_its_queue_cannot_hold(ctx, m
     """Large triangles go through the tile queue. With a queue too small for them, reading the
     voxels raises instead of returning a volume with holes; with the bound the pass computes,
     the same triangle is voxelized exactly (test_conservative_equals_exact_overlap[large])."""
-    from cvcts_eval.errors import GLResourceError
-    from cvcts_eval.gl import voxelize as voxelize_module
-
     large = [[[-7.13, -6.07, Z - 0.31], [6.91, -5.83, Z + 0.47], [0.21, 7.33, Z - 0.11]]]
     monkeypatch.setattr(voxelize_module, "tile_capacity", lambda *a: 1)
     with pytest.raises(GLResourceError, match="over its capacity of 1"):
@@ -316,8 +318,6 @@ def test_one_bit_voxels_shadow_as_the_byte_voxels(ctx):
 
 
 def test_one_bit_voxels_need_32_a_side():
-    from cvcts_eval.errors import ConfigError
-
     with pytest.raises(ConfigError, match="needs cascade_resolution >= 32"):
         scene(cvcts={"cascade_resolution": 16, "voxel_format": "r1"})
 
@@ -339,7 +339,6 @@ def test_sparse_bricks_hold_exactly_the_byte_voxels(ctx, variant):
     assert m["brick_table_bytes"] == m["total_bytes_theoretical"] + 2 * 4
     assert m["allocated_texel_bytes"] == 0 and m["brick_bytes"] == 0
     # and a record's memory_allocated_mb counts the table (no texels to count)
-    from cvcts_eval.render import allocated_bytes
     assert allocated_bytes(m) == m["brick_table_bytes"]
 
 
@@ -376,8 +375,6 @@ def test_sparse_bricks_shadow_as_the_one_bit_voxels(ctx):
 def test_a_full_brick_table_refuses_the_frame(ctx):
     """The twin of the exactness tests: a table too small for the scene loses voxels, and the
     read-back refuses to return them (a frame is never silently missing voxels)."""
-    from cvcts_eval.errors import GLResourceError
-
     renderer = CvctsRenderer(_sphere_over_plane(voxel_format="bricks", brick_capacity=64), ctx)
     try:
         renderer.frame()
@@ -398,15 +395,11 @@ def test_a_full_brick_table_refuses_the_frame(ctx):
     ({"brick_capacity": 32}, ">= 64"),
 ])
 def test_sparse_bricks_refuse_what_they_cannot_hold(cvcts, message):
-    from cvcts_eval.errors import ConfigError
-
     with pytest.raises(ConfigError, match=message):
         scene(cvcts={"voxel_format": "bricks", **cvcts})
 
 
 def test_a_brick_capacity_needs_the_sparse_format():
-    from cvcts_eval.errors import ConfigError
-
     with pytest.raises(ConfigError, match="applies to voxel_format 'bricks' only"):
         scene(cvcts={"voxel_format": "r1", "brick_capacity": 1024})
     assert scene(cvcts={"brick_capacity": "auto"}).config.cvcts.brick_capacity is None

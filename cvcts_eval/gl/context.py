@@ -6,6 +6,7 @@ allocation (it sets ``ctx.error``), so :func:`check_error` is called after every
 
 from __future__ import annotations
 
+import ctypes
 import os
 import re
 
@@ -66,8 +67,6 @@ def device_uuid(ctx) -> str | None:
     software renderers report their driver's name, the same for every context."""
     if "GL_EXT_memory_object" not in ctx.extensions:
         return None
-    import ctypes
-
     try:
         egl = ctypes.CDLL("libEGL.so.1")
         egl.eglGetProcAddress.restype = ctypes.c_void_p
@@ -98,7 +97,7 @@ def get_context():
     global _CONTEXT
     if _CONTEXT is not None:
         return _CONTEXT
-    try:
+    try:   # late on purpose: commands that draw nothing import this module
         import moderngl
     except ImportError as exc:  # pragma: no cover - a dependency of the package
         raise GLUnavailableError("<gl>", "moderngl", f"cannot import moderngl: {exc}") from None

@@ -16,12 +16,13 @@ from contextlib import contextmanager
 import numpy as np
 
 from ..config import check_render_against_gl
+from ..methods import SUBJECT, method_class
 from .context import check_error, get_context, gl_info, park
 from .gbuffer import GBufferSettings, gbuffer_pass
 from .geometry import SceneBuffers
 from .timing import PassTimer
 
-__all__ = ["FrameRenderer", "SingleMethodRenderer", "GBUFFER_PASS"]
+__all__ = ["FrameRenderer", "GBUFFER_PASS", "method_figures"]
 
 #: The shared G-buffer pass's name in the timings (the thesis's "Deferred Rendering").
 GBUFFER_PASS = "deferred_rendering"
@@ -46,7 +47,8 @@ class FrameRenderer:
     ----------
     scene : cvcts_eval.scene.Scene
     methods : sequence of str
-        Registry names (:data:`cvcts_eval.methods.REGISTRY`), in the order they run.
+        Registry names (:data:`cvcts_eval.methods.REGISTRY`), in the order they run; by default
+        the method under test (:data:`cvcts_eval.methods.SUBJECT`) alone.
     ctx : moderngl.Context, optional
         Defaults to the process's context.
     origin : (3,) float, optional
@@ -56,10 +58,8 @@ class FrameRenderer:
         ``{method name: {keyword: value}}`` passed to that method's constructor.
     """
 
-    def __init__(self, scene, methods: Sequence[str] = ("cvcts",), ctx=None, *, origin=None,
+    def __init__(self, scene, methods: Sequence[str] = (SUBJECT,), ctx=None, *, origin=None,
                  options=None):
-        from ..methods import method_class
-
         self.ctx = ctx or get_context()
         self.scene = scene
         self.info = gl_info(self.ctx)
@@ -74,7 +74,7 @@ class FrameRenderer:
             self.buffers = SceneBuffers(self.ctx, scene, self.origin)
             cfg = scene.config
             self.gbuffer = gbuffer_pass(self.ctx, self.buffers, GBufferSettings(
-                cfg.render.width, cfg.render.height, kind=cfg.render.gbuffer))
+                width=cfg.render.width, height=cfg.render.height, kind=cfg.render.gbuffer))
             for name, cls in classes.items():
                 self.methods[name] = cls(self.ctx, scene, self.buffers, self.origin,
                                          **options.get(name, {}))
@@ -147,30 +147,6 @@ class FrameRenderer:
                 part.release()
         self.methods = {}
         self.gbuffer = self.timer = self.buffers = None
-
-
-class SingleMethodRenderer(FrameRenderer):
-    """Frames of the shared G-buffer and one method (``METHOD``), that method's figures from
-    :meth:`frame` and its views at hand: what tests and stability experiments use."""
-
-    METHOD: str = ""
-
-    def __init__(self, scene, ctx=None, *, origin=None, **options):
-        super().__init__(scene, (self.METHOD,), ctx, origin=origin,
-                         options={self.METHOD: options})
-        self.method = self.methods[self.METHOD]
-        self.cascades = None
-
-    def frame(self, camera_position=None) -> dict:
-        record = super().frame(camera_position)
-        self.cascades = self.method.cascades
-        return self.method_figures(record, self.METHOD)
-
-    def read_outputs(self) -> dict[str, np.ndarray]:
-        return self.read(self.METHOD)
-
-    def memory(self) -> dict:
-        return self.method.memory()
 
 
 def method_figures(frame: dict, name: str, passes: Sequence[str]) -> dict:

@@ -11,6 +11,7 @@ buffer) and :class:`ComputeGBufferPass` is a visibility buffer in compute shader
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +20,9 @@ from ..transforms import look_at, perspective
 from .context import check_error, park
 from .program import load_compute, load_program, set_uniforms
 from .tile_queue import TileQueue, dispatch_triangles
+
+# (moderngl is imported inside the functions that draw: the commands import this module, through
+# gl.frame, on paths that draw nothing)
 
 __all__ = ["GBufferSettings", "GBufferPass", "ComputeGBufferPass", "gbuffer_pass",
            "gbuffer_tile_bound", "GBUFFER_UNITS", "BACKGROUND"]
@@ -50,8 +54,8 @@ def gbuffer_pass(ctx, buffers, settings: GBufferSettings):
 
 
 class GBufferPass:
-    reads = ("scene buffers", "camera")
-    writes = ("position", "normal", "albedo")
+    """The rasterized G-buffer: position, normal and albedo of every pixel, from the scene
+    buffers and the view camera."""
 
     def __init__(self, ctx, buffers, settings: GBufferSettings):
         self.ctx, self.buffers, self.settings = ctx, buffers, settings
@@ -97,8 +101,6 @@ class GBufferPass:
     def prepare(self, camera, origin) -> dict:
         """The camera's uniforms relative to ``origin`` (float64, then float32), before the timed
         pass: the view-projection matrix and the pixel-ray frame the positions are rebuilt from."""
-        import math
-
         w, h = self.settings.width, self.settings.height
         origin = np.asarray(origin, dtype=np.float64)
         vp = self.view_projection(camera, origin, w, h)
@@ -168,8 +170,6 @@ def gbuffer_tile_bound(corners, camera, origin, width: int, height: int) -> int:
     to ``origin``. Formed in float64 with a slightly nearer near plane and two pixels of slack a
     side plus the shader's float32 rounding, so it contains the shader's bounds (one pixel of
     slack)."""
-    import math
-
     corners = np.asarray(corners, np.float64)
     if not len(corners):
         return 0

@@ -10,6 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import GLResourceError
+from .context import check_error
+from .program import set_uniforms
+
+# (moderngl is imported inside the functions that draw: the commands import this module, through
+# gl.frame, on paths that draw nothing)
+
 __all__ = ["tile_bound", "dispatch_triangles", "TileQueue", "GROUP", "MAX_GROUPS", "TILE_GROUPS"]
 
 #: invocations of a triangle kernel's workgroup; workgroups a dispatch row may hold (llvmpipe's
@@ -39,8 +46,6 @@ def tile_bound(extent, cell_sizes, resolution: int, small: int, tile: int) -> in
 def dispatch_triangles(kernel, ranges) -> None:
     """Run a triangle kernel over index ranges ``(first index, index count)``: one invocation a
     triangle, in 2D past :data:`MAX_GROUPS` workgroups."""
-    from .program import set_uniforms
-
     for first, count in ranges:
         n = count // 3
         groups = (n + GROUP - 1) // GROUP
@@ -53,8 +58,6 @@ class TileQueue:
     ``capacity`` (triangle, tag | tile << 3) pairs."""
 
     def __init__(self, ctx, capacity: int, what: str):
-        from .context import check_error
-
         self.ctx, self.capacity = ctx, int(capacity)
         self.buffer = ctx.buffer(reserve=8 + 8 * max(self.capacity, 1))
         check_error(ctx, f"{what} queue of {self.capacity} tiles")
@@ -92,8 +95,6 @@ class TileQueue:
         """Raise :class:`GLResourceError` (``key``) if any pass asked for more tiles than the
         queue holds (``what`` queued them; ``missing`` is what the dropped tiles would have
         written). Reads 8 bytes back: call it outside the timed passes."""
-        from ..errors import GLResourceError
-
         asked = self.most_asked()
         if asked > self.capacity:
             raise GLResourceError("<gl>", key, f"{what} queued {asked} tiles, over its capacity "

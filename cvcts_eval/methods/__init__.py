@@ -1,158 +1,20 @@
-"""The shadow methods: a registry ``name -> module`` and the :class:`ShadowMethod` protocol.
+"""The shadow methods: the registry (:mod:`.registry`), the :class:`ShadowMethod` protocol
+(:mod:`.protocol`), the render presets (:mod:`.presets`), and one package a method
+(``cvcts/``, ``csm/``: settings, math, passes).
 
 A frame is one G-buffer, shared, then each method reads it and writes its shadow buffer.
-Commands, sweeps, the regression suite and the report find methods here and name none of them:
-adding a technique is one module (its settings section, its GL class) plus one line in
-:data:`REGISTRY`.
-
-A method module defines:
-
-- ``NAME``, ``LABEL`` (for tables and plots) and ``SECTION`` (its scene-file section, ``[cvcts]``);
-- ``parse_settings(reader)``: its section, validated (``reader`` is a
-  :class:`cvcts_eval.config.SectionReader`), returning a frozen settings dataclass;
-- ``applies(scene) -> (bool, reason)``: whether it can render the scene at all (no GL);
-- ``theoretical_memory_bytes(config) -> int``: what its textures need, before allocating (no GL);
-- ``Method``: the class implementing :class:`ShadowMethod`, built by the frame renderer
-  (:class:`cvcts_eval.gl.frame.FrameRenderer`); its module imports moderngl only inside methods;
-- optionally ``DEFAULT_POINT`` (the settings, by key, that make a point "the default" in the
-  report's findings) and ``SCALING`` (``(key, power, description)``: the setting whose size a
-  pass's time is fitted against, e.g. cascade_resolution to the 3rd power).
-- optionally ``PRESETS``: ``{preset name: {key: default}}``, the defaults each ``[render] preset``
-  (:data:`cvcts_eval.config.PRESETS`) gives the section; keys the scene gives win. The report's
-  speed-up table pairs records that differ only in these keys (and then ``DEFAULTS``, the
-  section's dataclass with no keys given, is needed).
+Commands, sweeps, the regression suite and the report find methods here and name none of them.
+This package's own modules import no method and no ``config``: the scene loader
+(:mod:`cvcts_eval.config.loader`) sits above them and asks the registry for each parser.
 """
 
 from __future__ import annotations
 
-import importlib
-from types import ModuleType
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from .protocol import ShadowMethod
+from .registry import (BASELINE, REGISTRY, SUBJECT, applies, default_point, method_class,
+                       method_label, method_module, method_names, method_section, path_settings,
+                       preset_keys, scaling)
 
 __all__ = ["REGISTRY", "SUBJECT", "BASELINE", "ShadowMethod", "method_names", "method_module",
            "method_class", "method_section", "method_label", "applies", "default_point", "scaling",
            "preset_keys", "path_settings"]
-
-#: name -> module. One line per method; the order is the order of tables and plots.
-REGISTRY: dict[str, str] = {
-    "cvcts": "cvcts_eval.methods.cvcts",
-    "csm": "cvcts_eval.methods.csm",
-}
-#: The method under test (the thesis's) and the baseline it is held against, for the report's
-#: findings ("the cheapest CVCTS point that matches CSM's default").
-SUBJECT = "cvcts"
-BASELINE = "csm"
-
-
-@runtime_checkable
-class ShadowMethod(Protocol):
-    """What the frame renderer needs of a shadow technique.
-
-    Constructed as ``Method(ctx, scene, geometry, origin, **options)``; ``geometry`` is the
-    shared :class:`cvcts_eval.gl.geometry.SceneBuffers`, ``origin`` the float64 render origin.
-    """
-
-    #: The timed passes the method runs, in order; ``deferred_rendering`` (the shared G-buffer)
-    #: is not one of them.
-    passes: ClassVar[tuple[str, ...]]
-    info: dict
-
-    def prepare(self, camera_plan: Any) -> None:
-        """CPU work before the timed passes (cascade fitting, uniforms); cached by the caller."""
-
-    def run_before_gbuffer(self, timer) -> None:
-        """GL work that needs only the scene (voxelization, shadow maps), inside ``timer``."""
-
-    def run_after_gbuffer(self, timer, gbuffer) -> None:
-        """GL work that reads the shared G-buffer (cone tracing, shading), inside ``timer``."""
-
-    def read(self) -> dict:
-        """The last frame's buffers: at least ``shadow`` (H, W) float32 0 lit .. 1 shadowed, NaN
-        where no geometry, ``image`` (H, W, 3) uint8 shaded and ``cascade_index`` (H, W) int8."""
-
-    def memory(self) -> dict:
-        """``total_bytes_theoretical``, ``allocated_texel_bytes``, ``driver_reported_bytes``."""
-
-    def record_extras(self) -> dict:
-        """Scalars this method adds to its run record."""
-
-    def cascade_summaries(self) -> list[dict]:
-        """Plain-data cascades of the last frame (for per-cascade metrics), or []."""
-
-    def writers(self, buffers: dict) -> dict:
-        """Extra output files of ``render``/``compare``: name -> ``f(path)``."""
-
-    def release(self) -> None: ...
-
-
-def method_names() -> tuple[str, ...]:
-    return tuple(REGISTRY)
-
-
-def method_module(name: str) -> ModuleType:
-    """The module of method ``name`` (imported on first use); unknown names are a ConfigError."""
-    if name not in REGISTRY:
-        from ..errors import ConfigError
-
-        raise ConfigError("--method", name, f"unknown shadow method; known: {', '.join(REGISTRY)}")
-    return importlib.import_module(REGISTRY[name])
-
-
-def method_class(name: str) -> type:
-    return method_module(name).Method
-
-
-def method_section(name: str) -> str:
-    return method_module(name).SECTION
-
-
-def method_label(name: str) -> str:
-    return method_module(name).LABEL
-
-
-def applies(name: str, scene) -> tuple[bool, str]:
-    return method_module(name).applies(scene)
-
-
-def default_point(name: str) -> dict:
-    """``{"<section>.<key>": value}`` of method ``name``'s default point ({} if it has none)."""
-    module = method_module(name)
-    return {f"{module.SECTION}.{k}": v for k, v in getattr(module, "DEFAULT_POINT", {}).items()}
-
-
-def scaling(name: str) -> tuple[str, int, str] | None:
-    """``("<section>.<key>", power, description)`` or None (see the module notes)."""
-    module = method_module(name)
-    found = getattr(module, "SCALING", None)
-    return None if found is None else (f"{module.SECTION}.{found[0]}", found[1], found[2])
-
-
-def path_settings(name: str, preset: str) -> dict[str, Any]:
-    """``section.key -> value`` of every key some preset of method ``name`` sets, as ``preset``
-    resolves it (the preset's value, else the section's default): a record whose columns hold
-    these values ran on that path, whatever its ``render.preset`` says."""
-    module = method_module(name)
-    presets = getattr(module, "PRESETS", {})
-    keys = sorted({k for table in presets.values() for k in table})
-    table = presets.get(preset, {})
-    out = {f"{module.SECTION}.{k}": table.get(k, getattr(module.DEFAULTS, k)) for k in keys}
-    return {**_render_path(preset), **out}
-
-
-def _render_path(preset: str) -> dict[str, Any]:
-    """The shared ``[render]`` keys some preset sets, as ``preset`` resolves them (the shared
-    G-buffer is on every method's path)."""
-    from ..config import RENDER_PRESETS, RenderConfig
-
-    keys = sorted({k for table in RENDER_PRESETS.values() for k in table})
-    table = RENDER_PRESETS.get(preset, {})
-    return {f"render.{k}": table.get(k, getattr(RenderConfig, k)) for k in keys}
-
-
-def preset_keys(name: str) -> frozenset[str]:
-    """The ``section.key`` columns of method ``name`` that some preset sets, and
-    ``render.preset``: what two records may differ in and still be one point on two paths."""
-    module = method_module(name)
-    keys = {f"{module.SECTION}.{k}" for table in getattr(module, "PRESETS", {}).values()
-            for k in table}
-    return frozenset(keys | set(_render_path("optimized")) | {"render.preset"})

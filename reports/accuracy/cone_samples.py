@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 import numpy as np
 from cvcts_eval.scene import load_scene
-from cvcts_eval.gl.pipeline import CvctsRenderer
+from cvcts_eval.gl.frame import FrameRenderer
 
 R8_512 = ["cvcts.voxel_format=r8", "cvcts.cascade_resolution=512", "cvcts.cone_aperture_deg=1"]
 points = {
@@ -23,10 +23,10 @@ points = {
 out = {}
 for name, sets in points.items():
     sc = load_scene("scenes/dragon_plane.toml", overrides=sets + ["render.width=360", "render.height=360", "timing.frames=1", "timing.warmup=0", "timing.repeats=1"])
-    r = CvctsRenderer(sc)
+    r = FrameRenderer(sc, ("cvcts",))
     try:
         r.frame()
-        o = r.read_outputs()
+        o = r.read("cvcts")
     finally:
         r.release()
     traced = o["cascade_index"] >= 0

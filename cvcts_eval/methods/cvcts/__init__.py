@@ -1,0 +1,73 @@
+"""``cvcts``: Cascaded Voxel Cone-Traced Shadows (the thesis's method, sections 3.1-3.4).
+
+Settings: the scene file's ``[cvcts]`` section (:class:`.settings.CvctsConfig`; the voxel formats:
+:mod:`.voxel_format`). GL work:
+:class:`.method.CvctsMethod` (voxelization, then cone tracing over the shared G-buffer:
+:mod:`.passes`); cascade math is :mod:`.cascades`.
+"""
+
+from __future__ import annotations
+
+from .cascades import cascade_sides, total_memory_bytes  # cascade_sides: for the stress suite
+from .settings import CI_SETTINGS, DEFAULTS, PRESETS, SECTION, THESIS_ALGORITHM, parse_settings
+
+__all__ = ["NAME", "LABEL", "SECTION", "parse_settings", "applies", "PRESETS",
+           "THESIS_ALGORITHM", "CI_SETTINGS", "theoretical_memory_bytes", "DEFAULTS",
+           "DEFAULT_POINT", "SCALING"]
+
+NAME = "cvcts"
+LABEL = "CVCTS"
+#: What makes a point the default one in the report's findings.
+DEFAULT_POINT = {k: getattr(DEFAULTS, k) for k in ("cascade_count", "cascade_size",
+                                                   "cascade_resolution", "voxel_format",
+                                                   "cone_aperture_deg", "tracer",
+                                                   "voxelization")}
+#: Voxelization writes resolution^3 texels a cascade: its time is fitted against that.
+SCALING = ("cascade_resolution", 3, "cascade_resolution³ (voxels per cascade)")
+
+# -- what the numerical stress suite (cvcts_eval.stress) varies in this method ------------------
+#: Its settings at the suite's small size (llvmpipe's: a frame in about a second).
+STRESS_SMALL = {"cascade_resolution": 128}
+#: Settings (``key=value``) that remove its acne under a sun below 5 degrees: the elevation case
+#: measures each beside the defaults.
+GRAZING_REMEDIES = ("start_bias_voxels=2", "light_bias_max_voxels=32", "tracer=dda")
+#: Its blend across cascade boundaries, the values the seams case measures, and the unit of the
+#: distance to a boundary (voxels of the finer cascade's box).
+SEAM_BLEND = ("cascade_blend", (0.0, 0.05, 0.1), "voxels")
+#: The setting that snaps the cascades to the voxel grid (the camera path turns it on and off; the
+#: thin wall turns it off to set the wall's phase in a voxel).
+SNAP_KEY = "snap"
+#: The thin wall's (voxelization, voxel_format) variants, and its settings at the full size (one
+#: resolution for every variant: the largest whose R8 cascades fit the default memory budget).
+WALL_VARIANTS = (("raster", "r8"), ("msaa", "r8"), ("conservative", "r8"), ("compute", "r8"),
+                 ("conservative", "r1"), ("compute", "bricks"))
+WALL_FULL = {"cascade_resolution": 1024}
+
+
+def length_settings(settings) -> dict[str, float]:
+    """Its settings in world units (the stress suite's scale case multiplies them)."""
+    lengths = {"cascade_size": settings.cascade_size}
+    if settings.max_distance is not None:
+        lengths["max_distance"] = settings.max_distance
+    return lengths
+
+
+def applies(scene) -> tuple[bool, str]:
+    """Cone tracing handles directional and point lights alike."""
+    return True, ""
+
+
+def theoretical_memory_bytes(config) -> int:
+    """resolution^3 x bytes per voxel x cascades, as the thesis counts (section 4)."""
+    cv = config.cvcts
+    return total_memory_bytes(cv.cascade_count, cv.cascade_resolution, cv.bytes_per_voxel)
+
+
+def __getattr__(name: str):
+    # ``Method`` is the GL class, imported on first use: reading a method's settings, memory or
+    # defaults (config, sweeps, the report) loads no GL code
+    if name == "Method":
+        from .method import CvctsMethod
+
+        return CvctsMethod
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

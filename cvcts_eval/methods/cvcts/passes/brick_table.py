@@ -1,0 +1,119 @@
+"""The sparse voxel format's storage (``[cvcts] voxel_format = "bricks"``,
+``shaders/include/voxel_bricks.glsl``): per cascade a hash table of bricks of
+:data:`~..voxel_format.BRICK_VOXELS`^3 bits in one storage buffer, and the storage-buffer
+bindings the voxel shaders share."""
+
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+
+from ....errors import GLResourceError
+from ....gl.context import check_error
+from ....gl.program import load_compute, set_uniforms
+from ..voxel_format import BRICK_SLOT_UINTS, BRICK_VOXELS
+
+__all__ = ["BrickTable", "BRICK_BINDING", "BRICK_TABLE_BINDING"]
+
+#: The storage-buffer binding of the coarse occupancy level (the voxelizers write it, the cone
+#: tracer reads it; the clear kernel's buffer too).
+BRICK_BINDING = 3
+#: The storage-buffer binding of the brick table (its slots: ``BRICK_SLOT_UINTS`` uints, a key
+#: and 16 words of 8^3 bits).
+BRICK_TABLE_BINDING = 4
+
+
+class BrickTable:
+    """The brick tables of ``voxel_format = "bricks"`` (``shaders/include/voxel_bricks.glsl``):
+    one storage buffer, per cascade ``capacity`` slots of a key and 8^3 bits, then one overflow
+    counter a cascade. Cleared per cascade by compute stores over its region (the slots, never
+    the counters: an overflow in any frame stays counted until :meth:`check` reads it)."""
+
+    def __init__(self, ctx, cascades: int, capacity: int):
+        if capacity is None or capacity < 1 or capacity & (capacity - 1):
+            raise ValueError(f"brick capacity must be a power of two, got {capacity!r}")
+        self.ctx, self.cascades, self.capacity = ctx, int(cascades), int(capacity)
+        self.region = self.capacity * BRICK_SLOT_UINTS          # uints a cascade
+        self.buffer = ctx.buffer(reserve=4 * (self.region * self.cascades + self.cascades))
+        check_error(ctx, f"brick table of {cascades} x {capacity} slots")
+        self.clear_program = load_compute(ctx, "clear_voxels_comp.glsl", {"CLEAR_BRICKS": 1})
+
+    @property
+    def size(self) -> int:
+        return self.buffer.size
+
+    def uniforms(self) -> dict:
+        return {"brick_capacity": self.capacity,
+                "brick_hash_shift": 32 - (self.capacity.bit_length() - 1),
+                "brick_cascades": self.cascades}
+
+    def bind(self) -> None:
+        self.buffer.bind_to_storage_buffer(BRICK_TABLE_BINDING)
+
+    def _zero(self, first: int, count: int) -> None:
+        p = self.clear_program
+        self.buffer.bind_to_storage_buffer(BRICK_BINDING)   # the clear kernel's binding
+        set_uniforms(p, clear_first=first, clear_count=count)
+        groups = (count + 255) // 256
+        p.run(min(groups, 65535), (groups + 65534) // 65535)
+
+    def clear(self, indices) -> None:
+        """Empty the tables of the cascades ``indices`` (keys and bits)."""
+        # the last frame's reads and stores end before the clears
+        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
+        for i in indices:
+            self._zero(i * self.region, self.region)
+        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
+
+    def clear_all(self) -> None:
+        """Every table and the overflow counters (once, at allocation)."""
+        self._zero(0, self.region * self.cascades + self.cascades)
+        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
+
+    def _read(self, first: int, count: int) -> np.ndarray:
+        self.ctx.memory_barrier(moderngl.BUFFER_UPDATE_BARRIER_BIT
+                                | moderngl.SHADER_STORAGE_BARRIER_BIT)
+        return np.frombuffer(self.buffer.read(size=4 * count, offset=4 * first), "<u4")
+
+    def overflows(self) -> np.ndarray:
+        """(cascades,) voxel stores since allocation that found no slot, per cascade."""
+        return self._read(self.region * self.cascades, self.cascades).copy()
+
+    def check(self) -> None:
+        """Raise :class:`GLResourceError` if any store found no free slot (its voxel is missing).
+        Reads a few bytes back: call it outside the timed passes."""
+        lost = self.overflows()
+        if lost.any():
+            c = int(np.flatnonzero(lost)[0])
+            raise GLResourceError(
+                "<gl>", "cvcts.brick_capacity",
+                f"cascade {c}'s brick table of {self.capacity} slots is full: {int(lost[c])} voxel "
+                f"stores found no slot and are missing; raise cvcts.brick_capacity above "
+                f"{self.capacity}")
+
+    def used(self) -> list[int]:
+        """Occupied slots (bricks) of each cascade's table."""
+        return [int(np.count_nonzero(self._read(i * self.region, self.capacity)))
+                for i in range(self.cascades)]
+
+    def occupied(self, index: int) -> np.ndarray:
+        """(N, 3) int64 occupied voxel indices ``[x, y, z]`` of cascade ``index``, sorted."""
+        raw = self._read(index * self.region, self.region)
+        keys = raw[:self.capacity]
+        slots = np.flatnonzero(keys)
+        if not len(slots):
+            return np.zeros((0, 3), np.int64)
+        k = keys[slots].astype(np.int64) - 1
+        brick = np.stack([k & 511, (k >> 9) & 511, (k >> 18) & 511], axis=1)
+        words = raw[self.capacity:].reshape(self.capacity, BRICK_SLOT_UINTS - 1)[slots]
+        # bit i = x + 8 y + 64 z of a brick is bit i % 32 of word i // 32 (little-endian uints)
+        bits = np.unpackbits(np.ascontiguousarray(words).view(np.uint8), axis=1,
+                             bitorder="little").astype(bool)          # (n, 512)
+        which, i = np.nonzero(bits)
+        local = np.stack([i & 7, (i >> 3) & 7, i >> 6], axis=1)
+        idx = brick[which] * BRICK_VOXELS + local
+        return idx[np.lexsort((idx[:, 2], idx[:, 1], idx[:, 0]))]
+
+    def release(self) -> None:
+        self.buffer.release()
+        self.clear_program.release()

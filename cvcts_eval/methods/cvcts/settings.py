@@ -1,0 +1,321 @@
+"""CVCTS settings: the scene file's ``[cvcts]`` section into :class:`CvctsConfig`, every check
+of it, its ``[render] preset`` defaults, and its checks against the GL driver.
+
+The field names and order of :class:`CvctsConfig` are part of every record id (the record hashes
+the resolved settings): never reorder them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Any
+
+from ...config.limits import origin_of
+from ...config.reader import SectionReader
+from ...errors import ConfigError
+from .cascades import total_memory_bytes
+from .voxel_format import (BRICK_CAPACITY_RANGE, BRICK_VOXELS, BRICKS_MAX_RESOLUTION,
+                           MAX_CASCADE_COUNT, SPARSE_FORMATS, VOXEL_FORMAT_MIN_RESOLUTION,
+                           VOXEL_FORMATS, auto_brick_capacity, bytes_per_voxel)
+
+__all__ = ["SECTION", "CI_SETTINGS", "CvctsConfig", "parse_settings", "check_against_gl",
+           "PRESETS", "THESIS_ALGORITHM", "DEFAULTS", "VOXELIZATION_VARIANTS", "CLEAR_MODES",
+           "CONE_LODS", "TRACERS", "CONE_TRACE_SHADERS", "CONE_SAMPLES_MAX"]
+
+#: The scene file's section of these settings.
+SECTION = "cvcts"
+#: Voxelization variants (thesis 3.1): plain rasterization, MSAA sample coverage (the thesis's
+#: choice), conservative coverage by geometry-shader triangle dilation, and NVIDIA's hardware
+#: conservative rasterization (GL_NV_conservative_raster) where the driver has it.
+VOXELIZATION_VARIANTS = ("raster", "msaa", "conservative", "conservative_nv", "compute")
+#: ``[cvcts] clear``: image stores over the whole volume, stores of 0 where the last frame stored
+#: 1, stores of 0 over the bricks the last frame marked (the coarse level of ``empty_skip``), or
+#: glClearTexImage (the thesis's).
+CLEAR_MODES = ("compute", "written", "bricks", "glclear")
+#: ``[cvcts] cone_lod``: the cascade a cone sample reads (see CvctsConfig).
+CONE_LODS = ("position", "footprint")
+#: ``[cvcts] tracer``: how a shadow ray reads the voxels (see CvctsConfig).
+TRACERS = ("cone", "dda")
+#: ``[cvcts] cone_trace_shader``: the cone-tracing pass as a compute or a fragment shader.
+CONE_TRACE_SHADERS = ("compute", "fragment")
+#: The most cone samples a pixel the settings may allow (``cascade_count x cascade_resolution
+#: / step_factor``; the defaults allow 12,288, and take about 1,000).
+CONE_SAMPLES_MAX = 1 << 20
+
+
+@dataclass(frozen=True)
+class CvctsConfig:
+    """CVCTS settings. The cascades' count and size are the thesis's main setting (Table 4.2: 3 of
+    side 32); their storage (sparse bricks at 2048^3, 51 MB), the cone and the tracer's
+    settings are the most accurate point measured within the thesis's memory (384 MB) and
+    under CSM's default (64 MB): IoU 0.969 on the default scene against CSM's 0.968
+    (``reports/accuracy/``). ``[render] preset = "thesis"`` gives the thesis's own, 3 x 512^3
+    R8 (methods/cvcts.py ``PRESETS``)."""
+
+    cascade_count: int = 3
+    #: Side of Cascade_1 in world units; Cascade_i has side cascade_size * 2^(i-1).
+    cascade_size: float = 32.0
+    #: Voxels per side, the same for every cascade.
+    cascade_resolution: int = 2048
+    #: Full apex angle of the shadow cone. The step and the penumbra grow with it (0.5 degrees:
+    #: the tracer's IoU against the voxel truth 0.986 at 2048^3, 0.976 at 1 degree).
+    cone_aperture_deg: float = 0.5
+    #: Longest shadow ray in world units; None ("auto") = the side of the largest cascade.
+    max_distance: float | None = None
+    #: Step = step_factor * max(cone diameter, voxel size of the sampled cascade).
+    step_factor: float = 0.5
+    #: Offset of the ray origin along the surface normal, in voxels of the coarsest cascade the
+    #: ray has sampled (the thesis's start rule). It lifts the ray, so it moves the shadow.
+    start_bias_voxels: float = 1.0
+    #: The march starts where the ray has risen this many voxels (of the coarsest cascade it has
+    #: sampled) above the receiver's tangent plane: an offset along the light direction, of
+    #: ``light_bias_voxels / N.L`` voxels, that keeps the ray on the true shadow ray and so does
+    #: not move the shadow. 0: the thesis's rule.
+    light_bias_voxels: float = 1.0
+    #: The longest light offset, in voxels along the ray: where the light grazes the surface
+    #: (N.L below ``light_bias_voxels / light_bias_max_voxels``) a longer skip would step over
+    #: real occluders beside it.
+    light_bias_max_voxels: float = 2.0
+    #: Cone samples closer to the surface point than this many voxels (of the cascade sampled,
+    #: along the ray) read their voxel unfiltered: trilinear filtering spreads the receiver's
+    #: own voxels half a voxel toward the ray, which self-shadows a surface the light grazes.
+    #: 0: every sample filtered (the thesis's).
+    nearest_voxels: float = 4.0
+    #: Villegas's k: occlusion += (1 - occlusion) * sample * gain.
+    occlusion_gain: float = 0.5
+    #: Which cascade a cone sample reads: "position" (the finest whose box contains it, the
+    #: thesis's) or "footprint" (and no finer than the first whose voxel the step, step_factor x
+    #: the cone's diameter, does not stride over: the cascades as mip levels, so a far thin
+    #: occluder is not stepped over; the default: at 3 x 2048^3 it keeps IoU 0.960 where
+    #: "position" falls to 0.893, reports/accuracy/).
+    cone_lod: str = "footprint"
+    #: "cone" (the cone's march above: soft shadows) or "dda" (hard shadows by exact traversal
+    #: of the voxels: the same ray and start rule, every cell crossed read unfiltered from the
+    #: finest cascade containing it, as the voxel truth; the cone's aperture, step, gain,
+    #: nearest_voxels and cone_lod do not apply).
+    tracer: str = "cone"
+    #: Blending between cascades (the thesis's future work): a receiver within this fraction of
+    #: its cascade's side from the cascade box's boundary takes the mix of its own cascade's
+    #: shadow and the next coarser one's, weighted by its depth into the band (all coarser at
+    #: the boundary), so the start rule's step from one cascade's voxels to the next leaves no
+    #: seam. Those receivers trace twice. 0 (the default) blends nothing.
+    cascade_blend: float = 0.0
+    #: "raster", "msaa" (the thesis's choice), "conservative", "conservative_nv" or "compute".
+    voxelization: str = "raster"
+    #: Samples per pixel of the "msaa" variant.
+    msaa_samples: int = 4
+    #: How the cascades store their voxels: "r8" (a 3D texture of bytes, the thesis's), "r1"
+    #: (bits) or "bricks" (sparse bricks of bits, the default; see ``SPARSE_FORMATS``).
+    voxel_format: str = "bricks"
+    #: Slots of the brick table of each cascade with ``voxel_format = "bricks"`` (a power of two),
+    #: or None for :func:`auto_brick_capacity`. A frame that needs more stops with an error.
+    brick_capacity: int | None = None
+    #: Snap cascade centres to their voxel grid (thesis 3.1). Off only to show why it matters.
+    snap: bool = True
+    #: "compute" or "fragment" implementation of the cone-tracing pass.
+    cone_trace_shader: str = "compute"
+    #: Refuse settings whose cascade textures would exceed this many MB (checked before allocation).
+    memory_budget_mb: float = 4096.0
+    #: How the cascades are cleared each frame: "compute" (image stores, the default; see
+    #: shaders/clear_voxels_comp.glsl) or "glclear" (glClearTexImage, the thesis's way: 26 ms
+    #: against 1.7 ms for 3 x 512^3 R8 on an H100, voxelization included).
+    clear: str = "compute"
+    #: Work skips (each on by default, each bit-identical in what the metrics and images see;
+    #: tests/test_skips.py): draw into a cascade only the objects (and chunks of
+    #: 4096 triangles of large ones, see gl/geometry.py) whose bounds touch its box ...
+    cull_objects: bool = True
+    #: ... trace no cone from a pixel that faces away from the light ...
+    skip_unlit: bool = True
+    #: ... and keep a cascade's voxels from the last frame when neither its box nor the geometry
+    #: changed (never under ``[timing] motion = "dynamic"``) ...
+    reuse: bool = True
+    #: ... and fetch no voxels in empty space: the voxelizers mark a coarse level (one texel per
+    #: 8^3 brick, dilated by the trilinear footprint) and a cone sample in an empty brick reads 0
+    #: without fetching its cascade.
+    empty_skip: bool = True
+
+    @property
+    def bytes_per_voxel(self) -> Fraction:
+        return bytes_per_voxel(self.voxel_format, self.cascade_resolution, self.brick_capacity)
+
+    @property
+    def resolved_brick_capacity(self) -> int | None:
+        """Slots of each cascade's brick table ("bricks" only, else None)."""
+        if self.voxel_format not in SPARSE_FORMATS:
+            return None
+        return self.brick_capacity or auto_brick_capacity(self.cascade_resolution)
+
+    def resolved_max_distance(self) -> float:
+        if self.max_distance is not None:
+            return self.max_distance
+        return self.cascade_size * 2.0 ** (self.cascade_count - 1)
+
+
+#: The settings a section with no keys resolves to.
+DEFAULTS = CvctsConfig()
+#: The regression suite's CI-sized setting of this section (llvmpipe on 2 cores).
+CI_SETTINGS = {"cascade_resolution": 128}
+
+#: ``[render] preset`` -> the defaults it gives this section ("optimized" = the dataclass's).
+#: "thesis": the thesis's algorithm (R8 voxels with hardware trilinear filtering, MSAA
+#: voxelization, a 3 degree cone, Villegas's gain 1, the ray origin 2 voxels along the normal, no
+#: light offset, every sample filtered and read from the finest cascade containing it) at its
+#: main setting (3 x 512^3, Table 4.2) on its passes on the raster pipeline
+#: (cone tracing in the light pass's fragment shader), no work skipped, and the compute clear
+#: (see :mod:`cvcts_eval.methods.presets`).
+THESIS_ALGORITHM = {"voxel_format": "r8", "voxelization": "msaa", "cone_aperture_deg": 3.0,
+                    "occlusion_gain": 1.0,
+                    "start_bias_voxels": 2.0, "light_bias_voxels": 0.0, "nearest_voxels": 0.0,
+                    "cone_lod": "position"}
+PRESETS = {
+    "optimized": {},
+    "thesis": {**THESIS_ALGORITHM, "cascade_resolution": 512,
+               "cone_trace_shader": "fragment", "clear": "compute",
+               "cull_objects": False, "skip_unlit": False, "reuse": False, "empty_skip": False},
+}
+
+
+# --------------------------------------------------------------------------------------------
+# the section: read in order (the first bad key is the one named), in three parts
+
+def parse_settings(r: SectionReader) -> CvctsConfig:
+    """The ``[cvcts]`` section, validated (a preset's defaults come through ``r``)."""
+    d = DEFAULTS   # the defaults (a preset's replace them through the reader)
+    tracing = _tracing(r, d)
+    storage = _storage(r, d, tracing["cascade_resolution"])
+    _check_cost(r, tracing, storage)
+    r.finish()
+    return CvctsConfig(**tracing, **storage)
+
+
+def _tracing(r: SectionReader, d: CvctsConfig) -> dict[str, Any]:
+    """The cascades, the ray and the cone: every key up to ``voxelization``/``msaa_samples``."""
+    out: dict[str, Any] = {}
+    out["cascade_count"] = r.integer("cascade_count", d.cascade_count, minimum=1,
+                                     maximum=MAX_CASCADE_COUNT)
+    out["cascade_size"] = r.number("cascade_size", d.cascade_size, positive=True)
+    out["cascade_resolution"] = r.integer("cascade_resolution", d.cascade_resolution, minimum=4,
+                                          maximum=65536, power_of_two=True)
+    out["cone_aperture_deg"] = r.number("cone_aperture_deg", d.cone_aperture_deg,
+                                        exclusive_minimum=0.0, maximum=90.0)
+    max_distance = r.raw("max_distance", "auto")
+    out["max_distance"] = (None if max_distance == "auto"
+                           else r.number("max_distance", positive=True))
+    out["step_factor"] = r.number("step_factor", d.step_factor, exclusive_minimum=0.0,
+                                  maximum=4.0)
+    out["start_bias_voxels"] = r.number("start_bias_voxels", d.start_bias_voxels, minimum=0.0,
+                                        maximum=64.0)
+    out["light_bias_voxels"] = r.number("light_bias_voxels", d.light_bias_voxels, minimum=0.0,
+                                        maximum=64.0)
+    out["light_bias_max_voxels"] = r.number("light_bias_max_voxels", d.light_bias_max_voxels,
+                                            exclusive_minimum=0.0, maximum=4096.0)
+    out["nearest_voxels"] = r.number("nearest_voxels", d.nearest_voxels, minimum=0.0,
+                                     maximum=4096.0)
+    out["occlusion_gain"] = r.number("occlusion_gain", d.occlusion_gain, exclusive_minimum=0.0,
+                                     maximum=128.0)
+    out["cone_lod"] = r.string("cone_lod", d.cone_lod, choices=CONE_LODS)
+    out["cascade_blend"] = r.number("cascade_blend", d.cascade_blend, minimum=0.0, maximum=0.25)
+    out["tracer"] = r.string("tracer", d.tracer, choices=TRACERS)
+    out["voxelization"] = r.string("voxelization", d.voxelization, choices=VOXELIZATION_VARIANTS)
+    out["msaa_samples"] = r.integer("msaa_samples", d.msaa_samples, minimum=2, maximum=32,
+                                    power_of_two=True)
+    return out
+
+
+def _storage(r: SectionReader, d: CvctsConfig, resolution: int) -> dict[str, Any]:
+    """How the voxels are stored, cleared and skipped: ``voxel_format`` to ``empty_skip``."""
+    fmt = r.string("voxel_format", d.voxel_format, choices=tuple(VOXEL_FORMATS) + SPARSE_FORMATS)
+    reason = None
+    if resolution < VOXEL_FORMAT_MIN_RESOLUTION[fmt]:
+        unit = (f"a brick is {BRICK_VOXELS} voxels a side" if fmt in SPARSE_FORMATS
+                else "a texel holds 32 voxels along x")
+        reason = (f"voxel_format {fmt!r} needs cascade_resolution >= "
+                  f"{VOXEL_FORMAT_MIN_RESOLUTION[fmt]} ({unit}), got {resolution}")
+    elif fmt == "bricks" and resolution > BRICKS_MAX_RESOLUTION:
+        reason = (f"voxel_format 'bricks' holds at most cascade_resolution "
+                  f"{BRICKS_MAX_RESOLUTION} (9 bits of brick coordinate an axis), got {resolution}")
+    if reason is not None:
+        if r.key("voxel_format") in r.overridden:
+            raise ConfigError("--set", r.key("voxel_format"), reason)
+        raise r.fail("voxel_format", reason)
+    capacity = r.raw("brick_capacity", "auto")
+    if capacity == "auto":
+        capacity = None
+    else:
+        lo, hi = BRICK_CAPACITY_RANGE
+        capacity = r.integer("brick_capacity", minimum=lo, maximum=hi, power_of_two=True)
+        if fmt not in SPARSE_FORMATS:
+            raise r.fail("brick_capacity", f"applies to voxel_format 'bricks' only (this scene's "
+                                           f"is {fmt!r}); leave it 'auto'")
+    out: dict[str, Any] = {"voxel_format": fmt, "brick_capacity": capacity}
+    out["snap"] = r.boolean("snap", d.snap)
+    out["cone_trace_shader"] = r.string("cone_trace_shader", d.cone_trace_shader,
+                                        choices=CONE_TRACE_SHADERS)
+    out["memory_budget_mb"] = r.number("memory_budget_mb", d.memory_budget_mb, positive=True)
+    clear = out["clear"] = r.string("clear", d.clear, choices=CLEAR_MODES)
+    if fmt == "bricks" and clear != "compute":
+        reason = (f"{clear!r} clears a 3D texture; voxel_format 'bricks' is cleared by compute "
+                  "stores over its brick table only (clear = 'compute')")
+        if r.key("voxel_format") in r.overridden and r.key("clear") not in r.overridden:
+            raise ConfigError("--set", r.key("voxel_format"), reason)
+        raise r.fail("clear", reason)
+    for skip in ("cull_objects", "skip_unlit", "reuse", "empty_skip"):
+        out[skip] = r.boolean(skip, getattr(d, skip))
+    return out
+
+
+def _check_cost(r: SectionReader, tracing: Mapping[str, Any], storage: Mapping[str, Any]) -> None:
+    """The cone's samples a pixel and the cascades' bytes, against their limits."""
+    count, resolution = tracing["cascade_count"], tracing["cascade_resolution"]
+    step, budget = tracing["step_factor"], storage["memory_budget_mb"]
+    fmt = storage["voxel_format"]
+    # the cone's samples a pixel are at most cascade_count x resolution / step_factor (a step
+    # is never under step_factor voxels of the cascade it reads, and a ray crosses each cascade
+    # once): a step that small would run for ever
+    cone_samples = count * resolution / step
+    if cone_samples > CONE_SAMPLES_MAX:
+        raise r.fail("step_factor", f"{step:g} allows up to {cone_samples:.3g} cone samples a "
+                                    f"pixel (cascade_count x cascade_resolution / step_factor), "
+                                    f"over the budget of {CONE_SAMPLES_MAX:,}")
+    total_mb = total_memory_bytes(count, resolution, bytes_per_voxel(
+        fmt, resolution, storage["brick_capacity"])) / 2**20
+    if total_mb > budget:
+        reason = (f"{count} cascades of {resolution}^3 {fmt} need {total_mb:g} MB, over "
+                  f"{r.key('memory_budget_mb')} = {budget:g}")
+        # Name --set when any setting the total depends on came from the command line.
+        if any(r.key(k) in r.overridden
+               for k in ("cascade_count", "voxel_format", "brick_capacity", "memory_budget_mb")):
+            raise ConfigError("--set", r.key("cascade_resolution"), reason)
+        raise r.fail("cascade_resolution", reason)
+
+
+# --------------------------------------------------------------------------------------------
+# against the GL driver
+
+def check_against_gl(config, limits: Mapping[str, Any]) -> None:
+    """Check the CVCTS settings of ``config`` (a SceneConfig) against what the GL driver offers,
+    before anything is allocated.
+
+    ``limits`` holds ``max_3d_texture_size``, ``max_samples`` and ``extensions`` (a mapping of
+    extension name to bool), as :func:`cvcts_eval.gl.context.gl_info` returns them.
+    """
+    cv = config.methods[SECTION]
+    key = f"{SECTION}."
+    of = origin_of(config)
+    origin = lambda k: of(key + k)  # noqa: E731
+    if (cv.voxel_format not in SPARSE_FORMATS
+            and cv.cascade_resolution > int(limits["max_3d_texture_size"])):
+        raise ConfigError(origin("cascade_resolution"), key + "cascade_resolution",
+                          f"{cv.cascade_resolution} exceeds this driver's GL_MAX_3D_TEXTURE_SIZE "
+                          f"{limits['max_3d_texture_size']} ({limits.get('renderer', '?')})")
+    if cv.voxelization == "msaa" and cv.msaa_samples > int(limits["max_samples"]):
+        raise ConfigError(origin("msaa_samples"), key + "msaa_samples",
+                          f"{cv.msaa_samples} exceeds this driver's GL_MAX_FRAMEBUFFER_SAMPLES "
+                          f"{limits['max_samples']}")
+    if cv.voxelization == "conservative_nv" and not limits["extensions"].get(
+            "GL_NV_conservative_raster"):
+        raise ConfigError(origin("voxelization"), key + "voxelization",
+                          "'conservative_nv' needs GL_NV_conservative_raster, which "
+                          f"{limits.get('renderer', 'this driver')} lacks; use 'conservative'")

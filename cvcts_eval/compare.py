@@ -8,7 +8,7 @@ G-buffer (``position.npy``, ``normal.npy``), per method ``shadow_<m>.npy``, ``im
 1 occluded, 0 lit or no geometry), ``shadow_soft_reference.npy``, ``image_reference.png``,
 ``metrics.json``, ``diff_legend.png``, ``side_by_side.png`` and ``records.jsonl``/``records.csv``
 (one :class:`~cvcts_eval.records.RunRecord` per method). For a method with voxels (CVCTS), also
-its voxel truth (:mod:`cvcts_eval.voxel_truth`): ``shadow_voxel_truth_<m>.npy``,
+its voxel truth (:mod:`cvcts_eval.reference.voxel_truth`): ``shadow_voxel_truth_<m>.npy``,
 ``diff_voxel_truth_<m>.png`` (the voxels' own error against the mesh truth) and the
 ``representation_*`` / ``tracing_*`` figures in its metrics.
 """
@@ -166,7 +166,7 @@ def score_run(scene, run, reference: Reference) -> dict:
 
 
 def score_voxel_truth(scene, run, reference: Reference, origin, *, threshold: float) -> dict:
-    """Split a voxel method's error (:mod:`cvcts_eval.voxel_truth`): ``representation_<rate>``
+    """Split a voxel method's error (:mod:`cvcts_eval.reference.voxel_truth`): ``representation_<rate>``
     of the voxel truth against the mesh truth, ``tracing_<rate>`` of the method against the
     voxel truth, for the rates of :func:`cvcts_eval.metrics.mask_rates` over the evaluated
     pixels. Sets ``run.buffers["shadow_voxel_truth"]`` (uint8) and frees ``run.voxels``."""

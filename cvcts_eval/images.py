@@ -118,7 +118,8 @@ def legend_html() -> str:
 
 
 def pyplot():
-    """matplotlib's pyplot on the Agg backend: the one place it is loaded."""
+    """matplotlib's pyplot on the Agg backend (the figures' entry; the image helpers below load
+    only the matplotlib parts they draw with)."""
     # matplotlib loads late on purpose: it is heavy, and only drawing a figure needs it
     import matplotlib
 

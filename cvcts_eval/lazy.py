@@ -11,6 +11,7 @@ first asked for; the modules themselves import at their top as usual.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 from collections.abc import Callable, Mapping
 
 __all__ = ["lazy_exports"]
@@ -22,9 +23,12 @@ def lazy_exports(package: str, exports: Mapping[str, str]) -> tuple[Callable, Ca
 
     def __getattr__(name: str):
         module = exports.get(name)
-        if module is None:
+        if module is not None:
+            value = getattr(importlib.import_module(f"{package}.{module}"), name)
+        elif importlib.util.find_spec(f"{package}.{name}") is not None:   # a submodule
+            value = importlib.import_module(f"{package}.{name}")
+        else:
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
-        value = getattr(importlib.import_module(f"{package}.{module}"), name)
         namespace[name] = value   # asked once
         return value
 

@@ -15,7 +15,7 @@ the worker builds the scene from the spec and checks that its record id is the s
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -70,10 +70,12 @@ class _Carried:
 _CARRIED = _Carried()
 
 
-def forget_carried() -> None:
-    """Drop every scene :func:`prepare_point` kept for :func:`run_point`."""
-    _CARRIED.scenes.clear()
-    _CARRIED.triangles = 0
+def forget_carried(keep: Iterable[PointSpec] = ()) -> None:
+    """Drop the scenes :func:`prepare_point` kept for :func:`run_point`, all but those of the
+    specs in ``keep`` (the points this process will still run)."""
+    keep = set(keep)
+    for key in [k for k in _CARRIED.scenes if k[0] not in keep]:
+        _CARRIED.take(key)
 
 
 def _identity(scene, method: str, soft_rays: int, scene_hash: str) -> str:
@@ -149,7 +151,8 @@ def run_point(spec: PointSpec, *, soft_rays: int = 16, images_dir=None,
     ``not_applicable`` when the method cannot render the scene). Raises CvctsError for a setting
     the driver refuses (the caller records it as a failed row). ``share_gbuffer``: score against
     the last point's reference when this point's scene and G-buffer pixels are the same
-    (:func:`cvcts_eval.compare.shared_reference`; the rows are the same either way)."""
+    (:func:`cvcts_eval.compare.shared_reference`; every metric and the record id are the same either way; the ``reference.*_traced`` and
+    ``*_seconds`` columns say whether this point traced it)."""
     scene, scene_hash = _scene_of(spec, soft_rays)
     extras = dict(extras or {})
     comparison = compare_scene(scene, soft_rays=soft_rays, methods=[spec.method],

@@ -31,7 +31,8 @@ Column names (units in the names):
   (``metric.iou``, ``metric.mismatch`` ... fractions of the evaluated pixels), and the reference:
   ``reference.rays``, ``reference.gbuffer_agree_fraction``, ``reference.hard_seconds`` and
   ``reference.soft_seconds`` (wall time), ``reference.hard_traced`` and ``reference.soft_traced``
-  (True: traced by the process that ran the point; False: from the cache), and what the scores depend on beyond
+  (True: traced by the process that ran the point; False: read from the cache, or shared
+  with the point before it of the same scene, :func:`cvcts_eval.compare.shared_reference`), and what the scores depend on beyond
   the method's settings (``reference.soft_rays_per_pixel``, ``reference.soft_aperture_deg``,
   ``reference.evaluation_voxel_world``: part of the record id);
 - extras: ``frame_methods`` (the methods whose passes shared the frames: their CPU time
@@ -65,12 +66,12 @@ from .config import as_dict
 from .errors import CvctsError
 from .files import (LIMITS, check_own_file, open_append, read_bytes, write_all,
                     write_text_atomic)
-from .methods import method_section
+from .methods import method_module, method_names, method_section
 
 __all__ = ["RunRecord", "Provenance", "provenance", "git_revision", "flat_settings",
            "timing_columns", "metric_columns", "point_key", "scene_sha256", "STATUSES",
            "read_records", "write_csv", "json_default", "append_record", "repair_tail",
-           "latest_rows", "cpu_name"]
+           "latest_rows", "cpu_name", "added_settings"]
 
 STATUSES = ("ok", "failed", "not_applicable")
 
@@ -231,19 +232,22 @@ def scene_sha256(scene) -> str:
     return h.hexdigest()
 
 
-#: Settings added after records were first written, each with the value that does what records
-#: without it measured: at that value a setting is left out of :func:`point_key`, so a sweep
-#: resumed after the setting was added keeps its records instead of measuring them again.
-ADDED_SETTINGS: dict[str, Any] = {"cvcts.tracer": "cone", "cvcts.cascade_blend": 0.0}
+def added_settings() -> dict[str, Any]:
+    """``section.key -> value`` of the settings added after records were first written (each
+    method's ``ADDED_SETTINGS``), each with the value that does what records without it
+    measured: at that value a setting is left out of :func:`point_key`, so a sweep resumed after
+    the setting was added keeps its records instead of measuring them again."""
+    return {f"{method_section(m)}.{k}": v for m in method_names()
+            for k, v in getattr(method_module(m), "ADDED_SETTINGS", {}).items()}
 
 
 def point_key(scene_hash: str, method: str, settings: Mapping[str, Any], *,
               extra: Mapping[str, Any] | None = None) -> str:
     """The identity of a measured point: scene content, method and every resolved setting (the
-    timing protocol included; :data:`ADDED_SETTINGS` at their earlier behaviour left out); a
+    timing protocol included; :func:`added_settings` at their earlier behaviour left out); a
     sweep skips a point whose key is already in its records."""
-    settings = {k: v for k, v in settings.items()
-                if not (k in ADDED_SETTINGS and v == ADDED_SETTINGS[k])}
+    added = added_settings()
+    settings = {k: v for k, v in settings.items() if not (k in added and v == added[k])}
     payload = {"scene": scene_hash, "method": method, "settings": settings,
                "extra": dict(extra or {})}
     return hashlib.sha256(_canonical_json(payload).encode()).hexdigest()[:20]

@@ -9,7 +9,7 @@ record) and its ``records.jsonl``. Nothing is measured here; the figures come fr
   worker; with two such folders, the second is a repeat that measures the run-to-run noise);
 - the time to the first record;
 - the Embree reference: how many points traced theirs on their worker's CPU and how many read it
-  from the cache (``reference.hard_traced``), and the wall seconds of the hard and soft
+  from the cache or shared the one of the point before (``reference.hard_traced``), and the wall seconds of the hard and soft
   references summed over the records;
 - whether a point's GPU timings depend on how many GPUs ran at once: for every record id also in
   the baseline, the ratio of ``total_draw_gpu_ms_mean`` (and each method's pass) to the
@@ -36,7 +36,7 @@ from .errors import CvctsError
 from .files import LIMITS, read_bytes
 from .images import save_figure
 from .records import read_records
-from .sweep import RUNS_FILE
+from .sweep.folder import RUNS_FILE
 
 __all__ = ["TIMING_KEYS", "RUN_KEYS", "read_runs", "folder_summary", "scaling_rows",
            "run_scaling", "scaling_markdown"]

@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
 
+from cvcts_eval import compare, points
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ROOT / "scenes"
 
@@ -18,6 +20,15 @@ settings.register_profile("ci", max_examples=300, deadline=None, derandomize=Tru
                           print_blob=True, suppress_health_check=[HealthCheck.too_slow])
 settings.register_profile("thorough", max_examples=3000, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci" if os.environ.get("CI") else "dev"))
+
+
+@pytest.fixture(autouse=True)
+def _nothing_kept_between_tests():
+    """Each test starts with no scene kept from prepare to run and no shared frame (a sweep
+    frees both at its end; a test that calls points or compare_scene directly may not)."""
+    yield
+    points.forget_carried()
+    compare.forget_shared()
 
 
 @pytest.fixture(scope="session")

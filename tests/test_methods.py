@@ -10,14 +10,14 @@ import sys
 import numpy as np
 import pytest
 
-from cvcts_eval import methods
+from cvcts_eval import compare, methods, points
 from cvcts_eval.compare import compare_scene
 from cvcts_eval.errors import ConfigError
 from cvcts_eval.gl.frame import FrameRenderer
 from cvcts_eval.methods.csm.settings import CSM_AUTO_MAX_DISTANCE, CsmConfig
 from cvcts_eval.methods.cvcts.settings import CvctsConfig
 from cvcts_eval.points import prepare_point, run_point
-from cvcts_eval.records import (ADDED_SETTINGS, RunRecord, append_record, point_key, provenance,
+from cvcts_eval.records import (RunRecord, added_settings, append_record, point_key, provenance,
                                 read_records, timing_columns, write_csv)
 from cvcts_eval.report import build_report
 from cvcts_eval.scene import load_scene
@@ -116,7 +116,7 @@ def test_a_setting_added_later_keeps_the_earlier_points_keys():
     point. The twin: any other new key changes it."""
     base = {"cvcts.cascade_resolution": 64, "render.width": 32}
     k = point_key("abc", "cvcts", base)
-    assert ADDED_SETTINGS["cvcts.tracer"] == "cone"
+    assert added_settings()["cvcts.tracer"] == "cone"
     assert k == point_key("abc", "cvcts", {**base, "cvcts.tracer": "cone"})
     assert k != point_key("abc", "cvcts", {**base, "cvcts.tracer": "dda"})
     assert k != point_key("abc", "cvcts", {**base, "cvcts.some_new_key": "cone"})
@@ -282,6 +282,8 @@ def test_a_new_method_is_swept_and_reported_with_no_other_change(ctx, toy_regist
                         quick=True, progress=False, images="none", voxel_truth=False,
                         soft_rays=0)
     assert summary.failed == 0
+    # the scenes kept from prepare to run and the last shared frame go with the sweep
+    assert not points._CARRIED.scenes and not compare._LAST_FRAME
     rows = [json.loads(line) for line in
             (tmp_path / "sweep" / "records.jsonl").read_text().splitlines()]
     toys = [r for r in rows if r["method"] == "toy"]

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+__all__ = ["add_report_parser"]
+
+
 def add_report_parser(subparsers):
     """Add ``report RECORDS... --out DIR [--title T]`` to ``subparsers``; returns the parser."""
     p = subparsers.add_parser(

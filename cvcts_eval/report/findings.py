@@ -22,7 +22,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from .. import methods
-from ..records import ADDED_SETTINGS
+from ..records import added_settings
 from .grouping import SceneGroup, _scene_groups
 from .pass_scaling import _scaling_findings
 from .paths import _path_findings
@@ -159,8 +159,9 @@ def default_point(rows: Sequence[Mapping], method: str) -> tuple[Mapping | None,
         return by_name[0], f"point {by_name[0]['point_name']!r}"
     defaults = _method_defaults(method)
     # a record from before a setting was added ran at the setting's earlier behaviour
+    added = added_settings()
     equal = [r for r in mine if defaults
-             and all(_same(r.get(k, ADDED_SETTINGS.get(k)), v) for k, v in defaults.items())]
+             and all(_same(r.get(k, added.get(k)), v) for k, v in defaults.items())]
     if equal:
         best = min(equal, key=lambda r: len(_point_overrides(r)))
         return best, ", ".join(f"{k.split('.', 1)[1]}={v}" for k, v in defaults.items())

@@ -42,7 +42,7 @@ from .elevation import sun
 from .far_origin import moved_overrides
 from .jobs import (BOX, FULL, ONE_FRAME, PLANE, QUICK, SCORES, SEAMS, STANDING, WALL, mask_scores,
                    score, vec)
-from .page import figure_writers, headlines, index_markdown, path_summary, save_figure, wall_summary
+from .page import figure_writers, headlines, index_markdown, path_summary, wall_summary
 from .scale import scaled_overrides
 from .seams import depth_seam_distance, seam_distance, seam_jump
 from .suite import run_case, run_stress
@@ -52,5 +52,5 @@ __all__ = ["CASES", "QUICK", "FULL", "ONE_FRAME", "SCORES", "BOX", "PLANE", "WAL
            "STANDING", "scaled_overrides", "moved_overrides", "score", "mask_scores", "vec",
            "run_case", "run_stress", "leak_onset", "flicker", "path_cameras", "PATH",
            "PATH_DIRECTION", "sun", "seam_distance", "depth_seam_distance", "seam_jump",
-           "wall_region", "wall_anchor", "shadow_interior", "headlines", "save_figure",
+           "wall_region", "wall_anchor", "shadow_interior", "headlines",
            "figure_writers", "index_markdown", "wall_summary", "path_summary"]

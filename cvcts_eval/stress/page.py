@@ -13,7 +13,7 @@ from .jobs import methods_with
 from .seams import seam_jump
 from .thin_wall import leak_onset
 
-__all__ = ["save_figure", "figure_writers", "index_markdown", "headlines", "path_summary",
+__all__ = ["figure_writers", "index_markdown", "headlines", "path_summary",
            "wall_summary", "method_style"]
 
 #: A method's line in the figures, by its place in the registry.

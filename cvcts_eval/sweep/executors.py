@@ -27,8 +27,6 @@ from .run_log import SweepSummary
 
 __all__ = ["run_local", "run_dask", "record_point", "failure_text"]
 
-#: In this process, or on a Dask cluster.
-
 
 def failure_text(exc: BaseException) -> str:
     """The ``error`` of a point that raised: a :class:`CvctsError` as it prints (it names its

@@ -10,12 +10,15 @@ import os
 import stat
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .. import files
 from ..config import scene_files
 from ..errors import CvctsError
 from .grid import Grid
-from .plan import PlannedPoint
+
+if TYPE_CHECKING:   # a type only: plan loads the engine (points, compare, Embree)
+    from .plan import PlannedPoint
 
 __all__ = ["LOCK_FILE", "RUNS_FILE", "WORKERS_FILE", "OWN_FILES", "IMAGES_DIR", "RECORDS_FILE",
            "CSV_FILE", "GRID_FILE", "check_own_files", "write_own_file", "sweep_inputs",

@@ -32,7 +32,6 @@ __all__ = ["PlannedPoint", "DONE_STATUSES", "points_module", "expand_points",
 
 #: The statuses of a record that a rerun skips (a failed point is tried again).
 DONE_STATUSES = ("ok", "not_applicable")
-#: Which points draw gallery images (:func:`choose_images`).
 
 #: The reasons of a grid or scene *file* mistake (as opposed to a value a setting refuses).
 _STRUCTURAL = ("unknown key", "expected ", "missing (required)", "no such object",
@@ -163,6 +162,7 @@ def prepare_points(grid: Grid, planned: list[PlannedPoint], *, quick: bool = Fal
     engine = points_module()
     _check_scenes(grid, planned, engine, _base_overrides(grid, quick, overrides),
                   overrides=overrides, soft_rays=soft_rays)
+    points.forget_carried()   # the [fixed]-only scenes of that check are no point's: none runs
     for point in tqdm(planned, desc="validate", unit="point", disable=not progress,
                       leave=False):
         _validate(grid, point, engine, soft_rays=soft_rays)

@@ -69,12 +69,14 @@ case $part in
       --set cvcts.voxelization=compute --set cvcts.clear=written --set render.gbuffer=compute
     table "$out/sweeps/dragon_plane-perf" "$out/sweeps/dragon_plane-thesis-vertices-compute" ;;
   smoke)
-    for args in "--method cvcts --set render.gbuffer=compute --set cvcts.voxelization=compute --set cvcts.clear=written" \
+    # r8 at 512^3 for the written clear (the bricks default clears by compute over its table); the bricks
+    # lines take the automatic capacity (131072 slots overflow on the dragon at 2048^3)
+    for args in "--method cvcts --set render.gbuffer=compute --set cvcts.voxelization=compute --set cvcts.voxel_format=r8 --set cvcts.cascade_resolution=512 --set cvcts.clear=written" \
                 "--method cvcts --set cvcts.voxelization=msaa --set cvcts.cone_trace_shader=fragment" \
                 "--method csm --set render.gbuffer=compute --set csm.depth_pass=compute" \
                 "--method cvcts --set cvcts.voxel_format=r1 --set cvcts.cascade_resolution=1024" \
-                "--method cvcts --set cvcts.voxel_format=bricks --set cvcts.cascade_resolution=2048 --set cvcts.brick_capacity=131072 --set cvcts.voxelization=compute" \
-                "--method cvcts --set cvcts.voxel_format=bricks --set cvcts.cascade_resolution=2048 --set cvcts.brick_capacity=131072 --set cvcts.tracer=dda"; do
+                "--method cvcts --set cvcts.voxel_format=bricks --set cvcts.cascade_resolution=2048 --set cvcts.voxelization=compute" \
+                "--method cvcts --set cvcts.voxel_format=bricks --set cvcts.cascade_resolution=2048 --set cvcts.tracer=dda"; do
       # shellcheck disable=SC2086
       python3 -m cvcts_eval render scenes/dragon_plane.toml --out "$out/smoke" --quiet \
         --set render.width=160 --set render.height=160 --set timing.frames=3 $args \

@@ -9,7 +9,7 @@ Settings: the scene file's ``[cvcts]`` section (:class:`.settings.CvctsConfig`; 
 from __future__ import annotations
 
 from .cascades import cascade_sides, total_memory_bytes  # cascade_sides: for the stress suite
-from .settings import CI_SETTINGS, DEFAULTS, PRESETS, SECTION, THESIS_ALGORITHM, parse_settings
+from .settings import ADDED_SETTINGS, CI_SETTINGS, DEFAULTS, PRESETS, SECTION, THESIS_ALGORITHM, parse_settings
 
 __all__ = ["NAME", "LABEL", "SECTION", "parse_settings", "applies", "PRESETS",
            "THESIS_ALGORITHM", "CI_SETTINGS", "theoretical_memory_bytes", "DEFAULTS",

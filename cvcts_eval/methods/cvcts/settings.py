@@ -20,7 +20,7 @@ from .voxel_format import (BRICK_CAPACITY_RANGE, BRICK_VOXELS, BRICKS_MAX_RESOLU
                            MAX_CASCADE_COUNT, SPARSE_FORMATS, VOXEL_FORMAT_MIN_RESOLUTION,
                            VOXEL_FORMATS, auto_brick_capacity, bytes_per_voxel)
 
-__all__ = ["SECTION", "CI_SETTINGS", "CvctsConfig", "parse_settings", "check_against_gl",
+__all__ = ["SECTION", "CI_SETTINGS", "ADDED_SETTINGS", "CvctsConfig", "parse_settings", "check_against_gl",
            "PRESETS", "THESIS_ALGORITHM", "DEFAULTS", "VOXELIZATION_VARIANTS", "CLEAR_MODES",
            "CONE_LODS", "TRACERS", "CONE_TRACE_SHADERS", "CONE_SAMPLES_MAX"]
 
@@ -157,6 +157,10 @@ class CvctsConfig:
 DEFAULTS = CvctsConfig()
 #: The regression suite's CI-sized setting of this section (llvmpipe on 2 cores).
 CI_SETTINGS = {"cascade_resolution": 128}
+#: Keys added after records were first written, at the value that does what records without
+#: them measured (see :func:`cvcts_eval.records.added_settings`: such a key at that value is
+#: not part of a record id, so older sweeps resume).
+ADDED_SETTINGS = {"tracer": "cone", "cascade_blend": 0.0}
 
 #: ``[render] preset`` -> the defaults it gives this section ("optimized" = the dataclass's).
 #: "thesis": the thesis's algorithm (R8 voxels with hardware trilinear filtering, MSAA

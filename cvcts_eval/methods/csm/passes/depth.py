@@ -35,7 +35,7 @@ def depth_tile_capacity(triangle_extent, resolution: int, texel_sizes) -> int:
 
 class DepthPass:
     """One depth map a cascade (``settings``: the scene's ``[csm]`` section,
-    :class:`~cvcts_eval.config.CsmConfig`), and what it culled and kept."""
+    :class:`~cvcts_eval.methods.csm.settings.CsmConfig`), and what it culled and kept."""
 
     def __init__(self, ctx, buffers, settings):
         self.ctx, self.buffers, self.settings = ctx, buffers, settings

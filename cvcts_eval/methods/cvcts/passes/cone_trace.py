@@ -29,7 +29,7 @@ _CASCADE_UNIT0 = len(GBUFFER_UNITS)
 @dataclass(frozen=True)
 class ConeTraceSettings:
     """What the pass reads of the scene's ``[cvcts]`` section (see
-    :class:`~cvcts_eval.config.CvctsConfig` for each) and the frame's size: built by
+    :class:`~cvcts_eval.methods.cvcts.settings.CvctsConfig` for each) and the frame's size: built by
     :meth:`from_config` (no defaults here: the section's dataclass has them)."""
 
     width: int
@@ -64,7 +64,7 @@ class ConeTraceSettings:
 
     @classmethod
     def from_config(cls, cv, width: int, height: int) -> ConeTraceSettings:
-        """From ``cv``, the scene's :class:`~cvcts_eval.config.CvctsConfig`, for a frame of
+        """From ``cv``, the scene's :class:`~cvcts_eval.methods.cvcts.settings.CvctsConfig`, for a frame of
         ``width`` x ``height``."""
         return cls(width=width, height=height, cone_aperture_deg=cv.cone_aperture_deg,
                    max_distance=cv.resolved_max_distance(), step_factor=cv.step_factor,

@@ -75,7 +75,7 @@ class VoxelizeSettings:
 
     @classmethod
     def from_config(cls, cv, brick_dilate: bool = True) -> VoxelizeSettings:
-        """From ``cv``, the scene's :class:`~cvcts_eval.config.CvctsConfig`."""
+        """From ``cv``, the scene's :class:`~cvcts_eval.methods.cvcts.settings.CvctsConfig`."""
         return cls(resolution=cv.cascade_resolution, cascade_count=cv.cascade_count,
                    variant=cv.voxelization, msaa_samples=cv.msaa_samples,
                    voxel_format=cv.voxel_format, cull_objects=cv.cull_objects, clear=cv.clear,

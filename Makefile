@@ -1,8 +1,13 @@
 # Two commands do all the set-up (see README.md):
 #   make test     create .venv if missing, install the package with its test extras, run pytest
-#   make report   the same set-up, then the main job: sweep CVCTS and the shadow-map baseline over
-#                 a small grid of the default scene (reduced size, quick protocol), score every point
-#                 against Embree, and build the accuracy-versus-cost report (reports/NAME/index.html)
+#   make report   the same set-up, then the main job: sweep both methods' defaults, CVCTS's thesis
+#                 preset and each default's resolution (about 1 to 64 MB) on the default scene
+#                 (the `quick` grid: 9 points at 360x360, one frame each; about a minute on 2 CPU
+#                 cores), score every point against Embree, and build the accuracy-versus-cost
+#                 report; its last line says what to open (reports/dragon_plane/index.html)
+#   make report SET="--set render.width=256"   the same with extra overrides for every point: its
+#                 sweep and report go to folders of their own (named by a hash of SET), so its
+#                 records join no later report
 #   make report FULL=1   the thesis's grids and cvcts-vs-csm at full size and protocol (a GPU's job)
 SHELL := /bin/bash
 PYTHON ?= python3
@@ -11,11 +16,21 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgles2
 SCENE ?= scenes/dragon_plane.toml
-REPORT_DIR ?= reports/dragon_plane
-SWEEP_DIR ?= reports/sweeps/dragon_plane
-# Extra overrides for every point of `make report`, e.g. SET="--set render.width=256"
+# Extra overrides for every point of `make report`, e.g. SET="--set render.width=256". A sweep
+# folder holds one set of overrides: with SET, the sweep and the report get a suffix of their own,
+# -set-<the first 8 hex digits of SET's sha256>, so such records join no later plain report.
 SET ?=
+SET_TAG := $(if $(strip $(SET)),-set-$(shell printf '%s' '$(subst ','\'',$(strip $(SET)))' | sha256sum | cut -c1-8))
+REPORT_DIR ?= reports/dragon_plane$(SET_TAG)
+SWEEP_DIR ?= reports/sweeps/dragon_plane
 FULL ?=
+# The quick sweep leaves out CVCTS's voxel truth (the split of its error into the voxels' part and
+# the tracer's: about 30 s more at 3 x 2048^3 on 2 cores; reports/accuracy/ has it). QUICK_FLAGS=
+# puts it back.
+QUICK_FLAGS ?= --no-voxel-truth
+# pip quiet: errors only (-qq; warnings such as an unreachable extra index, one per package, and
+# running as root are not shown), no version check
+PIP := PIP_ROOT_USER_ACTION=ignore $(PY) -m pip install -qq --disable-pip-version-check
 GRIDS := thesis-count thesis-defaults thesis-size thesis-resolution thesis-vertices \
          thesis-texture-size cvcts-vs-csm
 
@@ -27,15 +42,17 @@ test: $(STAMP)
 report: $(STAMP)
 # A sweep exits 1 when a point failed (it is recorded, and the report shows it): go on.
 ifeq ($(FULL),)
-	$(PY) -m cvcts_eval sweep $(SCENE) --grid quick --quick --out $(SWEEP_DIR)/quick $(SET) \
-	  || [ $$? -eq 1 ]
+	$(PY) -m cvcts_eval sweep $(SCENE) --grid quick --quick --out $(SWEEP_DIR)/quick$(SET_TAG) \
+	  $(QUICK_FLAGS) $(SET) || [ $$? -eq 1 ]
 else
 	@for grid in $(GRIDS); do \
-	  $(PY) -m cvcts_eval sweep $(SCENE) --grid $$grid --out $(SWEEP_DIR)/$$grid $(SET); \
+	  $(PY) -m cvcts_eval sweep $(SCENE) --grid $$grid --out $(SWEEP_DIR)/$$grid$(SET_TAG) $(SET); \
 	  rc=$$?; [ $$rc -le 1 ] || exit $$rc; \
 	done
 endif
-	$(PY) -m cvcts_eval report $(if $(FULL),$(addprefix $(SWEEP_DIR)/,$(GRIDS)),$(SWEEP_DIR)/quick) --out $(REPORT_DIR)
+	$(PY) -m cvcts_eval report $(if $(FULL),$(addsuffix $(SET_TAG),$(addprefix $(SWEEP_DIR)/,$(GRIDS))),$(SWEEP_DIR)/quick$(SET_TAG)) \
+	  --out $(REPORT_DIR)
+	@echo "Done: open $(REPORT_DIR)/index.html   (in a browser: file://$(abspath $(REPORT_DIR))/index.html)"
 
 # libEGL and a driver (Mesa's llvmpipe on a machine without a GPU, or NVIDIA's EGL driver).
 system-deps:
@@ -57,8 +74,9 @@ system-deps:
 
 $(STAMP): pyproject.toml | system-deps
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[test]'
+	@echo "Installing cvcts_eval and its test extras into $(VENV) (pip, errors only)"
+	@$(PIP) --upgrade pip
+	@$(PIP) -e '.[test]'
 	@touch $(STAMP)
 
 clean:

@@ -211,10 +211,15 @@ def _cmd_render(args) -> int:
 
 def _cmd_compare(args) -> int:
     from .compare import compare_to_folder
+    from .render import software_estimate
     from .scene import load_scene
 
     check_soft_rays(args.soft_rays)
     scene = load_scene(args.file, args.overrides)
+    if not args.quiet:
+        line = software_estimate(scene, method_names(), voxel_truth=args.voxel_truth)
+        if line:
+            print(line, flush=True)
     result = compare_to_folder(scene, args.out, soft_rays=args.soft_rays, progress=not args.quiet,
                                voxel_truth=args.voxel_truth)
     if not args.quiet:

@@ -17,21 +17,40 @@ frames, :func:`cvcts_eval.runs.record.run_record` makes the record; here they ar
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 
 from .errors import CvctsError
 from .files import claim_output, write_folder
+from .gl.context import get_context, gl_info
 from .images import write_png
-from .methods import SUBJECT, applies
+from .methods import SUBJECT, applies, default_point, method_label, scaling
 from .records import json_default, write_csv
 from .reference.cache import cache_dir
 from .runs.frames import MethodRun, run_methods
 from .runs.record import run_record, timings_document
 
 __all__ = ["render_to_folder", "scene_inputs", "json_writer", "records_writers",
-           "method_writers", "gbuffer_writers"]
+           "method_writers", "gbuffer_writers", "software_estimate", "SOFTWARE_FRAME_S",
+           "ESTIMATE_FROM_S"]
+
+#: Seconds a frame of the subject method (CVCTS) at its defaults takes on a software renderer, as
+#: ``a + b x pixels``: measured on Mesa llvmpipe (LLVM 15, 2 cores) on the default scene (77k
+#: triangles, 3 x 2048^3 sparse bricks, a 0.5 degree cone): 35 to 44 s at 720x720, 12 to 15 s at
+#: 360x360, 2.4 s at 128x128 (the cone tracing of every pixel dominates; other methods' frames
+#: are about a hundred times cheaper and not counted). A rough figure: it moves with the load on
+#: the cores and the scene.
+SOFTWARE_FRAME_S = (1.0, 72e-6)
+#: Fewer voxels a side cost less: at 360x360, 256 took 0.4 of 2048's time, 1024 0.8 (the time
+#: is scaled by ``1 + 0.2 x log2(resolution / default)``, within 0.3 to 1.5).
+SOFTWARE_HALVING = 0.2
+#: The voxel truth (``compare``, on the CPU) at the defaults' 3 x 2048^3: about 30 s at any size
+#: (32 s at 128x128, 35 s at 360x360), scaled by (resolution / default)^2 (1024: 7 s).
+SOFTWARE_VOXEL_TRUTH_S = 30.0
+#: The estimate is printed from this many seconds on.
+ESTIMATE_FROM_S = 10.0
 
 
 def scene_inputs(scene) -> list[Path]:
@@ -69,13 +88,62 @@ def gbuffer_writers(gbuffer: dict) -> dict:
             "normal.npy": lambda p: np.save(p, gbuffer["normal"])}
 
 
+def software_estimate(scene, methods=(SUBJECT,), *, voxel_truth: bool = False) -> str | None:
+    """One line that says about how long the frames of ``methods`` on ``scene`` will take on a
+    software renderer (:data:`SOFTWARE_FRAME_S`), or None when that is under
+    :data:`ESTIMATE_FROM_S` or the GL renderer is a GPU (no context: None). ``voxel_truth``: and
+    the voxel truth ``compare`` traces after the frames (:data:`SOFTWARE_VOXEL_TRUTH_S`)."""
+    if SUBJECT not in methods:
+        return None
+    try:
+        info = gl_info(get_context())
+    except CvctsError:
+        return None   # the command itself says why, in its own words
+    if not info["software_renderer"]:
+        return None
+    render, timing = scene.config.render, scene.config.timing
+    pixels = render.width * render.height
+    frames = timing.repeats * (timing.warmup + timing.frames)
+    factor, extra_s = 1.0, SOFTWARE_VOXEL_TRUTH_S if voxel_truth else 0.0
+    found = scaling(SUBJECT)
+    if found is not None:
+        section, key = found[0].split(".", 1)
+        value = getattr(getattr(scene.config, section), key, None)
+        default = default_point(SUBJECT).get(found[0])
+        if isinstance(value, (int, float)) and isinstance(default, (int, float)) and value > 0:
+            factor = min(1.5, max(0.3, 1.0 + SOFTWARE_HALVING * math.log2(value / default)))
+            extra_s *= (value / default) ** 2
+    a, b = SOFTWARE_FRAME_S
+    frame_s = (a + b * pixels) * factor
+    total = frames * frame_s + extra_s
+    if total < ESTIMATE_FROM_S:
+        return None
+    more = f", and about {extra_s:.0f} s of voxel truth after them" if extra_s >= 1 else ""
+    return (f"estimate: {frames} frame{'s' if frames != 1 else ''} of {render.width}x"
+            f"{render.height} with {method_label(SUBJECT)} on a software renderer "
+            f"({info['renderer']}): about {frame_s:.0f} s a frame{more}, {_duration(total)} in "
+            f"all (a rough figure, measured on 2 cores; fewer pixels, frames "
+            f"(--set timing.frames=1 --set timing.warmup=0) or voxels take less)")
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    return f"{seconds / 60:.1f} minutes"
+
+
 def render_to_folder(scene, out, *, method: str = SUBJECT, progress: bool = False) -> dict:
-    """Render ``scene`` with ``method`` by its ``[timing]`` protocol and write every output."""
+    """Render ``scene`` with ``method`` by its ``[timing]`` protocol and write every output
+    (``progress``: also the estimate of :func:`software_estimate` before a long frame)."""
     inputs = scene_inputs(scene)
     out = claim_output(out, "render", inputs)   # before any work
     ok, why = applies(method, scene)
     if not ok:
         raise CvctsError(scene.config.source, method, f"does not apply: {why}")
+    if progress:
+        line = software_estimate(scene, (method,))
+        if line:
+            print(line, flush=True)
     result = run_methods(scene, [method], progress=progress)
     run = result.runs[method]
     record = run_record(scene, run, result.info, method=method, command="render")

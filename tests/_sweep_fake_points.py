@@ -51,7 +51,7 @@ def prepare_point(scene_path, method, overrides=(), *, soft_rays=16) -> PointSpe
 
 
 def run_point(spec: PointSpec, *, soft_rays=16, images_dir=None, extras=None,
-              command="sweep", voxel_truth=True) -> dict:
+              command="sweep", voxel_truth=True, share_gbuffer=True) -> dict:
     if _switch("SLEEP"):
         time.sleep(_switch("SLEEP"))
     text = " ".join(spec.overrides)

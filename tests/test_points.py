@@ -3,6 +3,7 @@ once, and points of one scene sharing one G-buffer's reference with rows unchang
 
 from __future__ import annotations
 
+import json
 import math
 import pickle
 
@@ -11,6 +12,7 @@ import pytest
 
 import cvcts_eval.compare as compare
 import cvcts_eval.points as points
+from cvcts_eval.cli import main as cli_main
 from cvcts_eval.compare import Reference, forget_shared, shared_reference
 
 from _scenes import ROOT
@@ -155,3 +157,24 @@ def test_the_shared_reference_needs_the_same_key_and_the_same_bits(monkeypatch):
     gb["albedo"] = np.zeros((4, 4, 3), np.uint8)
     shared_reference(None, gb, soft_rays=0, key="b")                  # another array
     assert len(traced) == 5
+
+
+def test_the_sweep_switch_turns_sharing_off_with_the_same_records(ctx, tmp_path, traces):
+    """``sweep --no-share-gbuffer``: one trace a point instead of one a scene, the same ids and
+    scores; the twin (the default) traces once."""
+    grid = tmp_path / "g.toml"
+    grid.write_text('name = "g"\nprotocol = "quick"\nmethods = ["cvcts", "csm"]\n'
+                    '[cvcts]\ncascade_resolution = [32, 64]\n[csm]\nresolution = [512]\n'
+                    '[fixed]\n"render.width" = 48\n"render.height" = 48\n')
+    runs = {}
+    for share in (True, False):
+        args = ["sweep", str(BOX), "--grid", str(grid), "--out", str(tmp_path / f"s{share}"),
+                "--quick", "--quiet", "--images", "none", "--soft-rays", "2",
+                "--no-voxel-truth", *([] if share else ["--no-share-gbuffer"])]
+        before = len(traces)
+        assert cli_main(args) == 0
+        runs[share] = (len(traces) - before,
+                       [json.loads(line) for line in
+                        (tmp_path / f"s{share}" / "records.jsonl").read_text().splitlines()])
+    assert runs[True][0] == 1 and runs[False][0] == 3
+    assert [_scores(r) for r in runs[True][1]] == [_scores(r) for r in runs[False][1]]

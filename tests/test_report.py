@@ -23,9 +23,10 @@ import markupsafe
 import pytest
 from PIL import Image
 
-from cvcts_eval import report
+from cvcts_eval import methods, report
 from cvcts_eval.errors import CvctsError
 from cvcts_eval.methods import path_settings
+from cvcts_eval.report.rows import IOU, MEMORY, TIME
 
 ROOT = Path(__file__).resolve().parents[1]
 H100 = "NVIDIA H100 80GB HBM3/PCIe/SSE2"
@@ -213,7 +214,9 @@ def test_the_page_is_self_contained(built):
     assert len(sources) > 10
     assert all(s.startswith("data:image/png;base64,") for s in sources), \
         [s[:40] for s in sources if not s.startswith("data:")]
-    assert all(h.startswith("#") for h in re.findall(r"""\bhref\s*=\s*["']([^"']*)""", html))
+    # every link is inside the page but the one to the newest GPU report (software records)
+    outside = [h for h in re.findall(r"""\bhref\s*=\s*["']([^"']*)""", html) if not h.startswith("#")]
+    assert len(outside) <= 1 and all(h.endswith("index.html") for h in outside), outside
     assert "url(" not in html and "<link" not in html
     assert "Synthetic run" in html
 
@@ -231,8 +234,9 @@ def test_the_markdown_twin_and_its_plot_files(built):
     assert "| method | point | renderer | memory (MB) |" in md
     assert "Cascade resolution" in md and "Table 5.1" in md
     findings = json.loads((built / "findings.json").read_text())
-    for f in findings:
-        assert report.write._md(f["text"]) in md
+    for f in findings:     # the GPU report's path is a link in the text
+        for part in f["text"].split(f["path"]) if f["kind"] == "gpu_report" else [f["text"]]:
+            assert report.write._md(part) in md
 
 
 def test_provenance_lists_every_set_and_the_failed_points(built):
@@ -252,7 +256,12 @@ def test_software_timings_are_never_plotted_as_cost(built):
     assert "accuracy_time_dragon_plane.png" in files          # H100: time axis
     html = (built / "index.html").read_text()
     section = html.split('id="scene-sphere_plane"')[1].split("<h2")[0]
-    assert "time is not plotted as cost here" in section and "meaningless" in section
+    assert "time is not plotted as cost here" in section
+    assert "see the note on software renderers at the top" in section
+    # why software timings are no cost is said once, at the top, for the whole page
+    top = html.split('id="verdict"')[1].split("<h2")[1]
+    assert html.count("meaningless") == 1 and "meaningless" in top
+    assert (built / "index.md").read_text().count("meaningless") == 1
     assert section.count("<img") == 1
     # the scene's table says the times are not meaningful instead of showing them
     assert "n/a (software)" in section
@@ -289,10 +298,40 @@ def test_scene_names_and_settings_are_escaped(tmp_path):
 def test_the_gallery_embeds_the_images_of_points_with_images_dir(built):
     html = (built / "index.html").read_text()
     gallery = html.split('id="gallery"')[1]
-    assert gallery.count("<img") == 3 * 8
     for caption in ("shaded: Embree reference", "shadow buffer: CVCTS", "diff legend",
-                    "difference: CVCTS vs reference", "samples per cascade", "shadow-ray distance"):
+                    "difference: CVCTS", "samples per cascade", "shadow-ray distance"):
         assert caption in gallery, caption
+    assert gallery.count('alt="diff legend"') == 1      # one legend for the whole gallery
+
+
+def today_defaults(method: str) -> dict:
+    """``method``'s DEFAULT_POINT as the ``settings`` of :func:`record`."""
+    return {k.split(".", 1)[1]: v for k, v in methods.default_point(method).items()}
+
+
+def test_the_gallery_shows_each_methods_defaults_and_best_beside_the_truth(tmp_path):
+    cvcts_default = record("cvcts", today_defaults("cvcts"))
+    csm_default = record("csm", today_defaults("csm"))
+    worse = record("cvcts", {"cascade_resolution": 64, "cone_aperture_deg": 3.0})
+    csm_low = record("csm", {"resolution": 1024, "filter": "none"})
+    unpictured = [record("cvcts", {"cascade_resolution": 512}),
+                  record("csm", {"resolution": 4096, "filter": "pcf3"})]
+    rows = [worse, cvcts_default, csm_low, csm_default] + unpictured
+    report.build_report(write_sweep(tmp_path / "s", rows, images_for=4), tmp_path / "out")
+    md = (tmp_path / "out" / "index.md").read_text().split("## Image gallery")[1]
+    header = next(line for line in md.splitlines() if line.startswith("| | truth"))
+    shadow = next(line for line in md.splitlines() if line.startswith("| shadow buffer |"))
+    cells = [c.strip() for c in shadow.split("|")[2:-1]]
+    # truth, CVCTS's defaults (its best point: the worse one is not shown), CSM's defaults,
+    # CSM's best with images (its best point has none, and the page says so)
+    assert "shadow_reference.png" in cells[0]
+    assert f"gallery/{cvcts_default['record_id']}/shadow_cvcts.png" in cells[1]
+    assert f"gallery/{csm_default['record_id']}/shadow_csm.png" in cells[2]
+    assert f"gallery/{csm_low['record_id']}/shadow_csm.png" in cells[3]
+    assert worse["record_id"] not in md and len(cells) == 4
+    assert "CVCTS defaults, its best point" in header and "CSM best with images" in header
+    assert "CSM's best point (resolution=4096, filter=pcf3" in md and "has no images" in md
+    assert md.count("![diff legend]") == 1
 
 
 def test_per_pass_bars_show_the_gbuffer_for_each_method(built):
@@ -358,6 +397,70 @@ def _texts(findings, kind, scene="dragon_plane"):
     return [f["text"] for f in findings if f["kind"] == kind and f["scene"] == scene]
 
 
+def test_the_verdict_names_both_defaults_and_agrees_with_the_records():
+    cvcts_default = record("cvcts", today_defaults("cvcts"))
+    rows = cost_sweep("dragon_plane") + [cvcts_default]
+    csm_default = next(r for r in rows if r["method"] == "csm"
+                       and all(r[k] == v for k, v in methods.default_point("csm").items()))
+    verdicts = [f for f in report.compute_findings(rows) if f["kind"] == "verdict"]
+    assert [(v["scene"], v["budget"], v["renderer"]) for v in verdicts] == [
+        ("dragon_plane", "memory", None), ("dragon_plane", "time", H100)]
+    for v, cost in zip(verdicts, (MEMORY, TIME)):
+        assert v["subject"]["record_id"] == cvcts_default["record_id"]
+        assert v["baseline"]["record_id"] == csm_default["record_id"]
+        figures = (f"CVCTS's defaults score IoU {IOU.fmt(cvcts_default['metric.iou'])} at "
+                   f"{cost.fmt(cvcts_default[cost.column])} against CSM's defaults' "
+                   f"{IOU.fmt(csm_default['metric.iou'])} at {cost.fmt(csm_default[cost.column])}")
+        assert v["text"].startswith(f"dragon_plane, {'memory' if cost is MEMORY else 'GPU time on ' + H100}: ")
+        assert figures in v["text"], v["text"]
+        # the best CVCTS point within CSM's default's cost, from the records
+        within = [r for r in rows if r["method"] == "cvcts"
+                  and r[cost.column] <= csm_default[cost.column]]
+        if not within:
+            assert v["subject_within_baseline"] is None
+            assert f"no CVCTS point fits within {cost.fmt(csm_default[cost.column])}" in v["text"]
+            continue
+        best = max(within, key=lambda r: r["metric.iou"])
+        assert v["subject_within_baseline"]["record_id"] == best["record_id"]
+        assert f"the best CVCTS point scores {IOU.fmt(best['metric.iou'])}" in v["text"]
+    # the twin: other records, another sentence
+    shifted = [dict(r, **{"metric.iou": 0.5}) if r is cvcts_default else r for r in rows]
+    text = next(f["text"] for f in report.compute_findings(shifted) if f["kind"] == "verdict")
+    assert "CVCTS's defaults score IoU 0.500" in text
+
+
+def test_a_missing_default_is_said_plainly_and_software_gets_no_time_verdict():
+    rows = cost_sweep("dragon_plane", LLVMPIPE)       # no CVCTS point at today's defaults
+    findings = report.compute_findings(rows)
+    verdicts = [f for f in findings if f["kind"] == "verdict"]
+    assert len(verdicts) == 1 and verdicts[0]["budget"] == "memory"
+    assert "the records hold no CVCTS point at its defaults" in verdicts[0]["text"]
+    assert verdicts[0]["subject"] is None and verdicts[0]["baseline"] is not None
+    assert "CVCTS's defaults score" not in verdicts[0]["text"]
+    software = [f for f in findings if f["kind"] == "software"]
+    assert len(software) == 1 and "meaningless" in software[0]["text"]
+
+
+def test_the_gpu_report_is_found_and_its_defaults_compared(tmp_path):
+    sweep = write_sweep(tmp_path / "reports" / "gpu" / "sweeps" / "a",
+                        cost_sweep("dragon_plane") + [record("cvcts", {}, point="")])
+    folder = tmp_path / "reports" / "gpu" / "report"
+    folder.mkdir()
+    (folder / "findings.json").write_text("[]")
+    (folder / "index.md").write_text("### Record set 1: reports/gpu/sweeps/a/records.jsonl\n")
+    found = report.gpu_report._gpu_report(tmp_path / "out", root=tmp_path)
+    assert found["path"] == "reports/gpu/report/index.html" and found["cards"] == [H100]
+    assert found["revisions"] == ["abc1234"] and found["date"] == "2026-12-14"
+    assert found["link"] == "../reports/gpu/report/index.html"
+    by_method = {d["method"]: d for d in found["defaults"]}
+    # the test's CVCTS scene settings (3 x 512^3) are not today's defaults; its CSM default is
+    assert by_method["cvcts"]["same"] is False
+    assert by_method["cvcts"]["differ"]["cascade_resolution"] == [
+        512, methods.default_point("cvcts")["cvcts.cascade_resolution"]]
+    assert by_method["csm"]["same"] is True
+    assert report.gpu_report._gpu_report(None, root=tmp_path / "nothing") is None
+
+
 def test_findings_are_computed_from_the_data_and_change_with_it():
     """The discriminating twin: lift CVCTS's accuracy and the winner sentences change."""
     base = report.compute_findings(cost_sweep("dragon_plane"))
@@ -395,9 +498,13 @@ def test_default_point_rules():
     point, rule = report.default_point(rows, "csm")
     assert point["csm.resolution"] == 2048 and point["csm.filter"] == "pcf3"
     assert rule.startswith("resolution=2048")
-    rows[-1]["point_name"] = "default"      # a named point wins over the settings rule
+    rows[-1]["point_name"] = "default"      # today's settings win over a grid's name ...
     point, rule = report.default_point(rows, "csm")
-    assert point is rows[-1] and "point 'default'" in rule
+    assert point is not rows[-1] and point["csm.resolution"] == 2048
+    at_defaults = [r for r in rows if r["method"] == "csm" and r["csm.resolution"] == 2048
+                   and r["csm.filter"] == "pcf3"]
+    point, rule = report.default_point([r for r in rows if r not in at_defaults], "csm")
+    assert point is rows[-1] and "point 'default'" in rule     # ... and the name wins then
     none, reason = report.default_point([r for r in rows if r["method"] == "csm"
                                          and r["csm.resolution"] != 2048 and not r.get("point_name")],
                                         "csm")
@@ -434,8 +541,9 @@ def test_findings_json_is_written_and_matches_compute_findings(built):
             "note"} <= {f["kind"] for f in findings}
     assert all(isinstance(f["text"], str) and f["text"] for f in findings)
     html = (built / "index.html").read_text()
-    for f in findings:
-        assert str(markupsafe.escape(f["text"])) in html
+    for f in findings:     # the GPU report's path is a link in the text
+        for part in f["text"].split(f["path"]) if f["kind"] == "gpu_report" else [f["text"]]:
+            assert str(markupsafe.escape(part)) in html
 
 
 def test_point_overrides_read_both_the_sweep_text_and_json():

@@ -8,7 +8,9 @@ it stands then. A screenshot checks that the page paints something a person can 
 
 from __future__ import annotations
 
+import html
 import io
+import json
 import os
 import re
 import shutil
@@ -20,7 +22,7 @@ from PIL import Image
 
 from cvcts_eval import report
 from cvcts_eval.cli import main
-from test_report import LLVMPIPE, cost_sweep, gpu_rows, write_sweep
+from test_report import LLVMPIPE, cost_sweep, gpu_rows, record, today_defaults, write_sweep
 
 
 def _chromium() -> str | None:
@@ -54,7 +56,8 @@ def run_chromium(page: Path, profile: Path, *args: str) -> subprocess.CompletedP
 @pytest.fixture(scope="module")
 def page(tmp_path_factory) -> Path:
     base = tmp_path_factory.mktemp("browser")
-    gpu = write_sweep(base / "gpu", gpu_rows(), images_for=2)
+    rows = gpu_rows() + [record("cvcts", today_defaults("cvcts"))]
+    gpu = write_sweep(base / "gpu", rows, images_for=2)
     software = write_sweep(base / "software", cost_sweep("sphere_plane", LLVMPIPE))
     return report.build_report([gpu, software], base / "report", title="Browser check")
 
@@ -62,7 +65,7 @@ def page(tmp_path_factory) -> Path:
 def test_every_image_and_plot_loads(page, tmp_path):
     html = page.read_text()
     expected = len(re.findall(r"<img\b", html))
-    assert expected > 20
+    assert expected > 10
     dom = run_chromium(page, tmp_path / "profile", "--virtual-time-budget=10000",
                        "--dump-dom").stdout
     body = re.search(r"<body[^>]*>", dom)
@@ -71,9 +74,10 @@ def test_every_image_and_plot_loads(page, tmp_path):
     assert attrs, f"the page's load script did not run: {body.group(0)}"
     assert int(attrs["total"]) == expected
     assert int(attrs["loaded"]) == expected and int(attrs["broken"]) == 0, attrs
-    # nothing in the rendered page points outside it
-    for url in re.findall(r"""\b(?:src|href)\s*=\s*["']([^"']+)""", dom):
-        assert url.startswith(("data:image/png;base64,", "#")), url[:80]
+    # nothing in the rendered page points outside it but the link to the newest GPU report
+    outside = [url for url in re.findall(r"""\b(?:src|href)\s*=\s*["']([^"']+)""", dom)
+               if not url.startswith(("data:image/png;base64,", "#"))]
+    assert len(outside) <= 1 and all(u.endswith("/report/index.html") for u in outside), outside
 
 
 def test_a_broken_image_would_be_counted(page, tmp_path):
@@ -87,6 +91,25 @@ def test_a_broken_image_would_be_counted(page, tmp_path):
                        "--dump-dom").stdout
     attrs = dict(re.findall(r'data-images-(\w+)="(\d+)"', re.search(r"<body[^>]*>", dom).group(0)))
     assert int(attrs["broken"]) == 1
+
+
+def test_the_verdict_is_on_the_first_screen(page, tmp_path):
+    """A 1280 x 800 window shows the verdict's sentences without scrolling; they name both
+    methods' defaults or say plainly that the records hold none."""
+    findings = json.loads((page.parent / "findings.json").read_text())
+    verdicts = [f["text"] for f in findings if f["kind"] == "verdict"]
+    assert verdicts
+    dom = run_chromium(page, tmp_path / "profile", "--window-size=1280,800",
+                       "--virtual-time-budget=10000", "--dump-dom").stdout
+    body = re.search(r"<body[^>]*>", dom).group(0)
+    bottom = re.search(r'data-verdict-bottom="(\d+)"', body)
+    assert bottom, body
+    assert 0 < int(bottom.group(1)) <= 800, bottom.group(1)
+    text = html.unescape(re.sub(r"<[^>]+>", "", dom.split('id="verdict"')[1].split("</section>")[0]))
+    for sentence in verdicts:
+        assert sentence in " ".join(text.split()), sentence
+        assert "CSM's defaults" in sentence
+        assert "CVCTS's defaults" in sentence or "no CVCTS point at its defaults" in sentence
 
 
 def test_the_page_paints(page, tmp_path):
@@ -111,7 +134,7 @@ def test_a_real_quick_sweep_reports_and_loads_in_the_browser(ctx, tmp_path, caps
     root = Path(__file__).resolve().parents[1]
     sweep_dir, out = tmp_path / "sweep", tmp_path / "report"
     assert main(["sweep", str(root / "scenes" / "dragon_plane.toml"), "--grid", "quick", "--quick",
-                 "--out", str(sweep_dir), "--soft-rays", "1", "--quiet",
+                 "--out", str(sweep_dir), "--soft-rays", "1", "--quiet", "--no-voxel-truth",
                  "--set", "render.width=48", "--set", "render.height=48"]) == 0
     assert main(["report", str(sweep_dir), "--out", str(out)]) == 0
     assert capsys.readouterr().out.strip().endswith("index.html")

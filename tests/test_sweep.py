@@ -779,7 +779,7 @@ def test_dask_missing_is_one_line(tmp_path, scene, fake, monkeypatch):
 
 SHIPPED_POINTS = {"thesis-count": 3, "thesis-defaults": 1, "thesis-size": 5,
                   "thesis-resolution": 4, "thesis-vertices": 9, "thesis-texture-size": 4,
-                  "cvcts-vs-csm": 46, "quick": 6, "accuracy": 8, "start-rule": 15,
+                  "cvcts-vs-csm": 46, "quick": 9, "accuracy": 8, "start-rule": 15,
                   "sun-elevation": 10, "perf": 40,
                   "defaults-vs-thesis": 3, "compact": 6, "cone-lod": 5, "moonshot": 5}
 
@@ -825,7 +825,34 @@ def test_shipped_grid_expands_on_the_default_scene(name, fake):
         assert any(all(getattr(c.cvcts, k) == v for k, v in THESIS_ALGORITHM.items())
                    for p, c in configs if p.method == "cvcts")
     if name == "quick":
-        assert all((c.render.width, c.timing.frames) == (128, 2) for _, c in configs)
+        _check_the_quick_grid(configs)
+
+
+def _check_the_quick_grid(configs) -> None:
+    """The main job (`make report`): both methods' defaults and CVCTS's thesis preset, named,
+    and each default's resolution swept, memory from about 1 MB to CSM's default 64 MB; one
+    frame of 360x360 a point (llvmpipe does the 9 in about a minute)."""
+    from cvcts_eval.methods.csm.settings import CsmConfig
+    from cvcts_eval.methods.cvcts import PRESETS, THESIS_ALGORITHM
+    from cvcts_eval.methods.cvcts.settings import CvctsConfig
+
+    assert all((c.render.width, c.render.height, c.timing.frames, c.timing.warmup)
+               == (360, 360, 1, 0) for _, c in configs)
+    named = {p.preset: (p, c) for p, c in configs if p.preset}
+    assert sorted(named) == ["csm_default", "cvcts_default", "cvcts_thesis"]
+    assert named["cvcts_default"][1].cvcts == CvctsConfig()
+    assert named["csm_default"][1].csm == CsmConfig()
+    assert named["cvcts_default"][1].render.preset == named["csm_default"][1].render.preset \
+        == "optimized"
+    thesis = named["cvcts_thesis"][1]
+    assert thesis.render.preset == "thesis"
+    assert all(getattr(thesis.cvcts, k) == v for k, v in {**THESIS_ALGORITHM,
+                                                          **PRESETS["thesis"]}.items())
+    for method, top in (("cvcts", 51), ("csm", 64)):
+        memory = sorted(_memory_mb(c, method) for p, c in configs
+                        if p.method == method and p.preset != "cvcts_thesis")
+        assert memory[0] <= 1.0 and memory[-1] == top and len(memory) == 4, memory
+        assert _memory_mb(named[f"{method}_default"][1], method) == top
 
 
 def test_shipped_grids_with_the_real_points_module():

@@ -18,9 +18,12 @@ What the page holds, all derived from the records (nothing typed by hand):
 - the thesis's tables side by side with this run's rows of the thesis experiments (ratios
   ours / thesis) and its Figures 4.2, 4.4, 4.6 and 4.8 redrawn with the thesis's values overlaid;
 - per-pass stacked bars for each method (the shared G-buffer as its own segment);
-- an image gallery of the points whose records name an ``images_dir``;
-- findings: sentences generated from the numbers (:func:`compute_findings`; the baseline's
-  "default point" is defined in :mod:`.findings`).
+- an image gallery: per scene, the truth beside each method's defaults and best point;
+- the verdict at the top (:mod:`.verdict`): one sentence per scene and budget kind naming both
+  methods' defaults (:mod:`.defaults`) and their figures; where the records hold no meaningful
+  GPU time, one note saying why, with the newest GPU report of the checkout linked
+  (:mod:`.gpu_report`: its card, revision, date and whether its defaults are today's);
+- findings: sentences generated from the numbers (:func:`compute_findings`).
 
 The report is linear in the number of records: what a label, a series key or a budget needs of
 a group of rows is computed once per group (:class:`PointLabels`), never per row.
@@ -31,7 +34,8 @@ One module a part, each importing only those above it:
 - :mod:`.settings`: a row's setting columns and its ``point`` overrides;
 - :mod:`.load`: reading record files and sweep folders;
 - :mod:`.grouping`: scenes, colours and markers, series, point labels;
-- :mod:`.paths`, :mod:`.pass_scaling`, :mod:`.findings`: the computed verdicts;
+- :mod:`.paths`, :mod:`.pass_scaling`, :mod:`.defaults`, :mod:`.verdict`, :mod:`.findings`: the
+  computed verdicts; :mod:`.gpu_report`: the newest GPU report of the checkout;
 - :mod:`.thesis_tables`, :mod:`.elevation`: the thesis's tables matched; the sun's elevation;
 - :mod:`.plots` (matplotlib, loaded late), :mod:`.sections`, :mod:`.gallery`: the page's parts;
 - :mod:`.write`: the context, the templates (``templates/``) and the folder;
@@ -51,7 +55,7 @@ _EXPORTS = {
     "add_report_parser": "command",
     "sun_elevation_deg": "elevation",
     "compute_findings": "findings",
-    "default_point": "findings",
+    "default_point": "defaults",
     "pareto_front": "findings",
     "PointLabels": "grouping",
     "RecordSet": "load",

@@ -6,12 +6,10 @@ GPU time (the IoU front of all methods together, :func:`pareto_front`, walked wi
 baseline's default point; then the two paths' speed-ups (:mod:`.paths`) and how pass times scale
 (:mod:`.pass_scaling`).
 
-The baseline's "default point" (the :data:`cvcts_eval.methods.BASELINE` point that the other
-methods' points are held against) is, in this order: a record whose ``point_name`` (a grid's named
-point) is ``default``/``defaults``; else a record whose settings equal the method module's
-``DEFAULT_POINT`` (for the baseline: resolution 2048, 4 cascades, pcf3), the one with the fewest
-overrides first; else a record whose ``point`` overrides nothing of the method's own section. When
-none qualifies the finding says so.
+The findings open with the verdict (:mod:`.verdict`: both methods' defaults, one sentence per
+scene and budget kind). The baseline's "default point" (the :data:`cvcts_eval.methods.BASELINE`
+point that the other methods' points are held against) is :func:`.defaults.default_point`'s.
+When none qualifies the finding says so.
 """
 
 from __future__ import annotations
@@ -19,24 +17,18 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any
 
 from .. import methods
-from ..records import added_settings
+from .defaults import default_point
 from .grouping import SceneGroup, _scene_groups
 from .pass_scaling import _scaling_findings
 from .paths import _path_findings
-from .rows import (IOU, MEMORY, MEMORY_COST, MISMATCH_AWAY, SOFTWARE_WHY, TIME, TIME_COST, Cost,
-                   Quality, _finding, _Grouped, _label, _num, _ok, _positive, _renderer, _same,
-                   _unique, timings_meaningful)
-from .settings import _point_overrides, method_sections
+from .rows import (IOU, MEMORY, MEMORY_COST, MISMATCH_AWAY, TIME, TIME_COST, Cost, Quality,
+                   _finding, _Grouped, _label, _num, _ok, _positive, _renderer, _unique,
+                   timings_meaningful)
+from .verdict import _software_finding, _verdicts
 
-DEFAULT_PRESETS = ("default", "defaults")
-
-
-def _method_defaults(method: str) -> dict[str, Any]:
-    """The settings that make a point ``method``'s default (its module's ``DEFAULT_POINT``)."""
-    return methods.default_point(method) if method in methods.REGISTRY else {}
+__all__ = ["compute_findings", "default_point", "pareto_front"]
 
 
 def pareto_front(costs: Sequence[float | None], values: Sequence[float | None], *,
@@ -147,35 +139,6 @@ def _budget_summary(group: SceneGroup, front: Sequence[Mapping], cost: Cost, kin
                     winners=[{"method": m, "from": a, "to": b} for m, _, a, b in runs])
 
 
-def default_point(rows: Sequence[Mapping], method: str) -> tuple[Mapping | None, str]:
-    """The default point of ``method`` among ``rows`` (see the module notes) and the rule that
-    chose it; (None, reason) when there is none."""
-    mine = [r for r in _ok(rows) if r.get("method") == method
-            and _num(r, IOU.column) is not None and _num(r, MISMATCH_AWAY.column) is not None]
-    if not mine:
-        return None, f"no scored {method} point"
-    by_name = [r for r in mine if str(r.get("point_name") or "").lower() in DEFAULT_PRESETS]
-    if by_name:
-        return by_name[0], f"point {by_name[0]['point_name']!r}"
-    defaults = _method_defaults(method)
-    # a record from before a setting was added ran at the setting's earlier behaviour
-    added = added_settings()
-    equal = [r for r in mine if defaults
-             and all(_same(r.get(k, added.get(k)), v) for k, v in defaults.items())]
-    if equal:
-        best = min(equal, key=lambda r: len(_point_overrides(r)))
-        return best, ", ".join(f"{k.split('.', 1)[1]}={v}" for k, v in defaults.items())
-    own = method_sections(mine)
-    plain = [r for r in mine
-             if not any(k.split(".", 1)[0] in own for k in _point_overrides(r))]
-    if plain:
-        return plain[0], "no override of its own settings"
-    wanted = ", ".join(f"{k.split('.', 1)[1]}={v}" for k, v in defaults.items())
-    return None, (f"no {method} point is a default point (none is named 'default'"
-                  + (f", the default settings {wanted}" if wanted else "")
-                  + " or no override of its own settings)")
-
-
 def _default_match_findings(group: SceneGroup) -> list[dict]:
     """The cheapest point of each other method that matches or beats the baseline's default."""
     baseline_method = methods.BASELINE
@@ -243,8 +206,9 @@ def compute_findings(rows: Iterable[Mapping]) -> list[dict]:
     """Every finding of the report, as plain data: ``kind``, ``scene`` (or None), ``text`` (a
     sentence generated from the numbers) and the figures behind it."""
     ok_rows = _ok(rows)
-    out: list[dict] = []
-    for group in _scene_groups(ok_rows):
+    groups = _scene_groups(ok_rows)
+    out: list[dict] = _verdicts(groups) + _software_finding(ok_rows)
+    for group in groups:
         if len({r["method"] for r in group.rows}) < 2:
             continue    # nothing to compare: who dominates needs two methods
         out += _budget_findings(group, group.rows, MEMORY, "memory_budget")
@@ -252,9 +216,5 @@ def compute_findings(rows: Iterable[Mapping]) -> list[dict]:
         for renderer in _unique(_renderer(r) for r in timed):
             out += _budget_findings(group, [r for r in timed if _renderer(r) == renderer], TIME,
                                     "time_budget", f" on {renderer}")
-        if len(timed) < len(group.rows):
-            out.append(_finding("note", f"{group.name}: time budgets leave out "
-                                f"{len(group.rows) - len(timed)} records from software renderers;"
-                                f" {SOFTWARE_WHY}.", group.name))
         out += _default_match_findings(group)
     return out + _path_findings(ok_rows) + _scaling_findings(ok_rows)

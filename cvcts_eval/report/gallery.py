@@ -1,6 +1,12 @@
-"""The image gallery: for each point whose record names an ``images_dir``, its PNG files in a
-fixed order with captions, read only when they are regular files that fit in what the gallery
-has left (:data:`MAX_GALLERY_BYTES` embedded in all), and checked to decode as PNG.
+"""The image gallery: per scene, the Embree truth beside each method's defaults (the verdict's
+rule) and its best point by IoU, as far as their records name an ``images_dir``: shaded image,
+shadow buffer and difference in rows, one diff legend for the whole gallery, a point's other
+images (cascade samples, ray distance, the voxel truth's difference) under its column. Images
+are read only when they are regular files that fit in what the gallery has left
+(:data:`MAX_GALLERY_BYTES` embedded in all), and checked to decode as PNG.
+
+The reference's and the methods' shaded images come from the image writers outside the report
+(their sky colours may differ); the report shows them as they are.
 """
 
 from __future__ import annotations
@@ -13,10 +19,11 @@ from pathlib import Path
 
 from PIL import Image
 
-from .. import files
+from .. import files, methods
 from ..errors import CvctsError
 from .grouping import PointLabels
-from .rows import IOU, _label, _num, _scene_name, _slug, _unique
+from .rows import IOU, MEMORY, MEMORY_COST, _label, _num, _scene_name, _slug, _unique
+from .verdict import _verdict_default
 
 #: The most image bytes the gallery embeds (in all, over every point).
 MAX_GALLERY_BYTES = 48 * 2**20
@@ -91,39 +98,131 @@ def _images_folder(row: Mapping) -> Path | None:
     return None
 
 
+class _Reader:
+    """Gallery images read within :data:`MAX_GALLERY_BYTES` in all, each checked to be a PNG."""
+
+    def __init__(self):
+        self.total, self.skipped, self.notes = 0, 0, []
+
+    def read(self, folder: Path, name: str, caption: str, point_id: str) -> dict | None:
+        data = _gallery_bytes(folder / name, MAX_GALLERY_BYTES - self.total)
+        if data is None or (data and self.total + len(data) > MAX_GALLERY_BYTES):
+            self.skipped += 1
+            return None
+        if not _is_png(data):
+            self.notes.append(f"{folder / name} is not a readable PNG and is left out.")
+            return None
+        self.total += len(data)
+        return {"name": name, "caption": caption, "data": data, "id": point_id,
+                "path": f"gallery/{point_id}/{name}",
+                "uri": "data:image/png;base64," + base64.b64encode(data).decode()}
+
+
+#: The gallery's rows: what each column shows of its point, by file-name prefix.
+PANEL_KINDS = (("image", "shaded"), ("shadow", "shadow buffer"), ("diff", "difference"))
+
+
+def _choose(rows: Sequence[Mapping], method: str, labels: PointLabels) -> tuple[list, list]:
+    """``method``'s columns of one scene, ``(role, row)``: its defaults (the verdict's rule)
+    and its best point by IoU, each where its images are at hand; and notes on what is not."""
+    label = methods.method_label(method) if method in methods.REGISTRY else method
+    scored = [r for r in rows if r["method"] == method and _num(r, IOU.column) is not None]
+    if not scored:
+        return [], []
+    default, _ = _verdict_default(scored, method)
+    pictured = [r for r in scored if r.get("_images") is not None]
+    best = max(scored, key=lambda r: _num(r, IOU.column))
+    columns, notes = [], []
+    if default is None:
+        notes.append(f"The records hold no {label} point at its defaults.")
+    elif default.get("_images") is None:
+        notes.append(f"{label}'s defaults ({labels.of(default)}) have no images.")
+    else:
+        columns.append((f"{label} defaults" + (", its best point" if best is default else ""),
+                        default))
+    if best is not default:
+        shown = best if best.get("_images") is not None else max(
+            (r for r in pictured if r is not default), key=lambda r: _num(r, IOU.column),
+            default=None)
+        if shown is not best:
+            notes.append(f"{label}'s best point ({labels.of(best)}, IoU "
+                         f"{IOU.fmt(_num(best, IOU.column))}) has no images"
+                         + ("; shown: its best point with images." if shown else "."))
+        if shown is not None:
+            columns.append((f"{label} best" + (" with images" if shown is not best else ""),
+                            shown))
+    return columns, notes
+
+
+def _column(role: str, row: Mapping, labels: PointLabels, reader: _Reader) -> dict:
+    folder, method, point_id = row["_images"], row["method"], _slug(str(row["record_id"]))
+    label = _label(row)
+    cells = [reader.read(folder, f"{kind}_{method}.png", f"{what}: {role}", point_id)
+             if (folder / f"{kind}_{method}.png").is_file() else None
+             for kind, what in PANEL_KINDS]
+    shown = {f"{kind}_{method}.png" for kind, _ in PANEL_KINDS} | {"diff_legend.png"}
+    extras = [reader.read(folder, name, caption, point_id)
+              for name, caption in _gallery_files(folder, method, label) if name not in shown
+              and not name.endswith("_reference.png")]
+    return {"title": role, "point": labels.of(row), "iou": IOU.fmt(_num(row, IOU.column)),
+            "memory": MEMORY.fmt(_num(row, MEMORY_COST)), "cells": cells,
+            "extras": [e for e in extras if e is not None]}
+
+
+def _truth(row: Mapping, reader: _Reader) -> dict:
+    folder, point_id = row["_images"], _slug(str(row["record_id"]))
+    cells = [reader.read(folder, f"{kind}_reference.png", f"{what}: Embree reference",
+                         point_id) if (folder / f"{kind}_reference.png").is_file() else None
+             for kind, what in PANEL_KINDS[:2]]
+    return {"title": "truth (Embree reference)", "point": "", "iou": "", "memory": "",
+            "cells": cells + [None], "extras": []}
+
+
+def _scene_gallery(name: str, rows: Sequence[Mapping], labels: PointLabels,
+                   reader: _Reader) -> dict | None:
+    chosen, notes = [], []
+    for method in _unique([methods.SUBJECT, methods.BASELINE] + [r["method"] for r in rows]):
+        columns, said = _choose(rows, method, labels)
+        chosen += columns
+        notes += said
+    if not chosen:
+        return {"heading": name, "columns": [], "notes": notes} if notes else None
+    columns = [_truth(chosen[0][1], reader)]
+    columns += [_column(role, row, labels, reader) for role, row in chosen]
+    return {"heading": name, "columns": columns, "notes": notes, "shown": [r for _, r in chosen],
+            "rows": [{"what": what, "cells": [c["cells"][i] for c in columns]}
+                     for i, (_, what) in enumerate(PANEL_KINDS)]}
+
+
 def _gallery(ok_rows: Sequence[Mapping], labels: PointLabels | None = None) -> dict:
+    """Per scene with images: the truth beside each method's defaults and best point (shaded,
+    shadow buffer, difference), one diff legend for the whole gallery."""
     labels = labels or PointLabels(ok_rows)
-    points, notes, total, missing, skipped = [], [], 0, 0, 0
-    rows = sorted((r for r in ok_rows if r.get("images_dir")),
-                  key=lambda r: (str(r.get("scene")), r["method"]))
+    reader, missing, legend = _Reader(), 0, None
+    rows = [dict(r, _images=None) for r in ok_rows]
     for r in rows:
-        folder = _images_folder(r)
-        if folder is None:
-            missing += 1
-            continue
-        images = []
-        for name, caption in _gallery_files(folder, r["method"], _label(r)):
-            data = _gallery_bytes(folder / name, MAX_GALLERY_BYTES - total)
-            if data is None:
-                skipped += 1
-                break
-            if not _is_png(data):
-                notes.append(f"{folder / name} is not a readable PNG and is left out.")
-                continue
-            if total + len(data) > MAX_GALLERY_BYTES:
-                skipped += 1
-                break
-            total += len(data)
-            images.append({"name": name, "caption": caption, "data": data,
-                           "legend": name == "diff_legend.png",
-                           "uri": "data:image/png;base64," + base64.b64encode(data).decode()})
-        if images:
-            points.append({"heading": f"{_scene_name(r)} · {_label(r)} · "
-                                      f"{labels.of(r)}",
-                           "iou": IOU.fmt(_num(r, IOU.column)), "id": _slug(str(r["record_id"])),
-                           "images": images})
+        if r.get("images_dir"):
+            r["_images"] = _images_folder(r)
+            missing += r["_images"] is None
+    scenes = []
+    for name in _unique(_scene_name(r) for r in rows if r["_images"] is not None):
+        mine = [r for r in rows if _scene_name(r) == name]
+        found = _scene_gallery(name, mine, labels, reader)
+        if found:
+            scenes.append(found)
+        if legend is None and found:     # from a point shown, else any of the scene
+            pictured = found.get("shown", []) + [r for r in mine if r["_images"] is not None]
+            legend = next((reader.read(r["_images"], "diff_legend.png", "diff legend",
+                                       _slug(str(r["record_id"])))
+                           for r in pictured if (r["_images"] / "diff_legend.png").is_file()),
+                          None)
+    notes = reader.notes
     if missing:
         notes.append(f"The image folders of {missing} points are missing.")
-    if skipped:
+    if reader.skipped:
         notes.append(f"The gallery stops at {MAX_GALLERY_BYTES // 2**20} MB of embedded images.")
-    return {"points": points, "notes": notes}
+    images = [im for sc in scenes for c in sc.get("columns", [])
+              for im in c["cells"] + c["extras"] if im is not None]
+    images += [legend] if legend else []
+    return {"scenes": scenes, "legend": legend, "notes": notes, "images": images,
+            "present": bool(scenes or notes)}

@@ -11,7 +11,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from .. import methods
-from .rows import (GBUFFER, SOFTWARE_WHY, _finding, _fmt, _label, _num, _pass_figures,
+from .rows import (GBUFFER, SOFTWARE_SEE, _finding, _fmt, _label, _num, _pass_figures,
                    _positive, _renderer, _unique, timings_meaningful)
 from .settings import _point_overrides, _setting_columns, _varying
 
@@ -131,7 +131,7 @@ def _scaling_findings(ok_rows: Sequence[Mapping]) -> list[dict]:
     timed = [r for r in ok_rows if timings_meaningful(r)]
     if not timed:
         return [_finding("note", "Pass-time scaling is omitted: every record comes from a "
-                         f"software renderer; {SOFTWARE_WHY}.")]
+                         f"software renderer; {SOFTWARE_SEE}.")]
     out = []
     for renderer in _unique(_renderer(r) for r in timed):
         for method in _unique(r["method"] for r in timed):
@@ -166,5 +166,5 @@ def _scaling_findings(ok_rows: Sequence[Mapping]) -> list[dict]:
                         **extra))
     if len(timed) < len(ok_rows):
         out.append(_finding("note", f"{len(ok_rows) - len(timed)} records from software renderers"
-                            f" are left out of the scaling sentences; {SOFTWARE_WHY}."))
+                            f" are left out of the scaling sentences; {SOFTWARE_SEE}."))
     return out

@@ -8,7 +8,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 
 from .. import methods
-from .rows import (IOU, SOFTWARE_WHY, _finding, _fmt, _fmt_ratio, _label, _num, _ok,
+from .rows import (IOU, SOFTWARE_SEE, _finding, _fmt, _fmt_ratio, _label, _num, _ok,
                    _pass_figures, _ratio, _renderer, _same, _scene_name, _unique, _value_text,
                    timings_meaningful)
 from .settings import _point_overrides, _settings_key
@@ -75,7 +75,7 @@ def _paths_section(ok_rows: Sequence[Mapping]) -> dict:
     notes = []
     if len(timed) < len(pairs):
         notes.append(f"{len(pairs) - len(timed)} pairs from software renderers are left out: "
-                     f"{SOFTWARE_WHY}.")
+                     f"{SOFTWARE_SEE}.")
     return {"present": bool(pairs), "figures": [f.replace("_ms", "").replace("_", " ")
                                                 for f in figures],
             "lines": lines, "notes": notes}

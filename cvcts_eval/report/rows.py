@@ -22,6 +22,8 @@ GBUFFER = "deferred_rendering_ms"
 TOTAL_FIGURES = ("total_draw_gpu_ms", "shadow_method_gpu_ms", "total_draw_cpu_ms")
 SOFTWARE_WHY = ("timer queries of a software renderer such as Mesa's llvmpipe are meaningless "
                 "(its first one returned 2^32 ns), so its times are never used as cost")
+#: What the page's other parts say of software renderers: the why is said once, at the top.
+SOFTWARE_SEE = "see the note on software renderers at the top"
 
 
 def _num(row: Mapping, column: str) -> float | None:

@@ -17,7 +17,7 @@ from .grouping import COLORS, Palette, PointLabels, SceneGroup, _series
 from .load import RecordSet
 from .plots import (MAX_BARS, Plot, _accuracy_plot, _elevation_plot, _pass_bars, _split_bars,
                     _thesis_plot)
-from .rows import (FALSE_LIT, IOU, MEMORY, MEMORY_COST, MISMATCH_AWAY, SOFTWARE_WHY, TIME,
+from .rows import (FALSE_LIT, IOU, MEMORY, MEMORY_COST, MISMATCH_AWAY, SOFTWARE_SEE, TIME,
                    TIME_COST, _fmt, _fmt_pct, _label, _num, _ok, _positive, _renderer, _slug,
                    _unique, timings_meaningful)
 from .thesis_tables import (THESIS_EXPERIMENTS, ThesisExperiment, _dragon_ranks, _texture_table,
@@ -39,7 +39,7 @@ def _provenance(sets: Sequence[RecordSet]) -> list[dict]:
         values.append(("UTC time", f"{times[0]} to {times[-1]}" if times else "–"))
         values.append(("timings", f"{meaningful} of {counts['ok']} ok records have meaningful "
                        "GPU timings" + ("" if meaningful == counts["ok"] else
-                                        f" (the rest: software renderer; {SOFTWARE_WHY})")))
+                                        f" (the rest: software renderer; {SOFTWARE_SEE})")))
         problems = [{"status": r["status"], "scene": r.get("scene"), "method": _label(r),
                      "point": r.get("point") or "", "error": r.get("error") or "",
                      "record_id": r.get("record_id")} for r in s.rows if r["status"] != "ok"]
@@ -90,7 +90,7 @@ def _scene_sections(groups: Sequence[SceneGroup],
                          f"scene come from a software renderer, so "
                          + ("they are left off the time axis" if timed else
                             "time is not plotted as cost here and memory is the only cost axis")
-                         + f": {SOFTWARE_WHY}.")
+                         + f"; {SOFTWARE_SEE}.")
         out.append({"heading": group.heading, "slug": group.slug, "memory_plot": memory_plot,
                     "time_plot": time_plot, "time_note": time_note,
                     "table": _scene_table(group)})
@@ -110,7 +110,7 @@ def _pass_section(ok_rows: Sequence[Mapping], palette: Palette,
     notes = []
     if len(timed) < len(ok_rows):
         notes.append(f"{len(ok_rows) - len(timed)} records from software renderers have no bars:"
-                     f" {SOFTWARE_WHY}.")
+                     f" {SOFTWARE_SEE}.")
     if any(len([r for r in timed if r["method"] == m]) > MAX_BARS for m in palette.methods):
         notes.append(f"Only the {MAX_BARS} fastest points of a method are drawn.")
     return {"plots": plots, "notes": notes}
@@ -165,7 +165,7 @@ def _thesis_plots(exp: ThesisExperiment, rows: Sequence[Mapping], thesis: Sequen
         return [], []
     timed = [r for r in mine if timings_meaningful(r)]
     notes = [] if timed else [f"{exp.figure} is not redrawn: its records come from a software "
-                              f"renderer; {SOFTWARE_WHY}."]
+                              f"renderer; {SOFTWARE_SEE}."]
     plots = []
     for scene, renderer in _unique((str(r.get("scene")), _renderer(r)) for r in timed):
         part = [r for r in timed if str(r.get("scene")) == scene and _renderer(r) == renderer]

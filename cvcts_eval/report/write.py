@@ -22,15 +22,20 @@ from .. import files, methods
 from ..records import STATUSES
 from .findings import compute_findings
 from .gallery import _gallery
+from .gpu_report import _gpu_report
 from .grouping import Palette, PointLabels, _scene_groups
 from .load import RecordSet, load_record_sets
 from .paths import _paths_section
 from .plots import Plot
-from .rows import SOFTWARE_WHY, _ok, _renderer, _unique
+from .rows import _ok, _renderer, _unique
 from .sections import (_elevation_section, _error_sources_section, _pass_section, _provenance,
                        _scene_sections, _thesis_section)
 from .settings import _parsed_point
 from .thesis_tables import thesis_comparison_rows
+
+#: The findings the page shows at its top, not under "Findings".
+TOP_KINDS = ("verdict", "software", "gpu_report")
+
 
 def _environment(markdown: bool) -> jinja2.Environment:
     env = jinja2.Environment(loader=jinja2.PackageLoader("cvcts_eval.report", "templates"),
@@ -55,7 +60,18 @@ def _write_csv(path: Path, columns: Sequence[str], rows: Sequence[Mapping]) -> N
             writer.writerow({c: "" if r.get(c) is None else r.get(c) for c in columns})
 
 
-def _context(sets: Sequence[RecordSet], title: str | None) -> dict:
+def _top(findings: list[dict], out: Path | None) -> dict:
+    """The top of the page: the verdict sentences and the one note on software renderers,
+    with the newest GPU report linked (added to ``findings``, so findings.json holds it)."""
+    software = next((f for f in findings if f["kind"] == "software"), None)
+    gpu = _gpu_report(out) if software is not None else None
+    if gpu is not None:
+        findings.insert(findings.index(software) + 1, gpu)
+    return {"verdicts": [f for f in findings if f["kind"] == "verdict"], "software": software,
+            "gpu_report": gpu}
+
+
+def _context(sets: Sequence[RecordSet], title: str | None, out: Path | None = None) -> dict:
     rows = [r for s in sets for r in s.rows]
     ok_rows = _ok(rows)
     palette = Palette(ok_rows)
@@ -65,6 +81,8 @@ def _context(sets: Sequence[RecordSet], title: str | None) -> dict:
         for r in group.rows:
             r["_scene"] = group.name     # the report's own copies of the rows
     findings = compute_findings(ok_rows)
+    top = _top(findings, out)
+    listed = [f for f in findings if f["kind"] not in TOP_KINDS]
     scenes, singles = _scene_sections(groups, palette)
     return {
         "title": title or "Shadow accuracy against cost: " + ", ".join(
@@ -74,9 +92,10 @@ def _context(sets: Sequence[RecordSet], title: str | None) -> dict:
         "records": len(rows),
         "renderers": _unique(_renderer(r) for r in ok_rows),
         "findings": findings,
+        "top": top,
         "finding_groups": [(scene or "Pass-time scaling (all scenes)",
-                            [f for f in findings if f["scene"] == scene])
-                           for scene in _unique(f["scene"] for f in findings)],
+                            [f for f in listed if f["scene"] == scene])
+                           for scene in _unique(f["scene"] for f in listed)],
         "provenance": _provenance(sets),
         "scenes": scenes,
         "single_scenes": singles,
@@ -86,8 +105,8 @@ def _context(sets: Sequence[RecordSet], title: str | None) -> dict:
         "error_sources": _error_sources_section(groups),
         "elevation": _elevation_section(ok_rows),
         "gallery": _gallery(ok_rows, labels),
-        "software_why": SOFTWARE_WHY,
         "subject": methods.method_label(methods.SUBJECT),
+        "baseline": methods.method_label(methods.BASELINE),
     }
 
 
@@ -110,9 +129,8 @@ def _writers(ctx: Mapping) -> dict[str, Any]:
 
     for plot in _plots(ctx):
         out[plot.name] = data(plot.data)
-    for point in ctx["gallery"]["points"]:
-        for image in point["images"]:
-            out[f"gallery/{point['id']}/{image['name']}"] = data(image["data"])
+    for image in ctx["gallery"]["images"]:
+        out[image["path"]] = data(image["data"])
 
     def page(template: str, markdown: bool):
         return lambda path: path.write_text(_environment(markdown).get_template(template)
@@ -144,7 +162,7 @@ def build_report(inputs: str | os.PathLike | Sequence[str | os.PathLike], out: s
     out = files.claim_output(out, "report", items)
     try:
         sets = load_record_sets(items)
-        ctx = _context(sets, title)
+        ctx = _context(sets, title, out)
         ctx["_rows"] = [r for s in sets for r in s.rows]
         files.write_folder(out, _writers(ctx), "report", items)
     finally:

@@ -50,6 +50,10 @@ def add_sweep_parser(subparsers) -> None:
                    help=f"do not trace {method_label(SUBJECT)}'s voxel truth (the split of its "
                         "error into the voxels' part and the tracer's); saves CPU time on a lent "
                         "GPU")
+    p.add_argument("--no-share-gbuffer", dest="share_gbuffer", action="store_false",
+                   help="trace (or load) the Embree reference of every point anew instead of "
+                        "sharing the read-back one of the point before it of the same scene "
+                        "(the same figures either way; slower)")
     p.add_argument("--images", choices=IMAGE_CHOICES, default="first",
                    help="gallery PNGs under DIR/images/: for the first point of each scene and "
                         "method and every preset (default), every point, or none")
@@ -73,7 +77,8 @@ def _cmd_sweep(args) -> int:
                             executor=args.executor, scheduler=args.scheduler,
                             soft_rays=args.soft_rays, progress=False if args.quiet else None,
                             images=args.images, overrides=args.overrides, dry_run=args.dry_run,
-                            voxel_truth=args.voxel_truth, gpus=args.gpus)
+                            voxel_truth=args.voxel_truth, gpus=args.gpus,
+                            share_gbuffer=args.share_gbuffer)
     except SweepInterrupted as exc:
         print(f"interrupted: {exc.summary.line()}; rerun the same command to resume",
               file=sys.stderr)

@@ -65,7 +65,7 @@ def _bar(total: int, grid: Grid, progress: bool):
 
 def run_local(pending: list[PlannedPoint], grid: Grid, out: Path, summary: SweepSummary, *,
               engine: ModuleType, soft_rays: int, progress: bool,
-              voxel_truth: bool = True) -> None:
+              voxel_truth: bool = True, share_gbuffer: bool = True) -> None:
     """The points one after another in this process (and its one GL context)."""
     with _bar(len(pending), grid, progress) as bar:
         for point in pending:
@@ -73,6 +73,7 @@ def run_local(pending: list[PlannedPoint], grid: Grid, out: Path, summary: Sweep
             row, error = None, None
             try:
                 row = engine.run_point(point.spec, soft_rays=soft_rays, voxel_truth=voxel_truth,
+                                       share_gbuffer=share_gbuffer,
                                        images_dir=_images_dir(out, point),
                                        extras=record_extras(grid, point), command="sweep")
             except Exception as exc:   # any failure of one point is that point's record
@@ -83,7 +84,7 @@ def run_local(pending: list[PlannedPoint], grid: Grid, out: Path, summary: Sweep
 
 def run_dask(pending: list[PlannedPoint], grid: Grid, out: Path, summary: SweepSummary, *,
              engine: ModuleType, soft_rays: int, progress: bool, client,
-             voxel_truth: bool = True) -> None:
+             voxel_truth: bool = True, share_gbuffer: bool = True) -> None:
     """Points as Dask tasks; their rows come back here and only this process writes them."""
     # optional dependency, loaded only for --executor dask
     from distributed import as_completed
@@ -91,7 +92,8 @@ def run_dask(pending: list[PlannedPoint], grid: Grid, out: Path, summary: SweepS
     futures = {}
     for point in pending:
         future = client.submit(engine.run_point, point.spec, soft_rays=soft_rays,
-                               voxel_truth=voxel_truth, images_dir=_images_dir(out, point),
+                               voxel_truth=voxel_truth, share_gbuffer=share_gbuffer,
+                               images_dir=_images_dir(out, point),
                                extras=record_extras(grid, point),
                                command="sweep", pure=False)
         futures[future] = point

@@ -4,7 +4,7 @@ The command is a thin user of the engine: :func:`cvcts_eval.runs.frames.run_meth
 frames, :func:`cvcts_eval.runs.record.run_record` makes the record; here they are written.
 ``render`` writes (row 0 is the top of every image):
 
-- ``position.npy`` float32 (H, W, 3) world-space position, NaN where no geometry;
+- ``position.npy`` float64 (H, W, 3) world-space position (as traced from), NaN where no geometry;
 - ``normal.npy`` float32 (H, W, 3) unit world-space normal, NaN where none;
 - ``shadow_<method>.npy`` float32 (H, W): 0 fully lit, 1 fully shadowed, NaN where no geometry;
 - ``cascade_index.npy`` int8 (H, W): the cascade (0-based) of the pixel's first sample, -1 none;
@@ -84,7 +84,10 @@ def method_writers(run: MethodRun) -> dict:
 
 
 def gbuffer_writers(gbuffer: dict) -> dict:
-    return {"position.npy": lambda p: np.save(p, gbuffer["position"].astype(np.float32)),
+    """``position.npy``: the world positions as the project uses them, float64 (the render
+    origin added back in float64), so a user who traces from them far from the origin gets what
+    the reference got (float32 holds 1e6 only to 0.06); ``normal.npy``: float32 unit normals."""
+    return {"position.npy": lambda p: np.save(p, np.asarray(gbuffer["position"], np.float64)),
             "normal.npy": lambda p: np.save(p, gbuffer["normal"])}
 
 

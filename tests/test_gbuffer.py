@@ -41,7 +41,8 @@ def test_positions_match_ray_plane_intersections_at_pixel_centres(ctx, offset, k
     # relative to the render origin the G-buffer is as exact as float32 allows ...
     local = out["position_local"].astype(np.float64) + sc.render_origin
     assert np.max(np.linalg.norm(local[inside] - truth[inside], axis=-1) / dist) < 2e-6
-    # ... and the float32 world positions of position.npy add their own rounding (6e-6 at 1000)
+    # ... and the world positions (those float32 local ones, the origin added back in float64)
+    # stay within the bound that position.npy, written in float64, keeps
     err = np.linalg.norm(got[inside] - truth[inside], axis=-1)
     assert np.max(err / dist) < 2e-5, np.max(err / dist)
     # one pixel's footprint at that distance is ~ dist * 2 tan(30 deg) / 64 = 0.018 * dist

@@ -10,6 +10,7 @@ import pytest
 from cvcts_eval.cli import main
 from cvcts_eval.files import MARKER
 from cvcts_eval.gl.timing import plausible_ns
+from cvcts_eval.render import gbuffer_writers
 from cvcts_eval.runs.frames import FIGURES, run_protocol
 
 from _scenes import ROOT
@@ -29,7 +30,8 @@ def test_render_writes_the_whole_contract(ctx, tmp_path, capsys):
     assert {p.name for p in out.iterdir()} == OUTPUTS
     pos, nrm = np.load(out / "position.npy"), np.load(out / "normal.npy")
     shadow, index = np.load(out / "shadow_cvcts.npy"), np.load(out / "cascade_index.npy")
-    assert pos.shape == nrm.shape == (80, 96, 3) and pos.dtype == nrm.dtype == np.float32
+    assert pos.shape == nrm.shape == (80, 96, 3)
+    assert pos.dtype == np.float64 and nrm.dtype == np.float32   # world positions keep float64
     assert shadow.shape == index.shape == (80, 96)
     assert shadow.dtype == np.float32 and index.dtype == np.int8
     geometry = ~np.isnan(pos[..., 0])
@@ -116,3 +118,18 @@ def test_timer_queries_are_plausible_on_a_real_gpu(real_gpu, tmp_path):
     assert record["timing"]["rejected_results"] == 0
     assert 0 < record["voxelization_ms"] < 1000 and 0 < record["cone_tracing_ms"] < 1000
     assert record["total_draw_cpu_ms"] >= record["total_draw_gpu_ms"] * 0.9
+
+
+def test_position_npy_keeps_world_positions_exact_far_from_the_origin(tmp_path):
+    """A user re-tracing from position.npy at 1e6 from the origin gets the positions Embree
+    traced from, to the last bit; the twin (float32, as before) is off by up to 0.06."""
+    rng = np.random.default_rng(5)
+    world = 1e6 + rng.uniform(0.0, 1.0, (16, 16, 3))
+    world[0, 0] = np.nan   # no geometry stays NaN
+    gbuffer = {"position": world, "normal": np.zeros((16, 16, 3), np.float32)}
+    gbuffer_writers(gbuffer)["position.npy"](tmp_path / "position.npy")
+    written = np.load(tmp_path / "position.npy")
+    assert written.dtype == np.float64
+    np.testing.assert_array_equal(written, world)
+    as_float32 = world.astype(np.float32).astype(np.float64)
+    assert np.nanmax(np.abs(as_float32 - world)) > 0.01   # what float32 would have lost

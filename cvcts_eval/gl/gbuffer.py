@@ -132,7 +132,7 @@ class GBufferPass:
         Row 0 is the top of the image. World positions are formed in float64 (origin added back)
         and stay float64 for everything traced from them on the CPU (the reference's shadow rays
         start there: rounded to float32 at 1e5 units they moved by up to 4e-3, half a finest
-        voxel, and the scores drifted); ``position.npy`` rounds them to float32 when written.
+        voxel, and the scores drifted); ``position.npy`` keeps them in float64.
         """
         w, h = self.settings.width, self.settings.height
         pos = np.frombuffer(self.position.read(), np.float32).reshape(h, w, 4)[::-1]

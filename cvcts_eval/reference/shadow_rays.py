@@ -8,13 +8,13 @@ pass before it is used.
 
 The shadow-ray offset
 ---------------------
-A G-buffer position ``p`` (``position.npy``: float32 *world* coordinates; in memory float64) lies
+A G-buffer position ``p`` (float64 *world* coordinates, as ``position.npy`` holds them) lies
 off its surface by rounding. The shadow ray starts at ``p + offset * n`` with::
 
     offset = a * max(|p|_inf, E) * eps + b * E          E = the scene's extent
 
 * ``eps`` is the machine epsilon of the positions given: 2^-23 for float32 world positions
-  (``position.npy``), 2^-52 for the float64 world positions the G-buffer read-back forms in
+  (``position.npy`` before issue 24), 2^-52 for the float64 world positions the G-buffer read-back forms in
   memory (local float32 + the origin in float64), which are exact but for the ``b`` term's
   errors wherever the scene sits: with float32 world positions the reference's shadow rays
   drifted from 1e5 units on (CSM's IoU 0.990 at the origin, 0.976 at 1e5, 0.78 at 1e6).
@@ -168,7 +168,7 @@ def hard_shadows(scene, position, normal, *, embree: EmbreeScene | None = None,
     ----------
     scene : Scene
     position : (H, W, 3) array_like
-        World positions, NaN (all three) where no geometry (``position.npy``, float32).
+        World positions, NaN (all three) where no geometry (``position.npy``, float64).
     normal : (H, W, 3) array_like
         Normals facing the viewer (normalised here); read only where there is geometry.
     embree : EmbreeScene, optional

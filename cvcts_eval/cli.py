@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 from . import __version__
 from .config import check_soft_rays
+from .config.limits import add_reference_options
 from .errors import CvctsError, one_line
 from .methods import SUBJECT, method_label, method_names, method_section
 from .methods.cvcts.voxel_format import BRICK_SLOT_BYTES, SPARSE_FORMATS
@@ -95,11 +96,9 @@ def _add_method_commands(sub) -> None:
                        f"Render the scene with every shadow method ({labels}), trace Embree "
                        "shadow rays from the same G-buffer points, and write the buffers, "
                        "metrics.json and diff images. Outputs are written whole or not at all.")
-    p.add_argument("--soft-rays", type=int, default=16, metavar="N",
-                   help="rays per pixel of the soft (cone) reference; 0 skips it (default 16)")
-    p.add_argument("--no-voxel-truth", dest="voxel_truth", action="store_false",
-                   help=f"do not trace {subject}'s voxel truth (Embree through its own voxels, "
-                        "which splits its error into the voxels' part and the tracer's)")
+    add_reference_options(p, f"do not trace {subject}'s voxel truth (Embree through its own "
+                             "voxels, which splits its error into the voxels' part and the "
+                             "tracer's)")
     p.set_defaults(func=_cmd_compare)
 
     p = _scene_command(sub, "bench", f"time {subject} settings by the thesis's protocol",

@@ -46,7 +46,7 @@ class CvctsError(Exception):
     def __init__(self, source: str | Path, key: str, reason: str):
         self.source = str(source)
         self.key = key
-        self.reason = " ".join(str(reason).split())  # one line, always
+        self.reason = one_line(reason, limit=None)  # one line, always
         super().__init__(f"{self.source}: {self.key}: {self.reason}")
 
 
@@ -81,16 +81,16 @@ class ResultError(CvctsError):
 
 # One helper each for what every error message needs ------------------------------------------
 
-def one_line(text: object, limit: int = 400) -> str:
+def one_line(text: object, limit: int | None = 400) -> str:
     """``text`` on one line (runs of whitespace, newlines included, become one space), cut to
-    ``limit`` characters with ``...``."""
+    ``limit`` characters with ``...`` (None: never cut)."""
     text = " ".join(str(text).split())
-    return text if len(text) <= limit else text[:limit - 3] + "..."
+    return text if limit is None or len(text) <= limit else text[:limit - 3] + "..."
 
 
 def exception_text(exc: BaseException) -> str:
     """``Type: message`` of ``exc`` on one line (``Type`` alone when it has no message)."""
-    text = one_line(exc, limit=10**9)
+    text = one_line(exc, limit=None)
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 

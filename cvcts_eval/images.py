@@ -9,7 +9,9 @@ the two errors differ in hue and lightness.
 
 from __future__ import annotations
 
+import functools
 import html
+import io
 from pathlib import Path
 
 import numpy as np
@@ -149,17 +151,26 @@ def _new_figure(width_in: float, height_in: float, dpi: float):
 
 
 def save_diff_legend(path, *, dpi: float = 100) -> Path:
-    """Write a small PNG legend of :data:`DIFF_LEGEND` to ``path``; returns the path."""
+    """Write a small PNG legend of :data:`DIFF_LEGEND` to ``path``; returns the path. The
+    legend is drawn once a process and size (matplotlib takes about 0.3 s; every point of a
+    sweep writes one)."""
+    path = Path(path)
+    path.write_bytes(_diff_legend_png(float(dpi)))
+    return path
+
+
+@functools.lru_cache(maxsize=4)
+def _diff_legend_png(dpi: float) -> bytes:
     from matplotlib.patches import Patch   # matplotlib loads late on purpose (see pyplot)
 
-    path = Path(path)
     fig = _new_figure(4.8, 0.32 * len(DIFF_LEGEND) + 0.2, dpi)
     handles = [Patch(facecolor=np.array(rgb) / 255.0, edgecolor="#444444",
                      label=f"{name}: {DIFF_DESCRIPTIONS[name]}")
                for name, rgb in DIFF_LEGEND.items()]
     fig.legend(handles=handles, loc="center left", frameon=False, fontsize=8)
-    fig.savefig(path, format="png", bbox_inches="tight", pad_inches=0.05)
-    return path
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", bbox_inches="tight", pad_inches=0.05)
+    return buf.getvalue()
 
 
 def side_by_side(images: dict, path, *, columns: int | None = None, dpi: float = 100,

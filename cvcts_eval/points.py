@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .compare import compare_scene, diff_writers, reference_inputs
+from .errors import one_line
 from .images import save_diff_legend, shadow_image, write_png
 from .methods import REGISTRY, method_label, method_module
 from .records import RunRecord, flat_settings, point_key, provenance, scene_sha256
@@ -113,18 +114,6 @@ def _scene_of(spec: PointSpec, soft_rays: int):
     return scene, scene_hash
 
 
-#: ``diff_legend.png``'s bytes once drawn (the same for every point; matplotlib takes ~0.3 s).
-_LEGEND_PNG: list[bytes] = []
-
-
-def _write_legend(path: Path) -> None:
-    if _LEGEND_PNG:
-        path.write_bytes(_LEGEND_PNG[0])
-    else:
-        save_diff_legend(path)
-        _LEGEND_PNG.append(path.read_bytes())
-
-
 def _write_images(folder: Path, comparison, name: str) -> None:
     run = comparison.runs[name]
     ref = comparison.reference
@@ -134,7 +123,7 @@ def _write_images(folder: Path, comparison, name: str) -> None:
                "image_reference.png": lambda p: write_png(p, ref.image),
                "shadow_reference.png": lambda p: write_png(p, shadow_image(
                    ref.hard.astype("float32"))),
-               "diff_legend.png": _write_legend,
+               "diff_legend.png": save_diff_legend,
                **run.writers}
     diff_files, _ = diff_writers(comparison)
     for key in (f"diff_{name}.png", f"diff_voxel_truth_{name}.png"):
@@ -173,7 +162,7 @@ def failed_row(scene_path, method: str, overrides: Sequence[str], error: str, *,
                command: str = "sweep") -> dict:
     """The row of a point that failed (bad setting, refused by the driver, crashed): status
     ``failed`` with the one-line error; the scene columns are filled in when it loads."""
-    error = " ".join(str(error).split())
+    error = one_line(error, limit=None)
     try:
         scene = load_scene(scene_path, list(overrides))
     except Exception:   # the failure may be the scene itself: record what is known

@@ -12,6 +12,7 @@ import pytest
 
 import cvcts_eval.compare as compare
 import cvcts_eval.points as points
+import cvcts_eval.sweep.run as sweep_run
 from cvcts_eval.cli import main as cli_main
 from cvcts_eval.compare import Reference, forget_shared, shared_reference
 
@@ -23,15 +24,6 @@ SMALL = ("render.width=48", "render.height=48", "timing.frames=1", "timing.warmu
 #: Three points of one scene that differ only in method settings (two methods).
 POINTS = [("cvcts", ("cvcts.cascade_resolution=32",)), ("cvcts", ("cvcts.cascade_resolution=64",)),
           ("csm", ("csm.resolution=512",))]
-
-
-@pytest.fixture(autouse=True)
-def fresh():
-    forget_shared()
-    points.forget_carried()
-    yield
-    forget_shared()
-    points.forget_carried()
 
 
 @pytest.fixture
@@ -149,10 +141,16 @@ def test_the_shared_reference_needs_the_same_key_and_the_same_bits(monkeypatch):
     assert len(traced) == 1 and again.hard is first.hard
     assert again.summary["hard_traced"] is False and again.summary["rays_per_second"] is None
     assert first.summary["hard_traced"] is True          # the first frame's summary unchanged
+    # each step's count, so that two wrong rules cannot cancel out (array_equal would reuse
+    # -0.0 and retrace NaN: the same total)
     shared_reference(None, _gbuffer(), soft_rays=0, key="b")          # another scene
+    assert len(traced) == 2
     shared_reference(None, _gbuffer(-0.0), soft_rays=0, key="b")      # one bit differs
+    assert len(traced) == 3
     shared_reference(None, _gbuffer(np.nan), soft_rays=0, key="b")
+    assert len(traced) == 4
     shared_reference(None, _gbuffer(np.nan), soft_rays=0, key="b")    # NaN is NaN: reused
+    assert len(traced) == 4
     gb = _gbuffer(np.nan)
     gb["albedo"] = np.zeros((4, 4, 3), np.uint8)
     shared_reference(None, gb, soft_rays=0, key="b")                  # another array
@@ -177,4 +175,23 @@ def test_the_sweep_switch_turns_sharing_off_with_the_same_records(ctx, tmp_path,
                        [json.loads(line) for line in
                         (tmp_path / f"s{share}" / "records.jsonl").read_text().splitlines()])
     assert runs[True][0] == 1 and runs[False][0] == 3
-    assert [_scores(r) for r in runs[True][1]] == [_scores(r) for r in runs[False][1]]
+    assert len(runs[True][1]) == len(runs[False][1]) == 3
+    for a, b in zip(runs[True][1], runs[False][1]):   # NaN-aware, as the first test compares
+        sa, sb = _scores(a), _scores(b)
+        assert sa.keys() == sb.keys() and all(_same(sa[k], sb[k]) for k in sa)
+
+
+def test_a_sweep_frees_the_shared_frame_and_the_kept_scenes(ctx, tmp_path, monkeypatch):
+    """At its end a sweep drops the last shared frame and the scenes kept from prepare to run;
+    the twin (the sweep's release turned off) leaves the frame behind."""
+    grid = tmp_path / "g.toml"
+    grid.write_text('name = "g"\nprotocol = "quick"\nmethods = ["csm"]\n'
+                    '[csm]\nresolution = [512, 1024]\n'
+                    '[fixed]\n"render.width" = 48\n"render.height" = 48\n')
+    args = ["sweep", str(BOX), "--grid", str(grid), "--quick", "--quiet", "--images", "none",
+            "--soft-rays", "0", "--no-voxel-truth"]
+    assert cli_main([*args, "--out", str(tmp_path / "a")]) == 0
+    assert not compare._LAST_FRAME and not points._CARRIED.scenes
+    monkeypatch.setattr(sweep_run, "forget_shared", lambda: None)
+    assert cli_main([*args, "--out", str(tmp_path / "b")]) == 0
+    assert compare._LAST_FRAME

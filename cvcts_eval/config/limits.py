@@ -13,7 +13,7 @@ from typing import Any
 from ..errors import ConfigError
 from ..files import LIMITS
 
-__all__ = ["SCENE_MAX_BYTES", "RENDER_MAX_PIXELS", "RENDER_BYTES_PER_PIXEL", "PLACEMENT_BOUND",
+__all__ = ["add_reference_options", "SCENE_MAX_BYTES", "RENDER_MAX_PIXELS", "RENDER_BYTES_PER_PIXEL", "PLACEMENT_BOUND",
            "RENDER_MIN_SIDE", "SOFT_RAYS_MAX", "check_soft_rays", "origin_of",
            "check_render_against_gl"]
 
@@ -40,6 +40,16 @@ def check_soft_rays(value) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= SOFT_RAYS_MAX:
         raise ConfigError("--soft-rays", "-", f"must be 0 to {SOFT_RAYS_MAX}, got {value}")
     return value
+
+
+def add_reference_options(parser, voxel_truth_help: str) -> None:
+    """``--soft-rays N`` and ``--no-voxel-truth``: what a scoring command (``compare``,
+    ``sweep``) traces besides the hard reference; ``voxel_truth_help`` is the latter's help."""
+    parser.add_argument("--soft-rays", type=int, default=16, metavar="N",
+                        help="rays per pixel of the soft (cone) reference; 0 skips it "
+                             "(default 16)")
+    parser.add_argument("--no-voxel-truth", dest="voxel_truth", action="store_false",
+                        help=voxel_truth_help)
 
 
 def origin_of(config) -> Callable[[str], str | Path]:

@@ -19,6 +19,19 @@ from ..errors import ConfigError, did_you_mean
 __all__ = ["SectionReader", "section", "describe", "as_float"]
 
 
+def _number(value, *, positive: bool = False) -> tuple[float | None, str]:
+    """``(value as a float, "")``, or ``(None, why)`` for what is no finite number (> 0 when
+    ``positive``): the checks a single number and each element of a vector share."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None, f"expected a number, got {describe(value)}"
+    value = as_float(value)
+    if not math.isfinite(value):
+        return None, f"must be finite, got {value}"
+    if positive and not value > 0:
+        return None, f"must be > 0, got {value:g}"
+    return value, ""
+
+
 class SectionReader:
     """Reads typed values out of one TOML table, remembering which keys it consumed.
 
@@ -63,13 +76,9 @@ class SectionReader:
             raise self.fail(name, "missing (required)")
         if value is None:
             return None
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(name, f"expected a number, got {describe(value)}")
-        value = as_float(value)
-        if not math.isfinite(value):
-            raise self.fail(name, f"must be finite, got {value}")
-        if positive and not value > 0:
-            raise self.fail(name, f"must be > 0, got {value:g}")
+        value, problem = _number(value, positive=positive)
+        if problem:
+            raise self.fail(name, problem)
         if exclusive_minimum is not None and not value > exclusive_minimum:
             raise self.fail(name, f"must be > {exclusive_minimum:g}, got {value:g}")
         if minimum is not None and value < minimum:
@@ -116,13 +125,9 @@ class SectionReader:
             raise self.fail(name, f"expected a list of {length} numbers, got {describe(value)}")
         out = []
         for i, item in enumerate(value):
-            if isinstance(item, bool) or not isinstance(item, (int, float)):
-                raise self.fail(name, f"element {i}: expected a number, got {describe(item)}")
-            item = as_float(item)
-            if not math.isfinite(item):
-                raise self.fail(name, f"element {i}: must be finite, got {item}")
-            if positive and not item > 0:
-                raise self.fail(name, f"element {i}: must be > 0, got {item:g}")
+            item, problem = _number(item, positive=positive)
+            if problem:
+                raise self.fail(name, f"element {i}: {problem}")
             if bound is not None and abs(item) > bound:
                 raise self.fail(name, f"element {i}: must lie within +-{bound:g}, got {item:g}")
             out.append(item)

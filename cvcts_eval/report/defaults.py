@@ -35,11 +35,18 @@ def _settings_text(settings: Mapping[str, Any]) -> str:
     return ", ".join(f"{k.split('.', 1)[1]}={v}" for k, v in settings.items())
 
 
-def _at_settings(row: Mapping, settings: Mapping[str, Any]) -> bool:
-    """Whether ``row`` ran at ``settings`` (a record from before a setting was added ran at the
-    setting's earlier behaviour: :func:`cvcts_eval.records.added_settings`)."""
-    added = added_settings()
-    return bool(settings) and all(_same(row.get(k, added.get(k)), v) for k, v in settings.items())
+def _setting(row: Mapping, key: str, added: Mapping[str, Any]) -> Any:
+    """``row``'s value of ``key``; a record from before the setting was added ran at its earlier
+    behaviour (``added``: :func:`cvcts_eval.records.added_settings`)."""
+    return row.get(key, added.get(key))
+
+
+def _at_settings(row: Mapping, settings: Mapping[str, Any],
+                 added: Mapping[str, Any] | None = None) -> bool:
+    """Whether ``row`` ran at ``settings`` (:func:`_setting`; ``added`` computed here when not
+    given, once a call of the caller that asks for many rows)."""
+    added = added_settings() if added is None else added
+    return bool(settings) and all(_same(_setting(row, k, added), v) for k, v in settings.items())
 
 
 def _plain(rows: Sequence[Mapping]) -> list[Mapping]:
@@ -55,8 +62,8 @@ def default_point(rows: Sequence[Mapping], method: str) -> tuple[Mapping | None,
             and _num(r, IOU.column) is not None and _num(r, MISMATCH_AWAY.column) is not None]
     if not mine:
         return None, f"no scored {method} point"
-    defaults = _method_defaults(method)
-    equal = [r for r in mine if _at_settings(r, defaults)]
+    defaults, added = _method_defaults(method), added_settings()
+    equal = [r for r in mine if _at_settings(r, defaults, added)]
     if equal:
         return min(equal, key=lambda r: len(_point_overrides(r))), _settings_text(defaults)
     by_name = [r for r in mine if str(r.get("point_name") or "").lower() in DEFAULT_PRESETS]

@@ -106,7 +106,7 @@ class _Reader:
 
     def read(self, folder: Path, name: str, caption: str, point_id: str) -> dict | None:
         data = _gallery_bytes(folder / name, MAX_GALLERY_BYTES - self.total)
-        if data is None or (data and self.total + len(data) > MAX_GALLERY_BYTES):
+        if data is None:   # it does not fit in the room left (read_bytes holds it to that)
             self.skipped += 1
             return None
         if not _is_png(data):

@@ -20,7 +20,7 @@ from pathlib import Path
 from .. import methods
 from ..errors import CvctsError
 from ..records import added_settings, read_records
-from .defaults import _at_settings, _plain, _settings_text
+from .defaults import _at_settings, _plain, _setting, _settings_text
 from .rows import _finding, _ok, _renderer, _same, _unique, timings_meaningful
 
 __all__: list[str] = []
@@ -35,8 +35,9 @@ def _unescape(text: str) -> str:
     return re.sub(r"\\(.)", r"\1", text.replace("&lt;", "<").replace("&gt;", ">"))
 
 
-def _report_rows(index: Path, root: Path) -> list[dict]:
-    """The ok records a report's ``index.md`` names (what cannot be read is left out)."""
+def _report_rows(index: Path, root: Path, read: dict[Path, list[dict]]) -> list[dict]:
+    """The ok records a report's ``index.md`` names (what cannot be read is left out); ``read``
+    holds the record files read so far (several reports may name one), by resolved path."""
     try:
         text = index.read_text(encoding="utf-8", errors="replace")
     except OSError:
@@ -44,10 +45,13 @@ def _report_rows(index: Path, root: Path) -> list[dict]:
     rows: list[dict] = []
     for source in _unique(_unescape(m) for m in _SOURCE.findall(text)):
         path = Path(source) if os.path.isabs(source) else root / source
-        try:
-            rows += _ok(read_records(path))
-        except (CvctsError, OSError, ValueError):
-            continue
+        key = path.resolve()
+        if key not in read:
+            try:
+                read[key] = _ok(read_records(path))
+            except (CvctsError, OSError, ValueError):
+                read[key] = []
+        rows += read[key]
     return rows
 
 
@@ -55,13 +59,13 @@ def _candidates(root: Path, out: Path | None) -> list[tuple[Path, list[dict]]]:
     folder = root / "reports"
     if not folder.is_dir():
         return []
-    found = []
+    found, read = [], {}
     for index in sorted(folder.glob("*/*/index.md")) + sorted(folder.glob("*/index.md")):
         if not (index.parent / "findings.json").is_file():
             continue
         if out is not None and index.parent.resolve() == out.resolve():
             continue   # the report being built: replaced by this one
-        timed = [r for r in _report_rows(index, root) if timings_meaningful(r)]
+        timed = [r for r in _report_rows(index, root, read) if timings_meaningful(r)]
         if timed:
             found.append((index.parent, timed))
     return found
@@ -72,17 +76,17 @@ def _compare_defaults(rows: Sequence[Mapping], method: str) -> dict:
     settings that differ (``key: [there, here]``)."""
     label, wanted = methods.method_label(method), methods.default_point(method)
     mine = [r for r in rows if r.get("method") == method]
-    plain = _plain(mine) if mine else []
+    plain = _plain(mine)
     added = added_settings()
     if plain:
         there = plain[0]
-        differ = {k.split(".", 1)[1]: [there.get(k, added.get(k)), v] for k, v in wanted.items()
-                  if not _same(there.get(k, added.get(k)), v)}
+        differ = {k.split(".", 1)[1]: [_setting(there, k, added), v] for k, v in wanted.items()
+                  if not _same(_setting(there, k, added), v)}
         text = (f"{label}'s defaults are the same" if not differ else
                 f"{label}'s defaults differ (" + "; ".join(
                     f"{k} {a} there, {b} here" for k, (a, b) in differ.items()) + ")")
         return {"method": method, "same": not differ, "differ": differ, "text": text}
-    if any(_at_settings(r, wanted) for r in mine):
+    if any(_at_settings(r, wanted, added) for r in mine):
         return {"method": method, "same": True, "differ": {},
                 "text": f"{label}'s defaults of today ({_settings_text(wanted)}) are measured "
                         "there"}
@@ -91,10 +95,12 @@ def _compare_defaults(rows: Sequence[Mapping], method: str) -> dict:
                     "there ran them)"}
 
 
-def _gpu_report(out: Path | None = None, root: Path = ROOT) -> dict | None:
+def _gpu_report(out: Path | None = None, root: Path | None = None) -> dict | None:
     """The newest GPU report under ``root/reports`` as a finding (kind ``gpu_report``) with its
     path from ``root``, a link from the folder ``out``, its card, revisions, date and how its
-    defaults compare with today's; None when there is none."""
+    defaults compare with today's; None when there is none. ``root``: this checkout (looked up
+    when called, so a test can point it elsewhere)."""
+    root = ROOT if root is None else root
     found = _candidates(root, out)
     if not found:
         return None

@@ -66,12 +66,11 @@ class _Words:
         return (f"{IOU.fmt(_num(row, IOU.column))} ({self.group.labels.of(row)}, "
                 f"{self.cost.fmt(_num(row, self.cost.column))})")
 
-    def within(self, rows: Sequence[Mapping], method: str, default: Mapping | None,
+    def within(self, method: str, default: Mapping | None, best: Mapping | None,
                other: Mapping) -> str:
-        """What the best ``method`` point within the cost of ``other`` (the other method's
-        default) scores."""
+        """What ``best``, the best ``method`` point within the cost of ``other`` (the other
+        method's default), scores."""
         label, budget = methods.method_label(method), _num(other, self.cost.column)
-        best = _best_within(rows, method, self.cost, budget)
         where = f"within {self.cost.fmt(budget)}"
         if best is None:
             return f"no {label} point fits {where}"
@@ -102,21 +101,21 @@ def _verdict(group: SceneGroup, rows: Sequence[Mapping], cost: Cost, what: str,
     else:
         parts += [f"{s_label}'s defaults score {words.figures(s_row)}",
                   f"the records hold no {b_label} point at its defaults"]
+    # the best point of each method within the other's default's cost, found once for the
+    # sentence and the finding's fields
+    s_in = b_row and _best_within(rows, subject, cost, _num(b_row, cost.column))
+    b_in = s_row and _best_within(rows, baseline, cost, _num(s_row, cost.column))
     if b_row is not None:
-        parts.append(words.within(rows, subject, s_row, b_row))
+        parts.append(words.within(subject, s_row, s_in, b_row))
     if s_row is not None:
-        parts.append(words.within(rows, baseline, b_row, s_row))
+        parts.append(words.within(baseline, b_row, b_in, s_row))
     text = f"{group.name}, {what}: " + "; ".join(parts) + "."
     return _finding("verdict", text, group.name, budget=budget, renderer=renderer,
                     unit=cost.unit, subject=_summary(s_row, cost, group),
                     baseline=_summary(b_row, cost, group),
                     rules={subject: s_rule, baseline: b_rule},
-                    subject_within_baseline=_summary(
-                        b_row and _best_within(rows, subject, cost, _num(b_row, cost.column)),
-                        cost, group),
-                    baseline_within_subject=_summary(
-                        s_row and _best_within(rows, baseline, cost, _num(s_row, cost.column)),
-                        cost, group))
+                    subject_within_baseline=_summary(s_in, cost, group),
+                    baseline_within_subject=_summary(b_in, cost, group))
 
 
 def _group_verdicts(group: SceneGroup) -> list[dict]:

@@ -19,6 +19,7 @@ from typing import Any
 import jinja2
 
 from .. import files, methods
+from ..errors import one_line
 from ..records import STATUSES
 from .findings import compute_findings
 from .gallery import _gallery
@@ -47,7 +48,7 @@ def _environment(markdown: bool) -> jinja2.Environment:
 
 def _md(value: Any) -> str:
     """User text for a Markdown table cell: no markup, no HTML, no cell breaks."""
-    text = " ".join(str(value).split())
+    text = one_line(value, limit=None)
     text = re.sub(r"([\\`*_\[\]|#])", r"\\\1", text)
     return text.replace("<", "&lt;").replace(">", "&gt;")
 

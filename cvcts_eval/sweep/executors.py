@@ -63,6 +63,14 @@ def _bar(total: int, grid: Grid, progress: bool):
                 dynamic_ncols=True, file=sys.stderr)
 
 
+def _point_options(grid: Grid, out: Path, point: PlannedPoint, *, soft_rays: int,
+                   voxel_truth: bool, share_gbuffer: bool) -> dict[str, Any]:
+    """The keywords of ``run_point`` for ``point``, in this process or on a Dask worker."""
+    return {"soft_rays": soft_rays, "voxel_truth": voxel_truth, "share_gbuffer": share_gbuffer,
+            "images_dir": _images_dir(out, point), "extras": record_extras(grid, point),
+            "command": "sweep"}
+
+
 def run_local(pending: list[PlannedPoint], grid: Grid, out: Path, summary: SweepSummary, *,
               engine: ModuleType, soft_rays: int, progress: bool,
               voxel_truth: bool = True, share_gbuffer: bool = True) -> None:
@@ -72,10 +80,9 @@ def run_local(pending: list[PlannedPoint], grid: Grid, out: Path, summary: Sweep
             bar.set_postfix_str(point.label[:60], refresh=False)
             row, error = None, None
             try:
-                row = engine.run_point(point.spec, soft_rays=soft_rays, voxel_truth=voxel_truth,
-                                       share_gbuffer=share_gbuffer,
-                                       images_dir=_images_dir(out, point),
-                                       extras=record_extras(grid, point), command="sweep")
+                row = engine.run_point(point.spec, **_point_options(
+                    grid, out, point, soft_rays=soft_rays, voxel_truth=voxel_truth,
+                    share_gbuffer=share_gbuffer))
             except Exception as exc:   # any failure of one point is that point's record
                 error = exc
             record_point(point, row, error, grid, out / RECORDS_FILE, summary, engine)
@@ -91,11 +98,9 @@ def run_dask(pending: list[PlannedPoint], grid: Grid, out: Path, summary: SweepS
 
     futures = {}
     for point in pending:
-        future = client.submit(engine.run_point, point.spec, soft_rays=soft_rays,
-                               voxel_truth=voxel_truth, share_gbuffer=share_gbuffer,
-                               images_dir=_images_dir(out, point),
-                               extras=record_extras(grid, point),
-                               command="sweep", pure=False)
+        future = client.submit(engine.run_point, point.spec, **_point_options(
+            grid, out, point, soft_rays=soft_rays, voxel_truth=voxel_truth,
+            share_gbuffer=share_gbuffer), pure=False)
         futures[future] = point
     with _bar(len(pending), grid, progress) as bar:
         try:

@@ -22,7 +22,7 @@ from tqdm import tqdm
 
 from .. import files, points
 from ..config import SCENE_MAX_BYTES, parse_override
-from ..errors import ConfigError, CvctsError, MeshError
+from ..errors import ConfigError, CvctsError, MeshError, one_line
 from ..records import point_key
 from .grid import PROTOCOLS, QUICK_PROTOCOL, Grid, check_point_count, override_text
 
@@ -208,7 +208,7 @@ def _validate(grid: Grid, point: PlannedPoint, engine: ModuleType, *, soft_rays:
                                   f"{exc.reason} (scene {point.scene_path})") from None
             raise ConfigError(grid.source, point.table, f"{exc} (scene {point.scene_path})"
                               ) from None
-        point.error = " ".join(str(exc).split())
+        point.error = one_line(exc, limit=None)
         point.record_id = _fallback_id(point.scene_path, point.method, point.overrides)
 
 

@@ -71,6 +71,16 @@ class Reference:
     summary: dict
     #: receiver kind -> (H, W) bool: the pixels whose surface is that kind (:func:`receivers`)
     receivers: dict = field(default_factory=dict)
+    #: (H, W) bool: the G-buffer's pixels that hold geometry (None: not known, every pixel)
+    geometry: np.ndarray | None = None
+
+    def shadow_buffer(self) -> np.ndarray:
+        """The hard shadows as a method's shadow buffer: float32, 1 occluded, 0 lit, NaN where
+        there is no geometry (so the pictures of both draw the same sky)."""
+        out = self.hard.astype(np.float32)
+        if self.geometry is not None:
+            out[~self.geometry] = np.nan
+        return out
 
 
 def trace_reference(scene, gbuffer: dict, *, soft_rays: int = 16) -> Reference:
@@ -115,7 +125,8 @@ def trace_reference(scene, gbuffer: dict, *, soft_rays: int = 16) -> Reference:
         "gbuffer_check": {k: v for k, v in check.items() if np.ndim(v) == 0},
     }
     return Reference(hard, soft, image, to_light, check, summary,
-                     receivers(scene, check["prim_id"], ~check["disagree_mask"]))
+                     receivers(scene, check["prim_id"], ~check["disagree_mask"]),
+                     ~np.isnan(position[..., 0]))
 
 
 #: What each receiver kind of :func:`receivers` holds.
@@ -316,7 +327,8 @@ def shared_reference(scene, gbuffer: dict, *, soft_rays: int, key: str) -> Refer
     forget_shared()   # free the last frame before this one is traced
     reference = trace_reference(scene, gbuffer, soft_rays=soft_rays)
     _freeze(gbuffer.values(), (reference.hard, reference.soft, reference.image,
-                               reference.to_light), reference.gbuffer_check.values(),
+                               reference.to_light, reference.geometry),
+            reference.gbuffer_check.values(),
             reference.receivers.values())
     _LAST_FRAME["frame"] = (key, gbuffer, reference)
     return reference

@@ -121,8 +121,7 @@ def _write_images(folder: Path, comparison, name: str) -> None:
     writers = {f"image_{name}.png": lambda p: write_png(p, run.buffers["image"]),
                f"shadow_{name}.png": lambda p: write_png(p, shadow_image(run.buffers["shadow"])),
                "image_reference.png": lambda p: write_png(p, ref.image),
-               "shadow_reference.png": lambda p: write_png(p, shadow_image(
-                   ref.hard.astype("float32"))),
+               "shadow_reference.png": lambda p: write_png(p, shadow_image(ref.shadow_buffer())),
                "diff_legend.png": save_diff_legend,
                **run.writers}
     diff_files, _ = diff_writers(comparison)

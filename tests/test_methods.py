@@ -9,11 +9,13 @@ import sys
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from cvcts_eval import compare, methods, points
 from cvcts_eval.compare import compare_scene
 from cvcts_eval.errors import ConfigError
 from cvcts_eval.gl.frame import FrameRenderer
+from cvcts_eval.images import shadow_image
 from cvcts_eval.methods.csm.settings import CSM_AUTO_MAX_DISTANCE, CsmConfig
 from cvcts_eval.methods.cvcts.settings import CvctsConfig
 from cvcts_eval.points import prepare_point, run_point
@@ -216,6 +218,14 @@ def test_run_point_joins_time_and_error_in_one_row(ctx, tmp_path):
     assert {p.name for p in (tmp_path / "img").iterdir()} >= {
         "image_cvcts.png", "shadow_cvcts.png", "image_reference.png", "shadow_reference.png",
         "diff_cvcts.png", "diff_legend.png", "cascade_samples.png", "ray_distance.png"}
+    # one sky in both shadow pictures: the reference's no-geometry pixels are drawn as the
+    # method's, not as lit (white)
+    mine, truth = (np.asarray(Image.open(tmp_path / "img" / f"shadow_{w}.png"))
+                   for w in ("cvcts", "reference"))
+    sky = np.all(mine == shadow_image(np.full((1, 1), np.nan))[0, 0], axis=-1)
+    assert 0 < sky.sum() < sky.size
+    np.testing.assert_array_equal(truth[sky], mine[sky])
+    assert not np.all(truth[sky] == 255)
     json.dumps(row)
     # another setting is another point; the same setting is the same point
     assert prepare_point(DRAGON, "cvcts", overrides, soft_rays=0).record_id == spec.record_id

@@ -338,6 +338,13 @@ def test_per_pass_bars_show_the_gbuffer_for_each_method(built):
     assert (built / "passes_cvcts.png").is_file() and (built / "passes_csm.png").is_file()
     html = (built / "index.html").read_text()
     assert "CVCTS: mean GPU time per pass" in html and "CSM: mean GPU time per pass" in html
+    # each plot's table: the drawn points in full, numbered as the bars, G-buffer first
+    tables = re.findall(r"<summary>(\w+): mean GPU time per pass: the drawn points in full.*?"
+                        r"</table>", html, flags=re.S)
+    assert tables == ["CVCTS", "CSM"]
+    csm = html.split("<summary>CSM: mean GPU time per pass")[1].split("</table>")[0]
+    assert "<th>G-buffer</th><th>shadow map</th><th>shading</th><th>frame</th>" in csm
+    assert "<td>1</td>" in csm and "resolution=1024" in csm
 
 
 # ---------------------------------------------------------------------------------------------

@@ -105,6 +105,9 @@ def test_the_verdict_is_on_the_first_screen(page, tmp_path):
     bottom = re.search(r'data-verdict-bottom="(\d+)"', body)
     assert bottom, body
     assert 0 < int(bottom.group(1)) <= 800, bottom.group(1)
+    # the headline figure follows the verdict and starts on the same screen
+    headline = re.search(r'data-headline-top="(\d+)"', body)
+    assert headline and int(bottom.group(1)) < int(headline.group(1)) < 800, body
     text = html.unescape(re.sub(r"<[^>]+>", "", dom.split('id="verdict"')[1].split("</section>")[0]))
     for sentence in verdicts:
         assert sentence in " ".join(text.split()), sentence

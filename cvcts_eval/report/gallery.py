@@ -5,8 +5,9 @@ images (cascade samples, ray distance, the voxel truth's difference) under its c
 are read only when they are regular files that fit in what the gallery has left
 (:data:`MAX_GALLERY_BYTES` embedded in all), and checked to decode as PNG.
 
-The reference's and the methods' shaded images come from the image writers outside the report
-(their sky colours may differ); the report shows them as they are.
+The reference's and the methods' images come from the image writers outside the report, with one
+sky colour (the reference's shadow buffer is NaN where the G-buffer holds no geometry, as the
+methods' are).
 """
 
 from __future__ import annotations

@@ -15,11 +15,13 @@ from .elevation import _elevation_series
 from .findings import pareto_front
 from .grouping import COLORS, Palette, PointLabels, SceneGroup, _series
 from .load import RecordSet
-from .plots import (MAX_BARS, Plot, _accuracy_plot, _elevation_plot, _pass_bars, _split_bars,
-                    _thesis_plot)
-from .rows import (FALSE_LIT, IOU, MEMORY, MEMORY_COST, MISMATCH_AWAY, SOFTWARE_SEE, TIME,
-                   TIME_COST, _fmt, _fmt_pct, _label, _num, _ok, _positive, _renderer, _slug,
-                   _unique, timings_meaningful)
+from .named import named_points
+from .plots import (MAX_BARS, MAX_PASS_BARS, Plot, _accuracy_plot, _elevation_plot,
+                    _headline_plot, _pass_bars, _split_bars, _thesis_plot, pass_bar_rows,
+                    pass_labels)
+from .rows import (FALSE_LIT, GBUFFER, IOU, MEMORY, MEMORY_COST, MISMATCH_AWAY, SOFTWARE_SEE,
+                   TIME, TIME_COST, _fmt, _fmt_pct, _label, _num, _ok, _pass_figures, _positive,
+                   _renderer, _scene_name, _slug, _unique, timings_meaningful)
 from .thesis_tables import (THESIS_EXPERIMENTS, ThesisExperiment, _dragon_ranks, _texture_table,
                             _thesis_table)
 
@@ -79,12 +81,13 @@ def _scene_sections(groups: Sequence[SceneGroup],
                            f"{MEMORY.fmt(_num(r, MEMORY_COST))}), no front to draw.")
             continue
         timed = [r for r in group.rows if timings_meaningful(r)]
+        names = named_points(group.rows)
         memory_plot = _accuracy_plot(group, _series(group.rows, palette), MEMORY,
-                                     f"accuracy_memory_{group.slug}.png")
+                                     f"accuracy_memory_{group.slug}.png", names)
         time_plot, time_note = None, ""
         if timed:
             time_plot = _accuracy_plot(group, _series(timed, palette), TIME,
-                                       f"accuracy_time_{group.slug}.png")
+                                       f"accuracy_time_{group.slug}.png", names)
         if len(timed) < len(group.rows):
             time_note = (f"{len(group.rows) - len(timed)} of {len(group.rows)} records of this "
                          f"scene come from a software renderer, so "
@@ -97,23 +100,65 @@ def _scene_sections(groups: Sequence[SceneGroup],
     return out, singles
 
 
+def _headline(groups: Sequence[SceneGroup], palette: Palette) -> Plot | None:
+    """The headline figure (:func:`.plots._headline_plot`): IoU against memory for every scene
+    of two points or more, and against GPU time where the scene's records hold meaningful
+    times; None when no scene has two points."""
+    panels = []
+    for group in groups:
+        if len(group.rows) < 2:
+            continue
+        names = named_points(group.rows)
+        panels.append((f"{group.name}: IoU against memory", _series(group.rows, palette),
+                       MEMORY, names))
+        timed = [r for r in group.rows if timings_meaningful(r)]
+        for renderer in _unique(_renderer(r) for r in timed):
+            mine = [r for r in timed if _renderer(r) == renderer]
+            panels.append((f"{group.name}: IoU against GPU time ({renderer})",
+                           _series(mine, palette), TIME, names))
+    return _headline_plot(panels) if panels else None
+
+
 def _pass_section(ok_rows: Sequence[Mapping], palette: Palette,
-                  labels: PointLabels | None = None) -> dict:
+                  labels: PointLabels | None = None,
+                  groups: Sequence[SceneGroup] | None = None) -> dict:
+    """Per method (and renderer, where several timed it): the per-pass bars of the points that
+    matter (:func:`.plots.pass_bar_rows`) and their table, numbered as the bars."""
     labels = labels or PointLabels(ok_rows)
+    names: dict[int, str] = {}
+    for group in groups if groups is not None else [SceneGroup((), "", "", "", list(ok_rows))]:
+        names.update(named_points(group.rows))
     timed = [r for r in ok_rows if timings_meaningful(r)]
-    plots = []
+    renderers = _unique(_renderer(r) for r in timed)
+    plots, tables, left_out = [], [], 0
     for method in palette.methods:
-        mine = [r for r in timed if r["method"] == method]
-        if mine:
-            plots.append(_pass_bars(mine, _label(mine[0]), COLORS[::-1], labels,
-                                    f"passes_{_slug(method)}.png"))
+        for renderer in renderers:
+            mine = [r for r in timed if r["method"] == method and _renderer(r) == renderer]
+            if not mine:
+                continue
+            drawn = pass_bar_rows(mine, names)
+            left_out += len(mine) - len(drawn)
+            title = _label(mine[0]) + (f" on {renderer}" if len(renderers) > 1 else "")
+            slug = _slug(method) + (f"_{_slug(renderer)}" if len(renderers) > 1 else "")
+            plot = _pass_bars(drawn, title, COLORS[::-1], names, f"passes_{slug}.png")
+            figures = [GBUFFER] + _pass_figures(drawn)
+            plots.append(plot)
+            tables.append({"title": plot.title, "columns": pass_labels(figures),
+                           "lines": [{"n": i, "name": names.get(id(r), ""),
+                                      "scene": _scene_name(r), "point": labels.of(r),
+                                      "passes": [_fmt(_num(r, f"{f}_mean")) for f in figures],
+                                      "total": _fmt(_num(r, TIME_COST)),
+                                      "iou": IOU.fmt(_num(r, IOU.column))}
+                                     for i, r in enumerate(drawn, 1)]})
     notes = []
     if len(timed) < len(ok_rows):
         notes.append(f"{len(ok_rows) - len(timed)} records from software renderers have no bars:"
                      f" {SOFTWARE_SEE}.")
-    if any(len([r for r in timed if r["method"] == m]) > MAX_BARS for m in palette.methods):
-        notes.append(f"Only the {MAX_BARS} fastest points of a method are drawn.")
-    return {"plots": plots, "notes": notes}
+    if left_out:
+        notes.append(f"{left_out} timed points are not drawn: each plot shows its method's named "
+                     f"points, its front of IoU against time per scene and the fastest others, "
+                     f"at most {MAX_PASS_BARS}; every point is in the scene tables.")
+    return {"plots": plots, "tables": tables, "notes": notes}
 
 
 SPLIT_COLUMNS = ("metric.representation_iou", "metric.tracing_iou")

@@ -29,8 +29,8 @@ from .load import RecordSet, load_record_sets
 from .paths import _paths_section
 from .plots import Plot
 from .rows import _ok, _renderer, _unique
-from .sections import (_elevation_section, _error_sources_section, _pass_section, _provenance,
-                       _scene_sections, _thesis_section)
+from .sections import (_elevation_section, _error_sources_section, _headline, _pass_section,
+                       _provenance, _scene_sections, _thesis_section)
 from .settings import _parsed_point
 from .thesis_tables import thesis_comparison_rows
 
@@ -94,13 +94,14 @@ def _context(sets: Sequence[RecordSet], title: str | None, out: Path | None = No
         "renderers": _unique(_renderer(r) for r in ok_rows),
         "findings": findings,
         "top": top,
+        "headline": _headline(groups, palette),
         "finding_groups": [(scene or "Pass-time scaling (all scenes)",
                             [f for f in listed if f["scene"] == scene])
                            for scene in _unique(f["scene"] for f in listed)],
         "provenance": _provenance(sets),
         "scenes": scenes,
         "single_scenes": singles,
-        "passes": _pass_section(ok_rows, palette, labels),
+        "passes": _pass_section(ok_rows, palette, labels, groups),
         "paths": _paths_section(ok_rows),
         "thesis": _thesis_section(ok_rows),
         "error_sources": _error_sources_section(groups),
@@ -112,7 +113,8 @@ def _context(sets: Sequence[RecordSet], title: str | None, out: Path | None = No
 
 
 def _plots(ctx: Mapping) -> list[Plot]:
-    plots = [p for s in ctx["scenes"] for p in (s["memory_plot"], s["time_plot"]) if p]
+    plots = [ctx["headline"]] if ctx["headline"] else []
+    plots += [p for s in ctx["scenes"] for p in (s["memory_plot"], s["time_plot"]) if p]
     plots += ctx["passes"]["plots"]
     plots += ctx["thesis"].get("figures", [])
     plots += [sc["plot"] for sc in ctx["error_sources"]["scenes"]]

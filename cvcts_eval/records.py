@@ -63,6 +63,7 @@ from typing import Any
 
 from . import __version__
 from .config import as_dict
+from .config.settings import ADDED_SETTINGS as SHARED_ADDED_SETTINGS
 from .errors import CvctsError
 from .files import (LIMITS, check_own_file, open_append, read_bytes, write_all,
                     write_text_atomic)
@@ -233,12 +234,13 @@ def scene_sha256(scene) -> str:
 
 
 def added_settings() -> dict[str, Any]:
-    """``section.key -> value`` of the settings added after records were first written (each
-    method's ``ADDED_SETTINGS``), each with the value that does what records without it
+    """``section.key -> value`` of the settings added after records were first written (the
+    shared sections' and each method's ``ADDED_SETTINGS``), each with the value that does what records without it
     measured: at that value a setting is left out of :func:`point_key`, so a sweep resumed after
     the setting was added keeps its records instead of measuring them again."""
-    return {f"{method_section(m)}.{k}": v for m in method_names()
-            for k, v in getattr(method_module(m), "ADDED_SETTINGS", {}).items()}
+    return {**SHARED_ADDED_SETTINGS,
+            **{f"{method_section(m)}.{k}": v for m in method_names()
+               for k, v in getattr(method_module(m), "ADDED_SETTINGS", {}).items()}}
 
 
 def point_key(scene_hash: str, method: str, settings: Mapping[str, Any], *,

@@ -12,6 +12,7 @@ from __future__ import annotations
 import datetime
 import hashlib
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,8 @@ from .methods import method_module, method_names, method_section
 from .scene import load_scene
 
 __all__ = ["CI_OVERRIDES", "TOLERANCES", "figures_for", "check_against_golden", "golden_path",
-           "write_golden"]
+           "write_golden", "WORK_POINTS", "work_figures", "check_work", "work_golden_path",
+           "write_work_golden"]
 
 #: The CI-sized setting every golden figure is made at (small enough for llvmpipe on 2 cores):
 #: each method's own ``CI_SETTINGS``, between the shared render size and frame protocol.
@@ -111,6 +113,75 @@ def write_golden(scene_path, figures: dict, root=None) -> Path:
         "tolerances": {k: list(v) for k, v in TOLERANCES.items()},
         **figures,
     }
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(record, indent=2) + "\n")
+    tmp.replace(path)
+    return path
+
+
+# -- work counts (issue 25): the default scene's work at both methods' defaults and presets ------
+
+#: The scene, size and points of the work golden: a count a change may not grow past
+#: :data:`WORK_TOLERANCE` (relative) without regenerating it on purpose.
+WORK_SCENE = "dragon_plane.toml"
+WORK_OVERRIDES = ("render.width=64", "render.height=64", "render.count_work=true",
+                  "timing.frames=1", "timing.warmup=0", "timing.repeats=1")
+WORK_POINTS = {"defaults": (), "thesis": ("render.preset=thesis",)}
+#: Counts differ across renderers only by float rounding at cell faces: 2% (and 2 counts).
+WORK_TOLERANCE = 0.02
+
+
+def work_golden_path(root=None) -> Path:
+    return golden_path("work_" + WORK_SCENE, root)
+
+
+def work_figures(scene_path) -> dict:
+    """The work counts (totals, not per cascade) of every method at each of
+    :data:`WORK_POINTS`, on the scene at :data:`WORK_OVERRIDES`, one frame each."""
+    from .gl.frame import FrameRenderer
+
+    out: dict = {"points": {}}
+    for point, extra in WORK_POINTS.items():
+        scene = load_scene(scene_path, (*WORK_OVERRIDES, *extra))
+        renderer = FrameRenderer(scene, method_names())
+        try:
+            out["renderer"] = renderer.info["renderer"]
+            renderer.frame()
+            out["points"][point] = {
+                m: {k: v for k, v in renderer.work_counts(m).items()
+                    if not re.search(r"\.c\d+$", k)}   # totals, not each cascade's
+                for m in method_names()}
+        finally:
+            renderer.release()
+    return out
+
+
+def check_work(figures: dict, golden: dict) -> list[str]:
+    """Every count of ``figures`` over ``golden``'s by more than the tolerance, one line each
+    (a count that fell is no failure: regenerate to keep the gain), and every count missing."""
+    problems = []
+    tolerance = golden.get("tolerance", WORK_TOLERANCE)
+    for point, methods in golden["points"].items():
+        for method, counts in methods.items():
+            new = figures["points"].get(point, {}).get(method, {})
+            for key, gold in counts.items():
+                value = new.get(key)
+                if value is None:
+                    problems.append(f"{point} {key}: missing")
+                elif value > gold * (1 + tolerance) + 2:
+                    problems.append(f"{point} {key}: {value:,}, golden {gold:,} "
+                                    f"(+{(value - gold) / max(gold, 1):.1%})")
+    return problems
+
+
+def write_work_golden(figures: dict, root=None) -> Path:
+    path = work_golden_path(root)
+    record = {"scene": WORK_SCENE,
+              "note": ("Regenerated with `pytest tests/test_regression.py "
+                       f"--regenerate-references` at {list(WORK_OVERRIDES)} on "
+                       f"{figures['renderer']}, {datetime.date.today().isoformat()}: each "
+                       "method's work counts (one frame) at its defaults and the thesis preset."),
+              "overrides": list(WORK_OVERRIDES), "tolerance": WORK_TOLERANCE, **figures}
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(record, indent=2) + "\n")
     tmp.replace(path)

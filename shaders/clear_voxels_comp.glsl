@@ -10,6 +10,7 @@
 // The marks are dilated, so they cover every voxel that holds a 1: the result equals a full
 // clear, for the cost of reading the marks and clearing the surface's bricks.
 #ifdef COMPUTE_SHADER
+#include "work.glsl"
 #ifdef CLEAR_DIRTY
 layout(local_size_x = 64) in;
 #define BRICKS_READ
@@ -32,6 +33,8 @@ void main() {
         for (int y = lo.y; y < hi.y; ++y)
             for (int x = VOXEL_TEXEL_X(lo.x); x <= VOXEL_TEXEL_X(hi.x - 1); ++x)
                 CLEAR_TEXEL(voxels, ivec3(x, y, z));
+    WORK_ADD(WORK_CVCTS_CLEAR_WORDS, (hi.z - lo.z) * (hi.y - lo.y)
+                                     * (VOXEL_TEXEL_X(hi.x - 1) - VOXEL_TEXEL_X(lo.x) + 1));
 }
 #elif defined(CLEAR_BRICKS)
 layout(local_size_x = 256) in;

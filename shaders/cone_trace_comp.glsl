@@ -25,5 +25,6 @@ void main() {
     imageStore(out_image, pixel, vec4(shade_point(albedo, position, normal, r.occlusion), 1.0));
     imageStore(out_samples, pixel, r.samples);
     imageStore(out_ray, pixel, vec4(r.distance, float(r.first_cascade), 0.0, 0.0));
+    cone_work_flush();
 }
 #endif

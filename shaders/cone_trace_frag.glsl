@@ -30,5 +30,6 @@ void main() {
     out_image = vec4(shade_point(albedo, position, normal, r.occlusion), 1.0);
     out_samples = r.samples;
     out_ray = vec2(r.distance, float(r.first_cascade));
+    cone_work_flush();
 }
 #endif

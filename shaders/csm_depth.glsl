@@ -13,5 +13,9 @@ void main() {
 #endif
 
 #ifdef FRAGMENT_SHADER
-void main() {}
+#include "work.glsl"
+uniform int map_index;   // the map being drawn (for its work counter)
+void main() {
+    WORK_ADD(WORK_CSM_DEPTH_TEXELS + map_index, 1u);   // a fragment rasterized into the map
+}
 #endif

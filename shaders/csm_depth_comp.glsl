@@ -31,6 +31,8 @@ layout(local_size_x = 64) in;
 
 #include "scene_buffers.glsl"
 #include "tile_queue.glsl"
+#include "work.glsl"
+WORK_VAR(w_texels);   // texels this invocation's triangle (or tile) covered, one map
 
 layout(r32ui, binding = 0) uniform uimage2D map0;
 layout(r32ui, binding = 1) uniform uimage2D map1;
@@ -61,6 +63,7 @@ int g_map;
 
 void store(ivec2 t, float depth) {
     uint bits = floatBitsToUint(depth);
+    WORK_INC(w_texels, 1);
 #define NEAREST(image) imageAtomicMin(image, t, bits)
     ON_MAP(g_map, NEAREST)
 #undef NEAREST
@@ -142,6 +145,7 @@ void main() {
         for (int y = lo.y; y <= hi.y; ++y)
             for (int x = lo.x; x <= hi.x; ++x)
                 texel(a, b, c, ivec2(x, y));
+        WORK_ADD(WORK_CSM_DEPTH_TEXELS + g_map, w_texels);
         return;
     }
     uint tiles = (texels + uint(TILE_TEXELS) - 1u) / uint(TILE_TEXELS);
@@ -162,6 +166,8 @@ void main() {
             if (k >= texels) break;
             texel(a, b, c, lo + ivec2(int(k % uint(width)), int(k / uint(width))));
         }
+        WORK_ADD(WORK_CSM_DEPTH_TEXELS + g_map, w_texels);
+        WORK_RESET(w_texels);   // this invocation's next tile counts anew
     }
 #endif
 }

@@ -50,8 +50,12 @@ layout(r32f, binding = 0) writeonly uniform image2D out_shadow;
 layout(rgba8, binding = 1) writeonly uniform image2D out_image;
 layout(r32f, binding = 2) writeonly uniform image2D out_cascade;
 
+#include "work.glsl"
+WORK_VAR(w_taps);   // map texels this pixel read
+
 float map_depth(int i, ivec2 t) {
     t = clamp(t, ivec2(0), ivec2(resolution - 1));
+    WORK_INC(w_taps, 1);
     switch (i) {
         case 0: return MAP_DEPTH(texelFetch(csm_map0, t, 0));
         case 1: return MAP_DEPTH(texelFetch(csm_map1, t, 0));
@@ -127,5 +131,7 @@ void main() {
     imageStore(out_shadow, pixel, vec4(shadow));
     imageStore(out_image, pixel, vec4(shade(albedo, n, to_light, shadow), 1.0));
     imageStore(out_cascade, pixel, vec4(float(cascade)));
+    WORK_ADD(WORK_CSM_SHADE_PIXELS, cascade >= 0 ? 1u : 0u);
+    WORK_ADD(WORK_CSM_SHADE_TAPS, w_taps);
 }
 #endif

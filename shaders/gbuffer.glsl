@@ -64,6 +64,7 @@ in vec3 g_position;
 in vec3 g_normal;
 in vec3 g_color;
 flat in vec4 g_plane;
+#include "work.glsl"
 layout(location = 0) out vec4 out_position;  // xyz, w = 1 where geometry
 layout(location = 1) out vec4 out_normal;    // unit normal facing the viewer
 layout(location = 2) out vec4 out_albedo;
@@ -82,5 +83,6 @@ void main() {
     out_position = vec4(position, 1.0);
     out_normal = vec4(n, 0.0);
     out_albedo = vec4(g_color, 1.0);
+    WORK_ADD(WORK_GBUFFER_FRAGMENTS, 1u);   // every fragment shaded (overdraw included)
 }
 #endif

@@ -63,6 +63,7 @@ layout(local_size_x = 64) in;
 #endif
 
 #include "scene_buffers.glsl"
+#include "work.glsl"
 #if KERNEL < 2
 #include "tile_queue.glsl"
 #endif
@@ -190,6 +191,7 @@ void pixel(Triangle T, uint triangle, ivec2 q) {
     if (!hit(T, q, t)) return;
     uint bits = floatBitsToUint(t);
 #if PHASE == 0
+    WORK_ADD(WORK_GBUFFER_FRAGMENTS, 1u);   // a covered pixel's depth test
     imageAtomicMin(depth_image, q, bits);
 #else
     if (imageLoad(depth_image, q).x == bits) imageAtomicMin(triangle_image, q, triangle);

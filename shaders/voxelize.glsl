@@ -122,9 +122,13 @@ flat in vec3 g_tri2;
 #include "bricks.glsl"
 uniform int cascade;         // the cascade of this draw (its slab of the bricks)
 
+#include "work.glsl"
+WORK_VAR(w_stores);   // this fragment's voxel stores
+
 void mark(ivec3 uvw) {
     ivec3 v = from_uvw(uvw, g_axis);
     STORE_VOXEL(voxels, cascade, v, store_value);
+    WORK_INC(w_stores, 1);
     if (store_value > 0.0) mark_bricks(v, cascade, resolution);
 }
 
@@ -138,6 +142,10 @@ void main() {
     ivec3 v = ivec3(floor(g_uvw));
     if (any(lessThan(v, ivec3(0))) || any(greaterThanEqual(v, ivec3(R)))) discard;
     mark(v);
+#endif
+#ifdef COUNT_WORK   // stores to the cascade's counter (of 0, the "written" clear's: clear.words)
+    if (store_value > 0.0) WORK_ADD(WORK_CVCTS_VOXELIZE_STORES + cascade, w_stores);
+    else WORK_ADD(WORK_CVCTS_CLEAR_WORDS, w_stores);
 #endif
 }
 #endif

@@ -53,9 +53,12 @@ uniform uint triangle_count;
 
 int g_axis;
 int g_cascade;
+#include "work.glsl"
+WORK_VAR(w_stores);   // voxel stores of this invocation's triangle (or tile), one cascade
 
 void mark(ivec3 uvw) {
     ivec3 v = from_uvw(uvw, g_axis);
+    WORK_INC(w_stores, 1);
     if (store_value > 0.0) mark_bricks(v, g_cascade, resolution);
 #ifdef VOXEL_BRICKS
     STORE_VOXEL(cascade0, g_cascade, v, store_value);   // one buffer for all cascades
@@ -101,6 +104,14 @@ bool setup(uint triangle, int c, out vec3 a, out vec3 b, out vec3 d, out ivec2 l
     return all(lessThanEqual(lo, hi));
 }
 
+// The stores of this invocation to its cascade's counter: voxelize.stores, or clear.words for
+// the "written" clear's stores of 0.
+void voxel_work_flush() {
+    if (store_value > 0.0) WORK_ADD(WORK_CVCTS_VOXELIZE_STORES + g_cascade, w_stores);
+    else WORK_ADD(WORK_CVCTS_CLEAR_WORDS, w_stores);
+    WORK_RESET(w_stores);
+}
+
 void main() {
 #if KERNEL == 0
     // a 2D dispatch past 65,535 workgroups a row (llvmpipe's limit)
@@ -117,6 +128,7 @@ void main() {
         for (int v = lo.y; v <= hi.y; ++v)
             for (int u = lo.x; u <= hi.x; ++u)
                 voxelize_column(a, b, d, ivec2(u, v), resolution);
+        voxel_work_flush();
         return;
     }
     uint tiles = (columns + uint(TILE_COLUMNS) - 1u) / uint(TILE_COLUMNS);
@@ -138,6 +150,7 @@ void main() {
             ivec2 uv = lo + ivec2(int(column % uint(width)), int(column / uint(width)));
             voxelize_column(a, b, d, uv, resolution);
         }
+        voxel_work_flush();
     }
 #endif
 }

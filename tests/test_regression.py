@@ -11,8 +11,9 @@ import json
 
 import pytest
 
-from cvcts_eval.regression import (TOLERANCES, check_against_golden, figures_for, golden_path,
-                                   write_golden)
+from cvcts_eval.regression import (TOLERANCES, WORK_SCENE, check_against_golden, check_work,
+                                   figures_for, golden_path, work_figures, work_golden_path,
+                                   write_golden, write_work_golden)
 
 from _scenes import ROOT
 
@@ -69,6 +70,39 @@ def test_the_check_fails_when_an_error_grows():
     assert "reference mask changed" in check_against_golden(moved, golden)[0]
     moved["renderer"] = "another"   # on another renderer the checksum is not compared
     assert check_against_golden(moved, golden) == []
+
+
+@pytest.mark.slow
+def test_work_does_not_grow_past_its_golden(ctx, regenerate_references):
+    """The default scene's work counts at both methods' defaults and the thesis preset: a change
+    that makes a pass do more work fails here, on any renderer (issue 25)."""
+    figures = work_figures(ROOT / "scenes" / WORK_SCENE)
+    if regenerate_references:
+        write_work_golden(figures)
+        return
+    golden_file = work_golden_path()
+    assert golden_file.is_file(), (f"golden file {golden_file} is missing: run pytest "
+                                   "tests/test_regression.py --regenerate-references")
+    golden = json.loads(golden_file.read_text())
+    assert golden["points"]["defaults"]["cvcts"]["cvcts.cone.samples"] > 0
+    problems = check_work(figures, golden)
+    assert not problems, "work grew: " + "; ".join(problems)
+
+
+def test_the_work_check_fails_when_a_count_grows():
+    """The discriminating twin of the work golden, on made-up counts."""
+    golden = {"points": {"defaults": {"cvcts": {"cvcts.cone.samples": 1000, "cvcts.x": 0}}}}
+    same = json.loads(json.dumps(golden))
+    assert check_work(same, golden) == []
+    worse = json.loads(json.dumps(golden))
+    worse["points"]["defaults"]["cvcts"]["cvcts.cone.samples"] = 2000
+    problems = check_work(worse, golden)
+    assert len(problems) == 1 and "cvcts.cone.samples: 2,000, golden 1,000" in problems[0]
+    better = json.loads(json.dumps(golden))
+    better["points"]["defaults"]["cvcts"]["cvcts.cone.samples"] = 500
+    assert check_work(better, golden) == []
+    gone = {"points": {"defaults": {"cvcts": {"cvcts.x": 0}}}}
+    assert "missing" in check_work(gone, golden)[0]
 
 
 def test_a_failure_writes_its_diff_images(ctx, tmp_path):

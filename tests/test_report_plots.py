@@ -111,3 +111,21 @@ def test_the_headline_figure_follows_the_verdict_with_a_panel_per_scene_and_cost
     # the twin: a scene of one point has no front to draw, so no headline figure
     one = [record("cvcts", today_defaults("cvcts"))]
     assert sections._headline(_scene_groups(one), Palette(one)) is None
+
+
+def test_the_work_section_shows_the_counted_points_means_beside_time(tmp_path):
+    counted = record("cvcts", {"cascade_resolution": 512}, **{
+        "work.cvcts.cone.reads_per_traced": 2513.2, "work.cvcts.cone.samples_per_traced": 1042.0,
+        "work.cvcts.cone.words": 7459315, "work.cvcts.cone.traced": 2968,
+        "work.cvcts.voxelize.stores": 13211751, "work.cvcts.voxelize.stores.c0": 4645916})
+    plain = record("cvcts", {"cascade_resolution": 256})
+    out = report.build_report([write_sweep(tmp_path / "s", [counted, plain])], tmp_path / "r")
+    page = out.read_text()
+    section = page.split('<h2 id="work">')[1].split("<h2")[0]
+    assert "<th>cone.reads_per_traced</th>" in section and "2,513.2" in section
+    assert "13,211,751" in section and "stores.c0" not in section   # totals, not per cascade
+    assert section.count("<tr><td>") == 1   # the counted point only
+    assert "| CVCTS: point |" in (tmp_path / "r" / "index.md").read_text()
+    # the twin: records that did not count have no work section
+    out = report.build_report([write_sweep(tmp_path / "t", [plain])], tmp_path / "q")
+    assert 'id="work"' not in out.read_text()

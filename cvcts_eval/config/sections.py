@@ -83,8 +83,10 @@ def parse_render(r: SectionReader) -> RenderConfig:
     defaults = RENDER_PRESETS[preset]
     gbuffer = r.string("gbuffer", defaults.get("gbuffer", RenderConfig.gbuffer),
                        choices=GBUFFER_KINDS)
+    count_work = r.boolean("count_work", RenderConfig.count_work)
     r.finish()
-    return RenderConfig(width=width, height=height, preset=preset, gbuffer=gbuffer)
+    return RenderConfig(width=width, height=height, preset=preset, gbuffer=gbuffer,
+                        count_work=count_work)
 
 
 def parse_object(r: SectionReader, folder: Path) -> ObjectConfig:

@@ -16,7 +16,12 @@ from typing import Any
 from ..methods.presets import DEFAULT_GBUFFER
 
 __all__ = ["Vec3", "PRIMITIVES", "LIGHT_TYPES", "MOTIONS", "CameraConfig", "LightConfig",
-           "RenderConfig", "ObjectConfig", "TimingConfig", "SceneConfig", "as_dict"]
+           "RenderConfig", "ObjectConfig", "TimingConfig", "SceneConfig", "as_dict",
+           "ADDED_SETTINGS"]
+
+#: The shared sections' settings added after records were first written, at the value that does
+#: what records without them measured (:func:`cvcts_eval.records.added_settings`).
+ADDED_SETTINGS = {"render.count_work": False}
 
 Vec3 = tuple[float, float, float]
 
@@ -54,6 +59,10 @@ class RenderConfig:
     preset: str = "optimized"
     #: One of :data:`~cvcts_eval.methods.presets.GBUFFER_KINDS`: how the shared G-buffer is drawn.
     gbuffer: str = DEFAULT_GBUFFER
+    #: Every pass counts its work (:mod:`cvcts_eval.gl.work`; the record's ``work.*`` columns).
+    #: Off by default: the counters' atomics cost GPU time, so a counted run's times are not
+    #: those of the uncounted passes.
+    count_work: bool = False
 
 
 @dataclass(frozen=True)

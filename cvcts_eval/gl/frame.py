@@ -21,6 +21,7 @@ from .context import check_error, get_context, gl_info, park
 from .gbuffer import GBufferSettings, gbuffer_pass
 from .geometry import SceneBuffers
 from .timing import PassTimer
+from .work import WorkCounters, compiled_in
 
 __all__ = ["FrameRenderer", "GBUFFER_PASS", "method_figures"]
 
@@ -67,17 +68,20 @@ class FrameRenderer:
         self.origin = np.asarray(scene.render_origin if origin is None else origin, np.float64)
         self.names = tuple(methods)
         classes = {name: method_class(name) for name in self.names}
-        self.buffers = self.gbuffer = self.timer = None
+        self.buffers = self.gbuffer = self.timer = self.work = None
         self.methods: dict = {}
         options = options or {}
         try:
-            self.buffers = SceneBuffers(self.ctx, scene, self.origin)
             cfg = scene.config
-            self.gbuffer = gbuffer_pass(self.ctx, self.buffers, GBufferSettings(
-                width=cfg.render.width, height=cfg.render.height, kind=cfg.render.gbuffer))
-            for name, cls in classes.items():
-                self.methods[name] = cls(self.ctx, scene, self.buffers, self.origin,
-                                         **options.get(name, {}))
+            if cfg.render.count_work:
+                self.work = WorkCounters(self.ctx)
+            self.buffers = SceneBuffers(self.ctx, scene, self.origin)
+            with compiled_in(self.work):   # every program of the frame counts, or none does
+                self.gbuffer = gbuffer_pass(self.ctx, self.buffers, GBufferSettings(
+                    width=cfg.render.width, height=cfg.render.height, kind=cfg.render.gbuffer))
+                for name, cls in classes.items():
+                    self.methods[name] = cls(self.ctx, scene, self.buffers, self.origin,
+                                             **options.get(name, {}))
             passes = [GBUFFER_PASS] + [f"{name}.{p}" for name, m in self.methods.items()
                                        for p in m.passes]
             self.timer = PassTimer(self.ctx, passes)
@@ -110,6 +114,8 @@ class FrameRenderer:
         if self.scene.config.timing.motion == "dynamic":
             self.buffers.version += 1   # as if the geometry moved: nothing drawn may be reused
         timers = {name: _MethodTimer(self.timer, name) for name in self.methods}
+        if self.work is not None:
+            self.work.reset()   # this frame's counts only
 
         def passes(timer):
             for name, method in self.methods.items():
@@ -136,17 +142,26 @@ class FrameRenderer:
             self._read = self.gbuffer.read(self.origin)
         return self._read
 
+    def work_counts(self, name: str) -> dict[str, int]:
+        """The last frame's work counts (``[render] count_work``) of the shared G-buffer and of
+        method ``name``: ``{"gbuffer.triangles": n, "<name>.<pass>.<counter>": n, ...}``; {}
+        when the frame does not count."""
+        if self.work is None:
+            return {}
+        return {k: v for k, v in self.work.read().items()
+                if k.startswith(("gbuffer.", f"{name}."))}
+
     def read(self, name: str) -> dict[str, np.ndarray]:
         """The G-buffer and method ``name``'s buffers of the last frame."""
         return {**self.read_gbuffer(), **self.methods[name].read()}
 
     def release(self):
         park(self.ctx)
-        for part in (*self.methods.values(), self.gbuffer, self.timer, self.buffers):
+        for part in (*self.methods.values(), self.gbuffer, self.timer, self.buffers, self.work):
             if part is not None:
                 part.release()
         self.methods = {}
-        self.gbuffer = self.timer = self.buffers = None
+        self.gbuffer = self.timer = self.buffers = self.work = None
 
 
 def method_figures(frame: dict, name: str, passes: Sequence[str]) -> dict:

@@ -20,6 +20,7 @@ from ..transforms import look_at, perspective
 from .context import check_error, park
 from .program import load_compute, load_program, set_uniforms
 from .tile_queue import TileQueue, dispatch_triangles
+from .work import active as active_work
 
 # (moderngl is imported inside the functions that draw: the commands import this module, through
 # gl.frame, on paths that draw nothing)
@@ -59,6 +60,7 @@ class GBufferPass:
 
     def __init__(self, ctx, buffers, settings: GBufferSettings):
         self.ctx, self.buffers, self.settings = ctx, buffers, settings
+        self.work = active_work()   # the frame's work counters, or None
         try:
             self._allocate_targets()
             self.program = load_program(ctx, "gbuffer.glsl",
@@ -123,6 +125,8 @@ class GBufferPass:
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.disable(moderngl.CULL_FACE)
         set_uniforms(self.program, **plan)   # the ray frame is absent when interpolating
+        if self.work is not None:
+            self.work.add("gbuffer.triangles", self.buffers.triangle_count)
         self.vao.render(moderngl.TRIANGLES)
         ctx.disable(moderngl.DEPTH_TEST)
 
@@ -218,6 +222,7 @@ class ComputeGBufferPass(GBufferPass):
 
     def __init__(self, ctx, buffers, settings: GBufferSettings):
         self.ctx, self.buffers, self.settings = ctx, buffers, settings
+        self.work = active_work()
         self.kernels, self.queue, self.capacity = {}, None, 0
         self.ids = self.depths = None
         try:
@@ -265,6 +270,8 @@ class ComputeGBufferPass(GBufferPass):
         self.ids.bind_to_image(1, read=True, write=True, format=_GL_R32UI)
         k["clear"].run(*groups)
         ranges = ((0, 3 * self.buffers.triangle_count),) if self.buffers.triangle_count else ()
+        if self.work is not None:   # each of the two phases reads every triangle
+            self.work.add("gbuffer.triangles", 2 * self.buffers.triangle_count)
         self.queue.begin(self.buffers)
         ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)   # cleared before minima
         dispatch_triangles(k["triangles0"], ranges)

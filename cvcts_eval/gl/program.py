@@ -14,6 +14,7 @@ from pathlib import Path
 from ..errors import GLResourceError
 from ..resources import shader_dir
 from .context import check_error
+from .work import active
 
 __all__ = ["preprocess", "load_program", "load_compute", "set_uniforms"]
 
@@ -37,7 +38,8 @@ def _resolve_includes(text: str, folder: Path, stack: tuple[str, ...]) -> str:
 
 
 def preprocess(name: str, stage: str, defines: dict | None = None) -> str:
-    """The source of one stage of ``shaders/<name>``, includes resolved, defines inserted."""
+    """The source of one stage of ``shaders/<name>``, includes resolved, defines inserted (and
+    the work counters' of :func:`cvcts_eval.gl.work.compiled_in`, when active)."""
     folder = shader_dir()
     path = folder / name
     if not path.is_file():
@@ -47,7 +49,8 @@ def preprocess(name: str, stage: str, defines: dict | None = None) -> str:
     if match is None:
         raise GLResourceError(path, "#version", "missing #version line")
     lines = [f"#define {stage}"]
-    for key, value in (defines or {}).items():
+    work = active()   # the frame's work counters, when it counts (gl/work.py)
+    for key, value in {**(work.slots.defines() if work else {}), **(defines or {})}.items():
         lines.append(f"#define {key} {int(value) if isinstance(value, bool) else value}")
     return text[: match.end()] + "\n".join(lines) + "\n#line 2\n" + text[match.end():]
 

@@ -6,6 +6,7 @@ tables and figures.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 
 from .. import methods
@@ -159,6 +160,50 @@ def _pass_section(ok_rows: Sequence[Mapping], palette: Palette,
                      f"points, its front of IoU against time per scene and the fastest others, "
                      f"at most {MAX_PASS_BARS}; every point is in the scene tables.")
     return {"plots": plots, "tables": tables, "notes": notes}
+
+
+def _work_section(groups: Sequence[SceneGroup]) -> dict:
+    """Per scene, the points that counted their work (``[render] count_work``): each method's
+    means (its ``WORK_RATIOS``) and its largest totals, beside GPU time where it is meaningful
+    and IoU."""
+    scenes = []
+    for group in groups:
+        rows = [r for r in group.rows if any(k.startswith("work.") for k in r)]
+        if not rows:
+            continue
+        tables = []
+        for method in _unique(r["method"] for r in rows):
+            mine = [r for r in rows if r["method"] == method]
+            ratios = [f"work.{k}" for k in getattr(methods.method_module(method), "WORK_RATIOS",
+                                                   {}) if any(_num(r, f"work.{k}") for r in mine)]
+            totals = sorted({k for r in mine for k, v in r.items() if k.startswith("work.")
+                             and isinstance(v, int) and not PER_CASCADE.search(k)},
+                            key=lambda k: -max(_num(r, k) or 0 for r in mine))
+            totals = [k for k in totals if any(_num(r, k) for r in mine)][:WORK_TOTALS_SHOWN]
+            columns = ratios + totals
+            tables.append({
+                "method": _label(mine[0]),
+                "columns": [c.removeprefix(f"work.{method}.").removeprefix("work.")
+                            for c in columns],
+                "lines": [{"point": group.labels.of(r),
+                           "cells": [_fmt_count(_num(r, c)) for c in columns],
+                           "time": (_fmt(_num(r, TIME_COST)) if timings_meaningful(r)
+                                    else "n/a (software)"),
+                           "iou": IOU.fmt(_num(r, IOU.column))} for r in mine]})
+        scenes.append({"heading": group.heading, "tables": tables})
+    return {"present": bool(scenes), "scenes": scenes}
+
+
+#: The largest work totals a method's work table shows (beside its means).
+WORK_TOTALS_SHOWN = 6
+#: A per-cascade (or per-map) count's column: ``work.<counter>.c<k>``.
+PER_CASCADE = re.compile(r"\.c\d+$")
+
+
+def _fmt_count(value) -> str:
+    if value is None:
+        return "–"
+    return f"{value:,.0f}" if float(value).is_integer() else f"{value:,.1f}"
 
 
 SPLIT_COLUMNS = ("metric.representation_iou", "metric.tracing_iou")

@@ -30,7 +30,7 @@ from .paths import _paths_section
 from .plots import Plot
 from .rows import _ok, _renderer, _unique
 from .sections import (_elevation_section, _error_sources_section, _headline, _pass_section,
-                       _provenance, _scene_sections, _thesis_section)
+                       _provenance, _scene_sections, _thesis_section, _work_section)
 from .settings import _parsed_point
 from .thesis_tables import thesis_comparison_rows
 
@@ -105,6 +105,7 @@ def _context(sets: Sequence[RecordSet], title: str | None, out: Path | None = No
         "paths": _paths_section(ok_rows),
         "thesis": _thesis_section(ok_rows),
         "error_sources": _error_sources_section(groups),
+        "work": _work_section(groups),
         "elevation": _elevation_section(ok_rows),
         "gallery": _gallery(ok_rows, labels),
         "subject": methods.method_label(methods.SUBJECT),

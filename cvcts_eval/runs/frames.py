@@ -17,6 +17,7 @@ from tqdm import tqdm
 
 from ..config import as_dict
 from ..gl.frame import FrameRenderer
+from ..gl.work import work_columns
 
 __all__ = ["run_protocol", "collect_frames", "summarize_frames", "run_methods", "MethodRun",
            "FrameResult", "FIGURES"]
@@ -83,6 +84,9 @@ class MethodRun:
     #: ``(cascades, occupancies)`` of the last frame (``Cascade`` objects and (R, R, R) bool
     #: arrays) for a method that has voxels, when :func:`run_methods` was asked for them.
     voxels: tuple | None = None
+    #: The last frame's work counts (``[render] count_work``; :func:`cvcts_eval.gl.work.
+    #: work_columns`): ``{"work.<counter>": value}``, {} when the frame did not count.
+    work: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -119,7 +123,8 @@ def run_methods(scene, names: Sequence[str], *, progress: bool = False,
                              [method.occupied(c.index) for c in method.cascades])
             runs[name] = MethodRun(name, buffers, timings, method.memory(),
                                    method.cascade_summaries(), method.record_extras(),
-                                   method.writers(buffers), occupancy)
+                                   method.writers(buffers), occupancy,
+                                   work_columns(renderer.work_counts(name), name))
     finally:
         renderer.release()
     return FrameResult(gbuffer, runs, renderer.info, renderer.origin)

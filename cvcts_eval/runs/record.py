@@ -59,7 +59,8 @@ def run_record(scene, run: MethodRun | None, info: dict | None, *, method: str, 
         memory_allocated_mb=_mb(allocated_bytes(memory)),
         memory_driver_mb=_mb(memory.get("driver_reported_bytes")),
         frames_timed=frames_timed, rejected_timer_results=rejected, timings=timings,
-        metrics=columns, extras={**(run.extras if run else {}), **(extras or {})}, error=error)
+        metrics=columns, extras={**(run.extras if run else {}), **(run.work if run else {}),
+                                 **(extras or {})}, error=error)
 
 
 def timings_document(scene, run: MethodRun, info: dict, origin) -> dict:

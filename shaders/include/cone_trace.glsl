@@ -12,6 +12,17 @@
 
 #define MAX_CASCADES 8
 #include "shading.glsl"
+#include "work.glsl"
+// This invocation's work ([render] count_work): added to the counters once, by cone_work_flush.
+WORK_VAR(w_traced);     // rays traced (a blended pixel traces two)
+WORK_VAR(w_unlit);      // pixels that took no ray, facing away from the light
+WORK_VAR(w_samples);    // cone samples
+WORK_VAR(w_filtered);   // ... of which read through the 8-voxel trilinear filter
+WORK_VAR(w_fetches);    // texture fetches (a hardware trilinear fetch is one)
+WORK_VAR(w_words);      // storage-buffer words read (coarse marks, brick keys, brick bits)
+WORK_VAR(w_probes);     // brick-table lookups (a cache miss of the one-brick cache)
+WORK_VAR(w_empty);      // samples the coarse level answered empty (no voxel read)
+WORK_VAR(w_cells);      // DDA cells visited
 
 
 uniform int cascade_count;
@@ -50,6 +61,7 @@ uniform int cascade_resolution;  // voxels a side
      i == 6 ? texelFetch(cascade6, t, 0).r : texelFetch(cascade7, t, 0).r)
 #ifdef VOXEL_BRICKS
 #define VOXEL_BRICKS_READ
+#define BRICK_KEY_READ WORK_INC(w_words, 1)
 #include "voxel_bricks.glsl"
 // The last brick looked up (cascade, brick, slot): the 8 voxels of a trilinear footprint and
 // consecutive samples mostly share one.
@@ -63,6 +75,7 @@ int cached_brick_slot(int i, ivec3 v) {
         g_brick_cascade = i;
         g_brick = b;
         g_brick_slot = brick_find(i, b);
+        WORK_INC(w_probes, 1);
     }
     return g_brick_slot;
 }
@@ -72,11 +85,14 @@ float voxel_value(int i, ivec3 v) {
 #if defined(VOXEL_BRICKS)
     if (cached_brick_slot(i, v) < 0) return 0.0;
     uvec2 at = brick_bit(v);
+    WORK_INC(w_words, 1);
     return float((vb[brick_word(i, g_brick_slot, at.x)] >> at.y) & 1u);
 #elif defined(VOXEL_R1)
+    WORK_INC(w_fetches, 1);
     uint bits = FETCH_TEXEL(ivec3(v.x >> 5, v.yz));
     return float((bits >> uint(v.x & 31)) & 1u);
 #else
+    WORK_INC(w_fetches, 1);
     return FETCH_TEXEL(v);
 #endif
 }
@@ -116,11 +132,16 @@ float sample_cascade(int i, vec3 p, bool nearest, inout int brick, inout uint ma
         if (b != brick) {
             brick = b;
             marked = brick_data[b];
+            WORK_INC(w_words, 1);
         }
-        if (marked == 0u) return 0.0;
+        if (marked == 0u) {
+            WORK_INC(w_empty, 1);
+            return 0.0;
+        }
     }
     // the voxel itself (GL_NEAREST's choice): no filter footprint
     if (nearest) return voxel_value(i, ivec3(floor(uvw * float(cascade_resolution))));
+    WORK_INC(w_filtered, 1);
 #if defined(VOXEL_R1) || defined(VOXEL_BRICKS)
     // trilinear, as the hardware filters the R8 textures: the 8 voxels around p, weighted
     vec3 f = uvw * float(cascade_resolution) - 0.5;
@@ -135,6 +156,7 @@ float sample_cascade(int i, vec3 p, bool nearest, inout int brick, inout uint ma
         }
     return s;
 #else
+    WORK_INC(w_fetches, 1);
     switch (i) {
         case 0: return textureLod(cascade0, uvw, 0.0).r;
         case 1: return textureLod(cascade1, uvw, 0.0).r;
@@ -160,6 +182,7 @@ struct ConeResult {
 ConeResult trace_shadow_cone(vec3 position, vec3 normal, int level) {
     ConeResult r = ConeResult(0.0, vec4(0.0), 0.0, -1);
     if (level < 0) return r;   // outside every cascade: no voxels to occlude it
+    WORK_INC(w_traced, 1);
     vec3 to_light = light_is_point != 0 ? light_vector - position : light_vector;
     float limit = light_is_point != 0 ? min(max_distance, length(to_light)) : max_distance;
     vec3 dir = normalize(to_light);
@@ -199,6 +222,7 @@ ConeResult trace_shadow_cone(vec3 position, vec3 normal, int level) {
         r.occlusion += (1.0 - r.occlusion) * a * occlusion_gain;
         if (c < 3) r.samples[c] += 1.0;
         r.samples.w += 1.0;
+        WORK_INC(w_samples, 1);
         float diameter = max(cascade_voxel[c], width);
         dist += diameter * step_factor;
     }
@@ -246,6 +270,7 @@ float dda_box_entry(int i, vec3 origin, vec3 dir, float t) {
 ConeResult trace_shadow_voxels(vec3 position, vec3 normal, int level) {
     ConeResult r = ConeResult(0.0, vec4(0.0), 0.0, -1);
     if (level < 0) return r;
+    WORK_INC(w_traced, 1);
     vec3 to_light = light_is_point != 0 ? light_vector - position : light_vector;
     float limit = light_is_point != 0 ? min(max_distance, length(to_light)) : max_distance;
     vec3 dir = normalize(to_light);
@@ -268,6 +293,7 @@ ConeResult trace_shadow_voxels(vec3 position, vec3 normal, int level) {
         ivec3 v = clamp(ivec3(floor((p - cascade_min[c]) / voxel)), ivec3(0), ivec3(R - 1));
         if (c < 3) r.samples[c] += 1.0;
         r.samples.w += 1.0;
+        WORK_INC(w_cells, 1);
         int cell = 1;
         if (dda_brick_empty(c, v)) {
             cell = BRICK;
@@ -310,8 +336,10 @@ vec3 light_direction_at(vec3 position) {
 // receiver next door, in the coarser cascade, traces that alone): the shadow is continuous
 // across the seam. The debug outputs (samples, distance, cascade) are the own cascade's.
 ConeResult shadow_at(vec3 position, vec3 normal) {
-    if (skip_unlit != 0 && dot(normal, light_direction_at(position)) <= 0.0)
+    if (skip_unlit != 0 && dot(normal, light_direction_at(position)) <= 0.0) {
+        WORK_INC(w_unlit, 1);
         return ConeResult(1.0, vec4(0.0), 0.0, -1);
+    }
     int level = select_cascade(position);
     ConeResult r = TRACE(position, normal, level);
     if (cascade_blend > 0.0 && level >= 0 && level < cascade_count - 1) {
@@ -329,4 +357,18 @@ ConeResult shadow_at(vec3 position, vec3 normal) {
 // The shaded colour of a surface point with this pass's light.
 vec3 shade_point(vec3 albedo, vec3 position, vec3 normal, float occlusion) {
     return shade(albedo, normal, light_direction_at(position), occlusion);
+}
+
+// Add this invocation's work to the counters (once, at the end of a pixel with geometry).
+void cone_work_flush() {
+    WORK_ADD(WORK_CVCTS_CONE_PIXELS, 1u);
+    WORK_ADD(WORK_CVCTS_CONE_TRACED, w_traced);
+    WORK_ADD(WORK_CVCTS_CONE_UNLIT, w_unlit);
+    WORK_ADD(WORK_CVCTS_CONE_SAMPLES, w_samples);
+    WORK_ADD(WORK_CVCTS_CONE_FILTERED, w_filtered);
+    WORK_ADD(WORK_CVCTS_CONE_FETCHES, w_fetches);
+    WORK_ADD(WORK_CVCTS_CONE_WORDS, w_words);
+    WORK_ADD(WORK_CVCTS_CONE_PROBES, w_probes);
+    WORK_ADD(WORK_CVCTS_CONE_EMPTY, w_empty);
+    WORK_ADD(WORK_CVCTS_CONE_CELLS, w_cells);
 }

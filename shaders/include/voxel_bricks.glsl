@@ -11,6 +11,11 @@
 // BRICK_PROBES probes): the CPU reads them back and refuses the frame (gl/voxelize.py).
 // Readers (the cone tracer, with VOXEL_BRICKS_READ) stop at the key or at an empty slot.
 #define BRICK_PROBES 128
+#ifndef BRICK_KEY_READ
+#define BRICK_KEY_READ   // a reader may count each key it reads (the cone tracer's work counter)
+#endif
+#include "work.glsl"
+#define BRICK_INSERTED(c) WORK_ADD(WORK_CVCTS_VOXELIZE_BRICKS + (c), 1u)   // a new brick's slot
 #define BRICK_WORDS 16u
 #define BRICK_SLOT_UINTS 17u
 #ifdef VOXEL_BRICKS_READ
@@ -44,11 +49,13 @@ int brick_probe(int c, ivec3 b, bool insert) {
     for (int i = 0; i < BRICK_PROBES; ++i) {
         uint s = (h + uint(i)) & mask;
         uint k = vb[base + s];
+        BRICK_KEY_READ;
         if (k == key) return int(s);
         if (k == 0u) {
 #ifndef VOXEL_BRICKS_READ
             if (insert) {
                 k = atomicCompSwap(vb[base + s], 0u, key);
+                if (k == 0u) BRICK_INSERTED(c);
                 if (k == 0u || k == key) return int(s);
                 continue;
             }

@@ -11,12 +11,21 @@ from .csm_math import fit_cascades  # for the stress suite's seams case
 from .settings import CI_SETTINGS, DEFAULTS, SECTION, applies, check_scene, parse_settings
 
 __all__ = ["NAME", "LABEL", "SECTION", "parse_settings", "check_scene", "CI_SETTINGS", "applies",
-           "PRESETS", "theoretical_memory_bytes", "DEFAULTS", "DEFAULT_POINT", "SCALING"]
+           "PRESETS", "theoretical_memory_bytes", "DEFAULTS", "DEFAULT_POINT", "SCALING",
+           "WORK_COUNTERS"]
 
 NAME = "csm"
 LABEL = "CSM"
 #: What makes a point the default one in the report's findings.
 DEFAULT_POINT = {k: getattr(DEFAULTS, k) for k in ("resolution", "cascade_count", "filter")}
+#: Its passes' work counters (``[render] count_work``: :mod:`cvcts_eval.gl.work`), per map where
+#: ``[8]``: the depth pass's triangles read and fragments rasterized (raster) or texels covered
+#: (compute), the texels its clears write; the shading pass's pixels with a cascade and the map
+#: texels its filter read.
+WORK_COUNTERS = ("csm.depth.triangles[8]", "csm.depth.texels[8]", "csm.depth.cleared",
+                 "csm.shade.pixels", "csm.shade.taps")
+#: The means of its counts in the record (``work.<name>``): (numerators summed, denominator).
+WORK_RATIOS = {"csm.shade.taps_per_pixel": (("csm.shade.taps",), "csm.shade.pixels")}
 #: A depth pass writes resolution^2 texels a cascade.
 SCALING = ("resolution", 2, "resolution² (texels per shadow map)")
 #: ``[render] preset`` -> the defaults it gives this section: "thesis" skips no work.

@@ -13,7 +13,7 @@ from .settings import ADDED_SETTINGS, CI_SETTINGS, DEFAULTS, PRESETS, SECTION, T
 
 __all__ = ["NAME", "LABEL", "SECTION", "parse_settings", "applies", "PRESETS",
            "THESIS_ALGORITHM", "CI_SETTINGS", "theoretical_memory_bytes", "DEFAULTS",
-           "DEFAULT_POINT", "SCALING"]
+           "DEFAULT_POINT", "SCALING", "WORK_COUNTERS"]
 
 NAME = "cvcts"
 LABEL = "CVCTS"
@@ -22,6 +22,23 @@ DEFAULT_POINT = {k: getattr(DEFAULTS, k) for k in ("cascade_count", "cascade_siz
                                                    "cascade_resolution", "voxel_format",
                                                    "cone_aperture_deg", "tracer",
                                                    "voxelization")}
+#: Its passes' work counters (``[render] count_work``: :mod:`cvcts_eval.gl.work`), per cascade
+#: where ``[8]``: the voxelizer's triangles read, voxel stores and bricks inserted, the words
+#: (or texels) the clear writes; the cone tracer's pixels with geometry, rays traced, pixels it
+#: skipped facing away, samples, filtered samples, texture fetches, storage words read, brick
+#: lookups, samples the coarse level answered empty, and DDA cells.
+WORK_COUNTERS = ("cvcts.voxelize.triangles[8]", "cvcts.voxelize.stores[8]",
+                 "cvcts.voxelize.bricks[8]", "cvcts.clear.words",
+                 "cvcts.cone.pixels", "cvcts.cone.traced", "cvcts.cone.unlit",
+                 "cvcts.cone.samples", "cvcts.cone.filtered", "cvcts.cone.fetches",
+                 "cvcts.cone.words", "cvcts.cone.probes", "cvcts.cone.empty", "cvcts.cone.cells")
+#: The means of its counts in the record (``work.<name>``): (numerators summed, denominator).
+#: ``cone.reads_per_traced``: the memory reads of a traced ray (texture fetches and storage
+#: words), the figure the thesis preset's hardware trilinear fetches are compared by.
+WORK_RATIOS = {"cvcts.cone.samples_per_traced": (("cvcts.cone.samples",), "cvcts.cone.traced"),
+               "cvcts.cone.cells_per_traced": (("cvcts.cone.cells",), "cvcts.cone.traced"),
+               "cvcts.cone.reads_per_traced": (("cvcts.cone.fetches", "cvcts.cone.words"),
+                                               "cvcts.cone.traced")}
 #: Voxelization writes resolution^3 texels a cascade: its time is fitted against that.
 SCALING = ("cascade_resolution", 3, "cascade_resolution³ (voxels per cascade)")
 

@@ -14,6 +14,7 @@ import numpy as np
 from ....gl.context import check_error, park
 from ....gl.program import load_compute, load_program, set_uniforms
 from ....gl.tile_queue import TileQueue, dispatch_triangles, tile_bound
+from ....gl.work import active as active_work
 from ..settings import MAX_CASCADE_COUNT
 
 __all__ = ["DepthPass", "depth_tile_capacity", "SMALL_TEXELS", "TILE_TEXELS"]
@@ -39,6 +40,7 @@ class DepthPass:
 
     def __init__(self, ctx, buffers, settings):
         self.ctx, self.buffers, self.settings = ctx, buffers, settings
+        self.work = active_work()   # the frame's work counters, or None
         c = settings
         self.compute = c.depth_pass == "compute"
         #: tiles the compute depth pass's queue holds (0 before its first frame; kept after
@@ -149,9 +151,12 @@ class DepthPass:
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.disable(moderngl.CULL_FACE)
         for i in stale:
+            self._count(i, draws[i])
             self.fbos[i].use()
             self.fbos[i].clear(depth=1.0)
             self.program["light_matrix"].write(matrices[i])
+            if self.work is not None:
+                self.program["map_index"].value = i
             for first, count in draws[i]:
                 self.vao.render(moderngl.TRIANGLES, vertices=count, first=first)
         ctx.disable(moderngl.DEPTH_TEST)
@@ -165,6 +170,7 @@ class DepthPass:
         for i, tex in enumerate(self.maps):
             tex.bind_to_image(i, read=True, write=True, format=_GL_R32UI)
         for i in stale:
+            self._count(i, draws[i])
             clear["map"].value = i
             clear.run((r + 7) // 8, (r + 7) // 8, 1)
         ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)   # cleared before the minima
@@ -175,6 +181,13 @@ class DepthPass:
         self.queue.run_tiles(tiles)
         ctx.memory_barrier(moderngl.TEXTURE_FETCH_BARRIER_BIT
                            | moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
+
+    def _count(self, index: int, draws) -> None:
+        """Map ``index``'s CPU-known work: the triangles its draws read, the texels its clear
+        writes."""
+        if self.work is not None:
+            self.work.add("csm.depth.triangles", sum(c for _, c in draws) // 3, index)
+            self.work.add("csm.depth.cleared", self.settings.resolution ** 2)
 
     def check(self) -> None:
         """Raise if a frame queued more tiles than the compute depth pass's queue holds (texels

@@ -11,6 +11,7 @@ import numpy as np
 from ....errors import GLResourceError
 from ....gl.context import check_error
 from ....gl.program import load_compute, set_uniforms
+from ....gl.work import active as active_work
 from ..voxel_format import BRICK_SLOT_UINTS, BRICK_VOXELS
 
 __all__ = ["BrickTable", "BRICK_BINDING", "BRICK_TABLE_BINDING"]
@@ -33,6 +34,7 @@ class BrickTable:
         if capacity is None or capacity < 1 or capacity & (capacity - 1):
             raise ValueError(f"brick capacity must be a power of two, got {capacity!r}")
         self.ctx, self.cascades, self.capacity = ctx, int(cascades), int(capacity)
+        self.work = active_work()   # the frame's work counters, or None
         self.region = self.capacity * BRICK_SLOT_UINTS          # uints a cascade
         self.buffer = ctx.buffer(reserve=4 * (self.region * self.cascades + self.cascades))
         check_error(ctx, f"brick table of {cascades} x {capacity} slots")
@@ -62,6 +64,8 @@ class BrickTable:
         # the last frame's reads and stores end before the clears
         self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
         for i in indices:
+            if self.work is not None:
+                self.work.add("cvcts.clear.words", self.region)
             self._zero(i * self.region, self.region)
         self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
 

@@ -24,6 +24,7 @@ from ....gl.context import check_error, park
 from ....gl.program import load_compute, load_program, set_uniforms
 from ....gl.raw import GL_CONSERVATIVE_RASTERIZATION_NV, clear_texture, set_capability
 from ....gl.tile_queue import TileQueue, dispatch_triangles, tile_bound
+from ....gl.work import active as active_work
 from ..settings import VOXELIZATION_VARIANTS
 from ..voxel_format import BRICK_VOXELS, MAX_CASCADE_COUNT
 from .brick_table import BRICK_BINDING, BrickTable
@@ -109,6 +110,8 @@ class VoxelizePass:
         if settings.variant not in VOXELIZATION_VARIANTS:
             raise ValueError(f"unknown voxelization variant {settings.variant!r}")
         self.ctx, self.buffers, self.settings = ctx, buffers, settings
+        #: the frame's work counters (``[render] count_work``), or None
+        self.work = active_work()
         self.compute = settings.variant == "compute"
         self.program = self.vao = self.fbo = self.queue = None
         self.bricks = self.clear_bricks = self.clear_dirty = None
@@ -270,6 +273,9 @@ class VoxelizePass:
         overlap."""
         if not work:
             return
+        if self.work is not None and value > 0.0:   # a draw reads each triangle of its ranges
+            for index, (_, _, ranges) in work:
+                self.work.add("cvcts.voxelize.triangles", sum(c for _, c in ranges) // 3, index)
         if self.compute:
             self._voxelize_compute(work, value)
             return
@@ -333,6 +339,8 @@ class VoxelizePass:
         p = self.clear_bricks
         self._bind_bricks()
         for i in indices:
+            if self.work is not None:
+                self.work.add("cvcts.clear.words", n)
             set_uniforms(p, clear_first=i * n, clear_count=n)
             groups = (n + 255) // 256
             p.run(min(groups, 65535), (groups + 65534) // 65535)
@@ -384,12 +392,14 @@ class VoxelizePass:
                            | moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
         textures = [self.textures[i] for i in
                     (range(len(self.textures)) if indices is None else indices)]
+        r = self.settings.resolution
+        width = r // VOXELS_PER_TEXEL[self.settings.voxel_format]
+        if self.work is not None:   # texels zeroed, by either clear
+            self.work.add("cvcts.clear.words", len(textures) * width * r * r)
         if self.settings.clear == "glclear":
             for tex in textures:
                 clear_texture(tex, integer=self.r1)
             return
-        r = self.settings.resolution
-        width = r // VOXELS_PER_TEXEL[self.settings.voxel_format]
         groups = ((width + 7) // 8, (r + 7) // 8, (r + 3) // 4)
         for tex in textures:
             tex.bind_to_image(0, read=False, write=True, format=self.image_format)

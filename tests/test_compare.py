@@ -65,9 +65,10 @@ def test_compare_writes_every_output(ctx, tmp_path):
     assert rows[0]["cvcts.cascade_resolution"] == 64 and "csm.resolution" not in rows[0]
     assert rows[1]["csm.resolution"] == 512 and "cvcts.cascade_resolution" not in rows[1]
     # the default format, sparse bricks: 1,024 slots of 68 bytes a cascade at 64^3; allocated,
-    # the table's buffer (with an overflow counter a cascade)
+    # the table's buffer (with an overflow counter a cascade and its super-brick bits, one word
+    # at 64^3)
     assert rows[0]["memory_theoretical_mb"] == pytest.approx(3 * 1024 * 68 / 2**20)
-    assert rows[0]["memory_allocated_mb"] == pytest.approx((3 * 1024 * 68 + 12) / 2**20)
+    assert rows[0]["memory_allocated_mb"] == pytest.approx((3 * 1024 * 68 + 12 + 12) / 2**20)
     assert rows[1]["memory_theoretical_mb"] == pytest.approx(4 * 4 * 512**2 / 2**20)
     assert rows[1]["memory_allocated_mb"] == rows[1]["memory_theoretical_mb"]
 

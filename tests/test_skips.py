@@ -15,13 +15,13 @@ from cvcts_eval.metrics import evaluated_mask
 pytestmark = pytest.mark.gl
 
 
-def spheres_under_a_low_sun(motion="dynamic", csm=None, **cvcts):
+def spheres_under_a_low_sun(motion="dynamic", csm=None, render=None, **cvcts):
     """Two spheres on a plane, lit from low behind them: a large part of each sphere faces
     away from the light, and the spheres cast long shadows on the plane."""
     return scene(
         camera={"position": [0.0, 6.0, 9.0], "target": [0.0, 0.5, 0.0], "fov_y_deg": 50.0},
         light={"type": "directional", "direction": [-0.3, 0.45, -0.8]},
-        render={"width": 96, "height": 96},
+        render=render or {"width": 96, "height": 96},
         objects=[{"primitive": "plane", "size": [20.0, 20.0]},
                  {"primitive": "sphere", "radius": 1.0, "translate": [-1.5, 1.0, 0.0]},
                  {"primitive": "sphere", "radius": 0.7, "translate": [1.5, 0.7, 0.5]}],

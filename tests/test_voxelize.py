@@ -333,10 +333,11 @@ def test_sparse_bricks_hold_exactly_the_byte_voxels(ctx, variant):
     for a, b in zip(r8, sparse):
         np.testing.assert_array_equal(a, b)
     # the table's memory: its slots (a key and 8^3 bits each), and 4 bytes of overflow counter a
-    # cascade beside them as allocated
+    # cascade and its super-brick bits (one word below 64 x 32 voxels a side) beside them as
+    # allocated
     capacity = m["brick_capacity"]
     assert m["total_bytes_theoretical"] == 2 * capacity * 68
-    assert m["brick_table_bytes"] == m["total_bytes_theoretical"] + 2 * 4
+    assert m["brick_table_bytes"] == m["total_bytes_theoretical"] + 2 * 4 + 2 * 4
     assert m["allocated_texel_bytes"] == 0 and m["brick_bytes"] == 0
     # and a record's memory_allocated_mb counts the table (no texels to count)
     assert allocated_bytes(m) == m["brick_table_bytes"]

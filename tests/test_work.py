@@ -9,6 +9,7 @@ import pytest
 from _renderers import CsmRenderer, CvctsRenderer
 from _scenes import ROOT, scene, triangle_scene
 from _voxel_reference import snap_grid, voxelize_conservative
+from test_skips import spheres_under_a_low_sun
 from test_voxelize import Z
 
 from cvcts_eval.gl.work import WorkCounters, WorkSlots, define_name
@@ -18,17 +19,10 @@ pytestmark = pytest.mark.gl
 
 
 def low_sun(count=True, motion="dynamic", csm=None, **cvcts):
-    """Two spheres on a plane under a low sun (much of each sphere faces away from it)."""
-    return scene(
-        camera={"position": [0.0, 6.0, 9.0], "target": [0.0, 0.5, 0.0], "fov_y_deg": 50.0},
-        light={"type": "directional", "direction": [-0.3, 0.45, -0.8]},
-        render={"width": 64, "height": 64, "count_work": count},
-        objects=[{"primitive": "plane", "size": [20.0, 20.0]},
-                 {"primitive": "sphere", "radius": 1.0, "translate": [-1.5, 1.0, 0.0]},
-                 {"primitive": "sphere", "radius": 0.7, "translate": [1.5, 0.7, 0.5]}],
-        cvcts={"cascade_count": 2, "cascade_size": 16.0, "cascade_resolution": 64, **cvcts},
-        csm={"cascade_count": 2, "resolution": 512, **(csm or {})},
-        timing={"frames": 1, "warmup": 0, "repeats": 1, "motion": motion})
+    """tests/test_skips.py's two spheres under a low sun (much of each faces away from it), at
+    64 x 64, counted (or not)."""
+    return spheres_under_a_low_sun(motion, csm, {"width": 64, "height": 64, "count_work": count},
+                                   **cvcts)
 
 
 def counted(sc, ctx, renderer_class=CvctsRenderer, frames=1):
@@ -230,7 +224,8 @@ def test_the_clears_count_their_words(ctx):
     _, work, _ = counted(sc, ctx)
     assert work["cvcts.clear.words"] == 2 * 64 ** 3 + 2 * 8 ** 3   # textures, coarse marks
     _, bricks, _ = counted(low_sun(voxel_format="bricks", brick_capacity=1024), ctx)
-    assert bricks["cvcts.clear.words"] == 2 * 1024 * 17   # the two tables, keys and bits
+    # the two tables (keys and bits) and their super-brick bits (one word each at 64^3)
+    assert bricks["cvcts.clear.words"] == 2 * 1024 * 17 + 2
 
 
 def test_csm_counts_every_tap_and_its_two_depth_passes_agree(ctx):
@@ -325,3 +320,47 @@ def test_the_record_carries_the_counts_and_their_means_only_when_counting(ctx):
     assert not [k for k in row if k.startswith("work.")]
     assert prepare_point(dragon, "cvcts", base + ("render.count_work=false",),
                          soft_rays=0).record_id == plain.record_id
+
+
+# -- the sparse bricks' reads follow what a ray crosses (issue 25's cut) ---------------------------
+
+@pytest.mark.parametrize("tracer,resolution,share", [("cone", 256, 0.25), ("dda", 2048, 0.5)])
+def test_read_caches_cut_the_reads_and_change_nothing(ctx, monkeypatch, tracer, resolution,
+                                                      share):
+    """The brick, super-brick and word caches of the cone tracer: the same shadows, bit for bit,
+    for a fraction of the reads. The twin, caches off: every brick probed, each word read anew."""
+    from cvcts_eval.methods.cvcts.passes import cone_trace
+
+    sc = low_sun(voxel_format="bricks", cascade_resolution=resolution, tracer=tracer)
+    out_on, on, _ = counted(sc, ctx)
+    monkeypatch.setattr(cone_trace, "READ_CACHES", False)
+    out_off, off, _ = counted(sc, ctx)
+    for key in ("shadow", "image", "samples", "ray_distance", "cascade_index"):
+        assert np.array_equal(out_on[key], out_off[key], equal_nan=True), key
+    assert on["cvcts.cone.traced"] == off["cvcts.cone.traced"] > 1000
+    assert on["cvcts.cone.words"] < share * off["cvcts.cone.words"]
+    assert on["cvcts.cone.probes"] < share * off["cvcts.cone.probes"]
+
+
+def test_super_brick_bits_mark_exactly_the_super_bricks_that_hold_a_brick(ctx):
+    from cvcts_eval.methods.cvcts.passes.brick_table import SUPER_BRICKS
+
+    sc = low_sun(voxel_format="bricks", cascade_resolution=512)
+    r = CvctsRenderer(sc, ctx)
+    try:
+        r.frame()
+        table = r.method.voxelize.table
+        words = np.frombuffer(table.buffer.read(), "<u4")
+        for c in range(table.cascades):
+            voxels = table.occupied(c)
+            assert len(voxels) > 0
+            held = {tuple(v) for v in voxels // (8 * SUPER_BRICKS)}
+            first = table.super_first + c * table.super_words
+            bits = np.unpackbits(words[first:first + table.super_words].view(np.uint8),
+                                 bitorder="little")
+            side = table.super_side
+            marked = {(i % side, (i // side) % side, i // side ** 2)
+                      for i in np.flatnonzero(bits[:side ** 3])}
+            assert marked == held and len(held) < side ** 3   # empty air stays unmarked
+    finally:
+        r.release()

@@ -63,30 +63,83 @@ uniform int cascade_resolution;  // voxels a side
 #define VOXEL_BRICKS_READ
 #define BRICK_KEY_READ WORK_INC(w_words, 1)
 #include "voxel_bricks.glsl"
-// The last brick looked up (cascade, brick, slot): the 8 voxels of a trilinear footprint and
-// consecutive samples mostly share one.
-int g_brick_cascade = -1;
-ivec3 g_brick = ivec3(-1);
-int g_brick_slot = -1;
-// The slot of the brick holding voxel v of cascade i (-1: none), through that cache.
+// Caches of what one ray has read (the table does not change during the pass), so that reads
+// follow what the ray crosses, not how often it samples: the last BRICK_CACHE bricks looked up
+// (a key of cascade and brick -> slot, round robin: a trilinear footprint that straddles a brick
+// face alternates between two, one at an edge among four), the last super-brick word, and the
+// last WORD_CACHE words of brick bits (a footprint's 8 voxels lie in 2 words mostly, and
+// consecutive samples, half a voxel apart, share them).
+// (NO_READ_CACHES, for the tests' twin only: one entry each, and every brick probed.)
+#define BRICK_CACHE 4
+#define WORD_CACHE 2
+#ifdef NO_READ_CACHES
+#define BRICK_CACHE_USED 1
+#define WORD_CACHE_USED 1
+#else
+#define BRICK_CACHE_USED BRICK_CACHE
+#define WORD_CACHE_USED WORD_CACHE
+#endif
+uint g_brick_key[BRICK_CACHE] = uint[BRICK_CACHE](0u, 0u, 0u, 0u);   // 0: empty entry
+int g_brick_slot[BRICK_CACHE] = int[BRICK_CACHE](-1, -1, -1, -1);
+int g_brick_next = 0;
+uint g_super_at = 0xFFFFFFFFu;
+uint g_super_word = 0u;
+uint g_word_at[WORD_CACHE] = uint[WORD_CACHE](0xFFFFFFFFu, 0xFFFFFFFFu);
+uint g_word[WORD_CACHE] = uint[WORD_CACHE](0u, 0u);
+int g_word_next = 0;
+
+// Whether the super-brick holding brick b of cascade i holds no brick (one word read a change of
+// super-brick word).
+bool super_brick_empty(int i, ivec3 b) {
+#ifdef NO_READ_CACHES
+    return false;
+#endif
+    uvec2 at = brick_super_bit(i, b);
+    if (at.x != g_super_at) {
+        g_super_at = at.x;
+        g_super_word = vb[at.x];
+        WORK_INC(w_words, 1);
+    }
+    return (g_super_word & at.y) == 0u;
+}
+
+// The slot of the brick holding voxel v of cascade i (-1: none), through the caches: a brick in
+// an empty super-brick is known absent without a probe.
 int cached_brick_slot(int i, ivec3 v) {
     ivec3 b = v >> 3;
-    if (i != g_brick_cascade || b != g_brick) {
-        g_brick_cascade = i;
-        g_brick = b;
-        g_brick_slot = brick_find(i, b);
+    uint key = brick_key(b) | (uint(i) << 28);   // a brick key takes 27 bits
+    for (int k = 0; k < BRICK_CACHE_USED; ++k)
+        if (g_brick_key[k] == key) return g_brick_slot[k];
+    int slot = -1;
+    if (!super_brick_empty(i, b)) {
+        slot = brick_find(i, b);
         WORK_INC(w_probes, 1);
     }
-    return g_brick_slot;
+    g_brick_key[g_brick_next] = key;
+    g_brick_slot[g_brick_next] = slot;
+    g_brick_next = (g_brick_next + 1) % BRICK_CACHE_USED;
+    return slot;
+}
+
+// Word w of the bricks' storage, through the word cache.
+uint brick_bits(uint w) {
+    for (int k = 0; k < WORD_CACHE_USED; ++k)
+        if (g_word_at[k] == w) return g_word[k];
+    uint bits = vb[w];
+    WORK_INC(w_words, 1);
+    g_word_at[g_word_next] = w;
+    g_word[g_word_next] = bits;
+    g_word_next = (g_word_next + 1) % WORD_CACHE_USED;
+    return bits;
 }
 #endif
 float voxel_value(int i, ivec3 v) {
     v = clamp(v, ivec3(0), ivec3(cascade_resolution - 1));
 #if defined(VOXEL_BRICKS)
-    if (cached_brick_slot(i, v) < 0) return 0.0;
+    int slot = cached_brick_slot(i, v);
+    if (slot < 0) return 0.0;
     uvec2 at = brick_bit(v);
-    WORK_INC(w_words, 1);
-    return float((vb[brick_word(i, g_brick_slot, at.x)] >> at.y) & 1u);
+    return float((brick_bits(brick_word(i, slot, at.x)) >> at.y) & 1u);
 #elif defined(VOXEL_R1)
     WORK_INC(w_fetches, 1);
     uint bits = FETCH_TEXEL(ivec3(v.x >> 5, v.yz));

@@ -8,7 +8,9 @@
 //   keys[brick_capacity]          0 empty, else 1 + bx + by << 9 + bz << 18 (brick coordinates)
 //   bits[brick_capacity][16]      voxel (x, y, z) of a brick: bit x + 8 y + 64 z
 // and after every region one overflow counter a cascade (stores whose brick found no slot within
-// BRICK_PROBES probes): the CPU reads them back and refuses the frame (gl/voxelize.py).
+// BRICK_PROBES probes): the CPU reads them back and refuses the frame (gl/voxelize.py); then per
+// cascade the super-brick bits: one bit a super-brick of SUPER_BRICKS^3 bricks, set when a brick
+// inside it is inserted, so a reader knows empty air without probing the table.
 // Readers (the cone tracer, with VOXEL_BRICKS_READ) stop at the key or at an empty slot.
 #define BRICK_PROBES 128
 #ifndef BRICK_KEY_READ
@@ -26,6 +28,8 @@ layout(std430, binding = 4) coherent buffer VoxelBricks { uint vb[]; };
 uniform uint brick_capacity;     // slots a cascade, a power of two
 uniform int brick_hash_shift;    // 32 - log2(brick_capacity)
 uniform int brick_cascades;      // cascades in the buffer (where the overflow counters start)
+uniform int brick_super_side;    // super-bricks a cascade side
+#define SUPER_BRICKS 8
 
 uint brick_key(ivec3 b) {
     return 1u + uint(b.x) + (uint(b.y) << 9) + (uint(b.z) << 18);
@@ -37,6 +41,16 @@ uint brick_region(int c) {
 
 uint brick_hash(uint key) {
     return (key * 2654435769u) >> uint(brick_hash_shift);   // Fibonacci hashing: the high bits
+}
+
+// The uint holding super-brick bit of brick b of cascade c, and the bit.
+uvec2 brick_super_bit(int c, ivec3 b) {
+    ivec3 s = b / SUPER_BRICKS;
+    uint index = uint(s.x + brick_super_side * (s.y + brick_super_side * s.z));
+    int side3 = brick_super_side * brick_super_side * brick_super_side;
+    uint first = brick_region(brick_cascades) + uint(brick_cascades)
+                 + uint(c) * uint((side3 + 31) / 32);
+    return uvec2(first + (index >> 5), 1u << (index & 31u));
 }
 
 // The slot of brick b of cascade c, or -1 when it holds no voxel. With insert (writers only),
@@ -55,7 +69,11 @@ int brick_probe(int c, ivec3 b, bool insert) {
 #ifndef VOXEL_BRICKS_READ
             if (insert) {
                 k = atomicCompSwap(vb[base + s], 0u, key);
-                if (k == 0u) BRICK_INSERTED(c);
+                if (k == 0u) {   // a new brick: its super-brick holds a brick now
+                    uvec2 sb = brick_super_bit(c, b);
+                    atomicOr(vb[sb.x], sb.y);
+                    BRICK_INSERTED(c);
+                }
                 if (k == 0u || k == key) return int(s);
                 continue;
             }

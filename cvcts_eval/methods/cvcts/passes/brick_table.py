@@ -14,7 +14,7 @@ from ....gl.program import load_compute, set_uniforms
 from ....gl.work import active as active_work
 from ..voxel_format import BRICK_SLOT_UINTS, BRICK_VOXELS
 
-__all__ = ["BrickTable", "BRICK_BINDING", "BRICK_TABLE_BINDING"]
+__all__ = ["BrickTable", "BRICK_BINDING", "BRICK_TABLE_BINDING", "SUPER_BRICKS", "super_words"]
 
 #: The storage-buffer binding of the coarse occupancy level (the voxelizers write it, the cone
 #: tracer reads it; the clear kernel's buffer too).
@@ -24,19 +24,37 @@ BRICK_BINDING = 3
 BRICK_TABLE_BINDING = 4
 
 
+#: Bricks a side of a super-brick: the occupancy level over the bricks (one bit a super-brick,
+#: set when a brick inside it is inserted), so a reader skips the table in empty air.
+SUPER_BRICKS = 8
+
+
+def super_words(resolution: int) -> int:
+    """uints of one cascade's super-brick bits at ``resolution`` voxels a side."""
+    side = -(-int(resolution) // (BRICK_VOXELS * SUPER_BRICKS))
+    return -(-side ** 3 // 32)
+
+
 class BrickTable:
     """The brick tables of ``voxel_format = "bricks"`` (``shaders/include/voxel_bricks.glsl``):
     one storage buffer, per cascade ``capacity`` slots of a key and 8^3 bits, then one overflow
-    counter a cascade. Cleared per cascade by compute stores over its region (the slots, never
-    the counters: an overflow in any frame stays counted until :meth:`check` reads it)."""
+    counter a cascade, then per cascade the super-brick bits (:func:`super_words`). Cleared per
+    cascade by compute stores over its region and its super-brick bits (never the counters: an
+    overflow in any frame stays counted until :meth:`check` reads it)."""
 
-    def __init__(self, ctx, cascades: int, capacity: int):
+    def __init__(self, ctx, cascades: int, capacity: int, resolution: int):
         if capacity is None or capacity < 1 or capacity & (capacity - 1):
             raise ValueError(f"brick capacity must be a power of two, got {capacity!r}")
         self.ctx, self.cascades, self.capacity = ctx, int(cascades), int(capacity)
         self.work = active_work()   # the frame's work counters, or None
         self.region = self.capacity * BRICK_SLOT_UINTS          # uints a cascade
-        self.buffer = ctx.buffer(reserve=4 * (self.region * self.cascades + self.cascades))
+        self.resolution = int(resolution)
+        self.super_side = -(-self.resolution // (BRICK_VOXELS * SUPER_BRICKS))
+        self.super_words = super_words(self.resolution)
+        #: where the super-brick bits start (uints): after the regions and the counters
+        self.super_first = self.region * self.cascades + self.cascades
+        self.buffer = ctx.buffer(reserve=4 * (self.super_first
+                                              + self.super_words * self.cascades))
         check_error(ctx, f"brick table of {cascades} x {capacity} slots")
         self.clear_program = load_compute(ctx, "clear_voxels_comp.glsl", {"CLEAR_BRICKS": 1})
 
@@ -47,7 +65,7 @@ class BrickTable:
     def uniforms(self) -> dict:
         return {"brick_capacity": self.capacity,
                 "brick_hash_shift": 32 - (self.capacity.bit_length() - 1),
-                "brick_cascades": self.cascades}
+                "brick_cascades": self.cascades, "brick_super_side": self.super_side}
 
     def bind(self) -> None:
         self.buffer.bind_to_storage_buffer(BRICK_TABLE_BINDING)
@@ -65,13 +83,14 @@ class BrickTable:
         self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
         for i in indices:
             if self.work is not None:
-                self.work.add("cvcts.clear.words", self.region)
+                self.work.add("cvcts.clear.words", self.region + self.super_words)
             self._zero(i * self.region, self.region)
+            self._zero(self.super_first + i * self.super_words, self.super_words)
         self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
 
     def clear_all(self) -> None:
-        """Every table and the overflow counters (once, at allocation)."""
-        self._zero(0, self.region * self.cascades + self.cascades)
+        """Every table, the overflow counters and the super-brick bits (once, at allocation)."""
+        self._zero(0, self.super_first + self.super_words * self.cascades)
         self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
 
     def _read(self, first: int, count: int) -> np.ndarray:

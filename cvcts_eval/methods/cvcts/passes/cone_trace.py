@@ -24,6 +24,10 @@ from .brick_table import BRICK_BINDING
 __all__ = ["ConeTraceSettings", "ConeTracePass"]
 
 _CASCADE_UNIT0 = len(GBUFFER_UNITS)
+#: The sparse bricks' read caches and super-brick skip (``include/cone_trace.glsl``): what a ray
+#: reads follows what it crosses, not how often it samples. Off only for the tests' twin (the
+#: same shadows, more reads).
+READ_CACHES = True
 
 
 @dataclass(frozen=True)
@@ -96,6 +100,8 @@ class ConeTracePass:
             settings.voxel_format, {})
         if settings.tracer == "dda":
             defines = {**defines, "TRACER_DDA": 1}
+        if not READ_CACHES:
+            defines = {**defines, "NO_READ_CACHES": 1}
         if settings.shader == "compute":
             self.program = load_compute(ctx, "cone_trace_comp.glsl", defines)
             self.fbo = None

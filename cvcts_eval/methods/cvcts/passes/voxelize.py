@@ -146,7 +146,7 @@ class VoxelizePass:
         ctx, settings = self.ctx, self.settings
         r = settings.resolution
         if self.sparse:
-            self.table = BrickTable(ctx, settings.cascade_count, settings.brick_capacity)
+            self.table = BrickTable(ctx, settings.cascade_count, settings.brick_capacity, r)
         width = r // VOXELS_PER_TEXEL.get(settings.voxel_format, 1)
         for _ in range(0 if self.sparse else settings.cascade_count):
             if self.r1:   # bits, 32 voxels along x a texel; the cone tracer filters them itself

@@ -313,6 +313,9 @@ def test_the_record_carries_the_counts_and_their_means_only_when_counting(ctx):
     assert row["work.cvcts.cone.samples_per_traced"] == pytest.approx(
         row["work.cvcts.cone.samples"] / traced)
     assert row["work.cvcts.voxelize.triangles.c0"] == row["triangles"]
+    # the p95 of a traced pixel's samples: above their mean (the shadowed rays stop early)
+    assert row["work.cvcts.cone.samples_per_traced"] < row["work.cvcts.cone.steps_p95"] \
+        <= 2 * row["work.cvcts.cone.samples_per_traced"]
     plain = prepare_point(dragon, "cvcts", base, soft_rays=0)
     # the twin: without counting no work column, and the point keeps its id of before the
     # setting existed (count_work false is left out of the key)

@@ -121,19 +121,23 @@ class WorkCounters:
         self.buffer.release()
 
 
-def work_columns(counts: Mapping[str, int], method: str) -> dict[str, float | int]:
+def work_columns(counts: Mapping[str, int], method: str,
+                 buffers: Mapping | None = None) -> dict[str, float | int]:
     """A record's ``work.*`` columns of one method's counts (:meth:`FrameRenderer.work_counts`):
-    every count, and the means its module's ``WORK_RATIOS`` define (``name: (numerators,
-    denominator)``: the numerators' sum over the denominator; None where it is 0)."""
+    every count, the means its module's ``WORK_RATIOS`` define (``name: (numerators,
+    denominator)``: the numerators' sum over the denominator; None where it is 0), and the
+    per-pixel figures its ``work_per_pixel(buffers)`` gives from the frame's buffers (p95s)."""
     from ..methods import method_module   # gl is below methods; late
 
     if not counts:
         return {}
+    module = method_module(method)
     out: dict[str, float | int | None] = {f"work.{k}": v for k, v in counts.items()}
-    for name, (numerators, denominator) in getattr(method_module(method), "WORK_RATIOS",
-                                                   {}).items():
+    for name, (numerators, denominator) in getattr(module, "WORK_RATIOS", {}).items():
         d = counts.get(denominator, 0)
         out[f"work.{name}"] = sum(counts.get(n, 0) for n in numerators) / d if d else None
+    if buffers is not None and hasattr(module, "work_per_pixel"):
+        out.update({f"work.{k}": v for k, v in module.work_per_pixel(buffers).items()})
     return out
 
 

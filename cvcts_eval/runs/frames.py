@@ -124,7 +124,7 @@ def run_methods(scene, names: Sequence[str], *, progress: bool = False,
             runs[name] = MethodRun(name, buffers, timings, method.memory(),
                                    method.cascade_summaries(), method.record_extras(),
                                    method.writers(buffers), occupancy,
-                                   work_columns(renderer.work_counts(name), name))
+                                   work_columns(renderer.work_counts(name), name, buffers))
     finally:
         renderer.release()
     return FrameResult(gbuffer, runs, renderer.info, renderer.origin)

@@ -69,6 +69,17 @@ def length_settings(settings) -> dict[str, float]:
     return lengths
 
 
+def work_per_pixel(buffers) -> dict[str, float | None]:
+    """The p95 over the traced pixels of the steps a pixel's ray took (cone samples, or DDA
+    cells: the ``samples`` buffer's total), for the record's ``work.*`` columns."""
+    import numpy as np
+
+    steps = np.asarray(buffers["samples"])[..., 3]
+    traced = (np.asarray(buffers["cascade_index"]) >= 0) & (steps > 0)
+    return {"cvcts.cone.steps_p95": float(np.percentile(steps[traced], 95))
+            if traced.any() else None}
+
+
 def applies(scene) -> tuple[bool, str]:
     """Cone tracing handles directional and point lights alike."""
     return True, ""

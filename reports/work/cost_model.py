@@ -1,0 +1,181 @@
+"""A cost model from the last GPU run (issue 25): each pass variant's H100 time against the work
+it does, and the H100 time it predicts for today's points.
+
+The H100 records of ``reports/h100/sweeps/`` (revision 5b674f4, 2026-12-13) timed settings whose
+work the counters (``[render] count_work``) count today: each record's point is rendered once
+more here, on llvmpipe, at its size, with every setting of its record and, for the settings
+added since, the value that does what that revision did (:data:`EARLIER`: no light offset, every
+sample filtered, the finest cascade containing it, no coarse level, the raster depth pass). The
+counts pair with the record's times. Per pass variant (what kind of work the pass does:
+:func:`variant`) a least-squares fit of the mean time against a constant and one or two counts
+(:data:`FEATURES`), with its R² and leave-one-out error; then the prediction for each of
+:data:`TARGETS` where its pass variants were measured, "no prediction" where one never was.
+These are predictions, not measurements. Run from the project root (several minutes on
+llvmpipe; counts are cached in OUT's ``counts`` between runs):
+
+    python reports/work/cost_model.py reports/work/cost_model.json
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from cvcts_eval.gl.frame import FrameRenderer
+from cvcts_eval.records import git_revision, read_records
+from cvcts_eval.report.settings import _point_overrides
+from cvcts_eval.scene import load_scene
+
+SWEEPS = ("dragon_plane-cvcts-vs-csm", "dragon_plane-thesis-vertices",
+          "dragon_plane-thesis-resolution", "dragon_plane-thesis-count")
+#: Settings added since 5b674f4, at the value that does what it did (the others do not change
+#: the work of the records' points: light_bias_max_voxels with no light offset, brick_capacity
+#: of r8 voxels).
+EARLIER = {"cvcts": {"light_bias_voxels": 0.0, "nearest_voxels": 0.0, "cone_lod": "position",
+                     "tracer": "cone", "cascade_blend": 0.0, "empty_skip": False},
+           "csm": {"depth_pass": "raster"}, "render": {"gbuffer": "raster"}}
+#: pass figure -> the counts its time is fitted against (a constant besides).
+FEATURES = {
+    "voxelization_ms": ("cvcts.voxelize.triangles", "cvcts.clear.words"),
+    "cone_tracing_ms": ("cvcts.cone.fetches",),
+    "deferred_rendering_ms": ("gbuffer.triangles",),
+    "shadow_map_ms": ("csm.depth.texels", "csm.depth.triangles"),
+    "shading_ms": ("csm.shade.taps",),
+}
+#: Today's points to predict (method, overrides) at the records' size.
+TARGETS = {"CVCTS defaults": ("cvcts", []), "CVCTS thesis preset": ("cvcts", ["render.preset=thesis"]),
+           "CSM defaults": ("csm", []), "CSM thesis preset": ("csm", ["render.preset=thesis"])}
+SIZE = ["render.width=720", "render.height=720"]
+
+
+def variant(figure: str, settings: dict) -> tuple:
+    """What kind of work a pass does: its time is fitted within one variant only."""
+    get = settings.get
+    if figure == "voxelization_ms":
+        return (get("cvcts.voxelization"), get("cvcts.voxel_format"), get("cvcts.clear"))
+    if figure == "cone_tracing_ms":
+        return (get("cvcts.cone_trace_shader"), get("cvcts.voxel_format"), get("cvcts.tracer"))
+    if figure == "deferred_rendering_ms":
+        return (get("render.gbuffer"),)
+    if figure == "shadow_map_ms":
+        return (get("csm.depth_pass"),)
+    return (get("csm.filter"),)
+
+
+def toml(value) -> str:
+    return json.dumps(value) if isinstance(value, str) else str(value).lower() \
+        if isinstance(value, bool) else repr(value)
+
+
+def overrides_of(row: dict) -> list[str]:
+    method = row["method"]
+    own = {k: v for k, v in row.items() if k.startswith(f"{method}.")}
+    own.update({k: v for k, v in _point_overrides(row).items()})
+    for section, values in EARLIER.items():
+        if section in ("render", method):
+            for key, value in values.items():
+                own.setdefault(f"{section}.{key}", value)
+    own["render.width"], own["render.height"] = row["render.width"], row["render.height"]
+    # a None setting is the scene's default ("auto"): left to the scene
+    return [f"{k}={toml(v)}" for k, v in own.items() if v is not None]
+
+
+def count(scene_file: str, method: str, overrides: list[str]) -> tuple[dict, dict]:
+    """One frame's work counts and the resolved settings of ``method`` (and render)."""
+    sc = load_scene(scene_file, overrides=[*overrides, "render.count_work=true",
+                                           "timing.frames=1", "timing.warmup=0"])
+    r = FrameRenderer(sc, (method,))
+    try:
+        r.frame()
+        work = r.work_counts(method)
+    finally:
+        r.release()
+    section = getattr(sc.config, method)
+    settings = {f"{method}.{k}": v for k, v in dataclasses.asdict(section).items()}
+    settings["render.gbuffer"] = sc.config.render.gbuffer
+    return work, settings
+
+
+def fit(x: np.ndarray, y: np.ndarray) -> dict:
+    a = np.column_stack([np.ones(len(y)), x])
+    coef, *_ = np.linalg.lstsq(a, y, rcond=None)
+    pred = a @ coef
+    ss = float(np.sum((y - y.mean()) ** 2))
+    loo = []
+    for i in range(len(y)):
+        keep = np.arange(len(y)) != i
+        c, *_ = np.linalg.lstsq(a[keep], y[keep], rcond=None)
+        loo.append(float(a[i] @ c - y[i]))
+    varies = bool(np.ptp(np.asarray(x, float).reshape(len(y), -1), axis=0).max() > 0)
+    # R² only where the counts vary: counts equal at every point fit the mean, and say nothing
+    # of how time grows with them
+    return {"coefficients": coef.tolist(), "r2": 1 - float(np.sum((y - pred) ** 2)) / ss
+            if ss > 0 and varies else None,
+            "loo_rms_ms": float(np.sqrt(np.mean(np.square(loo)))), "points": len(y)}
+
+
+def main(out_path: str) -> None:
+    out_file = Path(out_path)
+    cache = json.loads(out_file.read_text()).get("counts", {}) if out_file.is_file() else {}
+    samples: dict = {}
+    for sweep in SWEEPS:
+        for row in read_records(Path("reports/h100/sweeps") / sweep / "records.jsonl"):
+            if row.get("status") != "ok":
+                continue
+            key = row["record_id"]
+            if key not in cache:
+                work, settings = count("scenes/dragon_plane.toml", row["method"], overrides_of(row))
+                cache[key] = {"work": work, "settings": settings}
+                print(f"counted {sweep} {row.get('point') or '(defaults)'}", flush=True)
+            work, settings = cache[key]["work"], cache[key]["settings"]
+            for figure, features in FEATURES.items():
+                t = row.get(f"{figure}_mean")
+                if t is None or any(f not in work for f in features):
+                    continue
+                samples.setdefault((figure, variant(figure, settings)), []).append(
+                    ([work[f] for f in features], t))
+    models = {}
+    for (figure, var), pts in samples.items():
+        if len(pts) < len(FEATURES[figure]) + 2:
+            continue   # too few points to fit and leave one out
+        x = np.array([p[0] for p in pts], float)
+        y = np.array([p[1] for p in pts], float)
+        models[(figure, var)] = fit(x, y)
+    predictions = {}
+    for name, (method, extra) in TARGETS.items():
+        work, settings = count("scenes/dragon_plane.toml", method, SIZE + extra)
+        passes = {}
+        for figure, features in FEATURES.items():
+            if not all(f in work for f in features):
+                continue
+            model = models.get((figure, variant(figure, settings)))
+            if model is None:
+                passes[figure] = {"variant": list(variant(figure, settings)),
+                                  "prediction": None, "why": "this pass variant was never timed"}
+                continue
+            c = model["coefficients"]
+            ms = c[0] + sum(ci * work[f] for ci, f in zip(c[1:], features))
+            passes[figure] = {"variant": list(variant(figure, settings)), "prediction_ms": ms,
+                              "loo_rms_ms": model["loo_rms_ms"]}
+        predictions[name] = passes
+    result = {"note": "predictions of H100 times (5b674f4's records) from today's work counts, "
+                      "not measurements", "git_revision": git_revision(),
+              "records_revision": "5b674f4",
+              "models": [{"figure": f, "variant": list(v), "features": list(FEATURES[f]), **m}
+                         for (f, v), m in models.items()],
+              "predictions": predictions, "counts": cache}
+    out_file.write_text(json.dumps(result, indent=1) + "\n")
+    for m in result["models"]:
+        print(f"{m['figure']:22s} {str(m['variant']):34s} n={m['points']:2d} "
+              f"R2={m['r2'] if m['r2'] is None else round(m['r2'], 3)} "
+              f"LOO {m['loo_rms_ms']:.3f} ms")
+    for name, passes in predictions.items():
+        print(name, {f: (round(p["prediction_ms"], 3) if p.get("prediction_ms") is not None
+                         else "no prediction") for f, p in passes.items()})
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])

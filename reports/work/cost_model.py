@@ -31,6 +31,9 @@ from cvcts_eval.scene import load_scene
 
 SWEEPS = ("dragon_plane-cvcts-vs-csm", "dragon_plane-thesis-vertices",
           "dragon_plane-thesis-resolution", "dragon_plane-thesis-count")
+#: Records the fit never sees, predicted and compared with what the H100 measured: the other two
+#: scenes of the same run.
+HELD_OUT = ("box_plane-cvcts-vs-csm", "sphere_plane-cvcts-vs-csm")
 #: Settings added since 5b674f4, at the value that does what it did (the others do not change
 #: the work of the records' points: light_bias_max_voxels with no light offset, brick_capacity
 #: of r8 voxels).
@@ -42,7 +45,7 @@ FEATURES = {
     "voxelization_ms": ("cvcts.voxelize.triangles", "cvcts.clear.words"),
     "cone_tracing_ms": ("cvcts.cone.fetches",),
     "deferred_rendering_ms": ("gbuffer.triangles",),
-    "shadow_map_ms": ("csm.depth.texels", "csm.depth.triangles"),
+    "shadow_map_ms": ("csm.depth.texels", "csm.depth.triangles", "csm.depth.cleared"),
     "shading_ms": ("csm.shade.taps",),
 }
 #: Today's points to predict (method, overrides) at the records' size.
@@ -117,26 +120,61 @@ def fit(x: np.ndarray, y: np.ndarray) -> dict:
             "loo_rms_ms": float(np.sqrt(np.mean(np.square(loo)))), "points": len(y)}
 
 
-def main(out_path: str) -> None:
-    out_file = Path(out_path)
-    cache = json.loads(out_file.read_text()).get("counts", {}) if out_file.is_file() else {}
-    samples: dict = {}
-    for sweep in SWEEPS:
+def counted_rows(sweeps, cache: dict):
+    """Each ok H100 record of ``sweeps`` with its counts and settings (counted here once; kept
+    in ``cache`` by record id)."""
+    for sweep in sweeps:
         for row in read_records(Path("reports/h100/sweeps") / sweep / "records.jsonl"):
             if row.get("status") != "ok":
                 continue
             key = row["record_id"]
             if key not in cache:
-                work, settings = count("scenes/dragon_plane.toml", row["method"], overrides_of(row))
+                work, settings = count(f"scenes/{Path(row['scene_file']).name}",
+                                       row["method"], overrides_of(row))
                 cache[key] = {"work": work, "settings": settings}
                 print(f"counted {sweep} {row.get('point') or '(defaults)'}", flush=True)
-            work, settings = cache[key]["work"], cache[key]["settings"]
-            for figure, features in FEATURES.items():
-                t = row.get(f"{figure}_mean")
-                if t is None or any(f not in work for f in features):
-                    continue
-                samples.setdefault((figure, variant(figure, settings)), []).append(
-                    ([work[f] for f in features], t))
+            yield row, cache[key]["work"], cache[key]["settings"]
+
+
+def predict(models: dict, figure: str, work: dict, settings: dict) -> tuple[float, dict] | None:
+    """The model's time of one pass, and the model; None where its variant was never fitted."""
+    model = models.get((figure, variant(figure, settings)))
+    if model is None or not all(f in work for f in FEATURES[figure]):
+        return None
+    c = model["coefficients"]
+    return c[0] + sum(ci * work[f] for ci, f in zip(c[1:], FEATURES[figure])), model
+
+
+def held_out(models: dict, cache: dict) -> dict:
+    """Per pass figure, the model's error on :data:`HELD_OUT` (records it never saw)."""
+    errors: dict = {}
+    for row, work, settings in counted_rows(HELD_OUT, cache):
+        for figure in FEATURES:
+            measured = row.get(f"{figure}_mean")
+            got = predict(models, figure, work, settings) if measured is not None else None
+            if got is not None:
+                errors.setdefault(figure, []).append((got[0], measured))
+    out = {}
+    for figure, pairs in errors.items():
+        p, m = np.array(pairs).T
+        out[figure] = {"points": len(p), "mean_abs_error_ms": float(np.mean(np.abs(p - m))),
+                       "max_abs_error_ms": float(np.max(np.abs(p - m))),
+                       "mean_relative_error": float(np.mean(np.abs(p - m) / m)),
+                       "measured_mean_ms": float(np.mean(m))}
+    return out
+
+
+def main(out_path: str) -> None:
+    out_file = Path(out_path)
+    cache = json.loads(out_file.read_text()).get("counts", {}) if out_file.is_file() else {}
+    samples: dict = {}
+    for row, work, settings in counted_rows(SWEEPS, cache):
+        for figure, features in FEATURES.items():
+            t = row.get(f"{figure}_mean")
+            if t is None or any(f not in work for f in features):
+                continue
+            samples.setdefault((figure, variant(figure, settings)), []).append(
+                ([work[f] for f in features], t))
     models = {}
     for (figure, var), pts in samples.items():
         if len(pts) < len(FEATURES[figure]) + 2:
@@ -151,27 +189,30 @@ def main(out_path: str) -> None:
         for figure, features in FEATURES.items():
             if not all(f in work for f in features):
                 continue
-            model = models.get((figure, variant(figure, settings)))
-            if model is None:
+            got = predict(models, figure, work, settings)
+            if got is None:
                 passes[figure] = {"variant": list(variant(figure, settings)),
                                   "prediction": None, "why": "this pass variant was never timed"}
                 continue
-            c = model["coefficients"]
-            ms = c[0] + sum(ci * work[f] for ci, f in zip(c[1:], features))
-            passes[figure] = {"variant": list(variant(figure, settings)), "prediction_ms": ms,
-                              "loo_rms_ms": model["loo_rms_ms"]}
+            passes[figure] = {"variant": list(variant(figure, settings)), "prediction_ms": got[0],
+                              "loo_rms_ms": got[1]["loo_rms_ms"]}
         predictions[name] = passes
     result = {"note": "predictions of H100 times (5b674f4's records) from today's work counts, "
                       "not measurements", "git_revision": git_revision(),
               "records_revision": "5b674f4",
               "models": [{"figure": f, "variant": list(v), "features": list(FEATURES[f]), **m}
                          for (f, v), m in models.items()],
-              "predictions": predictions, "counts": cache}
+              "predictions": predictions, "held_out": held_out(models, cache),
+              "counts": cache}
     out_file.write_text(json.dumps(result, indent=1) + "\n")
     for m in result["models"]:
         print(f"{m['figure']:22s} {str(m['variant']):34s} n={m['points']:2d} "
               f"R2={m['r2'] if m['r2'] is None else round(m['r2'], 3)} "
               f"LOO {m['loo_rms_ms']:.3f} ms")
+    for figure, e in result["held_out"].items():
+        print(f"held out {figure:22s} n={e['points']:2d} mean |error| "
+              f"{e['mean_abs_error_ms']:.3f} ms (max {e['max_abs_error_ms']:.3f}; "
+              f"{e['mean_relative_error']:.1%} of {e['measured_mean_ms']:.3f} ms)")
     for name, passes in predictions.items():
         print(name, {f: (round(p["prediction_ms"], 3) if p.get("prediction_ms") is not None
                          else "no prediction") for f, p in passes.items()})

@@ -18,6 +18,10 @@ def add_report_parser(subparsers):
     p.add_argument("--out", required=True, metavar="DIR",
                    help="report folder, e.g. reports/NAME (replaced whole when ready)")
     p.add_argument("--title", default=None, help="page title (default: from the scenes)")
+    p.add_argument("--cost-model", default=None, metavar="FILE",
+                   help="a cost model (reports/work/cost_model.json): the work section shows "
+                        "each counted point's predicted GPU time per pass, labelled as a "
+                        "prediction")
     p.set_defaults(func=_cmd_report)
     return p
 
@@ -25,5 +29,5 @@ def add_report_parser(subparsers):
 def _cmd_report(args) -> int:
     from .write import build_report   # numpy and jinja2 load when the command runs
 
-    print(build_report(args.records, args.out, title=args.title))
+    print(build_report(args.records, args.out, title=args.title, cost_model=args.cost_model))
     return 0

@@ -16,6 +16,7 @@ from .elevation import _elevation_series
 from .findings import pareto_front
 from .grouping import COLORS, Palette, PointLabels, SceneGroup, _series
 from .load import RecordSet
+from .cost_model import figures_of, predicted_cells
 from .named import named_points
 from .plots import (MAX_BARS, MAX_PASS_BARS, Plot, _accuracy_plot, _elevation_plot,
                     _headline_plot, _pass_bars, _split_bars, _thesis_plot, pass_bar_rows,
@@ -162,10 +163,11 @@ def _pass_section(ok_rows: Sequence[Mapping], palette: Palette,
     return {"plots": plots, "tables": tables, "notes": notes}
 
 
-def _work_section(groups: Sequence[SceneGroup]) -> dict:
+def _work_section(groups: Sequence[SceneGroup], model=None) -> dict:
     """Per scene, the points that counted their work (``[render] count_work``): each method's
     means (its ``WORK_RATIOS``) and its largest totals, beside GPU time where it is meaningful
-    and IoU."""
+    and IoU; with a cost model (:class:`.cost_model.CostModel`), each pass's predicted time,
+    labelled as a prediction."""
     scenes = []
     for group in groups:
         rows = [r for r in group.rows if any(k.startswith("work.") for k in r)]
@@ -181,17 +183,23 @@ def _work_section(groups: Sequence[SceneGroup]) -> dict:
                             key=lambda k: -max(_num(r, k) or 0 for r in mine))
             totals = [k for k in totals if any(_num(r, k) for r in mine)][:WORK_TOTALS_SHOWN]
             columns = ratios + totals
+            predicted = figures_of(method) if model is not None else []
             tables.append({
                 "method": _label(mine[0]),
                 "columns": [c.removeprefix(f"work.{method}.").removeprefix("work.")
                             for c in columns],
+                "predicted": [f"predicted {f.removesuffix('_ms').replace('_', ' ')} ms"
+                              for f in predicted],
                 "lines": [{"point": group.labels.of(r),
                            "cells": [_fmt_count(_num(r, c)) for c in columns],
+                           "predicted": (predicted_cells(model, r, predicted)
+                                         if predicted else []),
                            "time": (_fmt(_num(r, TIME_COST)) if timings_meaningful(r)
                                     else "n/a (software)"),
                            "iou": IOU.fmt(_num(r, IOU.column))} for r in mine]})
         scenes.append({"heading": group.heading, "tables": tables})
-    return {"present": bool(scenes), "scenes": scenes}
+    return {"present": bool(scenes), "scenes": scenes,
+            "model": model.source if model is not None else None}
 
 
 #: The largest work totals a method's work table shows (beside its means).

@@ -21,6 +21,7 @@ import jinja2
 from .. import files, methods
 from ..errors import one_line
 from ..records import STATUSES
+from .cost_model import load_cost_model
 from .findings import compute_findings
 from .gallery import _gallery
 from .gpu_report import _gpu_report
@@ -72,7 +73,8 @@ def _top(findings: list[dict], out: Path | None) -> dict:
             "gpu_report": gpu}
 
 
-def _context(sets: Sequence[RecordSet], title: str | None, out: Path | None = None) -> dict:
+def _context(sets: Sequence[RecordSet], title: str | None, out: Path | None = None,
+             cost_model=None) -> dict:
     rows = [r for s in sets for r in s.rows]
     ok_rows = _ok(rows)
     palette = Palette(ok_rows)
@@ -105,7 +107,7 @@ def _context(sets: Sequence[RecordSet], title: str | None, out: Path | None = No
         "paths": _paths_section(ok_rows),
         "thesis": _thesis_section(ok_rows),
         "error_sources": _error_sources_section(groups),
-        "work": _work_section(groups),
+        "work": _work_section(groups, cost_model),
         "elevation": _elevation_section(ok_rows),
         "gallery": _gallery(ok_rows, labels),
         "subject": methods.method_label(methods.SUBJECT),
@@ -153,10 +155,11 @@ def _writers(ctx: Mapping) -> dict[str, Any]:
 
 
 def build_report(inputs: str | os.PathLike | Sequence[str | os.PathLike], out: str | os.PathLike,
-                 *, title: str | None = None) -> Path:
+                 *, title: str | None = None, cost_model=None) -> Path:
     """Build the report of the record files (or sweep folders) ``inputs`` into the folder ``out``
     (written whole or not at all, through :func:`cvcts_eval.files.write_folder`) and return the
-    path of its ``index.html``.
+    path of its ``index.html``. ``cost_model``: a model file (:func:`.cost_model.
+    load_cost_model`) whose predictions the work section shows beside the counts.
 
     ``out`` is claimed first (:func:`cvcts_eval.files.claim_output`), before a record is read:
     an ``out`` that is or holds an input, the current directory, a folder cvcts-eval did not
@@ -166,7 +169,8 @@ def build_report(inputs: str | os.PathLike | Sequence[str | os.PathLike], out: s
     out = files.claim_output(out, "report", items)
     try:
         sets = load_record_sets(items)
-        ctx = _context(sets, title, out)
+        model = load_cost_model(cost_model) if cost_model is not None else None
+        ctx = _context(sets, title, out, model)
         ctx["_rows"] = [r for s in sets for r in s.rows]
         files.write_folder(out, _writers(ctx), "report", items)
     finally:

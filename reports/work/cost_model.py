@@ -8,7 +8,7 @@ added since, the value that does what that revision did (:data:`EARLIER`: no lig
 sample filtered, the finest cascade containing it, no coarse level, the raster depth pass). The
 counts pair with the record's times. Per pass variant (what kind of work the pass does:
 :func:`variant`) a least-squares fit of the mean time against a constant and one or two counts
-(:data:`FEATURES`), with its R² and leave-one-out error; then the prediction for each of
+(its ``FEATURES``), with its R² and leave-one-out error; then the prediction for each of
 :data:`TARGETS` where its pass variants were measured, "no prediction" where one never was.
 These are predictions, not measurements. Run from the project root (several minutes on
 llvmpipe; counts are cached in OUT's ``counts`` between runs):
@@ -26,6 +26,7 @@ import numpy as np
 
 from cvcts_eval.gl.frame import FrameRenderer
 from cvcts_eval.records import git_revision, read_records
+from cvcts_eval.report.cost_model import FEATURES, fit, predict, variant
 from cvcts_eval.report.settings import _point_overrides
 from cvcts_eval.scene import load_scene
 
@@ -40,32 +41,10 @@ HELD_OUT = ("box_plane-cvcts-vs-csm", "sphere_plane-cvcts-vs-csm")
 EARLIER = {"cvcts": {"light_bias_voxels": 0.0, "nearest_voxels": 0.0, "cone_lod": "position",
                      "tracer": "cone", "cascade_blend": 0.0, "empty_skip": False},
            "csm": {"depth_pass": "raster"}, "render": {"gbuffer": "raster"}}
-#: pass figure -> the counts its time is fitted against (a constant besides).
-FEATURES = {
-    "voxelization_ms": ("cvcts.voxelize.triangles", "cvcts.clear.words"),
-    "cone_tracing_ms": ("cvcts.cone.fetches",),
-    "deferred_rendering_ms": ("gbuffer.triangles",),
-    "shadow_map_ms": ("csm.depth.texels", "csm.depth.triangles", "csm.depth.cleared"),
-    "shading_ms": ("csm.shade.taps",),
-}
 #: Today's points to predict (method, overrides) at the records' size.
 TARGETS = {"CVCTS defaults": ("cvcts", []), "CVCTS thesis preset": ("cvcts", ["render.preset=thesis"]),
            "CSM defaults": ("csm", []), "CSM thesis preset": ("csm", ["render.preset=thesis"])}
 SIZE = ["render.width=720", "render.height=720"]
-
-
-def variant(figure: str, settings: dict) -> tuple:
-    """What kind of work a pass does: its time is fitted within one variant only."""
-    get = settings.get
-    if figure == "voxelization_ms":
-        return (get("cvcts.voxelization"), get("cvcts.voxel_format"), get("cvcts.clear"))
-    if figure == "cone_tracing_ms":
-        return (get("cvcts.cone_trace_shader"), get("cvcts.voxel_format"), get("cvcts.tracer"))
-    if figure == "deferred_rendering_ms":
-        return (get("render.gbuffer"),)
-    if figure == "shadow_map_ms":
-        return (get("csm.depth_pass"),)
-    return (get("csm.filter"),)
 
 
 def toml(value) -> str:
@@ -102,24 +81,6 @@ def count(scene_file: str, method: str, overrides: list[str]) -> tuple[dict, dic
     return work, settings
 
 
-def fit(x: np.ndarray, y: np.ndarray) -> dict:
-    a = np.column_stack([np.ones(len(y)), x])
-    coef, *_ = np.linalg.lstsq(a, y, rcond=None)
-    pred = a @ coef
-    ss = float(np.sum((y - y.mean()) ** 2))
-    loo = []
-    for i in range(len(y)):
-        keep = np.arange(len(y)) != i
-        c, *_ = np.linalg.lstsq(a[keep], y[keep], rcond=None)
-        loo.append(float(a[i] @ c - y[i]))
-    varies = bool(np.ptp(np.asarray(x, float).reshape(len(y), -1), axis=0).max() > 0)
-    # R² only where the counts vary: counts equal at every point fit the mean, and say nothing
-    # of how time grows with them
-    return {"coefficients": coef.tolist(), "r2": 1 - float(np.sum((y - pred) ** 2)) / ss
-            if ss > 0 and varies else None,
-            "loo_rms_ms": float(np.sqrt(np.mean(np.square(loo)))), "points": len(y)}
-
-
 def counted_rows(sweeps, cache: dict):
     """Each ok H100 record of ``sweeps`` with its counts and settings (counted here once; kept
     in ``cache`` by record id)."""
@@ -134,15 +95,6 @@ def counted_rows(sweeps, cache: dict):
                 cache[key] = {"work": work, "settings": settings}
                 print(f"counted {sweep} {row.get('point') or '(defaults)'}", flush=True)
             yield row, cache[key]["work"], cache[key]["settings"]
-
-
-def predict(models: dict, figure: str, work: dict, settings: dict) -> tuple[float, dict] | None:
-    """The model's time of one pass, and the model; None where its variant was never fitted."""
-    model = models.get((figure, variant(figure, settings)))
-    if model is None or not all(f in work for f in FEATURES[figure]):
-        return None
-    c = model["coefficients"]
-    return c[0] + sum(ci * work[f] for ci, f in zip(c[1:], FEATURES[figure])), model
 
 
 def held_out(models: dict, cache: dict) -> dict:
@@ -168,7 +120,9 @@ def main(out_path: str) -> None:
     out_file = Path(out_path)
     cache = json.loads(out_file.read_text()).get("counts", {}) if out_file.is_file() else {}
     samples: dict = {}
+    card = ""
     for row, work, settings in counted_rows(SWEEPS, cache):
+        card = row.get("gl_renderer") or card
         for figure, features in FEATURES.items():
             t = row.get(f"{figure}_mean")
             if t is None or any(f not in work for f in features):
@@ -199,7 +153,7 @@ def main(out_path: str) -> None:
         predictions[name] = passes
     result = {"note": "predictions of H100 times (5b674f4's records) from today's work counts, "
                       "not measurements", "git_revision": git_revision(),
-              "records_revision": "5b674f4",
+              "records_revision": "5b674f4", "card": card,
               "models": [{"figure": f, "variant": list(v), "features": list(FEATURES[f]), **m}
                          for (f, v), m in models.items()],
               "predictions": predictions, "held_out": held_out(models, cache),

@@ -323,21 +323,25 @@ def test_the_record_carries_the_counts_and_their_means_only_when_counting(ctx):
     assert not [k for k in row if k.startswith("work.")]
     assert prepare_point(dragon, "cvcts", base + ("render.count_work=false",),
                          soft_rays=0).record_id == plain.record_id
+    # read_caches on is what every earlier record measured (outputs bit-identical, no GPU timed
+    # bricks before): left out of the id; off is another point
+    assert prepare_point(dragon, "cvcts", base + ("cvcts.read_caches=true",),
+                         soft_rays=0).record_id == plain.record_id
+    assert prepare_point(dragon, "cvcts", base + ("cvcts.read_caches=false",),
+                         soft_rays=0).record_id != plain.record_id
 
 
 # -- the sparse bricks' reads follow what a ray crosses (issue 25's cut) ---------------------------
 
 @pytest.mark.parametrize("tracer,resolution,share", [("cone", 256, 0.25), ("dda", 2048, 0.5)])
-def test_read_caches_cut_the_reads_and_change_nothing(ctx, monkeypatch, tracer, resolution,
-                                                      share):
-    """The brick, super-brick and word caches of the cone tracer: the same shadows, bit for bit,
-    for a fraction of the reads. The twin, caches off: every brick probed, each word read anew."""
-    from cvcts_eval.methods.cvcts.passes import cone_trace
-
-    sc = low_sun(voxel_format="bricks", cascade_resolution=resolution, tracer=tracer)
-    out_on, on, _ = counted(sc, ctx)
-    monkeypatch.setattr(cone_trace, "READ_CACHES", False)
-    out_off, off, _ = counted(sc, ctx)
+def test_read_caches_cut_the_reads_and_change_nothing(ctx, tracer, resolution, share):
+    """The brick, super-brick and word caches of the cone tracer (``read_caches``): the same
+    shadows, bit for bit, for a fraction of the reads. The twin, caches off: every brick probed,
+    each word read anew."""
+    out_on, on, _ = counted(low_sun(voxel_format="bricks", cascade_resolution=resolution,
+                                    tracer=tracer), ctx)
+    out_off, off, _ = counted(low_sun(voxel_format="bricks", cascade_resolution=resolution,
+                                      tracer=tracer, read_caches=False), ctx)
     for key in ("shadow", "image", "samples", "ray_distance", "cascade_index"):
         assert np.array_equal(out_on[key], out_off[key], equal_nan=True), key
     assert on["cvcts.cone.traced"] == off["cvcts.cone.traced"] > 1000

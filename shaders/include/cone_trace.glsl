@@ -64,29 +64,19 @@ uniform int cascade_resolution;  // voxels a side
 #define BRICK_KEY_READ WORK_INC(w_words, 1)
 #include "voxel_bricks.glsl"
 // Caches of what one ray has read (the table does not change during the pass), so that reads
-// follow what the ray crosses, not how often it samples: the last BRICK_CACHE bricks looked up
-// (a key of cascade and brick -> slot, round robin: a trilinear footprint that straddles a brick
-// face alternates between two, one at an edge among four), the last super-brick word, and the
-// last WORD_CACHE words of brick bits (a footprint's 8 voxels lie in 2 words mostly, and
-// consecutive samples, half a voxel apart, share them).
-// (NO_READ_CACHES, for the tests' twin only: one entry each, and every brick probed.)
-#define BRICK_CACHE 4
-#define WORD_CACHE 2
-#ifdef NO_READ_CACHES
-#define BRICK_CACHE_USED 1
-#define WORD_CACHE_USED 1
-#else
-#define BRICK_CACHE_USED BRICK_CACHE
-#define WORD_CACHE_USED WORD_CACHE
-#endif
-uint g_brick_key[BRICK_CACHE] = uint[BRICK_CACHE](0u, 0u, 0u, 0u);   // 0: empty entry
-int g_brick_slot[BRICK_CACHE] = int[BRICK_CACHE](-1, -1, -1, -1);
-int g_brick_next = 0;
+// follow what the ray crosses, not how often it samples: the last 4 bricks looked up (a key of
+// cascade and brick -> slot: a trilinear footprint that straddles a brick face alternates
+// between two, one at an edge among four), the last super-brick word, and the last 2 words of
+// brick bits (a footprint's 8 voxels lie in 2 words mostly, and consecutive samples, half a
+// voxel apart, share them). First in, first out, as scalars shifted down (no array indexed by a
+// variable, which a GPU may keep in local memory). (NO_READ_CACHES, for the tests' twin only:
+// one entry each, and every brick probed.)
+uint g_bk0 = 0u, g_bk1 = 0u, g_bk2 = 0u, g_bk3 = 0u;   // brick keys; 0: empty entry
+int g_bs0 = -1, g_bs1 = -1, g_bs2 = -1, g_bs3 = -1;     // their slots
 uint g_super_at = 0xFFFFFFFFu;
 uint g_super_word = 0u;
-uint g_word_at[WORD_CACHE] = uint[WORD_CACHE](0xFFFFFFFFu, 0xFFFFFFFFu);
-uint g_word[WORD_CACHE] = uint[WORD_CACHE](0u, 0u);
-int g_word_next = 0;
+uint g_wa0 = 0xFFFFFFFFu, g_wa1 = 0xFFFFFFFFu;          // word addresses
+uint g_w0 = 0u, g_w1 = 0u;                              // their words
 
 // Whether the super-brick holding brick b of cascade i holds no brick (one word read a change of
 // super-brick word).
@@ -108,38 +98,49 @@ bool super_brick_empty(int i, ivec3 b) {
 int cached_brick_slot(int i, ivec3 v) {
     ivec3 b = v >> 3;
     uint key = brick_key(b) | (uint(i) << 28);   // a brick key takes 27 bits
-    for (int k = 0; k < BRICK_CACHE_USED; ++k)
-        if (g_brick_key[k] == key) return g_brick_slot[k];
+    if (g_bk0 == key) return g_bs0;
+#ifndef NO_READ_CACHES
+    if (g_bk1 == key) return g_bs1;
+    if (g_bk2 == key) return g_bs2;
+    if (g_bk3 == key) return g_bs3;
+    g_bk3 = g_bk2; g_bs3 = g_bs2; g_bk2 = g_bk1; g_bs2 = g_bs1; g_bk1 = g_bk0; g_bs1 = g_bs0;
+#endif
     int slot = -1;
     if (!super_brick_empty(i, b)) {
         slot = brick_find(i, b);
         WORK_INC(w_probes, 1);
     }
-    g_brick_key[g_brick_next] = key;
-    g_brick_slot[g_brick_next] = slot;
-    g_brick_next = (g_brick_next + 1) % BRICK_CACHE_USED;
+    g_bk0 = key;
+    g_bs0 = slot;
     return slot;
 }
 
 // Word w of the bricks' storage, through the word cache.
 uint brick_bits(uint w) {
-    for (int k = 0; k < WORD_CACHE_USED; ++k)
-        if (g_word_at[k] == w) return g_word[k];
+    if (g_wa0 == w) return g_w0;
+#ifndef NO_READ_CACHES
+    if (g_wa1 == w) return g_w1;
+    g_wa1 = g_wa0; g_w1 = g_w0;
+#endif
     uint bits = vb[w];
     WORK_INC(w_words, 1);
-    g_word_at[g_word_next] = w;
-    g_word[g_word_next] = bits;
-    g_word_next = (g_word_next + 1) % WORD_CACHE_USED;
+    g_wa0 = w;
+    g_w0 = bits;
     return bits;
+}
+#endif
+#ifdef VOXEL_BRICKS
+// Voxel v (in the grid) of cascade i, in the brick at table slot ``slot`` (>= 0).
+float voxel_in_slot(int i, int slot, ivec3 v) {
+    uvec2 at = brick_bit(v);
+    return float((brick_bits(brick_word(i, slot, at.x)) >> at.y) & 1u);
 }
 #endif
 float voxel_value(int i, ivec3 v) {
     v = clamp(v, ivec3(0), ivec3(cascade_resolution - 1));
 #if defined(VOXEL_BRICKS)
     int slot = cached_brick_slot(i, v);
-    if (slot < 0) return 0.0;
-    uvec2 at = brick_bit(v);
-    return float((brick_bits(brick_word(i, slot, at.x)) >> at.y) & 1u);
+    return slot < 0 ? 0.0 : voxel_in_slot(i, slot, v);
 #elif defined(VOXEL_R1)
     WORK_INC(w_fetches, 1);
     uint bits = FETCH_TEXEL(ivec3(v.x >> 5, v.yz));
@@ -201,12 +202,28 @@ float sample_cascade(int i, vec3 p, bool nearest, inout int brick, inout uint ma
     ivec3 b = ivec3(floor(f));
     vec3 w = f - vec3(b);
     float s = 0.0;
+    int slot = -2;   // -2: each voxel looked up on its own
+#ifdef VOXEL_BRICKS
+    // the common case, a footprint inside one brick: one lookup for its 8 voxels (an absent
+    // brick gives exactly the 0 the 8 lookups would)
+    ivec3 top = ivec3(cascade_resolution - 1);
+    ivec3 lo = clamp(b, ivec3(0), top), hi = clamp(b + 1, ivec3(0), top);
+    if (all(equal(lo >> 3, hi >> 3))) {
+        slot = cached_brick_slot(i, lo);
+        if (slot < 0) return 0.0;
+    }
+#define CORNER(d) (slot >= 0 ? voxel_in_slot(i, slot, clamp(b + (d), ivec3(0), top)) \
+                             : voxel_value(i, b + (d)))
+#else
+#define CORNER(d) voxel_value(i, b + (d))
+#endif
     for (int dz = 0; dz < 2; ++dz)
         for (int dy = 0; dy < 2; ++dy) {
-            float a0 = voxel_value(i, b + ivec3(0, dy, dz));
-            float a1 = voxel_value(i, b + ivec3(1, dy, dz));
+            float a0 = CORNER(ivec3(0, dy, dz));
+            float a1 = CORNER(ivec3(1, dy, dz));
             s += mix(a0, a1, w.x) * (dy == 1 ? w.y : 1.0 - w.y) * (dz == 1 ? w.z : 1.0 - w.z);
         }
+#undef CORNER
     return s;
 #else
     WORK_INC(w_fetches, 1);

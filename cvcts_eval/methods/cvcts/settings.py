@@ -135,6 +135,11 @@ class CvctsConfig:
     #: 8^3 brick, dilated by the trilinear footprint) and a cone sample in an empty brick reads 0
     #: without fetching its cascade.
     empty_skip: bool = True
+    #: ... and, for ``voxel_format = "bricks"``, cache what a ray read (its last 4 bricks, 2 words
+    #: of bits and a super-brick word; a brick in an empty super-brick needs no probe), so its
+    #: reads follow the bricks it crosses, not its samples (every output bit-identical; the
+    #: thesis preset's R8 voxels never read bricks, so it leaves this alone).
+    read_caches: bool = True
 
     @property
     def bytes_per_voxel(self) -> Fraction:
@@ -160,7 +165,10 @@ CI_SETTINGS = {"cascade_resolution": 128}
 #: Keys added after records were first written, at the value that does what records without
 #: them measured (see :func:`cvcts_eval.records.added_settings`: such a key at that value is
 #: not part of a record id, so older sweeps resume).
-ADDED_SETTINGS = {"tracer": "cone", "cascade_blend": 0.0}
+ADDED_SETTINGS = {"tracer": "cone", "cascade_blend": 0.0,
+                  # outputs are bit-identical either way, and no GPU timed the bricks before the
+                  # caches came: every earlier record measured what read_caches = true measures
+                  "read_caches": True}
 
 #: ``[render] preset`` -> the defaults it gives this section ("optimized" = the dataclass's).
 #: "thesis": the thesis's algorithm (R8 voxels with hardware trilinear filtering, MSAA
@@ -265,7 +273,7 @@ def _storage(r: SectionReader, d: CvctsConfig, resolution: int) -> dict[str, Any
         if r.key("voxel_format") in r.overridden and r.key("clear") not in r.overridden:
             raise ConfigError("--set", r.key("voxel_format"), reason)
         raise r.fail("clear", reason)
-    for skip in ("cull_objects", "skip_unlit", "reuse", "empty_skip"):
+    for skip in ("cull_objects", "skip_unlit", "reuse", "empty_skip", "read_caches"):
         out[skip] = r.boolean(skip, getattr(d, skip))
     return out
 

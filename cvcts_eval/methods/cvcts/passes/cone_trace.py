@@ -24,10 +24,6 @@ from .brick_table import BRICK_BINDING
 __all__ = ["ConeTraceSettings", "ConeTracePass"]
 
 _CASCADE_UNIT0 = len(GBUFFER_UNITS)
-#: The sparse bricks' read caches and super-brick skip (``include/cone_trace.glsl``): what a ray
-#: reads follows what it crosses, not how often it samples. Off only for the tests' twin (the
-#: same shadows, more reads).
-READ_CACHES = True
 
 
 @dataclass(frozen=True)
@@ -65,6 +61,8 @@ class ConeTraceSettings:
     tracer: str
     #: The blend band at each cascade's boundary, a fraction of its side (0: none).
     cascade_blend: float
+    #: The sparse bricks' read caches and super-brick skip (``include/cone_trace.glsl``).
+    read_caches: bool = True
 
     @classmethod
     def from_config(cls, cv, width: int, height: int) -> ConeTraceSettings:
@@ -78,7 +76,8 @@ class ConeTraceSettings:
                    light_bias_max_voxels=cv.light_bias_max_voxels,
                    nearest_voxels=cv.nearest_voxels, cone_lod=cv.cone_lod,
                    resolution=cv.cascade_resolution, voxel_format=cv.voxel_format,
-                   tracer=cv.tracer, cascade_blend=cv.cascade_blend)
+                   tracer=cv.tracer, cascade_blend=cv.cascade_blend,
+                   read_caches=cv.read_caches)
 
 
 class ConeTracePass:
@@ -100,7 +99,7 @@ class ConeTracePass:
             settings.voxel_format, {})
         if settings.tracer == "dda":
             defines = {**defines, "TRACER_DDA": 1}
-        if not READ_CACHES:
+        if not settings.read_caches:
             defines = {**defines, "NO_READ_CACHES": 1}
         if settings.shader == "compute":
             self.program = load_compute(ctx, "cone_trace_comp.glsl", defines)

@@ -29,6 +29,8 @@ uniform uint brick_capacity;     // slots a cascade, a power of two
 uniform int brick_hash_shift;    // 32 - log2(brick_capacity)
 uniform int brick_cascades;      // cascades in the buffer (where the overflow counters start)
 uniform int brick_super_side;    // super-bricks a cascade side
+uniform uint brick_super_first;  // where the super-brick bits start (uints)
+uniform uint brick_super_words;  // uints of super-brick bits a cascade
 #define SUPER_BRICKS 8
 
 uint brick_key(ivec3 b) {
@@ -45,12 +47,10 @@ uint brick_hash(uint key) {
 
 // The uint holding super-brick bit of brick b of cascade c, and the bit.
 uvec2 brick_super_bit(int c, ivec3 b) {
-    ivec3 s = b / SUPER_BRICKS;
+    ivec3 s = b >> 3;   // b / SUPER_BRICKS (b >= 0)
     uint index = uint(s.x + brick_super_side * (s.y + brick_super_side * s.z));
-    int side3 = brick_super_side * brick_super_side * brick_super_side;
-    uint first = brick_region(brick_cascades) + uint(brick_cascades)
-                 + uint(c) * uint((side3 + 31) / 32);
-    return uvec2(first + (index >> 5), 1u << (index & 31u));
+    return uvec2(brick_super_first + uint(c) * brick_super_words + (index >> 5),
+                 1u << (index & 31u));
 }
 
 // The slot of brick b of cascade c, or -1 when it holds no voxel. With insert (writers only),

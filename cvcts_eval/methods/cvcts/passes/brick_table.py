@@ -65,7 +65,8 @@ class BrickTable:
     def uniforms(self) -> dict:
         return {"brick_capacity": self.capacity,
                 "brick_hash_shift": 32 - (self.capacity.bit_length() - 1),
-                "brick_cascades": self.cascades, "brick_super_side": self.super_side}
+                "brick_cascades": self.cascades, "brick_super_side": self.super_side,
+                "brick_super_first": self.super_first, "brick_super_words": self.super_words}
 
     def bind(self) -> None:
         self.buffer.bind_to_storage_buffer(BRICK_TABLE_BINDING)

@@ -52,6 +52,7 @@ import json
 import math
 import os
 import platform
+import re
 import socket
 import stat
 import statistics
@@ -72,7 +73,7 @@ from .methods import method_module, method_names, method_section
 __all__ = ["RunRecord", "Provenance", "provenance", "git_revision", "flat_settings",
            "timing_columns", "metric_columns", "point_key", "scene_sha256", "STATUSES",
            "read_records", "write_csv", "json_default", "append_record", "repair_tail",
-           "latest_rows", "cpu_name", "added_settings"]
+           "latest_rows", "cpu_name", "added_settings", "WORK_PER_SLOT"]
 
 STATUSES = ("ok", "failed", "not_applicable")
 
@@ -231,6 +232,11 @@ def scene_sha256(scene) -> str:
     h.update(_canonical_json({"camera": as_dict(cfg.camera), "light": as_dict(cfg.light),
                               "render": render}).encode())
     return h.hexdigest()
+
+
+#: The name of a work count of one slot of a counter of several (``work.<counter>.c0`` ...,
+#: :meth:`cvcts_eval.gl.work.WorkSlots.totals`): tables of totals leave these out.
+WORK_PER_SLOT = re.compile(r"\.c\d+$")
 
 
 def added_settings() -> dict[str, Any]:

@@ -12,13 +12,14 @@ from __future__ import annotations
 import datetime
 import hashlib
 import json
-import re
 from pathlib import Path
 
 import numpy as np
 
 from .compare import compare_scene
 from .methods import method_module, method_names, method_section
+from .files import write_text_atomic
+from .records import WORK_PER_SLOT
 from .scene import load_scene
 
 __all__ = ["CI_OVERRIDES", "TOLERANCES", "figures_for", "check_against_golden", "golden_path",
@@ -149,7 +150,7 @@ def work_figures(scene_path) -> dict:
             renderer.frame()
             out["points"][point] = {
                 m: {k: v for k, v in renderer.work_counts(m).items()
-                    if not re.search(r"\.c\d+$", k)}   # totals, not each cascade's
+                    if not WORK_PER_SLOT.search(k)}   # totals, not each cascade's
                 for m in method_names()}
         finally:
             renderer.release()
@@ -182,7 +183,5 @@ def write_work_golden(figures: dict, root=None) -> Path:
                        f"{figures['renderer']}, {datetime.date.today().isoformat()}: each "
                        "method's work counts (one frame) at its defaults and the thesis preset."),
               "overrides": list(WORK_OVERRIDES), "tolerance": WORK_TOLERANCE, **figures}
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(record, indent=2) + "\n")
-    tmp.replace(path)
+    write_text_atomic(path, json.dumps(record, indent=2) + "\n", what="work golden")
     return path

@@ -81,7 +81,7 @@ def test_the_report_shows_predictions_labelled_and_no_prediction_for_untimed_var
     assert "predictions, not measurements" in section and "NVIDIA H100, revision abc1234" in section
     assert "<th>predicted cone tracing ms</th>" in section
     assert "0.60 ± 0.03" in section            # 0.1 + 1e-8 x 50 M fetches, r8 (fitted)
-    assert "no prediction" in section           # bricks: never timed
+    assert '<td class="num">no prediction</td>' in section   # bricks: never timed
     assert "0.85 ± 0.05" in section             # the G-buffer: 0.7 + 2e-6 x 77,330
     # the twin: without a model, no predicted column
     plain = report.build_report([write_sweep(tmp_path / "t", rows)], tmp_path / "q")

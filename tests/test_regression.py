@@ -101,6 +101,11 @@ def test_the_work_check_fails_when_a_count_grows():
     better = json.loads(json.dumps(golden))
     better["points"]["defaults"]["cvcts"]["cvcts.cone.samples"] = 500
     assert check_work(better, golden) == []
+    # the tolerance, 2 % and 2 counts: 1,022 passes, 1,023 fails
+    for value, fails in ((1022, False), (1023, True)):
+        near = json.loads(json.dumps(golden))
+        near["points"]["defaults"]["cvcts"]["cvcts.cone.samples"] = value
+        assert bool(check_work(near, golden)) is fails, value
     gone = {"points": {"defaults": {"cvcts": {"cvcts.x": 0}}}}
     assert "missing" in check_work(gone, golden)[0]
 

@@ -92,6 +92,7 @@ class FrameRenderer:
         self._prepared_key = ...
         self._view = None
         self._read = None
+        self._work_read = None
 
     def frame(self, camera_position=None) -> dict:
         """Render one frame; return every pass's time (``"deferred_rendering_ms"``,
@@ -127,7 +128,7 @@ class FrameRenderer:
 
         record = self.timer.frame(passes)
         check_error(self.ctx, "frame")
-        self._read = None
+        self._read = self._work_read = None
         return record
 
     def method_figures(self, frame: dict, name: str) -> dict:
@@ -148,7 +149,9 @@ class FrameRenderer:
         when the frame does not count."""
         if self.work is None:
             return {}
-        return {k: v for k, v in self.work.read().items()
+        if self._work_read is None:   # read back once a frame, shared by every method
+            self._work_read = self.work.read()
+        return {k: v for k, v in self._work_read.items()
                 if k.startswith(("gbuffer.", f"{name}."))}
 
     def read(self, name: str) -> dict[str, np.ndarray]:

@@ -20,12 +20,12 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import re
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator
 
 import numpy as np
 
 __all__ = ["WORK_BINDING", "GBUFFER_COUNTERS", "WorkSlots", "WorkCounters", "compiled_in",
-           "active", "work_slots", "define_name", "work_columns"]
+           "active", "work_slots", "define_name"]
 
 #: The storage-buffer binding of the counters (the passes use 0-4).
 WORK_BINDING = 7
@@ -119,26 +119,6 @@ class WorkCounters:
 
     def release(self) -> None:
         self.buffer.release()
-
-
-def work_columns(counts: Mapping[str, int], method: str,
-                 buffers: Mapping | None = None) -> dict[str, float | int]:
-    """A record's ``work.*`` columns of one method's counts (:meth:`FrameRenderer.work_counts`):
-    every count, the means its module's ``WORK_RATIOS`` define (``name: (numerators,
-    denominator)``: the numerators' sum over the denominator; None where it is 0), and the
-    per-pixel figures its ``work_per_pixel(buffers)`` gives from the frame's buffers (p95s)."""
-    from ..methods import method_module   # gl is below methods; late
-
-    if not counts:
-        return {}
-    module = method_module(method)
-    out: dict[str, float | int | None] = {f"work.{k}": v for k, v in counts.items()}
-    for name, (numerators, denominator) in getattr(module, "WORK_RATIOS", {}).items():
-        d = counts.get(denominator, 0)
-        out[f"work.{name}"] = sum(counts.get(n, 0) for n in numerators) / d if d else None
-    if buffers is not None and hasattr(module, "work_per_pixel"):
-        out.update({f"work.{k}": v for k, v in module.work_per_pixel(buffers).items()})
-    return out
 
 
 _ACTIVE: contextvars.ContextVar[WorkCounters | None] = contextvars.ContextVar(

@@ -76,3 +76,14 @@ def default_point(rows: Sequence[Mapping], method: str) -> tuple[Mapping | None,
     return None, (f"no {method} point is a default point (none is named 'default'"
                   + (f", the default settings {wanted}" if wanted else "")
                   + f" or {PLAIN_RULE})")
+
+
+def _verdict_default(rows: Sequence[Mapping], method: str) -> tuple[Mapping | None, str]:
+    """``method``'s defaults among ``rows``: a point at its ``DEFAULT_POINT`` (a point named
+    "default" may be an earlier revision's; one that overrides nothing ran at the scene's
+    settings: neither is today's defaults)."""
+    wanted = _method_defaults(method)
+    row, rule = default_point(rows, method)
+    if row is None or not _at_settings(row, wanted):
+        return None, _settings_text(wanted)
+    return row, rule

@@ -24,7 +24,7 @@ from .. import files, methods
 from ..errors import CvctsError
 from .grouping import PointLabels
 from .rows import IOU, MEMORY, MEMORY_COST, _label, _num, _scene_name, _slug, _unique
-from .verdict import _verdict_default
+from .defaults import _verdict_default
 
 #: The most image bytes the gallery embeds (in all, over every point).
 MAX_GALLERY_BYTES = 48 * 2**20

@@ -11,6 +11,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from .named import named_points
 from .rows import _Grouped, _label, _renderer, _slug, _unique, _value_text
 from .settings import _point_overrides, _setting_columns, _varying, method_sections
 
@@ -32,6 +33,11 @@ class SceneGroup:
     def labels(self) -> "PointLabels":
         """The point labels of the group's rows (:func:`_point_label` against ``rows``)."""
         return PointLabels(self.rows)
+
+    @functools.cached_property
+    def names(self) -> dict[int, str]:
+        """The group's named points (:func:`.named.named_points`), found once for every plot."""
+        return named_points(self.rows)
 
 
 def _scene_groups(ok_rows: Sequence[Mapping]) -> list[SceneGroup]:

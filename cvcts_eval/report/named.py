@@ -1,5 +1,5 @@
 """The points a reader looks for in every plot: each method's defaults (the verdict's rule,
-:func:`.verdict._verdict_default`) and a grid's named points (``point_name``), labelled by a short
+:func:`.defaults._verdict_default`) and a grid's named points (``point_name``), labelled by a short
 name, and the short labels of the per-pass bars (:func:`short_labels`: only the settings that tell
 the drawn points apart, their keys abbreviated).
 """
@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 from .. import methods
+from .defaults import _verdict_default
 from .rows import _label, _value_text
 from .settings import _point_overrides, _setting_columns, _varying
 
@@ -28,8 +29,6 @@ def named_points(rows: Sequence[Mapping]) -> dict[int, str]:
     """``{id(row): name}`` of ``rows`` (one scene's): each method's defaults ("CVCTS defaults")
     and every row with a ``point_name`` (after the method's label, without the method's prefix:
     ``cvcts_thesis`` is "CVCTS thesis"). A row that is both is named as the defaults."""
-    from .verdict import _verdict_default   # verdict imports the report's figures; late
-
     names: dict[int, str] = {}
     for r in rows:
         if r.get("point_name"):

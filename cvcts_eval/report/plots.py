@@ -204,7 +204,7 @@ def pass_bar_rows(rows: Sequence[Mapping], names: Mapping[int, str]) -> list[Map
         if len(chosen) >= MAX_PASS_BARS:
             break
         chosen.setdefault(id(r), r)
-    return sorted(chosen.values(), key=time)[:max(MAX_PASS_BARS, len(names))]
+    return sorted(chosen.values(), key=time)
 
 
 def pass_labels(figures: Sequence[str]) -> list[str]:

@@ -6,18 +6,16 @@ tables and figures.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Mapping, Sequence
 
 from .. import methods
-from ..records import STATUSES
+from ..records import STATUSES, WORK_PER_SLOT
 from . import thesis_tables
 from .elevation import _elevation_series
 from .findings import pareto_front
 from .grouping import COLORS, Palette, PointLabels, SceneGroup, _series
 from .load import RecordSet
 from .cost_model import figures_of, predicted_cells
-from .named import named_points
 from .plots import (MAX_BARS, MAX_PASS_BARS, Plot, _accuracy_plot, _elevation_plot,
                     _headline_plot, _pass_bars, _split_bars, _thesis_plot, pass_bar_rows,
                     pass_labels)
@@ -83,7 +81,7 @@ def _scene_sections(groups: Sequence[SceneGroup],
                            f"{MEMORY.fmt(_num(r, MEMORY_COST))}), no front to draw.")
             continue
         timed = [r for r in group.rows if timings_meaningful(r)]
-        names = named_points(group.rows)
+        names = group.names
         memory_plot = _accuracy_plot(group, _series(group.rows, palette), MEMORY,
                                      f"accuracy_memory_{group.slug}.png", names)
         time_plot, time_note = None, ""
@@ -110,7 +108,7 @@ def _headline(groups: Sequence[SceneGroup], palette: Palette) -> Plot | None:
     for group in groups:
         if len(group.rows) < 2:
             continue
-        names = named_points(group.rows)
+        names = group.names
         panels.append((f"{group.name}: IoU against memory", _series(group.rows, palette),
                        MEMORY, names))
         timed = [r for r in group.rows if timings_meaningful(r)]
@@ -121,15 +119,14 @@ def _headline(groups: Sequence[SceneGroup], palette: Palette) -> Plot | None:
     return _headline_plot(panels) if panels else None
 
 
-def _pass_section(ok_rows: Sequence[Mapping], palette: Palette,
-                  labels: PointLabels | None = None,
-                  groups: Sequence[SceneGroup] | None = None) -> dict:
+def _pass_section(ok_rows: Sequence[Mapping], palette: Palette, labels: PointLabels,
+                  groups: Sequence[SceneGroup]) -> dict:
     """Per method (and renderer, where several timed it): the per-pass bars of the points that
-    matter (:func:`.plots.pass_bar_rows`) and their table, numbered as the bars."""
-    labels = labels or PointLabels(ok_rows)
+    matter (:func:`.plots.pass_bar_rows`, named by each scene ``groups``' named points) and
+    their table, numbered as the bars."""
     names: dict[int, str] = {}
-    for group in groups if groups is not None else [SceneGroup((), "", "", "", list(ok_rows))]:
-        names.update(named_points(group.rows))
+    for group in groups:
+        names.update(group.names)
     timed = [r for r in ok_rows if timings_meaningful(r)]
     renderers = _unique(_renderer(r) for r in timed)
     plots, tables, left_out = [], [], 0
@@ -179,7 +176,7 @@ def _work_section(groups: Sequence[SceneGroup], model=None) -> dict:
             ratios = [f"work.{k}" for k in getattr(methods.method_module(method), "WORK_RATIOS",
                                                    {}) if any(_num(r, f"work.{k}") for r in mine)]
             totals = sorted({k for r in mine for k, v in r.items() if k.startswith("work.")
-                             and isinstance(v, int) and not PER_CASCADE.search(k)},
+                             and isinstance(v, int) and not WORK_PER_SLOT.search(k)},
                             key=lambda k: -max(_num(r, k) or 0 for r in mine))
             totals = [k for k in totals if any(_num(r, k) for r in mine)][:WORK_TOTALS_SHOWN]
             columns = ratios + totals
@@ -204,8 +201,6 @@ def _work_section(groups: Sequence[SceneGroup], model=None) -> dict:
 
 #: The largest work totals a method's work table shows (beside its means).
 WORK_TOTALS_SHOWN = 6
-#: A per-cascade (or per-map) count's column: ``work.<counter>.c<k>``.
-PER_CASCADE = re.compile(r"\.c\d+$")
 
 
 def _fmt_count(value) -> str:

@@ -13,23 +13,12 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 from .. import methods
-from .defaults import _at_settings, _method_defaults, _settings_text, default_point
+from .defaults import _verdict_default
 from .grouping import SceneGroup
 from .rows import (IOU, MEMORY, SOFTWARE_WHY, TIME, Cost, _finding, _num, _positive, _renderer,
                    _scene_name, _unique, timings_meaningful)
 
 __all__: list[str] = []
-
-
-def _verdict_default(rows: Sequence[Mapping], method: str) -> tuple[Mapping | None, str]:
-    """``method``'s defaults among ``rows``: a point at its ``DEFAULT_POINT`` (a point named
-    "default" may be an earlier revision's; one that overrides nothing ran at the scene's
-    settings: neither is today's defaults)."""
-    wanted = _method_defaults(method)
-    row, rule = default_point(rows, method)
-    if row is None or not _at_settings(row, wanted):
-        return None, _settings_text(wanted)
-    return row, rule
 
 
 def _best_within(rows: Sequence[Mapping], method: str, cost: Cost,

@@ -9,7 +9,7 @@ frame. Every command that draws (``render``, ``compare``, a sweep's point, ``ben
 from __future__ import annotations
 
 import statistics
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,10 +17,10 @@ from tqdm import tqdm
 
 from ..config import as_dict
 from ..gl.frame import FrameRenderer
-from ..gl.work import work_columns
+from ..methods import method_module
 
 __all__ = ["run_protocol", "collect_frames", "summarize_frames", "run_methods", "MethodRun",
-           "FrameResult", "FIGURES"]
+           "FrameResult", "FIGURES", "work_columns"]
 
 #: The thesis's five figures (section 4) every CVCTS record carries.
 FIGURES = ("total_draw_gpu_ms", "voxelization_ms", "deferred_rendering_ms", "cone_tracing_ms",
@@ -84,8 +84,8 @@ class MethodRun:
     #: ``(cascades, occupancies)`` of the last frame (``Cascade`` objects and (R, R, R) bool
     #: arrays) for a method that has voxels, when :func:`run_methods` was asked for them.
     voxels: tuple | None = None
-    #: The last frame's work counts (``[render] count_work``; :func:`cvcts_eval.gl.work.
-    #: work_columns`): ``{"work.<counter>": value}``, {} when the frame did not count.
+    #: The last frame's work counts (``[render] count_work``; :func:`work_columns`):
+    #: ``{"work.<counter>": value}``, {} when the frame did not count.
     work: dict = field(default_factory=dict)
 
 
@@ -97,6 +97,24 @@ class FrameResult:
     runs: dict             # name -> MethodRun
     info: dict
     origin: np.ndarray
+
+
+def work_columns(counts: Mapping[str, int], method: str,
+                 buffers: Mapping | None = None) -> dict[str, float | int]:
+    """A record's ``work.*`` columns of one method's counts (:meth:`FrameRenderer.work_counts`):
+    every count, the means its module's ``WORK_RATIOS`` define (``name: (numerators,
+    denominator)``: the numerators' sum over the denominator; None where it is 0), and the
+    per-pixel figures its ``work_per_pixel(buffers)`` gives from the frame's buffers (p95s)."""
+    if not counts:
+        return {}
+    module = method_module(method)
+    out: dict[str, float | int | None] = {f"work.{k}": v for k, v in counts.items()}
+    for name, (numerators, denominator) in getattr(module, "WORK_RATIOS", {}).items():
+        d = counts.get(denominator, 0)
+        out[f"work.{name}"] = sum(counts.get(n, 0) for n in numerators) / d if d else None
+    if buffers is not None and hasattr(module, "work_per_pixel"):
+        out.update({f"work.{k}": v for k, v in module.work_per_pixel(buffers).items()})
+    return out
 
 
 def run_methods(scene, names: Sequence[str], *, progress: bool = False,

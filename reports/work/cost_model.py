@@ -29,6 +29,7 @@ from cvcts_eval.records import git_revision, read_records
 from cvcts_eval.report.cost_model import FEATURES, fit, predict, variant
 from cvcts_eval.report.settings import _point_overrides
 from cvcts_eval.scene import load_scene
+from cvcts_eval.sweep.grid import toml_value
 
 SWEEPS = ("dragon_plane-cvcts-vs-csm", "dragon_plane-thesis-vertices",
           "dragon_plane-thesis-resolution", "dragon_plane-thesis-count")
@@ -47,22 +48,17 @@ TARGETS = {"CVCTS defaults": ("cvcts", []), "CVCTS thesis preset": ("cvcts", ["r
 SIZE = ["render.width=720", "render.height=720"]
 
 
-def toml(value) -> str:
-    return json.dumps(value) if isinstance(value, str) else str(value).lower() \
-        if isinstance(value, bool) else repr(value)
-
-
 def overrides_of(row: dict) -> list[str]:
     method = row["method"]
     own = {k: v for k, v in row.items() if k.startswith(f"{method}.")}
-    own.update({k: v for k, v in _point_overrides(row).items()})
+    own.update(_point_overrides(row))
     for section, values in EARLIER.items():
         if section in ("render", method):
             for key, value in values.items():
                 own.setdefault(f"{section}.{key}", value)
     own["render.width"], own["render.height"] = row["render.width"], row["render.height"]
     # a None setting is the scene's default ("auto"): left to the scene
-    return [f"{k}={toml(v)}" for k, v in own.items() if v is not None]
+    return [f"{k}={toml_value(v)}" for k, v in own.items() if v is not None]
 
 
 def count(scene_file: str, method: str, overrides: list[str]) -> tuple[dict, dict]:

@@ -20,7 +20,7 @@ WORK_VAR(w_samples);    // cone samples
 WORK_VAR(w_filtered);   // ... of which read through the 8-voxel trilinear filter
 WORK_VAR(w_fetches);    // texture fetches (a hardware trilinear fetch is one)
 WORK_VAR(w_words);      // storage-buffer words read (coarse marks, brick keys, brick bits)
-WORK_VAR(w_probes);     // brick-table lookups (a cache miss of the one-brick cache)
+WORK_VAR(w_probes);     // brick-table lookups (a miss of the brick cache)
 WORK_VAR(w_empty);      // samples the coarse level answered empty (no voxel read)
 WORK_VAR(w_cells);      // DDA cells visited
 
@@ -83,7 +83,7 @@ uint g_w0 = 0u, g_w1 = 0u;                              // their words
 bool super_brick_empty(int i, ivec3 b) {
 #ifdef NO_READ_CACHES
     return false;
-#endif
+#else
     uvec2 at = brick_super_bit(i, b);
     if (at.x != g_super_at) {
         g_super_at = at.x;
@@ -91,6 +91,7 @@ bool super_brick_empty(int i, ivec3 b) {
         WORK_INC(w_words, 1);
     }
     return (g_super_word & at.y) == 0u;
+#endif
 }
 
 // The slot of the brick holding voxel v of cascade i (-1: none), through the caches: a brick in

@@ -9,7 +9,7 @@
 //   bits[brick_capacity][16]      voxel (x, y, z) of a brick: bit x + 8 y + 64 z
 // and after every region one overflow counter a cascade (stores whose brick found no slot within
 // BRICK_PROBES probes): the CPU reads them back and refuses the frame (gl/voxelize.py); then per
-// cascade the super-brick bits: one bit a super-brick of SUPER_BRICKS^3 bricks, set when a brick
+// cascade the super-brick bits: one bit a super-brick of 8^3 bricks, set when a brick
 // inside it is inserted, so a reader knows empty air without probing the table.
 // Readers (the cone tracer, with VOXEL_BRICKS_READ) stop at the key or at an empty slot.
 #define BRICK_PROBES 128
@@ -31,7 +31,7 @@ uniform int brick_cascades;      // cascades in the buffer (where the overflow c
 uniform int brick_super_side;    // super-bricks a cascade side
 uniform uint brick_super_first;  // where the super-brick bits start (uints)
 uniform uint brick_super_words;  // uints of super-brick bits a cascade
-#define SUPER_BRICKS 8
+// (a super-brick is 8^3 bricks: brick_table.py's SUPER_BRICKS)
 
 uint brick_key(ivec3 b) {
     return 1u + uint(b.x) + (uint(b.y) << 9) + (uint(b.z) << 18);
@@ -47,7 +47,7 @@ uint brick_hash(uint key) {
 
 // The uint holding super-brick bit of brick b of cascade c, and the bit.
 uvec2 brick_super_bit(int c, ivec3 b) {
-    ivec3 s = b >> 3;   // b / SUPER_BRICKS (b >= 0)
+    ivec3 s = b >> 3;   // b / 8 (b >= 0)
     uint index = uint(s.x + brick_super_side * (s.y + brick_super_side * s.z));
     return uvec2(brick_super_first + uint(c) * brick_super_words + (index >> 5),
                  1u << (index & 31u));

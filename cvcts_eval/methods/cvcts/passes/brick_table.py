@@ -25,14 +25,19 @@ BRICK_TABLE_BINDING = 4
 
 
 #: Bricks a side of a super-brick: the occupancy level over the bricks (one bit a super-brick,
-#: set when a brick inside it is inserted), so a reader skips the table in empty air.
+#: set when a brick inside it is inserted), so a reader skips the table in empty air. The
+#: shaders' ``b >> 3`` in ``brick_super_bit`` (include/voxel_bricks.glsl) is this 8.
 SUPER_BRICKS = 8
+
+
+def super_side(resolution: int) -> int:
+    """Super-bricks a side of a cascade of ``resolution`` voxels a side."""
+    return -(-int(resolution) // (BRICK_VOXELS * SUPER_BRICKS))
 
 
 def super_words(resolution: int) -> int:
     """uints of one cascade's super-brick bits at ``resolution`` voxels a side."""
-    side = -(-int(resolution) // (BRICK_VOXELS * SUPER_BRICKS))
-    return -(-side ** 3 // 32)
+    return -(-super_side(resolution) ** 3 // 32)
 
 
 class BrickTable:
@@ -49,7 +54,7 @@ class BrickTable:
         self.work = active_work()   # the frame's work counters, or None
         self.region = self.capacity * BRICK_SLOT_UINTS          # uints a cascade
         self.resolution = int(resolution)
-        self.super_side = -(-self.resolution // (BRICK_VOXELS * SUPER_BRICKS))
+        self.super_side = super_side(self.resolution)
         self.super_words = super_words(self.resolution)
         #: where the super-brick bits start (uints): after the regions and the counters
         self.super_first = self.region * self.cascades + self.cascades

@@ -5,7 +5,8 @@ are what Embree traces from, so the comparison measures shadow error alone, not 
 differences; an independent Embree primary-ray render checks the G-buffer itself. Writes the
 G-buffer (``position.npy``, ``normal.npy``), per method ``shadow_<m>.npy``, ``image_<m>.png``,
 ``diff_<m>.png``, ``timings_<m>.json`` and its own views, plus ``shadow_reference.npy`` (uint8:
-1 occluded, 0 lit or no geometry), ``shadow_soft_reference.npy``, ``image_reference.png``,
+1 occluded, 0 lit or no geometry), ``shadow_soft_reference.npy`` (and ``.png``), per method
+``softdiff_<m>.png`` (its shadow against the soft reference), ``image_reference.png``,
 ``metrics.json``, ``diff_legend.png``, ``side_by_side.png`` and ``records.jsonl``/``records.csv``
 (one :class:`~cvcts_eval.records.RunRecord` per method). For a method with voxels (CVCTS), also
 its voxel truth (:mod:`cvcts_eval.reference.voxel_truth`): ``shadow_voxel_truth_<m>.npy``,
@@ -23,7 +24,8 @@ import numpy as np
 from .errors import ResultError
 from .files import claim_output, write_folder
 from .gl.gbuffer import BACKGROUND
-from .images import diff_image, save_diff_legend, side_by_side, write_png
+from .images import (diff_image, save_diff_legend, shadow_image, side_by_side, soft_diff_image,
+                     write_png)
 from .methods import applies, method_label, method_names
 from .metrics import evaluated_mask, light_directions, mask_rates, shadow_metrics
 from .records import flat_settings, point_key, scene_sha256
@@ -39,7 +41,8 @@ from .runs.record import run_record, timings_document
 __all__ = ["compare_to_folder", "compare_scene", "shade_reference", "Reference",
            "trace_reference", "score_run", "score_voxel_truth", "Comparison", "reference_inputs",
            "diff_images", "diff_writers", "receivers", "RECEIVER_KINDS",
-           "EVALUATION_VOXEL_WORLD", "reference_key", "shared_reference", "forget_shared"]
+           "EVALUATION_VOXEL_WORLD", "reference_key", "shared_reference", "forget_shared",
+           "SOFT_REFERENCE_LIGHT"]
 
 
 def shade_reference(albedo, normal, to_light, occlusion, background) -> np.ndarray:
@@ -85,8 +88,9 @@ class Reference:
 
 def trace_reference(scene, gbuffer: dict, *, soft_rays: int = 16) -> Reference:
     """Trace the reference from the read-back G-buffer (cached by content hash: a sweep traces
-    it once per scene, camera, light and size). The soft reference's cone has the scene's
-    ``cvcts.cone_aperture_deg``."""
+    it once per scene, camera, light and size). The soft reference's cone is the light's own
+    (``[light] angular_diameter_deg``, or a point light's ``radius``), whatever a method's
+    settings: one soft reference per scene and view, shared by every method and point."""
     cfg = scene.config
     position, normal = gbuffer["position"], gbuffer["normal"]
     start = time.perf_counter()
@@ -98,9 +102,8 @@ def trace_reference(scene, gbuffer: dict, *, soft_rays: int = 16) -> Reference:
     start_soft = time.perf_counter()
     if soft_rays > 0:
         before, embree.last_rays_per_second = embree.last_rays_per_second, None
-        soft = soft_shadows_cached(scene, position, normal,
-                                            aperture_deg=cfg.cvcts.cone_aperture_deg,
-                                            rays_per_pixel=soft_rays, embree=embree)
+        soft = soft_shadows_cached(scene, position, normal, rays_per_pixel=soft_rays,
+                                   embree=embree)
         soft_traced = embree.last_rays_per_second is not None
         if not soft_traced:
             embree.last_rays_per_second = before
@@ -156,10 +159,18 @@ def receivers(scene, prim_id, agree) -> dict:
 EVALUATION_VOXEL_WORLD = 32.0 / 512
 
 
+#: ``reference.soft_reference`` of a record whose soft scores are against the light's own cone
+#: (:func:`trace_reference`; the light's size is in its ``light.*`` columns). Records written
+#: before it have ``reference.soft_aperture_deg`` instead: scored against a cone of CVCTS's
+#: aperture, not comparable (:func:`cvcts_eval.report.rows.soft_reference_of`).
+SOFT_REFERENCE_LIGHT = "light"
+
+
 def reference_inputs(scene, soft_rays: int) -> dict:
-    """What a method's scores depend on beyond its own settings: part of every record's id."""
-    return {"soft_rays_per_pixel": int(soft_rays),
-            "soft_aperture_deg": float(scene.config.cvcts.cone_aperture_deg),
+    """What a method's scores depend on beyond its own settings and the scene (whose light, its
+    size included, the scene hash holds): part of every record's id. No method's setting is
+    here: a CSM record's id does not change with a CVCTS setting."""
+    return {"soft_rays_per_pixel": int(soft_rays), "soft_reference": SOFT_REFERENCE_LIGHT,
             "evaluation_voxel_world": EVALUATION_VOXEL_WORLD}
 
 
@@ -391,11 +402,15 @@ def compare_scene(scene, *, soft_rays: int = 16, progress: bool = False, methods
 
 
 def diff_images(comparison: Comparison) -> dict:
-    """File name -> diff image: ``diff_<m>.png`` per method against the mesh truth, and
+    """File name -> diff image: ``diff_<m>.png`` per method against the mesh truth,
     ``diff_voxel_truth_<m>.png`` per method with a voxel truth (its voxels' own error: the voxel
-    truth against the mesh truth)."""
+    truth against the mesh truth), and with a soft reference ``shadow_soft_reference.png`` (it,
+    as a shadow buffer) and ``softdiff_<m>.png`` (each method's unthresholded shadow against
+    it, :func:`~cvcts_eval.images.soft_diff_image`)."""
     g, ref = comparison.gbuffer, comparison.reference
     images = {}
+    if ref.soft is not None:
+        images["shadow_soft_reference.png"] = shadow_image(ref.soft)
     for name, run in comparison.runs.items():
         evaluated = evaluated_mask(run.buffers["shadow"], position=g["position"],
                                    normal=g["normal"], to_light=ref.to_light)
@@ -403,6 +418,9 @@ def diff_images(comparison: Comparison) -> dict:
         if "shadow_voxel_truth" in run.buffers:
             images[f"diff_voxel_truth_{name}.png"] = diff_image(
                 run.buffers["shadow_voxel_truth"].astype(np.float32), ref.hard, evaluated)
+        if ref.soft is not None:
+            images[f"softdiff_{name}.png"] = soft_diff_image(run.buffers["shadow"], ref.soft,
+                                                             evaluated)
     return images
 
 

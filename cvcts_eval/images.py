@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-__all__ = ["write_png", "samples_image", "distance_image", "shadow_image", "DIFF_LEGEND", "DIFF_DESCRIPTIONS", "diff_image", "legend_html", "save_diff_legend",
+__all__ = ["write_png", "samples_image", "distance_image", "shadow_image", "DIFF_LEGEND", "DIFF_DESCRIPTIONS", "diff_image", "soft_diff_image", "legend_html", "save_diff_legend",
            "side_by_side", "pyplot", "save_figure"]
 
 #: name -> RGB of each class of :func:`diff_image`, in legend order.
@@ -104,6 +104,30 @@ def diff_image(shadow_method, shadow_reference, evaluated, threshold: float = 0.
     out[e & m & r] = DIFF_LEGEND["both shadowed"]
     out[e & m & ~r] = DIFF_LEGEND["false shadow"]
     out[e & ~m & r] = DIFF_LEGEND["false lit"]
+    return out
+
+
+def soft_diff_image(shadow_method, soft_reference, evaluated) -> np.ndarray:
+    """The unthresholded shadow against the soft reference: white where they agree, toward
+    vermillion where the method is darker (more of the light occluded) and toward blue where it
+    is lighter (the colours of :data:`DIFF_LEGEND`'s false shadow and false lit), by the square
+    root of the difference (a difference of 0.25 is half-way); black where not evaluated or the
+    reference has no value.
+
+    shadow_method, soft_reference : (H, W) float, 0 lit .. 1 shadowed (NaN: no geometry);
+    evaluated : (H, W) bool. Returns (H, W, 3) uint8.
+    """
+    s = np.asarray(shadow_method, np.float64)
+    r = np.asarray(soft_reference, np.float64)
+    e = np.asarray(evaluated, bool) & np.isfinite(s) & np.isfinite(r)
+    if s.ndim != 2 or r.shape != s.shape or e.shape != s.shape:
+        raise ValueError(f"shadow_method {s.shape}, soft_reference {r.shape} and evaluated "
+                         f"{e.shape} must be equal (H, W) shapes")
+    d = np.clip(np.where(e, s - r, 0.0), -1.0, 1.0)
+    t = np.sqrt(np.abs(d))[..., None]
+    hue = np.where((d > 0)[..., None], DIFF_LEGEND["false shadow"], DIFF_LEGEND["false lit"])
+    out = np.round(255.0 * (1.0 - t) + hue * t).astype(np.uint8)
+    out[~e] = DIFF_LEGEND["not evaluated"]
     return out
 
 

@@ -494,7 +494,8 @@ def shadow_metrics(shadow_method, shadow_reference, *, position, normal, to_ligh
         Increasing band edges of camera distance, world units (``inf`` allowed as the last);
         band ``i`` is ``[edges[i], edges[i+1])``. Default :data:`DEFAULT_DISTANCE_BANDS_WORLD`.
     soft_reference : (H, W) float array, optional, keyword-only
-        Fraction of the light occluded, NaN where there is no geometry. Gives ``mae_soft``.
+        Fraction of the light occluded, NaN where there is no geometry. Gives ``mae_soft`` and
+        ``mae_soft_penumbra``.
     image_method, image_reference : (H, W, 3) uint8 RGB (or float in [0, 1]), optional, keyword-only
         The shaded images; both or neither. Give ``ssim`` and ``flip``.
     threshold : float, keyword-only
@@ -517,7 +518,9 @@ def shadow_metrics(shadow_method, shadow_reference, *, position, normal, to_ligh
         ``boundary_pixels_method``, ``boundary_pixels_reference``, ``boundary_mean_px``,
         ``boundary_p95_px``, ``boundary_max_px``, the signed figures of
         :func:`signed_boundary_displacement`, ``mae_hard`` (mean ``|method - reference|`` of
-        the unthresholded values), ``mae_soft``, ``soft_pixels``, ``per_cascade`` (list of
+        the unthresholded values), ``mae_soft``, ``soft_pixels``, ``mae_soft_penumbra`` and
+        ``penumbra_pixels`` (the same over the pixels whose soft reference is neither 0 nor 1:
+        the penumbra band), ``per_cascade`` (list of
         ``{"cascade": i, <basic rates>}`` for each index present among evaluated pixels, -1
         included), ``per_distance_band`` (list of ``{"distance_min_world", "distance_max_world"
         (None for inf), <basic rates>}`` for every band), ``per_receiver`` (list of
@@ -570,11 +573,18 @@ def shadow_metrics(shadow_method, shadow_reference, *, position, normal, to_ligh
                        if n_eval else None)
     if soft_reference is None:
         out["mae_soft"], out["soft_pixels"] = None, None
+        out["mae_soft_penumbra"], out["penumbra_pixels"] = None, None
     else:
         soft = _same_shape("soft_reference", soft_reference, shape).astype(np.float64)
         sel = evaluated & np.isfinite(soft)
         out["soft_pixels"] = int(np.count_nonzero(sel))
         out["mae_soft"] = float(np.mean(np.abs(s[sel] - soft[sel]))) if sel.any() else None
+        # the penumbra: where the reference sees part of the light (neither 0 nor 1)
+        with np.errstate(invalid="ignore"):
+            band = sel & (soft > 0.0) & (soft < 1.0)
+        out["penumbra_pixels"] = int(np.count_nonzero(band))
+        out["mae_soft_penumbra"] = (float(np.mean(np.abs(s[band] - soft[band])))
+                                    if band.any() else None)
 
     out["per_cascade"] = _per_cascade(cascade_index, cascades, shape, evaluated, method_mask,
                                       reference_mask)

@@ -125,9 +125,10 @@ def _write_images(folder: Path, comparison, name: str) -> None:
                "diff_legend.png": save_diff_legend,
                **run.writers}
     diff_files, _ = diff_writers(comparison)
-    for key in (f"diff_{name}.png", f"diff_voxel_truth_{name}.png"):
-        if key in diff_files:   # the method's error, and its voxels' (voxel truth vs the mesh)
-            writers[key] = diff_files[key]
+    for key in (f"diff_{name}.png", f"diff_voxel_truth_{name}.png", f"softdiff_{name}.png",
+                "shadow_soft_reference.png"):
+        if key in diff_files:   # the method's error, its voxels' (voxel truth vs the mesh) and
+            writers[key] = diff_files[key]   # its soft error (against the soft reference)
     for file_name, write in writers.items():
         write(folder / file_name)
 

@@ -33,8 +33,10 @@ Column names (units in the names):
   ``reference.soft_seconds`` (wall time), ``reference.hard_traced`` and ``reference.soft_traced``
   (True: traced by the process that ran the point; False: read from the cache, or shared
   with the point before it of the same scene, :func:`cvcts_eval.compare.shared_reference`), and what the scores depend on beyond
-  the method's settings (``reference.soft_rays_per_pixel``, ``reference.soft_aperture_deg``,
-  ``reference.evaluation_voxel_world``: part of the record id);
+  the method's settings and the scene (``reference.soft_rays_per_pixel``,
+  ``reference.soft_reference`` = ``"light"``: the soft reference is the light's own cone, its size
+  in ``light.*``; records before it have ``reference.soft_aperture_deg``, a cone of CVCTS's
+  aperture, not comparable; ``reference.evaluation_voxel_world``: part of the record id);
 - extras: ``frame_methods`` (the methods whose passes shared the frames: their CPU time
   ``total_draw_cpu_ms`` is the whole frame's), a method's own measurements
   (``objects_culled_per_cascade``, ``chunks_culled_per_cascade``), and a sweep's ``grid``, ``point_name`` (the grid's name of a

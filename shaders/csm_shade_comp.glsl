@@ -2,8 +2,9 @@
 // Cascaded shadow maps, shading pass (compute, one invocation per pixel): pick the cascade by view
 // depth (practical splits), move the receiver along its normal (normal offset, in texels), compare
 // its light depth minus a constant and slope-scaled bias (in texels) with the shadow map, filtered
-// with no filter, 3x3 or 5x5 PCF, or a 16-tap Poisson disc; optionally blend into the next cascade
-// near a split.
+// with no filter, 3x3 or 5x5 PCF, a 16-tap Poisson disc, or percentage-closer soft shadows
+// (PCSS, after Fernando 2005: a blocker search, then a PCF kernel as wide as the light's
+// penumbra at the blockers' mean distance); optionally blend into the next cascade near a split.
 #ifdef COMPUTE_SHADER
 layout(local_size_x = 8, local_size_y = 8) in;
 #include "shading.glsl"
@@ -44,6 +45,8 @@ uniform float depth_bias_texels;
 uniform float slope_bias_texels;
 uniform float normal_offset_texels;
 uniform float blend_band;
+uniform float light_tan_half;            // tan(half the light's angular diameter): PCSS
+uniform float pcss_max_texels;           // PCSS: the widest search and kernel, in texels (radius)
 
 #include "gbuffer_inputs.glsl"
 layout(r32f, binding = 0) writeonly uniform image2D out_shadow;
@@ -76,6 +79,46 @@ const vec2 POISSON[16] = vec2[16](
     vec2(-0.24188840, 0.99706507), vec2(-0.81409955, 0.91437590), vec2(0.19984126, 0.78641367),
     vec2(0.14383161, -0.14100790));
 
+#if FILTER == 4
+#define PCSS_SEARCH_TAPS 16
+#define PCSS_FILTER_TAPS 32
+// Tap k of n of a Vogel (golden-angle) disc of unit radius, turned by `turn` radians.
+vec2 vogel(int k, int n, float turn) {
+    float r = sqrt((float(k) + 0.5) / float(n));
+    float a = float(k) * 2.39996323 + turn;
+    return r * vec2(cos(a), sin(a));
+}
+
+// PCSS in cascade i: `st` the receiver's texel-centre coordinates, `receiver` its biased depth,
+// `slope` its depth change per texel along the map's axes (the receiver's plane, so that a wide
+// kernel on a sloped receiver does not shadow itself).
+float pcss_shadow(int i, vec2 st, float receiver, vec2 slope) {
+    float texel = csm_texel[i], range = csm_depth_range[i];
+    // a turn per pixel (interleaved gradient noise, Jimenez 2014): noise instead of banding
+    vec2 px = vec2(gl_GlobalInvocationID.xy);
+    float turn = 6.28318531 * fract(52.9829189 * fract(dot(px, vec2(0.06711056, 0.00583715))));
+    // 1. blockers: the map texels nearer the light than the receiver, within the light's cone
+    // from the receiver up to the map's near plane (at most pcss_max_texels)
+    float search = clamp(light_tan_half * receiver * range / texel, 1.0, pcss_max_texels);
+    float blockers = 0.0, depth_sum = 0.0;
+    for (int k = 0; k < PCSS_SEARCH_TAPS; ++k) {
+        vec2 o = vogel(k, PCSS_SEARCH_TAPS, turn) * search;
+        float d = map_depth(i, ivec2(floor(st + o + 0.5)));
+        if (d < receiver + dot(slope, o)) { blockers += 1.0; depth_sum += d; }
+    }
+    if (blockers == 0.0) return 0.0;
+    // 2. the penumbra's radius at the blockers' mean depth, and a PCF kernel that wide
+    float gap = max(receiver - depth_sum / blockers, 0.0) * range;
+    float radius = clamp(light_tan_half * gap / texel, 0.5, pcss_max_texels);
+    float shadow = 0.0;
+    for (int k = 0; k < PCSS_FILTER_TAPS; ++k) {
+        vec2 o = vogel(k, PCSS_FILTER_TAPS, turn) * radius;
+        shadow += receiver + dot(slope, o) > map_depth(i, ivec2(floor(st + o + 0.5))) ? 1.0 : 0.0;
+    }
+    return shadow / float(PCSS_FILTER_TAPS);
+}
+#endif
+
 // Fraction of filter taps in shadow for a receiver at `p` in cascade i.
 float cascade_shadow(int i, vec3 p, vec3 n, float n_dot_l) {
     float texel = csm_texel[i];
@@ -96,6 +139,14 @@ float cascade_shadow(int i, vec3 p, vec3 n, float n_dot_l) {
         for (int x = -r; x <= r; ++x)
             shadow += receiver > map_depth(i, ivec2(floor(st + 0.5)) + ivec2(x, y)) ? 1.0 : 0.0;
     shadow /= float((2 * r + 1) * (2 * r + 1));
+#elif FILTER == 4
+    // the receiver's plane in the map: depth units per texel along the map's x and y (its axes
+    // are the light matrix's first rows), steep receivers clamped at N.L = 0.1
+    mat4 m = csm_matrix[i];
+    vec3 ax = normalize(vec3(m[0][0], m[1][0], m[2][0]));
+    vec3 ay = normalize(vec3(m[0][1], m[1][1], m[2][1]));
+    vec2 slope = vec2(dot(n, ax), dot(n, ay)) / max(n_dot_l, 0.1) * (texel / csm_depth_range[i]);
+    shadow = pcss_shadow(i, st, receiver, slope);
 #else
     for (int k = 0; k < 16; ++k)
         shadow += receiver > map_depth(i, ivec2(floor(st + 0.5 + POISSON[k] * 1.5))) ? 1.0 : 0.0;

@@ -243,9 +243,27 @@ def test_the_defaults_own_cascades_leave_an_unoccluded_plane_lit(ctx, elevation,
 def test_unfiltered_near_samples_keep_a_low_sun_plane_lit(ctx):
     """The twin of the acne test at 5 degrees: with every sample filtered, the capped light
     offset leaves the first samples within the trilinear reach of the plane's own voxels."""
-    out, _ = render(ctx, lone_plane(5.0, nearest_voxels=0.0))
+    out, _ = render(ctx, lone_plane(5.0, nearest_voxels=0.0, nearest_height_voxels=0.0))
     shadow, traced = out["shadow"], out["cascade_index"] >= 0
     assert np.count_nonzero(shadow[traced] > 0.5) > 0.9 * traced.sum()
+
+
+@pytest.mark.parametrize("cascades", ["small", "defaults"])
+@pytest.mark.parametrize("elevation", [2.0, 1.0])
+def test_a_grazing_sun_leaves_an_unoccluded_plane_lit(ctx, elevation, cascades):
+    """Issue 26: under a sun 2 and 1 degrees high a ray stays within 1.5 voxels of its plane for
+    tens of voxels, past nearest_voxels; samples that low read their voxel unfiltered
+    (nearest_height_voxels), so the plane stays lit. The twin: with that rule off, the filter
+    gathers the plane's own voxels and shadows nearly all of it (the acne reports/stress/ had
+    at the defaults)."""
+    sizes = {} if cascades == "small" else {"cascade_count": 3, "cascade_size": 32.0,
+                                            "cascade_resolution": 2048}
+    out, _ = render(ctx, lone_plane(elevation, **sizes))
+    shadow, traced = out["shadow"], out["cascade_index"] >= 0
+    assert traced.sum() > 5000
+    assert np.count_nonzero(shadow[traced] > 0.5) == 0
+    off, _ = render(ctx, lone_plane(elevation, nearest_height_voxels=0.0, **sizes))
+    assert np.count_nonzero(off["shadow"][traced] > 0.5) > 0.9 * traced.sum()
 
 
 def test_plane_shadows_itself_without_either_offset(ctx):
@@ -308,3 +326,53 @@ def test_capped_light_offset_keeps_contact_shadows(ctx):
     assert capped <= 0.02 * n
     uncapped, n = leaks(64.0)
     assert uncapped > 0.5 * n
+
+
+def _penumbra_pixels(out):
+    """Ground pixels partly shadowed (0.05 < shadow < 0.95)."""
+    pos, shadow = out["position"].astype(np.float64), out["shadow"]
+    ground = np.abs(pos[..., 1]) < 1e-3
+    return int((ground & (shadow > 0.05) & (shadow < 0.95)).sum())
+
+
+def test_a_cone_from_the_light_is_the_lights_size(ctx):
+    """cone_aperture_deg = "light" (the default) traces the directional light's disc: the same
+    buffers as that many degrees given (issue 26); the twin, a light twice as wide, traces
+    another cone."""
+    def box(size, aperture):
+        sc = floating_box(cone_aperture_deg=aperture)
+        cfg = sc.config
+        from dataclasses import replace
+
+        from cvcts_eval.scene import Scene
+        return Scene(replace(cfg, light=replace(cfg.light, angular_diameter_deg=size)),
+                     sc.objects)
+    light, _ = render(ctx, box(6.0, "light"))
+    given, _ = render(ctx, box(6.0, 6.0))
+    np.testing.assert_array_equal(light["shadow"], given["shadow"])
+    wider, _ = render(ctx, box(12.0, "light"))
+    geometry = ~np.isnan(light["shadow"])
+    assert (np.abs(wider["shadow"] - light["shadow"])[geometry] > 0.05).sum() > 100
+
+
+def test_a_spherical_point_light_sets_each_cone(ctx):
+    """With "light" and a point light of radius r, each cone is the sphere seen from its pixel:
+    a penumbra as wide as the reference's (asin(r / d) at d ~ 20: about 11 degrees for r = 2),
+    where a point (r = 0) gives a hard edge, and as the same number of degrees given does."""
+    def lit_by(radius, aperture="light"):
+        return scene(
+            camera={"position": [0.0, 9.0, 4.0], "target": [0.0, 0.0, 0.0], "fov_y_deg": 45.0},
+            light={"type": "point", "position": [0.0, 22.25, 0.0], "radius": radius},
+            render={"width": 160, "height": 160},
+            objects=[{"primitive": "plane", "size": [30.0, 30.0]},
+                     {"primitive": "box", "extents": [2 * HALF, 0.5, 2 * HALF],
+                      "translate": [0.0, GAP + 0.25, 0.0]}],
+            cvcts={"cascade_count": 2, "cascade_size": 16.0, "cascade_resolution": 128,
+                   "cone_aperture_deg": aperture, "voxelization": "conservative"})
+    sphere, _ = render(ctx, lit_by(2.0))
+    point, _ = render(ctx, lit_by(0.0))
+    degrees = 2 * math.degrees(math.asin(2.0 / 20.0))
+    given, _ = render(ctx, lit_by(0.0, degrees))
+    wide, narrow, fixed = (_penumbra_pixels(o) for o in (sphere, point, given))
+    assert wide > 3 * max(narrow, 1)
+    assert abs(wide - fixed) <= 0.2 * fixed

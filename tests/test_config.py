@@ -282,6 +282,26 @@ FILE_CASES = [
      "light.direction", "only directional lights have a direction"),
     ("directional-light-with-position", [("light.position", [0.0, 5.0, 0.0])], "light.position",
      "only point lights have a position"),
+    # the light's size (issue 26)
+    ("negative-angular-diameter", [("light.angular_diameter_deg", -1.0)],
+     "light.angular_diameter_deg", "must be >= 0, got -1"),
+    ("huge-angular-diameter", [("light.angular_diameter_deg", 45.0)],
+     "light.angular_diameter_deg", "must be <= 30, got 45"),
+    ("string-angular-diameter", [("light.angular_diameter_deg", "sun")],
+     "light.angular_diameter_deg", "expected a number, got the string 'sun'"),
+    ("directional-light-with-radius", [("light.radius", 0.5)], "light.radius",
+     "only point lights have a radius (light.type is 'directional')"),
+    ("point-light-with-angular-diameter",
+     [("light", {"type": "point", "position": [0.0, 5.0, 0.0], "angular_diameter_deg": 1.0})],
+     "light.angular_diameter_deg",
+     "only directional lights have an angular_diameter_deg (light.type is 'point')"),
+    ("negative-point-light-radius",
+     [("light", {"type": "point", "position": [0.0, 5.0, 0.0], "radius": -0.1})],
+     "light.radius", "must be >= 0, got -0.1"),
+    ("cone-aperture-other-word", [("cvcts.cone_aperture_deg", "sun")], "cvcts.cone_aperture_deg",
+     "expected degrees (a number) or 'light' (the light's size), got the string 'sun'"),
+    ("cone-aperture-zero", [("cvcts.cone_aperture_deg", 0.0)], "cvcts.cone_aperture_deg",
+     "must be > 0, got 0"),
     ("unknown-light-type", [("light.type", "spot")], "light.type",
      "must be one of 'directional', 'point', got 'spot'"),
     ("missing-light", [("light", DELETE)], "light", "missing (required)"),
@@ -632,7 +652,7 @@ def test_set_point_light(tmp_path, capsys):
     path = write_scene(tmp_path, doc)
     sets = ["light.type=point", "light.position=[0,20,0]"]
     config = load_scene_config(path, sets)
-    assert config.light == LightConfig("point", None, (0.0, 20.0, 0.0))
+    assert config.light == LightConfig("point", None, (0.0, 20.0, 0.0), None, 0.0)
     assert config.overrides == tuple(sets)
     status, out, err = run_check([path, "--set", sets[0], "--set", sets[1]], capsys)
     assert (status, err) == (0, "")
@@ -683,20 +703,41 @@ def test_defaults(tmp_path):
     assert config.name == "minimal"
     assert config.camera == CameraConfig((0.0, 1.0, 5.0), (0.0, 0.0, 0.0), 60.0, 0.1, 1000.0,
                                          (0.0, 1.0, 0.0))
-    assert config.light == LightConfig("directional", (0.0, 1.0, 0.0), None)
+    assert config.light == LightConfig("directional", (0.0, 1.0, 0.0), None, 0.53, None)
     assert config.render == RenderConfig(720, 720)
     assert config.timing == TimingConfig(5, 1, 1)
     assert config.cvcts == CvctsConfig()
     assert (config.cvcts.cascade_count, config.cvcts.cascade_size,
             config.cvcts.cascade_resolution) == (3, 32.0, 2048)
     assert (config.cvcts.voxel_format, config.cvcts.resolved_brick_capacity,
-            config.cvcts.cone_aperture_deg) == ("bricks", 2**18, 0.5)
+            config.cvcts.cone_aperture_deg) == ("bricks", 2**18, "light")
     assert config.cvcts.max_distance is None and config.cvcts.resolved_max_distance() == 128.0
     (obj,) = config.objects
     assert (obj.primitive, obj.mesh, obj.size, obj.color) == ("plane", None, (1.0, 1.0),
                                                               (0.8, 0.8, 0.8))
     assert config.overrides == ()
     assert config.source == tmp_path / "scene.toml"
+
+
+def test_the_light_has_a_size_and_the_cone_follows_it(tmp_path):
+    """The sun's 0.53 degrees unless the scene says; CVCTS's cone is the light's by default, a
+    number when given; a point light's radius is 0 unless given."""
+    from cvcts_eval.methods.cvcts.settings import cone_aperture_of
+    config = load_scene_config(write_scene(tmp_path))
+    assert config.light.angular_diameter_deg == 0.53 and config.light.radius is None
+    assert cone_aperture_of(config.cvcts, config.light) == 0.53
+    wide = load_scene_config(write_scene(tmp_path, with_changes(
+        ("light.angular_diameter_deg", 4.0))))
+    assert cone_aperture_of(wide.cvcts, wide.light) == 4.0
+    fixed = load_scene_config(write_scene(tmp_path, with_changes(
+        ("light.angular_diameter_deg", 4.0), ("cvcts.cone_aperture_deg", 1.5))))
+    assert cone_aperture_of(fixed.cvcts, fixed.light) == 1.5
+    point = load_scene_config(write_scene(tmp_path, with_changes(
+        ("light", {"type": "point", "position": [0.0, 5.0, 0.0], "radius": 0.25}))))
+    assert point.light.radius == 0.25 and point.light.angular_diameter_deg is None
+    assert cone_aperture_of(point.cvcts, point.light) is None   # the shader's, per pixel
+    np.testing.assert_allclose(point.light.sin_half_angle(np.array([0.5, 1.0, 0.2])),
+                               [0.5, 0.25, 1.0])
 
 
 def test_max_distance_auto_and_number(tmp_path):

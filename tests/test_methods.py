@@ -238,10 +238,11 @@ def test_run_point_joins_time_and_error_in_one_row(ctx, tmp_path):
         run_point(spec, soft_rays=4)
 
 
-def test_a_csm_point_does_not_depend_on_cvcts_settings_except_its_reference(ctx):
-    """CSM's shadow distance and the evaluation band are the scene's, not CVCTS's: sweeping
-    CVCTS settings must not change (or re-identify) a CSM point; the soft reference's cone
-    (cvcts.cone_aperture_deg) does re-identify it, since the CSM record's mae_soft uses it."""
+def test_a_csm_point_does_not_depend_on_cvcts_settings(ctx):
+    """CSM's shadow distance, the evaluation band and the soft reference are the scene's, not
+    CVCTS's: sweeping CVCTS settings, its cone's aperture included, must not change (or
+    re-identify) a CSM point (issue 26: the soft reference is the light's own cone). The twin:
+    the light's size, which the soft reference is traced from, does re-identify it."""
     base = ["render.width=64", "render.height=64", "csm.resolution=512", "timing.frames=1",
             "timing.warmup=0"]
     moved = base + ["cvcts.cascade_size=64", "cvcts.cascade_count=2"]
@@ -254,7 +255,13 @@ def test_a_csm_point_does_not_depend_on_cvcts_settings_except_its_reference(ctx)
         assert ma[key] == mb[key], key
     c = prepare_point(ROOT / "scenes" / "box_plane.toml", "csm",
                       base + ["cvcts.cone_aperture_deg=6"], soft_rays=0)
-    assert c.record_id != a.record_id
+    assert c.record_id == a.record_id
+    d = prepare_point(ROOT / "scenes" / "box_plane.toml", "csm",
+                      base + ["light.angular_diameter_deg=2"], soft_rays=0)
+    assert d.record_id != a.record_id
+    sa, sc_ = (compare_scene(load_scene(ROOT / "scenes" / "box_plane.toml", o), soft_rays=4,
+                             methods=["csm"]) for o in (base, base + ["cvcts.cone_aperture_deg=6"]))
+    np.testing.assert_array_equal(sa.reference.soft, sc_.reference.soft)
 
 
 def test_methods_in_one_frame_give_what_each_gives_alone(ctx):

@@ -578,6 +578,74 @@ def test_soft_shadows_of_a_half_plane_match_the_closed_form_penumbra():
     assert (got != other).any()
 
 
+def _half_plane_penumbra(xs, h, half_angle_rad):
+    """The closed form of the half-plane test above: the occluded fraction of a cone of this
+    half angle, uniform over its solid angle, at offsets ``xs`` from the edge's shadow."""
+    cos_max = math.cos(half_angle_rad)
+    ct = 1 - (np.arange(20000) + 0.5) / 20000 * (1 - cos_max)
+    tan_t = np.sqrt(1 - ct**2) / ct
+    c = np.clip(-np.asarray(xs)[:, None] / (h * tan_t[None, :]), -1, 1)
+    return (1 - np.arccos(c) / np.pi).mean(axis=1)
+
+
+def test_the_soft_reference_is_the_lights_own_disc():
+    """Without an aperture the cone is the light's (issue 26): a sun of 20 degrees gives the
+    closed-form penumbra of a 20 degree cone, exactly the rays an explicit 20 degrees traces;
+    the twin, the sun's default 0.53 degrees, has almost no penumbra there."""
+    h = 2.0
+    tris = quad(-20, 20, 0.0, -20, 20) + quad(-20, 0, h, -20, 20)
+    xs = np.linspace(-0.7, 0.7, 29)
+    x, z = np.meshgrid(xs, np.linspace(-5, 5, 200))
+    pos = np.stack([x, np.zeros_like(x), z], axis=-1)
+    nrm = np.broadcast_to([0.0, 1.0, 0.0], pos.shape)
+    wide = triangle_scene(tris, light={"type": "directional", "direction": [0.0, 1.0, 0.0],
+                                       "angular_diameter_deg": 20.0})
+    got = shadows.soft_shadows(wide, pos, nrm, rays_per_pixel=16, seed=1)
+    np.testing.assert_array_equal(
+        got, shadows.soft_shadows(wide, pos, nrm, aperture_deg=20.0, rays_per_pixel=16, seed=1))
+    truth = _half_plane_penumbra(xs, h, math.radians(10.0))
+    np.testing.assert_allclose(got.mean(axis=0), truth, atol=0.02)
+    sun = triangle_scene(tris)   # BASE's light: no size given, the sun's
+    narrow = shadows.soft_shadows(sun, pos, nrm, rays_per_pixel=16, seed=1).mean(axis=0)
+    assert np.abs(narrow - truth).max() > 0.3
+    assert ((narrow > 0) & (narrow < 1)).sum() <= 3   # a penumbra 0.02 wide: one column
+
+
+def test_a_spherical_point_lights_penumbra_is_its_disc_from_each_point():
+    """A point light of radius r at height H over the half-plane's edge: each ground point sees
+    a disc of half angle asin(r / d), so the penumbra is that cone's; rays stop at the light's
+    near surface; a zero radius traces one ray a pixel and gives the hard shadows."""
+    h, height, radius = 2.0, 40.0, 4.0
+    tris = quad(-20, 20, 0.0, -20, 20) + quad(-20, 0, h, -20, 20)
+    xs = np.linspace(-0.5, 0.5, 21)
+    x, z = np.meshgrid(xs, np.linspace(-0.5, 0.5, 200))
+    pos = np.stack([x, np.zeros_like(x), z], axis=-1)
+    nrm = np.broadcast_to([0.0, 1.0, 0.0], pos.shape)
+    light = {"type": "point", "position": [0.0, height, 0.0], "radius": radius}
+    sc = triangle_scene(tris, light=light)
+    got = shadows.soft_shadows(sc, pos, nrm, rays_per_pixel=64, seed=3)
+    # over these few units the distance to the light is height to within 0.02 %
+    truth = _half_plane_penumbra(xs, h, math.asin(radius / height))
+    np.testing.assert_allclose(got.mean(axis=0), truth, atol=0.03)
+    # the twin: as a point, its penumbra is gone (and one ray a pixel is the hard shadow)
+    point = triangle_scene(tris, light={**light, "radius": 0.0})
+    hard = shadows.hard_shadows(point, pos, nrm)
+    calls = []
+    embree = EmbreeScene(point)
+    real = embree.occluded
+    embree.occluded = lambda *a: calls.append(len(a[0])) or real(*a)
+    np.testing.assert_array_equal(
+        shadows.soft_shadows(point, pos, nrm, rays_per_pixel=64, embree=embree), hard)
+    assert calls == [pos.shape[0] * pos.shape[1]]
+    # an occluder beyond the light's near surface (inside the sphere) does not shadow
+    inside = triangle_scene(quad(-20, 20, 0.0, -20, 20) + quad(-20, 20, height - 1.0, -20, 20),
+                            light=light)
+    assert not shadows.soft_shadows(inside, pos, nrm, rays_per_pixel=4).any()
+    assert shadows.soft_shadows(triangle_scene(
+        quad(-20, 20, 0.0, -20, 20) + quad(-20, 20, height - 5.0, -20, 20), light=light),
+        pos, nrm, rays_per_pixel=4).all()
+
+
 def test_soft_shadows_with_zero_aperture_are_the_hard_shadows():
     sc = scene(light=directional(30.0, 10.0),
                objects=[PLANE, {"primitive": "sphere", "translate": [0, 1.5, 0]}])

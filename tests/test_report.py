@@ -90,9 +90,11 @@ def record(method: str, settings: dict, *, scene: str = "dragon_plane", renderer
         res, count = own["cascade_resolution"], own["cascade_count"]
         memory = count * res ** 3 / 2 ** 20
         vox = count * (0.3 + 8.0 * (res / 512) ** 3) * (1 + triangles / 4e5)
-        cone = 3.0 / own["cone_aperture_deg"] * (res / 512) ** 0.5 * 2.0
+        # "light": the sun's 0.53 degrees, as the scenes' lights
+        aperture = 0.53 if own["cone_aperture_deg"] == "light" else own["cone_aperture_deg"]
+        cone = 3.0 / aperture * (res / 512) ** 0.5 * 2.0
         passes = {"voxelization_ms": vox, "cone_tracing_ms": cone}
-        iou = min(0.97, 0.62 + 0.08 * math.log2(res / 64) - 0.01 * own["cone_aperture_deg"]
+        iou = min(0.97, 0.62 + 0.08 * math.log2(res / 64) - 0.01 * aperture
                   + cvcts_iou_shift)
         mismatch_away = max(1e-4, 0.01 - 0.0025 * math.log2(res / 64) - cvcts_iou_shift / 20)
     else:
@@ -165,6 +167,8 @@ def write_sweep(folder: Path, rows: list[dict], *, images_for: int = 0) -> Path:
                                 ("image_reference.png", (190, 150, 90)),
                                 (f"shadow_{m}.png", (30, 30, 30)), ("shadow_reference.png", (0, 0, 0)),
                                 (f"diff_{m}.png", (220, 40, 40)), ("diff_legend.png", (255, 255, 255)),
+                                (f"softdiff_{m}.png", (250, 200, 200)),
+                                ("shadow_soft_reference.png", (60, 60, 60)),
                                 ("cascade_samples.png", (20, 200, 20)),
                                 ("ray_distance.png", (90, 90, 250))):
                 _png(folder / rel / name, color)
@@ -772,3 +776,60 @@ def test_sun_elevation_series(tmp_path):
     assert "## Error against the sun's elevation" in (out / "index.md").read_text()
     # two elevations are no series
     assert report.elevation._elevation_series(rows[:4]) == {}
+
+
+def test_soft_scores_against_another_reference_are_marked_not_comparable(tmp_path):
+    """Issue 26: the soft reference is the light's own cone; a record scored before that (against
+    a cone of CVCTS's aperture then, ``reference.soft_aperture_deg``) keeps its soft MAE, marked
+    with its reference and as not comparable, never set beside the others unmarked. The twin: a
+    page of old records only marks nothing (they share one reference)."""
+    light = {"reference.soft_reference": "light", "light.angular_diameter_deg": 0.53}
+    new = [record("cvcts", {"cascade_resolution": 1024}, minute=5, **light),
+           record("csm", {"resolution": 2048}, minute=6, **light)]
+    old = record("csm", {"resolution": 1024}, minute=1, **{"reference.soft_aperture_deg": 0.5})
+    report.build_report(write_sweep(tmp_path / "s", new + [old]), tmp_path / "out")
+    md = (tmp_path / "out" / "index.md").read_text()
+    rows = [line for line in md.split("## Accuracy against cost")[1].splitlines()
+            if line.startswith("| CSM") or line.startswith("| CVCTS")]
+    assert len(rows) == 3
+    marked = [line for line in rows if "not comparable" in line]
+    assert len(marked) == 1 and "resolution=1024" in marked[0] and "CSM" in marked[0]
+    assert "a 0.5° cone of CVCTS's aperture" in marked[0]
+    assert "Embree rays over the light's 0.53° disc" in md
+    html = (tmp_path / "out" / "index.html").read_text()
+    assert html.count("not comparable") >= 2   # the marked cell and the caption's rule
+    only_old = [record("csm", {"resolution": r}, minute=i, **{"reference.soft_aperture_deg": 0.5})
+                for i, r in enumerate((1024, 2048))]
+    report.build_report(write_sweep(tmp_path / "o", only_old), tmp_path / "out2")
+    md = (tmp_path / "out2" / "index.md").read_text()
+    assert "(against" not in md and "a 0.5° cone of CVCTS's aperture" in md
+
+
+def test_the_gallery_shows_each_methods_best_soft_shadow_beside_the_soft_reference(tmp_path):
+    """Issue 26: a method's best soft shadow (lowest soft MAE against the light's own reference)
+    gets a column of its own when it is neither its defaults nor its best IoU (CSM's PCSS on a
+    wide sun), with the soft difference in its own row and the soft reference in the truth's
+    column. The twin: scored against an older reference, the same record is not picked."""
+    light = {"reference.soft_reference": "light", "light.angular_diameter_deg": 4.0}
+    csm_default = record("csm", today_defaults("csm"), **light) | {"metric.mae_soft": 0.009}
+    csm_best = record("csm", {"resolution": 4096, "filter": "pcf3"}, minute=1,
+                      **light) | {"metric.mae_soft": 0.0085}
+    pcss = record("csm", {"resolution": 2048, "filter": "pcss"}, minute=2,
+                  **light) | {"metric.mae_soft": 0.004, "metric.iou": 0.80}
+    cvcts_default = record("cvcts", today_defaults("cvcts"), minute=3, **light)
+    rows = [csm_default, csm_best, pcss, cvcts_default]
+    report.build_report(write_sweep(tmp_path / "s", rows, images_for=4), tmp_path / "out")
+    md = (tmp_path / "out" / "index.md").read_text().split("## Image gallery")[1]
+    header = next(line for line in md.splitlines() if line.startswith("| | truth"))
+    assert "CSM best soft shadow: resolution=2048, filter=pcss" in header
+    assert "soft MAE 0.004" in header
+    soft_row = next(line for line in md.splitlines() if line.startswith("| soft difference |"))
+    cells = [c.strip() for c in soft_row.split("|")[2:-1]]
+    assert "shadow_soft_reference.png" in cells[0]
+    assert f"gallery/{pcss['record_id']}/softdiff_csm.png" in soft_row
+    assert all(c for c in cells)   # every column has its soft difference
+    old = dict(pcss, **{"reference.soft_reference": None, "reference.soft_aperture_deg": 0.5})
+    report.build_report(write_sweep(tmp_path / "t", [csm_default, csm_best, old, cvcts_default],
+                                    images_for=4), tmp_path / "out2")
+    md = (tmp_path / "out2" / "index.md").read_text().split("## Image gallery")[1]
+    assert "best soft shadow" not in md

@@ -13,6 +13,7 @@ from test_skips import spheres_under_a_low_sun
 from test_voxelize import Z
 
 from cvcts_eval.gl.work import WorkCounters, WorkSlots, define_name
+from cvcts_eval.methods.cvcts.settings import cone_aperture_of
 from cvcts_eval.methods.cvcts.passes.voxelize import GRID_SNAP
 
 pytestmark = pytest.mark.gl
@@ -103,14 +104,14 @@ def test_cone_counts_equal_the_buffers_and_every_pixel_is_accounted_for(ctx):
     assert 0 < work["cvcts.cone.filtered"] < work["cvcts.cone.samples"]
 
 
-def _hand_count(position, normal, light, cascades, cv) -> np.ndarray:
+def _hand_count(position, normal, light, cascades, cv, aperture_deg) -> np.ndarray:
     """Cone samples of each point (shaders/include/cone_trace.glsl's march, in float32, over
-    empty air: nothing occludes), one point at a time."""
+    empty air: nothing occludes), one point at a time, for a cone of ``aperture_deg``."""
     f = np.float32
     lo = [np.asarray(c.box_min, f) for c in cascades]
     size = [f(c.size) for c in cascades]
     voxel = [f(c.voxel_size) for c in cascades]
-    tan_half = f(np.tan(np.radians(cv.cone_aperture_deg) / 2))
+    tan_half = f(np.tan(np.radians(aperture_deg) / 2))
     limit = f(cv.resolved_max_distance())
     step = f(cv.step_factor)
 
@@ -158,9 +159,11 @@ def test_cone_samples_equal_a_count_by_hand_over_empty_air(ctx):
                timing={"frames": 1, "warmup": 0, "repeats": 1})
     out, work, r = counted(sc, ctx)
     geometry = np.isfinite(out["shadow"])
+    aperture = cone_aperture_of(sc.config.cvcts, sc.config.light)   # the sun's 0.53 degrees
     by_hand = _hand_count(out["position"][geometry] - r.origin, out["normal"][geometry],
                           np.array([0.0, 1.0, 0.0], np.float32),
-                          [_relative(c, r.origin) for c in r.cascades], sc.config.cvcts)
+                          [_relative(c, r.origin) for c in r.cascades], sc.config.cvcts,
+                          aperture)
     gpu = out["samples"][..., 3][geometry]
     assert by_hand.sum() > 20 * geometry.sum()   # tens of samples a ray
     assert np.mean(gpu == by_hand) >= 0.98, np.unique(gpu - by_hand, return_counts=True)
@@ -171,7 +174,7 @@ def test_cone_samples_equal_a_count_by_hand_over_empty_air(ctx):
     assert _hand_count(out["position"][geometry][some] - r.origin,
                        out["normal"][geometry][some], np.array([0.0, 1.0, 0.0], np.float32),
                        [_relative(c, r.origin) for c in r.cascades],
-                       _wider(sc.config.cvcts)).sum() < by_hand[some].sum()
+                       sc.config.cvcts, 10 * aperture).sum() < by_hand[some].sum()
 
 
 class _relative:
@@ -180,11 +183,6 @@ class _relative:
     def __init__(self, cascade, origin):
         self.box_min = np.asarray(cascade.box_min, np.float64) - origin
         self.size, self.voxel_size = cascade.size, cascade.voxel_size
-
-
-def _wider(cv):
-    from dataclasses import replace
-    return replace(cv, cone_aperture_deg=10 * cv.cone_aperture_deg)
 
 
 @pytest.mark.parametrize("voxel_format", ["r8", "bricks"])

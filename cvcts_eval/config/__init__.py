@@ -4,7 +4,8 @@ The contract (``scenes/dragon_plane.toml`` is the worked example)::
 
     name = "dragon_plane"
     [camera]   position, target, fov_y_deg, near, far, up (y is up by default)
-    [light]    type = "directional" (direction: from the scene TOWARD the light) | "point" (position)
+    [light]    type = "directional" (direction: from the scene TOWARD the light; angular_diameter_deg,
+               0.53 the sun's) | "point" (position; radius, 0 a point)
     [render]   width, height, preset, gbuffer
     [[objects]] mesh = "relative/path.ply" | primitive = "plane" | "box" | "sphere", transforms, color
     [<method>] each registered shadow method's own section (see cvcts_eval.methods)

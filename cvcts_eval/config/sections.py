@@ -11,7 +11,8 @@ from typing import Any
 from ..methods.presets import GBUFFER_KINDS, PRESETS, RENDER_PRESETS
 from .limits import PLACEMENT_BOUND, RENDER_BYTES_PER_PIXEL, RENDER_MAX_PIXELS, RENDER_MIN_SIDE
 from .reader import SectionReader
-from .settings import (LIGHT_TYPES, MOTIONS, PRIMITIVES, CameraConfig, LightConfig, ObjectConfig,
+from .settings import (LIGHT_MAX_ANGULAR_DIAMETER_DEG, LIGHT_TYPES, MOTIONS, PRIMITIVES,
+                       SUN_ANGULAR_DIAMETER_DEG, CameraConfig, LightConfig, ObjectConfig,
                        RenderConfig, TimingConfig)
 
 __all__ = ["parse_camera", "parse_light", "parse_render", "parse_object", "parse_timing"]
@@ -49,23 +50,33 @@ def parse_camera(r: SectionReader) -> CameraConfig:
 
 
 def parse_light(r: SectionReader) -> LightConfig:
-    """The only transformation on load: a directional light's direction is normalized."""
+    """The only transformation on load: a directional light's direction is normalized. Its size
+    (``angular_diameter_deg``, directional; ``radius``, point) is where penumbrae come from."""
     kind = r.string("type", "directional", choices=LIGHT_TYPES)
     if kind == "directional":
         direction = r.vector("direction", 3)   # normalized without overflow
         length = _norm(direction)
         if length == 0.0:
             raise r.fail("direction", "has zero length")
-        if r.has("position"):
-            raise r.fail("position", "only point lights have a position (light.type is 'directional')")
+        for other in ("position", "radius"):
+            if r.has(other):
+                raise r.fail(other, f"only point lights have a {other} (light.type is "
+                                    "'directional')")
+        size = r.number("angular_diameter_deg", SUN_ANGULAR_DIAMETER_DEG, minimum=0.0,
+                        maximum=LIGHT_MAX_ANGULAR_DIAMETER_DEG)
         r.finish()
         return LightConfig(type=kind, direction=tuple(c / length for c in direction),
-                           position=None)
+                           position=None, angular_diameter_deg=size, radius=None)
     position = r.vector("position", 3, bound=PLACEMENT_BOUND)
-    if r.has("direction"):
-        raise r.fail("direction", "only directional lights have a direction (light.type is 'point')")
+    for other in ("direction", "angular_diameter_deg"):
+        if r.has(other):
+            article = "an" if other[0] in "aeiou" else "a"
+            raise r.fail(other, f"only directional lights have {article} {other} (light.type is "
+                                "'point')")
+    radius = r.number("radius", 0.0, minimum=0.0, maximum=PLACEMENT_BOUND)
     r.finish()
-    return LightConfig(type=kind, direction=None, position=position)
+    return LightConfig(type=kind, direction=None, position=position, angular_diameter_deg=None,
+                       radius=radius)
 
 
 def parse_render(r: SectionReader) -> RenderConfig:

@@ -8,22 +8,32 @@ and order are part of every record id (the record hashes the resolved settings):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..methods.presets import DEFAULT_GBUFFER
 
 __all__ = ["Vec3", "PRIMITIVES", "LIGHT_TYPES", "MOTIONS", "CameraConfig", "LightConfig",
            "RenderConfig", "ObjectConfig", "TimingConfig", "SceneConfig", "as_dict",
-           "ADDED_SETTINGS"]
+           "ADDED_SETTINGS", "SUN_ANGULAR_DIAMETER_DEG", "LIGHT_MAX_ANGULAR_DIAMETER_DEG"]
 
 #: The shared sections' settings added after records were first written, at the value that does
 #: what records without them measured (:func:`cvcts_eval.records.added_settings`).
 ADDED_SETTINGS = {"render.count_work": False}
 
 Vec3 = tuple[float, float, float]
+
+#: A directional light's ``angular_diameter_deg`` where the scene does not say: the sun's disc,
+#: about 0.53 degrees seen from the Earth.
+SUN_ANGULAR_DIAMETER_DEG = 0.53
+#: The widest directional light a scene may have (a soft reference of 16 rays a pixel and CSM's
+#: PCSS kernel stay meaningful well inside it).
+LIGHT_MAX_ANGULAR_DIAMETER_DEG = 30.0
 
 PRIMITIVES = ("plane", "box", "sphere")
 LIGHT_TYPES = ("directional", "point")
@@ -48,6 +58,24 @@ class LightConfig:
     direction: Vec3 | None = None
     #: World position (point lights only).
     position: Vec3 | None = None
+    #: Full angle the light's disc subtends, degrees (directional lights only; on load
+    #: :data:`SUN_ANGULAR_DIAMETER_DEG` when the scene does not say). Its penumbrae come from it:
+    #: the soft reference traces this cone, CVCTS's ``cone_aperture_deg = "light"`` and CSM's PCSS
+    #: use it.
+    angular_diameter_deg: float | None = None
+    #: Radius of a spherical light, world units (point lights only; 0: a point, no penumbra).
+    radius: float | None = None
+
+    def sin_half_angle(self, distance=None):
+        """Sine of the half angle the light subtends from a point ``distance`` from it (point
+        lights; an array gives an array), or from anywhere (directional). 1 (a hemisphere) for
+        a point inside a spherical light."""
+        if self.type == "directional":
+            return math.sin(math.radians(self.angular_diameter_deg or 0.0) / 2.0)
+        d = np.asarray(distance, np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(d > 0.0, (self.radius or 0.0) / d, 1.0)
+        return np.minimum(s, 1.0) if (self.radius or 0.0) > 0.0 else np.zeros_like(d)
 
 
 @dataclass(frozen=True)

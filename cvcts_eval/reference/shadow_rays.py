@@ -214,11 +214,11 @@ def _strata(rays_per_pixel: int) -> tuple[int, int]:
     return nc, rays_per_pixel // nc
 
 
-def _cone_samples(axis: np.ndarray, aperture_deg: float, rays_per_pixel: int, rng):
-    """Yield the (k, 3) directions of one stratum at a time (see :func:`cone_directions`)."""
+def _cone_samples(axis: np.ndarray, cos_max, rays_per_pixel: int, rng):
+    """Yield the (k, 3) directions of one stratum at a time (see :func:`cone_directions`);
+    ``cos_max``, the cosine of each cone's half angle, is one number or one per axis (k,)."""
     k = len(axis)
     nc, nphi = _strata(rays_per_pixel)
-    cos_max = math.cos(math.radians(aperture_deg) / 2.0)
     t, s = _orthonormal_basis(axis)
     rotation = rng.random(k)
     for i in range(nc):
@@ -253,22 +253,48 @@ def cone_directions(axis, aperture_deg: float, rays_per_pixel: int, rng) -> np.n
         Unit directions; sample ``i * n_phi + j`` lies in cos-theta cell i, phi cell j.
     """
     axis = np.ascontiguousarray(axis, np.float64).reshape(-1, 3)
-    return np.stack(list(_cone_samples(axis, aperture_deg, rays_per_pixel, rng)))
+    cos_max = math.cos(math.radians(aperture_deg) / 2.0)
+    return np.stack(list(_cone_samples(axis, cos_max, rays_per_pixel, rng)))
 
 
-def soft_shadows(scene, position, normal, *, aperture_deg: float, rays_per_pixel: int = 16,
-                 seed: int = 0, embree: EmbreeScene | None = None,
+def _light_cones(light, origins: np.ndarray, offsets: np.ndarray, aperture_deg):
+    """The soft rays' cones: (axes (k, 3), cosine of each half angle (k,), ray lengths (k,) or
+    None, usable (k,) bool). With ``aperture_deg`` None, the cone is the light's own: a
+    directional light's disc (``angular_diameter_deg``); a spherical point light's, seen from
+    each origin (half angle asin(radius / distance)), with rays that end at its near surface and
+    origins inside it lit. Otherwise every cone has that full apex angle."""
+    axis, tmax, usable = _light_rays(light, origins, offsets)
+    if aperture_deg is not None:
+        return axis, np.full(len(origins), math.cos(math.radians(aperture_deg) / 2.0)), tmax, \
+            usable
+    if light.type == "directional":
+        sin_half = float(light.sin_half_angle())
+        return axis, np.full(len(origins), math.sqrt(1.0 - sin_half * sin_half)), tmax, usable
+    radius = float(light.radius or 0.0)
+    distance = row_norms(np.asarray(light.position, np.float64) - origins)
+    sin_half = np.asarray(light.sin_half_angle(distance))
+    usable = usable & (distance > radius + offsets)
+    if radius > 0.0:
+        tmax = np.where(usable, distance - offsets - radius, 1.0)
+    return axis, np.sqrt(np.maximum(0.0, 1.0 - sin_half * sin_half)), tmax, usable
+
+
+def soft_shadows(scene, position, normal, *, aperture_deg: float | None = None,
+                 rays_per_pixel: int = 16, seed: int = 0, embree: EmbreeScene | None = None,
                  offset_scale=OFFSET_SCALE) -> np.ndarray:
-    """Fraction of a cone of shadow rays around the light direction that is occluded.
+    """Fraction of the light that is occluded: a stratified cone of shadow rays over the disc
+    the scene's light subtends (``[light] angular_diameter_deg``, or a point light's
+    ``radius``), the soft reference every method is scored against.
 
     Parameters
     ----------
     scene, position, normal, embree, offset_scale
-        As for :func:`hard_shadows` (point lights: rays end at the light's distance).
-    aperture_deg : float
-        Full apex angle of the cone, 0 <= aperture_deg < 180.
+        As for :func:`hard_shadows` (point lights: rays end at the light's near surface).
+    aperture_deg : float, optional
+        A cone of this full apex angle instead of the light's (0 <= aperture_deg < 180).
     rays_per_pixel : int
-        Samples per pixel, stratified in (cos theta, phi) (:func:`cone_directions`).
+        Samples per pixel, stratified in (cos theta, phi) (:func:`cone_directions`). A light
+        of no size needs one ray a pixel: all would be the same, so one is traced.
     seed : int
         Seeds the jitter: equal seeds give equal results.
 
@@ -277,9 +303,10 @@ def soft_shadows(scene, position, normal, *, aperture_deg: float, rays_per_pixel
     (H, W) float32
         Occluded fraction in [0, 1], NaN where no geometry.
     """
-    aperture = float(aperture_deg)
-    if not (math.isfinite(aperture) and 0.0 <= aperture < 180.0):
-        raise invalid("aperture_deg", f"expected 0 <= aperture_deg < 180, got {aperture_deg!r}")
+    if aperture_deg is not None:
+        aperture_deg = float(aperture_deg)
+        if not (math.isfinite(aperture_deg) and 0.0 <= aperture_deg < 180.0):
+            raise invalid("aperture_deg", f"expected 0 <= aperture_deg < 180, got {aperture_deg!r}")
     if isinstance(rays_per_pixel, bool) or int(rays_per_pixel) != rays_per_pixel \
             or rays_per_pixel < 1:
         raise invalid("rays_per_pixel", f"expected an integer >= 1, got {rays_per_pixel!r}")
@@ -291,14 +318,20 @@ def soft_shadows(scene, position, normal, *, aperture_deg: float, rays_per_pixel
         return out
     offsets = shadow_ray_offset(scene, p, offset_scale, eps=position_eps(position))
     origins = p + offsets[:, None] * n
-    axis, tmax, usable = _light_rays(scene.config.light, origins, offsets)
+    axis, cos_max, tmax, usable = _light_cones(scene.config.light, origins, offsets, aperture_deg)
     axis = np.ascontiguousarray(axis)
-    rng = np.random.default_rng(seed)
     count = np.zeros(len(p))
-    for sample in _cone_samples(axis, aperture, rays_per_pixel, rng):
+    if np.all(cos_max[usable] == 1.0):
+        # no cone: every sample is the axis itself (sin theta is 0 whatever the jitter)
         if usable.any():
-            count[usable] += embree.occluded(origins[usable], sample[usable],
-                                             None if tmax is None else tmax[usable])
+            count[usable] = rays_per_pixel * embree.occluded(
+                origins[usable], axis[usable], None if tmax is None else tmax[usable])
+    else:
+        rng = np.random.default_rng(seed)
+        for sample in _cone_samples(axis, cos_max, rays_per_pixel, rng):
+            if usable.any():
+                count[usable] += embree.occluded(origins[usable], sample[usable],
+                                                 None if tmax is None else tmax[usable])
     out[geometry] = (count / rays_per_pixel).astype(np.float32)
     return out
 
@@ -373,17 +406,19 @@ def hard_shadows_cached(scene, position, normal, *, offset_scale=OFFSET_SCALE,
         shape=shape, dtype=np.uint8, validate=None if shape is None else _hard_validator(position))
 
 
-def soft_shadows_cached(scene, position, normal, *, aperture_deg: float,
+def soft_shadows_cached(scene, position, normal, *, aperture_deg: float | None = None,
                         rays_per_pixel: int = 16, seed: int = 0, offset_scale=OFFSET_SCALE,
                         embree: EmbreeScene | None = None) -> np.ndarray:
-    """:func:`soft_shadows` through :func:`cached` (also keyed by aperture, rays, seed). An
-    entry is used only if it is float32 of the G-buffer's shape, NaN exactly where there is no
-    geometry and elsewhere a multiple of ``1 / rays_per_pixel`` in [0, 1]."""
+    """:func:`soft_shadows` through :func:`cached` (also keyed by aperture, rays, seed; the
+    light, its size included, keys every entry). An entry is used only if it is float32 of the
+    G-buffer's shape, NaN exactly where there is no geometry and elsewhere a multiple of
+    ``1 / rays_per_pixel`` in [0, 1]."""
     a, b = _offset_constants(offset_scale)
     position, normal = np.asarray(position), np.asarray(normal)
     parts = {**_scene_key(scene), "camera": scene.config.camera, "size": list(position.shape),
              "position": position, "normal": normal, "offset_scale": [a, b],
-             "aperture_deg": float(aperture_deg), "rays_per_pixel": int(rays_per_pixel),
+             "aperture_deg": None if aperture_deg is None else float(aperture_deg),
+             "rays_per_pixel": int(rays_per_pixel),
              "seed": int(seed), "origin": None if embree is None else embree.origin}
     shape = _gbuffer_shape(position)
     validate = None

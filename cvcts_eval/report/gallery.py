@@ -23,7 +23,7 @@ from PIL import Image
 from .. import files, methods
 from ..errors import CvctsError
 from .grouping import PointLabels
-from .rows import IOU, MEMORY, MEMORY_COST, _label, _num, _scene_name, _slug, _unique
+from .rows import IOU, MEMORY, MEMORY_COST, _fmt, _label, _num, _scene_name, _slug, _unique
 from .defaults import _verdict_default
 
 #: The most image bytes the gallery embeds (in all, over every point).
@@ -119,8 +119,10 @@ class _Reader:
                 "uri": "data:image/png;base64," + base64.b64encode(data).decode()}
 
 
-#: The gallery's rows: what each column shows of its point, by file-name prefix.
-PANEL_KINDS = (("image", "shaded"), ("shadow", "shadow buffer"), ("diff", "difference"))
+#: The gallery's rows: what each column shows of its point, by file-name prefix (the truth's
+#: column: its shaded image, its hard shadows, no difference, and the soft reference).
+PANEL_KINDS = (("image", "shaded"), ("shadow", "shadow buffer"), ("diff", "difference"),
+               ("softdiff", "soft difference"))
 
 
 def _choose(rows: Sequence[Mapping], method: str, labels: PointLabels) -> tuple[list, list]:
@@ -141,6 +143,7 @@ def _choose(rows: Sequence[Mapping], method: str, labels: PointLabels) -> tuple[
     else:
         columns.append((f"{label} defaults" + (", its best point" if best is default else ""),
                         default))
+    shown = None
     if best is not default:
         shown = best if best.get("_images") is not None else max(
             (r for r in pictured if r is not default), key=lambda r: _num(r, IOU.column),
@@ -152,6 +155,17 @@ def _choose(rows: Sequence[Mapping], method: str, labels: PointLabels) -> tuple[
         if shown is not None:
             columns.append((f"{label} best" + (" with images" if shown is not best else ""),
                             shown))
+    # and its best soft shadow (against the light's own soft reference only: scores against an
+    # older one are not compared), where that is another point with images
+    soft = [r for r in scored if r.get("reference.soft_reference") == "light"
+            and _num(r, "metric.mae_soft") is not None]
+    best_soft = min(soft, key=lambda r: _num(r, "metric.mae_soft"), default=None)
+    if best_soft is not None and best_soft is not default and best_soft is not shown:
+        if best_soft.get("_images") is None:
+            notes.append(f"{label}'s best soft shadow ({labels.of(best_soft)}, soft MAE "
+                         f"{_fmt(_num(best_soft, 'metric.mae_soft'))}) has no images.")
+        else:
+            columns.append((f"{label} best soft shadow", best_soft))
     return columns, notes
 
 
@@ -166,17 +180,21 @@ def _column(role: str, row: Mapping, labels: PointLabels, reader: _Reader) -> di
               for name, caption in _gallery_files(folder, method, label) if name not in shown
               and not name.endswith("_reference.png")]
     return {"title": role, "point": labels.of(row), "iou": IOU.fmt(_num(row, IOU.column)),
+            "mae_soft": _fmt(_num(row, "metric.mae_soft")),
             "memory": MEMORY.fmt(_num(row, MEMORY_COST)), "cells": cells,
             "extras": [e for e in extras if e is not None]}
 
 
 def _truth(row: Mapping, reader: _Reader) -> dict:
     folder, point_id = row["_images"], _slug(str(row["record_id"]))
-    cells = [reader.read(folder, f"{kind}_reference.png", f"{what}: Embree reference",
-                         point_id) if (folder / f"{kind}_reference.png").is_file() else None
-             for kind, what in PANEL_KINDS[:2]]
+    panels = [(f"{kind}_reference.png", f"{what}: Embree reference")
+              for kind, what in PANEL_KINDS[:2]]
+    panels += [None, ("shadow_soft_reference.png",
+                      "soft reference: Embree rays over the light's disc")]
+    cells = [None if panel is None or not (folder / panel[0]).is_file()
+             else reader.read(folder, panel[0], panel[1], point_id) for panel in panels]
     return {"title": "truth (Embree reference)", "point": "", "iou": "", "memory": "",
-            "cells": cells + [None], "extras": []}
+            "mae_soft": "", "cells": cells, "extras": []}
 
 
 def _scene_gallery(name: str, rows: Sequence[Mapping], labels: PointLabels,

@@ -56,6 +56,25 @@ def timings_meaningful(row: Mapping) -> bool:
     return bool(value)
 
 
+def soft_reference_of(row: Mapping) -> str | None:
+    """Which soft reference a record's soft scores (``metric.mae_soft``) are against, in words:
+    the light's own cone (``reference.soft_reference = "light"``: its size from ``light.*``), or
+    for records written before that, a cone of CVCTS's aperture then
+    (``reference.soft_aperture_deg``). None: no soft score. Soft scores compare only where this
+    is the same."""
+    if _num(row, "metric.mae_soft") is None:
+        return None
+    if row.get("reference.soft_reference") == "light":
+        size = _num(row, "light.angular_diameter_deg")
+        if size is not None:
+            return f"the light's {size:g}° disc"
+        radius = _num(row, "light.radius")
+        return "the light's own size" if radius is None else f"the light's sphere, radius {radius:g}"
+    old = _num(row, "reference.soft_aperture_deg")
+    return (f"an older reference, a {old:g}° cone of CVCTS's aperture" if old is not None
+            else "an older reference of unknown aperture")
+
+
 def _fmt(value: float | None, digits: int = 3) -> str:
     if value is None:
         return "–"

@@ -21,7 +21,8 @@ from .plots import (MAX_BARS, MAX_PASS_BARS, Plot, _accuracy_plot, _elevation_pl
                     pass_labels)
 from .rows import (FALSE_LIT, GBUFFER, IOU, MEMORY, MEMORY_COST, MISMATCH_AWAY, SOFTWARE_SEE,
                    TIME, TIME_COST, _fmt, _fmt_pct, _label, _num, _ok, _pass_figures, _positive,
-                   _renderer, _scene_name, _slug, _unique, timings_meaningful)
+                   _renderer, _scene_name, _slug, _unique, soft_reference_of,
+                   timings_meaningful)
 from .thesis_tables import (THESIS_EXPERIMENTS, ThesisExperiment, _dragon_ranks, _texture_table,
                             _thesis_table)
 
@@ -57,16 +58,27 @@ def _scene_table(group: SceneGroup) -> dict:
         fronts |= {id(mine[i]) for i in pareto_front([_positive(r, MEMORY_COST) for r in mine],
                                                      [_num(r, IOU.column) for r in mine])}
     rows = sorted(group.rows, key=lambda r: (r["method"], _num(r, MEMORY_COST) or 0.0))
+    # soft scores compare only against one reference: the scene's newest records', the light's
+    # own; a score against another is shown with it
+    main = next((soft_reference_of(r) for r in sorted(
+        group.rows, key=lambda r: str(r.get("utc_time") or ""), reverse=True)
+        if soft_reference_of(r) is not None), None)
+
+    def soft(r) -> str:
+        ref = soft_reference_of(r)
+        text = _fmt(_num(r, "metric.mae_soft"))
+        return text if ref == main or ref is None else f"{text} (against {ref}: not comparable)"
     lines = [{"method": _label(r), "point": group.labels.of(r),
               "renderer": _renderer(r), "memory": _fmt(_num(r, MEMORY_COST)),
               "time": _fmt(_num(r, TIME_COST)) if timings_meaningful(r) else "n/a (software)",
               "iou": IOU.fmt(_num(r, IOU.column)),
               "false_lit": FALSE_LIT.fmt(_num(r, FALSE_LIT.column)),
               "mismatch": MISMATCH_AWAY.fmt(_num(r, MISMATCH_AWAY.column)),
-              # the unthresholded shadow against the soft reference of the same cone
-              "mae_soft": _fmt(_num(r, "metric.mae_soft")),
+              # the unthresholded shadow against the soft reference, the light's own cone
+              "mae_soft": soft(r),
               "front": id(r) in fronts} for r in rows]
-    return {"renderers": _unique(_renderer(r) for r in rows), "rows": lines}
+    return {"renderers": _unique(_renderer(r) for r in rows), "rows": lines,
+            "soft_reference": main}
 
 
 def _scene_sections(groups: Sequence[SceneGroup],

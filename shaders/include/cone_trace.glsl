@@ -3,8 +3,10 @@
 // From a surface point, offset along its normal by START_BIAS voxels (of the coarsest cascade
 // sampled so far), march toward the light, starting where the ray has risen LIGHT_BIAS voxels
 // (of the same cascade) above the surface's tangent plane. Samples within NEAREST_VOXELS (of the
-// cascade sampled) of the surface point along the ray read their voxel unfiltered: trilinear
-// filtering would spread the receiver's own voxels half a voxel further toward the ray. The step grows with the cone's diameter (its aperture), never below one
+// cascade sampled) of the surface point along the ray, or less than NEAREST_HEIGHT voxels above its
+// tangent plane, read their voxel unfiltered: trilinear filtering would spread the receiver's own
+// voxels half a voxel further toward the ray. The step grows with the cone's diameter (its
+// aperture), never below one
 // voxel of the cascade being sampled, times STEP_FACTOR. Each sample reads the lowest cascade
 // whose box contains it, with hardware trilinear filtering, and accumulates occlusion as Villegas
 // does, occlusion += (1 - occlusion) * a * gain. The march stops at occlusion 1, at the maximum
@@ -155,12 +157,14 @@ float voxel_value(int i, ivec3 v) {
 uniform int light_is_point;
 uniform vec3 light_vector;       // directional: unit vector toward the light; point: position
 uniform float cone_tan_half;     // tan(aperture / 2)
+uniform float light_radius;      // > 0: a point light's sphere sets each cone (cone_tan_half unused)
 uniform float max_distance;
 uniform float step_factor;
 uniform float start_bias;        // normal offset, in voxels of the coarsest cascade sampled
 uniform float light_bias;        // start along the ray, in voxels of height above the tangent plane
 uniform float light_bias_max;    // ... but at most this many voxels along the ray
 uniform float nearest_voxels;    // samples closer than this (voxels, along the ray) are unfiltered
+uniform float nearest_height;    // ... and those lower than this (voxels) above the tangent plane
 uniform float occlusion_gain;
 uniform int cone_lod;            // 1: read no cascade whose voxel the step would stride over
 uniform int skip_unlit;          // 1: no cone where the surface faces away from the light
@@ -257,6 +261,14 @@ ConeResult trace_shadow_cone(vec3 position, vec3 normal, int level) {
     vec3 to_light = light_is_point != 0 ? light_vector - position : light_vector;
     float limit = light_is_point != 0 ? min(max_distance, length(to_light)) : max_distance;
     vec3 dir = normalize(to_light);
+    // [cvcts] cone_aperture_deg = "light" with a spherical point light: the cone of the sphere
+    // seen from here (half angle asin(radius / distance)); from inside it, lit (as the reference)
+    float tan_half = cone_tan_half;
+    if (light_radius > 0.0) {
+        float d2 = dot(to_light, to_light), r2 = light_radius * light_radius;
+        if (d2 <= r2) return r;
+        tan_half = light_radius / sqrt(d2 - r2);
+    }
     // Height gained above the tangent plane per unit of ray length, kept from 0 so that a ray
     // grazing the surface starts at most LIGHT_BIAS_MAX voxels out (a long skip would step over
     // real occluders next to a surface the light grazes).
@@ -285,11 +297,19 @@ ConeResult trace_shadow_cone(vec3 position, vec3 normal, int level) {
         // would stride over a voxel of cascade c, read the next coarser one, which holds p too
         // (the cascades are nested), as a mip level of the finer: a surface thinner than the
         // step is not stepped over. The offsets stay those of the level the ray is on.
-        float width = 2.0 * cone_tan_half * dist;
+        float width = 2.0 * tan_half * dist;
+        // [cvcts] nearest_height_voxels: the sample's height above the receiver's tangent plane;
+        // below that many voxels of the cascade read it is read unfiltered (a grazing ray would
+        // otherwise gather the surface's own voxels through the filter for many voxels), and no
+        // coarser cascade is read whose voxels would hold it that low
+        float height = dot(p - position, normal);
         if (cone_lod != 0)
-            while (c < cascade_count - 1 && step_factor * width > cascade_voxel[c]) ++c;
+            while (c < cascade_count - 1 && step_factor * width > cascade_voxel[c]
+                   && height >= nearest_height * cascade_voxel[c + 1]) ++c;
         if (r.first_cascade < 0) r.first_cascade = c;
-        float a = sample_cascade(c, p, dist < nearest_voxels * cascade_voxel[c], brick, marked);
+        bool nearest = dist < nearest_voxels * cascade_voxel[c]
+                       || height < nearest_height * cascade_voxel[c];
+        float a = sample_cascade(c, p, nearest, brick, marked);
         r.occlusion += (1.0 - r.occlusion) * a * occlusion_gain;
         if (c < 3) r.samples[c] += 1.0;
         r.samples.w += 1.0;

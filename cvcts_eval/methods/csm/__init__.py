@@ -8,9 +8,10 @@ Settings: the scene file's ``[csm]`` section (:class:`.settings.CsmConfig`). GL 
 from __future__ import annotations
 
 from .csm_math import fit_cascades  # for the stress suite's seams case
-from .settings import CI_SETTINGS, DEFAULTS, SECTION, applies, check_scene, parse_settings
+from .settings import (ADDED_SETTINGS, CI_SETTINGS, DEFAULTS, SECTION, applies, check_scene,
+                       parse_settings)
 
-__all__ = ["NAME", "LABEL", "SECTION", "parse_settings", "check_scene", "CI_SETTINGS", "applies",
+__all__ = ["NAME", "LABEL", "SECTION", "ADDED_SETTINGS", "parse_settings", "check_scene", "CI_SETTINGS", "applies",
            "PRESETS", "theoretical_memory_bytes", "DEFAULTS", "DEFAULT_POINT", "SCALING",
            "WORK_COUNTERS"]
 

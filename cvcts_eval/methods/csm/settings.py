@@ -11,15 +11,17 @@ from dataclasses import dataclass
 
 from ...config.reader import SectionReader
 
-__all__ = ["SECTION", "applies", "CI_SETTINGS", "CsmConfig", "parse_settings", "check_scene", "DEFAULTS",
+__all__ = ["SECTION", "applies", "CI_SETTINGS", "ADDED_SETTINGS", "CsmConfig", "parse_settings", "check_scene", "DEFAULTS",
            "CSM_FILTERS", "CSM_DEPTH_PASSES", "CSM_AUTO_MAX_DISTANCE", "MAX_CASCADE_COUNT"]
 
 #: The scene file's section of these settings.
 SECTION = "csm"
 #: The most shadow maps (the depth passes' ``light_matrix[8]``, shaders/csm_depth_comp.glsl).
 MAX_CASCADE_COUNT = 8
-#: Shadow-map filters of the CSM baseline.
-CSM_FILTERS = ("none", "pcf3", "pcf5", "poisson")
+#: Shadow-map filters of the CSM baseline ("pcss": percentage-closer soft shadows, a blocker
+#: search and a kernel sized by the light's ``angular_diameter_deg`` and the blockers' distance).
+#: Their order is the shader's FILTER number.
+CSM_FILTERS = ("none", "pcf3", "pcf5", "poisson", "pcss")
 #: How the baseline draws its depth maps.
 CSM_DEPTH_PASSES = ("raster", "compute")
 #: The CSM baseline's automatic shadow distance: 32 x 2^2, the maximum ray distance of CVCTS at
@@ -61,6 +63,8 @@ class CsmConfig:
     #: "raster" (a depth-only draw per map) or "compute" (triangle-parallel, the rasterizer's
     #: coverage rule, float32 depth by atomic minimum: shaders/csm_depth_comp.glsl).
     depth_pass: str = "raster"
+    #: ``filter = "pcss"``: the widest blocker search and filter kernel, a radius in texels.
+    pcss_max_texels: float = 64.0
 
     def resolved_max_distance(self) -> float:
         return CSM_AUTO_MAX_DISTANCE if self.max_distance is None else self.max_distance
@@ -70,6 +74,10 @@ class CsmConfig:
 DEFAULTS = CsmConfig()
 #: The regression suite's CI-sized setting of this section (llvmpipe on 2 cores).
 CI_SETTINGS = {"resolution": 1024}
+#: Keys added after records were first written, at the value that does what records without
+#: them measured (:func:`cvcts_eval.records.added_settings`): a filter other than PCSS never
+#: reads ``pcss_max_texels``.
+ADDED_SETTINGS = {"pcss_max_texels": 64.0}
 
 
 def parse_settings(r: SectionReader) -> CsmConfig:
@@ -88,12 +96,13 @@ def parse_settings(r: SectionReader) -> CsmConfig:
     cull_objects = r.boolean("cull_objects", True)
     reuse = r.boolean("reuse", True)
     depth_pass = r.string("depth_pass", "raster", choices=CSM_DEPTH_PASSES)
+    pcss_max_texels = r.number("pcss_max_texels", 64.0, minimum=1.0, maximum=256.0)
     r.finish()
     return CsmConfig(cascade_count=count, split_lambda=lam, resolution=resolution,
                      max_distance=max_distance, stable=stable, depth_bias_texels=depth_bias,
                      slope_bias_texels=slope_bias, normal_offset_texels=normal_offset,
                      filter=filt, blend_band=blend, cull_objects=cull_objects, reuse=reuse,
-                     depth_pass=depth_pass)
+                     depth_pass=depth_pass, pcss_max_texels=pcss_max_texels)
 
 
 def check_scene(settings: CsmConfig, config, root: SectionReader) -> None:

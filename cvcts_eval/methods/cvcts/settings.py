@@ -13,7 +13,7 @@ from fractions import Fraction
 from typing import Any
 
 from ...config.limits import origin_of
-from ...config.reader import SectionReader
+from ...config.reader import SectionReader, describe
 from ...errors import ConfigError
 from .cascades import total_memory_bytes
 from .voxel_format import (BRICK_CAPACITY_RANGE, BRICK_VOXELS, BRICKS_MAX_RESOLUTION,
@@ -22,7 +22,8 @@ from .voxel_format import (BRICK_CAPACITY_RANGE, BRICK_VOXELS, BRICKS_MAX_RESOLU
 
 __all__ = ["SECTION", "CI_SETTINGS", "ADDED_SETTINGS", "CvctsConfig", "parse_settings", "check_against_gl",
            "PRESETS", "THESIS_ALGORITHM", "DEFAULTS", "VOXELIZATION_VARIANTS", "CLEAR_MODES",
-           "CONE_LODS", "TRACERS", "CONE_TRACE_SHADERS", "CONE_SAMPLES_MAX"]
+           "CONE_LODS", "TRACERS", "CONE_TRACE_SHADERS", "CONE_SAMPLES_MAX", "CONE_FROM_LIGHT",
+           "cone_aperture_of"]
 
 #: The scene file's section of these settings.
 SECTION = "cvcts"
@@ -59,9 +60,12 @@ class CvctsConfig:
     cascade_size: float = 32.0
     #: Voxels per side, the same for every cascade.
     cascade_resolution: int = 2048
-    #: Full apex angle of the shadow cone. The step and the penumbra grow with it (0.5 degrees:
-    #: the tracer's IoU against the voxel truth 0.986 at 2048^3, 0.976 at 1 degree).
-    cone_aperture_deg: float = 0.5
+    #: Full apex angle of the shadow cone, degrees, or "light" (:data:`CONE_FROM_LIGHT`): the
+    #: light's own size (a directional light's ``angular_diameter_deg``, the sun's 0.53 unless
+    #: the scene says; a point light's disc seen from each pixel, ``radius``), the penumbra the
+    #: soft reference traces. The step and the penumbra grow with it (0.5 degrees: the tracer's
+    #: IoU against the voxel truth 0.986 at 2048^3, 0.976 at 1 degree).
+    cone_aperture_deg: float | str = "light"
     #: Longest shadow ray in world units; None ("auto") = the side of the largest cascade.
     max_distance: float | None = None
     #: Step = step_factor * max(cone diameter, voxel size of the sampled cascade).
@@ -140,6 +144,12 @@ class CvctsConfig:
     #: reads follow the bricks it crosses, not its samples (every output bit-identical; the
     #: thesis preset's R8 voxels never read bricks, so it leaves this alone).
     read_caches: bool = True
+    #: Cone samples less than this many voxels (of the cascade sampled) above the receiver's
+    #: tangent plane also read their voxel unfiltered, and no coarser cascade than one whose
+    #: voxel keeps them this high: a ray that grazes its surface (a sun a few degrees high)
+    #: stays within reach of the surface's own voxels' filter footprint for many voxels beyond
+    #: ``nearest_voxels``, which shadowed a bare plane whole at 2 and 1 degrees. 0: off.
+    nearest_height_voxels: float = 1.5
 
     @property
     def bytes_per_voxel(self) -> Fraction:
@@ -158,6 +168,20 @@ class CvctsConfig:
         return self.cascade_size * 2.0 ** (self.cascade_count - 1)
 
 
+#: ``cone_aperture_deg`` of a cone as wide as the light (:func:`cone_aperture_of`).
+CONE_FROM_LIGHT = "light"
+
+
+def cone_aperture_of(cv, light) -> float | None:
+    """The full apex angle (degrees) of the cone ``cv`` traces toward ``light`` (a
+    :class:`~cvcts_eval.config.settings.LightConfig`): its ``cone_aperture_deg``, or with
+    "light" a directional light's ``angular_diameter_deg``; None for "light" and a point light,
+    whose cone is its disc seen from each pixel (the shader's ``light_radius``)."""
+    if cv.cone_aperture_deg != CONE_FROM_LIGHT:
+        return float(cv.cone_aperture_deg)
+    return float(light.angular_diameter_deg) if light.type == "directional" else None
+
+
 #: The settings a section with no keys resolves to.
 DEFAULTS = CvctsConfig()
 #: The regression suite's CI-sized setting of this section (llvmpipe on 2 cores).
@@ -168,7 +192,9 @@ CI_SETTINGS = {"cascade_resolution": 128}
 ADDED_SETTINGS = {"tracer": "cone", "cascade_blend": 0.0,
                   # outputs are bit-identical either way, and no GPU timed the bricks before the
                   # caches came: every earlier record measured what read_caches = true measures
-                  "read_caches": True}
+                  "read_caches": True,
+                  # every record before issue 26 filtered samples at any height
+                  "nearest_height_voxels": 0.0}
 
 #: ``[render] preset`` -> the defaults it gives this section ("optimized" = the dataclass's).
 #: "thesis": the thesis's algorithm (R8 voxels with hardware trilinear filtering, MSAA
@@ -180,6 +206,7 @@ ADDED_SETTINGS = {"tracer": "cone", "cascade_blend": 0.0,
 THESIS_ALGORITHM = {"voxel_format": "r8", "voxelization": "msaa", "cone_aperture_deg": 3.0,
                     "occlusion_gain": 1.0,
                     "start_bias_voxels": 2.0, "light_bias_voxels": 0.0, "nearest_voxels": 0.0,
+                    "nearest_height_voxels": 0.0,
                     "cone_lod": "position"}
 PRESETS = {
     "optimized": {},
@@ -210,8 +237,15 @@ def _tracing(r: SectionReader, d: CvctsConfig) -> dict[str, Any]:
     out["cascade_size"] = r.number("cascade_size", d.cascade_size, positive=True)
     out["cascade_resolution"] = r.integer("cascade_resolution", d.cascade_resolution, minimum=4,
                                           maximum=65536, power_of_two=True)
-    out["cone_aperture_deg"] = r.number("cone_aperture_deg", d.cone_aperture_deg,
-                                        exclusive_minimum=0.0, maximum=90.0)
+    aperture = r.raw("cone_aperture_deg", d.cone_aperture_deg)
+    if aperture == CONE_FROM_LIGHT:
+        out["cone_aperture_deg"] = CONE_FROM_LIGHT
+    elif isinstance(aperture, str):
+        raise r.fail("cone_aperture_deg", f"expected degrees (a number) or {CONE_FROM_LIGHT!r} "
+                                          f"(the light's size), got {describe(aperture)}")
+    else:
+        out["cone_aperture_deg"] = r.number("cone_aperture_deg", exclusive_minimum=0.0,
+                                            maximum=90.0)
     max_distance = r.raw("max_distance", "auto")
     out["max_distance"] = (None if max_distance == "auto"
                            else r.number("max_distance", positive=True))
@@ -225,6 +259,8 @@ def _tracing(r: SectionReader, d: CvctsConfig) -> dict[str, Any]:
                                             exclusive_minimum=0.0, maximum=4096.0)
     out["nearest_voxels"] = r.number("nearest_voxels", d.nearest_voxels, minimum=0.0,
                                      maximum=4096.0)
+    out["nearest_height_voxels"] = r.number("nearest_height_voxels", d.nearest_height_voxels,
+                                            minimum=0.0, maximum=64.0)
     out["occlusion_gain"] = r.number("occlusion_gain", d.occlusion_gain, exclusive_minimum=0.0,
                                      maximum=128.0)
     out["cone_lod"] = r.string("cone_lod", d.cone_lod, choices=CONE_LODS)

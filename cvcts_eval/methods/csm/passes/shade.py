@@ -1,8 +1,11 @@
 """The baseline's shading pass: a compute pass over the shared G-buffer that reads the shadow
-maps (``shaders/csm_shade_comp.glsl``, filtered by ``[csm] filter``) and writes the shadow, the
+maps (``shaders/csm_shade_comp.glsl``, filtered by ``[csm] filter``; "pcss" with the light's
+``angular_diameter_deg``) and writes the shadow, the
 shaded image and the cascade of every pixel."""
 
 from __future__ import annotations
+
+import math
 
 import moderngl
 import numpy as np
@@ -40,6 +43,7 @@ class ShadePass:
         set_uniforms(self.program, resolution=c.resolution,
                      depth_bias_texels=c.depth_bias_texels, slope_bias_texels=c.slope_bias_texels,
                      normal_offset_texels=c.normal_offset_texels, blend_band=c.blend_band,
+                     pcss_max_texels=c.pcss_max_texels,
                      background=BACKGROUND, **GBUFFER_UNITS,
                      **{f"csm_map{i}": _MAP_UNIT0 + i for i in range(MAX_CASCADE_COUNT)})
 
@@ -64,7 +68,8 @@ class ShadePass:
                 "csm_depth_range": depth_range.tobytes(), "csm_count": len(cascades),
                 "camera_position": tuple(np.float32(cam - origin).tolist()),
                 "camera_forward": tuple(float(v) for v in forward),
-                "to_light": tuple(float(v) for v in light.direction)}
+                "to_light": tuple(float(v) for v in light.direction),
+                "light_tan_half": math.tan(math.radians(light.angular_diameter_deg or 0.0) / 2.0)}
 
     def run(self, gbuffer, maps, uniforms) -> None:
         s = self.program

@@ -18,6 +18,7 @@ import numpy as np
 from ....gl.context import check_error, park
 from ....gl.gbuffer import BACKGROUND, GBUFFER_UNITS
 from ....gl.program import load_compute, load_program, set_uniforms
+from ..settings import cone_aperture_of
 from ..voxel_format import MAX_CASCADE_COUNT
 from .brick_table import BRICK_BINDING
 
@@ -34,7 +35,8 @@ class ConeTraceSettings:
 
     width: int
     height: int
-    cone_aperture_deg: float
+    #: Degrees, or "light" (the light's size: set each frame by :meth:`ConeTracePass.prepare`).
+    cone_aperture_deg: float | str
     #: ``resolved_max_distance()``: world units.
     max_distance: float
     step_factor: float
@@ -63,6 +65,8 @@ class ConeTraceSettings:
     cascade_blend: float
     #: The sparse bricks' read caches and super-brick skip (``include/cone_trace.glsl``).
     read_caches: bool = True
+    #: Samples lower than this many voxels above the tangent plane read their voxel unfiltered.
+    nearest_height_voxels: float = 0.0
 
     @classmethod
     def from_config(cls, cv, width: int, height: int) -> ConeTraceSettings:
@@ -77,7 +81,7 @@ class ConeTraceSettings:
                    nearest_voxels=cv.nearest_voxels, cone_lod=cv.cone_lod,
                    resolution=cv.cascade_resolution, voxel_format=cv.voxel_format,
                    tracer=cv.tracer, cascade_blend=cv.cascade_blend,
-                   read_caches=cv.read_caches)
+                   read_caches=cv.read_caches, nearest_height_voxels=cv.nearest_height_voxels)
 
 
 class ConeTracePass:
@@ -111,12 +115,12 @@ class ConeTracePass:
             self.vao = ctx.vertex_array(self.program, [])
         check_error(ctx, "cone-tracing allocation")
         set_uniforms(self.program,
-                     cone_tan_half=math.tan(math.radians(settings.cone_aperture_deg) / 2.0),
                      max_distance=settings.max_distance, step_factor=settings.step_factor,
                      start_bias=settings.start_bias_voxels,
                      light_bias=settings.light_bias_voxels,
                      light_bias_max=settings.light_bias_max_voxels,
                      nearest_voxels=settings.nearest_voxels,
+                     nearest_height=settings.nearest_height_voxels,
                      cone_lod=int(settings.cone_lod == "footprint"),
                      cascade_resolution=settings.resolution,
                      occlusion_gain=settings.occlusion_gain, background=BACKGROUND,
@@ -138,9 +142,15 @@ class ConeTracePass:
             vector = tuple(np.float32(np.asarray(light.position) - origin).tolist())
         else:
             vector = tuple(float(c) for c in light.direction)
+        # the cone: a fixed aperture, the directional light's, or (a point light's) its sphere
+        # seen from each pixel, which the shader works out from the radius
+        aperture = cone_aperture_of(self.settings, light)
+        radius = float(light.radius or 0.0) if aperture is None else 0.0
+        tan_half = 0.0 if aperture is None else math.tan(math.radians(aperture) / 2.0)
         return {"cascade_count": len(cascades), "cascade_min": mins.tobytes(),
                 "cascade_size": sizes.tobytes(), "cascade_voxel": voxels.tobytes(),
-                "light_is_point": int(light.type == "point"), "light_vector": vector}
+                "light_is_point": int(light.type == "point"), "light_vector": vector,
+                "cone_tan_half": tan_half, "light_radius": radius}
 
     def run(self, gbuffer, cascade_textures, plan, bricks=None, table=None) -> None:
         """Trace and shade every pixel (GL calls only: see :meth:`prepare`). ``bricks``: the

@@ -376,3 +376,20 @@ def test_a_spherical_point_light_sets_each_cone(ctx):
     wide, narrow, fixed = (_penumbra_pixels(o) for o in (sphere, point, given))
     assert wide > 3 * max(narrow, 1)
     assert abs(wide - fixed) <= 0.2 * fixed
+
+
+def test_opacity_accumulation_makes_a_full_umbra(ctx):
+    """accumulation = "opacity": a sample's filtered occupancy is the opacity of one voxel of
+    path, so a footprint full of voxels occludes fully and the box's umbra is 1 (the soft
+    reference's value there). The twin: Villegas's gain 0.5 leaves much of the same umbra short
+    of 1 (0.5 a hit), which is most of its soft error on the shipped scenes (issue 26)."""
+    def umbra(accumulation):
+        out, cascades = render(ctx, floating_box(accumulation=accumulation))
+        pos, shadow = out["position"].astype(np.float64), out["shadow"]
+        ground = np.abs(pos[..., 1]) < 1e-3
+        inner = ground & (np.abs(pos[..., 0]) < HALF - 0.3) & (np.abs(pos[..., 2]) < HALF - 0.3)
+        assert inner.sum() > 100
+        return shadow[inner]
+    opaque, gained = umbra("opacity"), umbra("gain")
+    assert np.all(opaque > 0.999)
+    assert np.mean(gained < 0.999) > 0.5

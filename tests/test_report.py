@@ -575,7 +575,9 @@ def test_a_moved_sweep_folder_still_finds_its_images(tmp_path):
     made.rename(moved)          # images_dir holds the old absolute path
     report.build_report(moved, tmp_path / "out")
     html = (tmp_path / "out" / "index.html").read_text()
-    assert html.split('id="gallery"')[1].count("<img") == 8
+    # the truth's shaded image, hard and soft shadows; the pictured point's shaded image,
+    # shadow, difference, soft difference and two debug views; the legend
+    assert html.split('id="gallery"')[1].count("<img") == 10
     assert "missing" not in html.split('id="gallery"')[1]
 
 

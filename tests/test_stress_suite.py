@@ -166,14 +166,19 @@ def test_twin_without_its_bias_each_method_shadows_the_bare_plane(ctx, method, o
 
 
 def test_under_a_grazing_sun_cvcts_acne_goes_with_a_larger_start_and_the_shadow_stays(ctx):
-    """At 2 degrees CVCTS's defaults shadow the whole bare plane (the twin: its 1-voxel start
-    lies in reach of the trilinear read of the plane's own voxels); a 2-voxel start along the
-    normal, or the exact voxel traversal, leave it lit and keep the standing box's shadow (no
-    false lit), while a long skip along the light (light_bias_max_voxels = 32) leaves the plane
-    lit by stepping over the box too (measured 89% of its shadow lit)."""
+    """At 2 degrees CVCTS's defaults leave the bare plane lit and keep the standing box's shadow
+    (issue 26: samples under 1.5 voxels above the tangent plane read unfiltered); the twin,
+    nearest_height_voxels = 0, shadows the whole plane (its 1-voxel start lies in reach of the
+    trilinear read of the plane's own voxels for tens of voxels). The older remedies, a 2-voxel
+    start along the normal or the exact voxel traversal, leave it lit too and keep the box's
+    shadow, while a long skip along the light (light_bias_max_voxels = 32) leaves the plane lit
+    by stepping over the box too (measured 89% of its shadow lit)."""
     rows = stress.run_case("elevation", stress.QUICK, elevations=(2.0,), grazing=(2.0,))
     row = {(r["scene"], r["method"], r["setting"]): r for r in rows}
-    assert row["plane", "cvcts", "defaults"]["false_shadow"] > 0.9
+    assert row["plane", "cvcts", "defaults"]["false_shadow"] == 0
+    box = row["standing_box", "cvcts", "defaults"]
+    assert box["reference_pixels"] > 300 and box["false_lit_of_shadow"] < 0.02
+    assert row["plane", "cvcts", "nearest_height_voxels=0"]["false_shadow"] > 0.9
     assert row["plane", "csm", "defaults"]["false_shadow"] == 0
     for fix in ("start_bias_voxels=2", "tracer=dda"):
         assert row["plane", "cvcts", fix]["false_shadow"] == 0

@@ -781,7 +781,8 @@ SHIPPED_POINTS = {"thesis-count": 3, "thesis-defaults": 1, "thesis-size": 5,
                   "thesis-resolution": 4, "thesis-vertices": 9, "thesis-texture-size": 4,
                   "cvcts-vs-csm": 46, "quick": 9, "accuracy": 8, "start-rule": 15,
                   "sun-elevation": 10, "perf": 40,
-                  "defaults-vs-thesis": 3, "compact": 6, "cone-lod": 5, "moonshot": 5}
+                  "defaults-vs-thesis": 3, "compact": 6, "cone-lod": 5, "moonshot": 5,
+                  "soft": 4}
 
 
 def _memory_mb(cfg, method) -> float:

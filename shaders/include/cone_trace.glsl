@@ -9,8 +9,9 @@
 // aperture), never below one
 // voxel of the cascade being sampled, times STEP_FACTOR. Each sample reads the lowest cascade
 // whose box contains it, with hardware trilinear filtering, and accumulates occlusion as Villegas
-// does, occlusion += (1 - occlusion) * a * gain. The march stops at occlusion 1, at the maximum
-// distance, at a point light, or when the sample leaves every cascade.
+// does, occlusion += (1 - occlusion) * a * gain, or ([cvcts] accumulation = "opacity") with a as
+// the opacity of one voxel of path, alpha = 1 - (1 - a)^(step / voxel). The march stops at
+// occlusion 1, at the maximum distance, at a point light, or when the sample leaves every cascade.
 
 #define MAX_CASCADES 8
 #include "shading.glsl"
@@ -166,6 +167,7 @@ uniform float light_bias_max;    // ... but at most this many voxels along the r
 uniform float nearest_voxels;    // samples closer than this (voxels, along the ray) are unfiltered
 uniform float nearest_height;    // ... and those lower than this (voxels) above the tangent plane
 uniform float occlusion_gain;
+uniform int accumulate_opacity;  // 1: a sample's occupancy is the opacity of a voxel of path
 uniform int cone_lod;            // 1: read no cascade whose voxel the step would stride over
 uniform int skip_unlit;          // 1: no cone where the surface faces away from the light
 uniform float cascade_blend;     // blend band at each cascade box's boundary, fraction of its side
@@ -310,11 +312,16 @@ ConeResult trace_shadow_cone(vec3 position, vec3 normal, int level) {
         bool nearest = dist < nearest_voxels * cascade_voxel[c]
                        || height < nearest_height * cascade_voxel[c];
         float a = sample_cascade(c, p, nearest, brick, marked);
-        r.occlusion += (1.0 - r.occlusion) * a * occlusion_gain;
+        float diameter = max(cascade_voxel[c], width);
+        // [cvcts] accumulation: Villegas's gain, or a as the opacity of one voxel (of cascade c)
+        // of path over the step to the next sample (overlapping samples occlude once)
+        float alpha = accumulate_opacity != 0
+            ? 1.0 - pow(max(1.0 - a, 0.0), min(diameter * step_factor / cascade_voxel[c], 1.0))
+            : a * occlusion_gain;
+        r.occlusion += (1.0 - r.occlusion) * alpha;
         if (c < 3) r.samples[c] += 1.0;
         r.samples.w += 1.0;
         WORK_INC(w_samples, 1);
-        float diameter = max(cascade_voxel[c], width);
         dist += diameter * step_factor;
     }
     r.occlusion = clamp(r.occlusion, 0.0, 1.0);

@@ -45,9 +45,11 @@ SCALING = ("cascade_resolution", 3, "cascade_resolution³ (voxels per cascade)")
 # -- what the numerical stress suite (cvcts_eval.stress) varies in this method ------------------
 #: Its settings at the suite's small size (llvmpipe's: a frame in about a second).
 STRESS_SMALL = {"cascade_resolution": 128}
-#: Settings (``key=value``) that remove its acne under a sun below 5 degrees: the elevation case
-#: measures each beside the defaults.
-GRAZING_REMEDIES = ("start_bias_voxels=2", "light_bias_max_voxels=32", "tracer=dda")
+#: Settings (``key=value``) the elevation case measures beside the defaults under a sun below 5
+#: degrees: the remedies for the acne the defaults had there before ``nearest_height_voxels``
+#: (issue 26), and that rule turned off (its twin: the acne back).
+GRAZING_REMEDIES = ("start_bias_voxels=2", "light_bias_max_voxels=32", "tracer=dda",
+                    "nearest_height_voxels=0")
 #: Its blend across cascade boundaries, the values the seams case measures, and the unit of the
 #: distance to a boundary (voxels of the finer cascade's box).
 SEAM_BLEND = ("cascade_blend", (0.0, 0.05, 0.1), "voxels")

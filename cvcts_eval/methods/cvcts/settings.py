@@ -23,7 +23,7 @@ from .voxel_format import (BRICK_CAPACITY_RANGE, BRICK_VOXELS, BRICKS_MAX_RESOLU
 __all__ = ["SECTION", "CI_SETTINGS", "ADDED_SETTINGS", "CvctsConfig", "parse_settings", "check_against_gl",
            "PRESETS", "THESIS_ALGORITHM", "DEFAULTS", "VOXELIZATION_VARIANTS", "CLEAR_MODES",
            "CONE_LODS", "TRACERS", "CONE_TRACE_SHADERS", "CONE_SAMPLES_MAX", "CONE_FROM_LIGHT",
-           "cone_aperture_of"]
+           "cone_aperture_of", "ACCUMULATIONS"]
 
 #: The scene file's section of these settings.
 SECTION = "cvcts"
@@ -37,6 +37,8 @@ VOXELIZATION_VARIANTS = ("raster", "msaa", "conservative", "conservative_nv", "c
 CLEAR_MODES = ("compute", "written", "bricks", "glclear")
 #: ``[cvcts] cone_lod``: the cascade a cone sample reads (see CvctsConfig).
 CONE_LODS = ("position", "footprint")
+#: ``[cvcts] accumulation``: how a cone sample's filtered occupancy adds to the occlusion.
+ACCUMULATIONS = ("gain", "opacity")
 #: ``[cvcts] tracer``: how a shadow ray reads the voxels (see CvctsConfig).
 TRACERS = ("cone", "dda")
 #: ``[cvcts] cone_trace_shader``: the cone-tracing pass as a compute or a fragment shader.
@@ -150,6 +152,12 @@ class CvctsConfig:
     #: stays within reach of the surface's own voxels' filter footprint for many voxels beyond
     #: ``nearest_voxels``, which shadowed a bare plane whole at 2 and 1 degrees. 0: off.
     nearest_height_voxels: float = 1.5
+    #: How a sample's filtered occupancy ``a`` adds to the occlusion: "gain" (Villegas's,
+    #: ``occlusion += (1 - occlusion) * a * occlusion_gain``, the thesis's) or "opacity" (``a`` as
+    #: the opacity of one voxel of path, corrected for the step: ``alpha = 1 - (1 - a)^(step /
+    #: voxel)``, so an occluder seen by several overlapping samples occludes once, and a fully
+    #: occupied footprint occludes fully; ``occlusion_gain`` does not apply).
+    accumulation: str = "gain"
 
     @property
     def bytes_per_voxel(self) -> Fraction:
@@ -194,7 +202,8 @@ ADDED_SETTINGS = {"tracer": "cone", "cascade_blend": 0.0,
                   # caches came: every earlier record measured what read_caches = true measures
                   "read_caches": True,
                   # every record before issue 26 filtered samples at any height
-                  "nearest_height_voxels": 0.0}
+                  "nearest_height_voxels": 0.0,
+                  "accumulation": "gain"}
 
 #: ``[render] preset`` -> the defaults it gives this section ("optimized" = the dataclass's).
 #: "thesis": the thesis's algorithm (R8 voxels with hardware trilinear filtering, MSAA
@@ -261,6 +270,7 @@ def _tracing(r: SectionReader, d: CvctsConfig) -> dict[str, Any]:
                                      maximum=4096.0)
     out["nearest_height_voxels"] = r.number("nearest_height_voxels", d.nearest_height_voxels,
                                             minimum=0.0, maximum=64.0)
+    out["accumulation"] = r.string("accumulation", d.accumulation, choices=ACCUMULATIONS)
     out["occlusion_gain"] = r.number("occlusion_gain", d.occlusion_gain, exclusive_minimum=0.0,
                                      maximum=128.0)
     out["cone_lod"] = r.string("cone_lod", d.cone_lod, choices=CONE_LODS)

@@ -67,6 +67,8 @@ class ConeTraceSettings:
     read_caches: bool = True
     #: Samples lower than this many voxels above the tangent plane read their voxel unfiltered.
     nearest_height_voxels: float = 0.0
+    #: "gain" (Villegas's) or "opacity" (step-corrected opacity).
+    accumulation: str = "gain"
 
     @classmethod
     def from_config(cls, cv, width: int, height: int) -> ConeTraceSettings:
@@ -81,7 +83,8 @@ class ConeTraceSettings:
                    nearest_voxels=cv.nearest_voxels, cone_lod=cv.cone_lod,
                    resolution=cv.cascade_resolution, voxel_format=cv.voxel_format,
                    tracer=cv.tracer, cascade_blend=cv.cascade_blend,
-                   read_caches=cv.read_caches, nearest_height_voxels=cv.nearest_height_voxels)
+                   read_caches=cv.read_caches, nearest_height_voxels=cv.nearest_height_voxels,
+                   accumulation=cv.accumulation)
 
 
 class ConeTracePass:
@@ -121,6 +124,7 @@ class ConeTracePass:
                      light_bias_max=settings.light_bias_max_voxels,
                      nearest_voxels=settings.nearest_voxels,
                      nearest_height=settings.nearest_height_voxels,
+                     accumulate_opacity=int(settings.accumulation == "opacity"),
                      cone_lod=int(settings.cone_lod == "footprint"),
                      cascade_resolution=settings.resolution,
                      occlusion_gain=settings.occlusion_gain, background=BACKGROUND,

@@ -835,3 +835,18 @@ def test_the_gallery_shows_each_methods_best_soft_shadow_beside_the_soft_referen
                                     images_for=4), tmp_path / "out2")
     md = (tmp_path / "out2" / "index.md").read_text().split("## Image gallery")[1]
     assert "best soft shadow" not in md
+
+
+def test_scene_groups_of_one_name_are_told_apart_by_what_differs():
+    """Contents of one scene name are grouped apart and named by what differs: the triangles
+    (the vertex experiment), the light's size (records before and after issue 26), else the
+    content hash; the first keeps the plain name."""
+    from cvcts_eval.report.grouping import _scene_groups
+    old = record("csm", {"resolution": 1024}, scene="box_plane")
+    new = record("csm", {"resolution": 1024}, scene="box_plane", minute=1,
+                 **{"light.angular_diameter_deg": 0.53}) | {"scene_sha256": "b" * 64}
+    more = record("csm", {"resolution": 1024}, scene="box_plane", triangles=28, minute=2)
+    same = dict(old, scene_sha256="c" * 64, record_id="x")
+    names = [g.name for g in _scene_groups([old, new, more, same])]
+    assert names == ["box_plane", "box_plane · light 0.53°", "box_plane · 28 triangles",
+                     "box_plane [cccccccc]"]

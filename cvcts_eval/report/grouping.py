@@ -40,18 +40,42 @@ class SceneGroup:
         return named_points(self.rows)
 
 
+#: What tells two contents of one scene name apart in a group's name, in this order: the column
+#: and how its value reads (None: the column is missing, as in records older than the setting).
+_VARIANT_COLUMNS = (("triangles", lambda v: f"{v} triangles"),
+                    ("light.angular_diameter_deg",
+                     lambda v: "light of no given size" if v is None else f"light {v:g}°"),
+                    ("light.radius",
+                     lambda v: "light of no given size" if v is None else f"light radius {v:g}"))
+
+
+def _variant(rows: Sequence[Mapping], first: Sequence[Mapping]) -> str | None:
+    """How ``rows``' scene content reads beside ``first``'s of the same name (the first column
+    of :data:`_VARIANT_COLUMNS` that differs), or None."""
+    for column, text in _VARIANT_COLUMNS:
+        mine, theirs = rows[0].get(column), first[0].get(column)
+        if mine != theirs:
+            return text(mine)
+    return None
+
+
 def _scene_groups(ok_rows: Sequence[Mapping]) -> list[SceneGroup]:
     """One group per scene content (name and content hash, in order of first appearance). Of
-    several contents under one name (e.g. the vertex experiment's dragon counts) the first keeps
-    the plain name, the others add their triangle count (or hash)."""
+    several contents under one name (e.g. the vertex experiment's dragon counts, or records
+    before and after the light had a size) the first keeps the plain name, the others add what
+    differs (:data:`_VARIANT_COLUMNS`; else the hash)."""
     grouped = _Grouped(ok_rows, lambda r: (r.get("scene"), r.get("scene_sha256")))
     groups: list[SceneGroup] = []
     names: set[str] = set()
     slugs: set[str] = set()
+    first: dict[str, Sequence[Mapping]] = {}
     for key, rows in grouped.items():
         name = str(key[0])
         if name in names:
-            name = f"{key[0]} · {rows[0].get('triangles')} triangles"
+            variant = _variant(rows, first[name])
+            name = f"{key[0]} · {variant}" if variant else name
+        else:
+            first[name] = rows
         if name in names:
             name = f"{key[0]} [{str(key[1])[:8]}]"
         names.add(name)

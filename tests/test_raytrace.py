@@ -637,10 +637,19 @@ def test_a_spherical_point_lights_penumbra_is_its_disc_from_each_point():
     np.testing.assert_array_equal(
         shadows.soft_shadows(point, pos, nrm, rays_per_pixel=64, embree=embree), hard)
     assert calls == [pos.shape[0] * pos.shape[1]]
-    # an occluder beyond the light's near surface (inside the sphere) does not shadow
-    inside = triangle_scene(quad(-20, 20, 0.0, -20, 20) + quad(-20, 20, height - 1.0, -20, 20),
+    # an occluder inside the sphere, beyond its surface along every ray of the cone (0.1 below
+    # its centre: the rim rays meet the sphere sqrt(d^2 - r^2) = 39.8 out, the plane 40.1 out),
+    # does not shadow; one between the point and the sphere does
+    inside = triangle_scene(quad(-20, 20, 0.0, -20, 20) + quad(-20, 20, height - 0.1, -20, 20),
                             light=light)
     assert not shadows.soft_shadows(inside, pos, nrm, rays_per_pixel=4).any()
+    # a plane 3 below the centre cuts the sphere: it is past the sphere's near point (36 out) on
+    # the axis and before its surface (up to 39.8 out) near the rim, so part of the disc is
+    # hidden (a length of d - r for every ray would see none of it: the twin)
+    cut = shadows.soft_shadows(triangle_scene(
+        quad(-20, 20, 0.0, -20, 20) + quad(-20, 20, height - 3.0, -20, 20), light=light),
+        pos, nrm, rays_per_pixel=16)
+    assert 0.05 < float(np.mean(cut)) < 0.95
     assert shadows.soft_shadows(triangle_scene(
         quad(-20, 20, 0.0, -20, 20) + quad(-20, 20, height - 5.0, -20, 20), light=light),
         pos, nrm, rays_per_pixel=4).all()

@@ -442,3 +442,15 @@ def test_depth_seam_distance_changes_sign_where_the_csm_pass_changes_cascade(ctx
     assert np.array_equal(index[sel] > nearest[sel], s[sel] > 0)
     rows = _rows("seams", blends={"csm": (0.0,)})
     assert stress.seam_jump(rows) == 0.0
+
+
+def test_scaled_overrides_scale_a_point_lights_position_and_radius():
+    """A spherical point light's radius is a length too (issue 26): scaled with its position, so
+    the light subtends the same angle from the scaled scene."""
+    from _scenes import config
+    cfg = config(light={"type": "point", "position": [1.0, 8.0, 2.0], "radius": 0.5})
+    over = dict(o.split("=", 1) for o in stress.scaled_overrides(cfg, 1e3))
+    assert math.isclose(float(over["light.radius"]), 500.0, rel_tol=1e-12)
+    assert [float(v) for v in over["light.position"].strip("[]").split(",")] == [1e3, 8e3, 2e3]
+    assert "light.radius" not in dict(o.split("=", 1) for o in stress.scaled_overrides(
+        config(), 1e3))   # a directional light has none

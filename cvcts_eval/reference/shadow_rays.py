@@ -261,22 +261,31 @@ def _light_cones(light, origins: np.ndarray, offsets: np.ndarray, aperture_deg):
     """The soft rays' cones: (axes (k, 3), cosine of each half angle (k,), ray lengths (k,) or
     None, usable (k,) bool). With ``aperture_deg`` None, the cone is the light's own: a
     directional light's disc (``angular_diameter_deg``); a spherical point light's, seen from
-    each origin (half angle asin(radius / distance)), with rays that end at its near surface and
-    origins inside it lit. Otherwise every cone has that full apex angle."""
+    each origin (half angle asin(radius / distance), origins inside it lit; each ray ends on its
+    surface, :func:`_sphere_lengths`). Otherwise every cone has that full apex angle."""
     axis, tmax, usable = _light_rays(light, origins, offsets)
     if aperture_deg is not None:
         return axis, np.full(len(origins), math.cos(math.radians(aperture_deg) / 2.0)), tmax, \
             usable
     if light.type == "directional":
-        sin_half = float(light.sin_half_angle())
-        return axis, np.full(len(origins), math.sqrt(1.0 - sin_half * sin_half)), tmax, usable
+        cos_half = math.cos(math.radians(light.angular_diameter_deg or 0.0) / 2.0)
+        return axis, np.full(len(origins), cos_half), tmax, usable
     radius = float(light.radius or 0.0)
     distance = row_norms(np.asarray(light.position, np.float64) - origins)
     sin_half = np.asarray(light.sin_half_angle(distance))
     usable = usable & (distance > radius + offsets)
-    if radius > 0.0:
-        tmax = np.where(usable, distance - offsets - radius, 1.0)
     return axis, np.sqrt(np.maximum(0.0, 1.0 - sin_half * sin_half)), tmax, usable
+
+
+def _sphere_lengths(light, origins, axis, sample, offsets, usable) -> np.ndarray:
+    """Lengths of soft rays from ``origins`` along ``sample`` to the near surface of a
+    spherical point light (``axis`` toward its centre): d cos t - sqrt(r^2 - d^2 sin^2 t), less
+    the offset, where t is each ray's angle off the axis."""
+    r = float(light.radius)
+    d = row_norms(np.asarray(light.position, np.float64) - origins)
+    cos_t = np.clip(np.einsum("ij,ij->i", sample, axis), -1.0, 1.0)
+    reach = d * cos_t - np.sqrt(np.maximum(r * r - d * d * (1.0 - cos_t * cos_t), 0.0))
+    return np.where(usable, np.maximum(reach - offsets, 1e-9 * np.maximum(d, 1.0)), 1.0)
 
 
 def soft_shadows(scene, position, normal, *, aperture_deg: float | None = None,
@@ -328,7 +337,11 @@ def soft_shadows(scene, position, normal, *, aperture_deg: float | None = None,
                 origins[usable], axis[usable], None if tmax is None else tmax[usable])
     else:
         rng = np.random.default_rng(seed)
+        sphere = (aperture_deg is None and scene.config.light.type == "point"
+                  and (scene.config.light.radius or 0.0) > 0.0)
         for sample in _cone_samples(axis, cos_max, rays_per_pixel, rng):
+            if sphere:   # each ray ends where it meets the light's sphere
+                tmax = _sphere_lengths(scene.config.light, origins, axis, sample, offsets, usable)
             if usable.any():
                 count[usable] += embree.occluded(origins[usable], sample[usable],
                                                  None if tmax is None else tmax[usable])

@@ -14,7 +14,7 @@ __all__ = ["scaled_overrides", "CASE"]
 
 def scaled_overrides(config, s: float) -> list[str]:
     """``--set`` overrides that scale every length of ``config`` (a ``SceneConfig``) by ``s``:
-    the camera, the light's position, each object's placement and size, and each method's
+    the camera, the light's position and radius, each object's placement and size, and each method's
     lengths (its module's ``length_settings``: the cascades' side, the methods' distances).
     Angles, resolutions and biases given in voxels or texels stay."""
     cam = config.camera
@@ -23,6 +23,8 @@ def scaled_overrides(config, s: float) -> list[str]:
            f"camera.near={num(cam.near * s)}", f"camera.far={num(cam.far * s)}"]
     if config.light.position is not None:
         out.append(f"light.position={vec(c * s for c in config.light.position)}")
+    if config.light.radius:
+        out.append(f"light.radius={num(config.light.radius * s)}")
     for i, o in enumerate(config.objects):
         key = f"objects.{i}."
         out.append(f"{key}translate={vec(c * s for c in o.translate)}")

@@ -10,7 +10,7 @@
 // voxel of the cascade being sampled, times STEP_FACTOR. Each sample reads the lowest cascade
 // whose box contains it, with hardware trilinear filtering, and accumulates occlusion as Villegas
 // does, occlusion += (1 - occlusion) * a * gain, or ([cvcts] accumulation = "opacity") with a as
-// the opacity of one voxel of path, alpha = 1 - (1 - a)^(step / voxel). The march stops at
+// the opacity of one voxel of path, alpha = 1 - (1 - a)^min(step / voxel, 1). The march stops at
 // occlusion 1, at the maximum distance, at a point light, or when the sample leaves every cascade.
 
 #define MAX_CASCADES 8
@@ -270,7 +270,8 @@ ConeResult trace_shadow_cone(vec3 position, vec3 normal, int level) {
         float d2 = dot(to_light, to_light), r2 = light_radius * light_radius;
         if (d2 <= r2) return r;
         tan_half = light_radius / sqrt(d2 - r2);
-    }
+        limit = min(limit, sqrt(d2 - r2));   // as far as the sphere's rim (the reference's rays
+    }                                        // end on its surface, nearer on the axis)
     // Height gained above the tangent plane per unit of ray length, kept from 0 so that a ray
     // grazing the surface starts at most LIGHT_BIAS_MAX voxels out (a long skip would step over
     // real occluders next to a surface the light grazes).

@@ -66,7 +66,9 @@ class CvctsConfig:
     #: light's own size (a directional light's ``angular_diameter_deg``, the sun's 0.53 unless
     #: the scene says; a point light's disc seen from each pixel, ``radius``), the penumbra the
     #: soft reference traces. The step and the penumbra grow with it (0.5 degrees: the tracer's
-    #: IoU against the voxel truth 0.986 at 2048^3, 0.976 at 1 degree).
+    #: IoU against the voxel truth 0.986 at 2048^3, 0.976 at 1 degree). A light of no size (a
+    #: point light of radius 0) gives a cone of no width: a ray stepped by ``step_factor``
+    #: finest voxels, exact but up to ``CONE_SAMPLES_MAX`` samples a pixel.
     cone_aperture_deg: float | str = "light"
     #: Longest shadow ray in world units; None ("auto") = the side of the largest cascade.
     max_distance: float | None = None
@@ -154,8 +156,8 @@ class CvctsConfig:
     nearest_height_voxels: float = 1.5
     #: How a sample's filtered occupancy ``a`` adds to the occlusion: "gain" (Villegas's,
     #: ``occlusion += (1 - occlusion) * a * occlusion_gain``, the thesis's) or "opacity" (``a`` as
-    #: the opacity of one voxel of path, corrected for the step: ``alpha = 1 - (1 - a)^(step /
-    #: voxel)``, so an occluder seen by several overlapping samples occludes once, and a fully
+    #: the opacity of one voxel of path, corrected for the step: ``alpha = 1 - (1 - a)^min(step /
+    #: voxel, 1)``, so an occluder seen by several overlapping samples occludes once, and a fully
     #: occupied footprint occludes fully; ``occlusion_gain`` does not apply).
     accumulation: str = "gain"
 
@@ -187,7 +189,7 @@ def cone_aperture_of(cv, light) -> float | None:
     whose cone is its disc seen from each pixel (the shader's ``light_radius``)."""
     if cv.cone_aperture_deg != CONE_FROM_LIGHT:
         return float(cv.cone_aperture_deg)
-    return float(light.angular_diameter_deg) if light.type == "directional" else None
+    return float(light.angular_diameter_deg or 0.0) if light.type == "directional" else None
 
 
 #: The settings a section with no keys resolves to.

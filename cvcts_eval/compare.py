@@ -28,7 +28,7 @@ from .images import (diff_image, save_diff_legend, shadow_image, side_by_side, s
                      write_png)
 from .methods import applies, method_label, method_names
 from .metrics import evaluated_mask, light_directions, mask_rates, shadow_metrics
-from .records import flat_settings, point_key, scene_sha256
+from .records import SOFT_REFERENCE_LIGHT, flat_settings, point_key, scene_sha256
 from .reference.cache import check_cache_dir
 from .reference.embree import EmbreeScene
 from .reference.primary_rays import check_gbuffer
@@ -41,8 +41,7 @@ from .runs.record import run_record, timings_document
 __all__ = ["compare_to_folder", "compare_scene", "shade_reference", "Reference",
            "trace_reference", "score_run", "score_voxel_truth", "Comparison", "reference_inputs",
            "diff_images", "diff_writers", "receivers", "RECEIVER_KINDS",
-           "EVALUATION_VOXEL_WORLD", "reference_key", "shared_reference", "forget_shared",
-           "SOFT_REFERENCE_LIGHT"]
+           "EVALUATION_VOXEL_WORLD", "reference_key", "shared_reference", "forget_shared"]
 
 
 def shade_reference(albedo, normal, to_light, occlusion, background) -> np.ndarray:
@@ -157,13 +156,6 @@ def receivers(scene, prim_id, agree) -> dict:
 #: A constant, not the defaults': records and golden figures keep their meaning when the
 #: defaults change (tests/test_compare.py).
 EVALUATION_VOXEL_WORLD = 32.0 / 512
-
-
-#: ``reference.soft_reference`` of a record whose soft scores are against the light's own cone
-#: (:func:`trace_reference`; the light's size is in its ``light.*`` columns). Records written
-#: before it have ``reference.soft_aperture_deg`` instead: scored against a cone of CVCTS's
-#: aperture, not comparable (:func:`cvcts_eval.report.rows.soft_reference_of`).
-SOFT_REFERENCE_LIGHT = "light"
 
 
 def reference_inputs(scene, soft_rays: int) -> dict:

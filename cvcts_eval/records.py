@@ -75,9 +75,14 @@ from .methods import method_module, method_names, method_section
 __all__ = ["RunRecord", "Provenance", "provenance", "git_revision", "flat_settings",
            "timing_columns", "metric_columns", "point_key", "scene_sha256", "STATUSES",
            "read_records", "write_csv", "json_default", "append_record", "repair_tail",
-           "latest_rows", "cpu_name", "added_settings", "WORK_PER_SLOT"]
+           "latest_rows", "cpu_name", "added_settings", "WORK_PER_SLOT", "SOFT_REFERENCE_LIGHT"]
 
 STATUSES = ("ok", "failed", "not_applicable")
+#: ``reference.soft_reference`` of a record whose soft scores are against the light's own cone
+#: (:func:`cvcts_eval.compare.trace_reference`; the light's size is in its ``light.*`` columns).
+#: Records written before it have ``reference.soft_aperture_deg`` instead: scored against a cone
+#: of CVCTS's aperture, not comparable (:func:`cvcts_eval.report.rows.soft_reference_of`).
+SOFT_REFERENCE_LIGHT = "light"
 
 
 def git_revision() -> str | None:

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from _scenes import render_once, scene
 
 from cvcts_eval.gl.context import get_context
+from cvcts_eval.scene import Scene
 
 
 HALF = 1.0          # the box is 2 x 0.5 x 2, its bottom 2 units above the plane
@@ -341,11 +343,7 @@ def test_a_cone_from_the_light_is_the_lights_size(ctx):
     another cone."""
     def box(size, aperture):
         sc = floating_box(cone_aperture_deg=aperture)
-        cfg = sc.config
-        from dataclasses import replace
-
-        from cvcts_eval.scene import Scene
-        return Scene(replace(cfg, light=replace(cfg.light, angular_diameter_deg=size)),
+        return Scene(replace(sc.config, light=replace(sc.config.light, angular_diameter_deg=size)),
                      sc.objects)
     light, _ = render(ctx, box(6.0, "light"))
     given, _ = render(ctx, box(6.0, 6.0))

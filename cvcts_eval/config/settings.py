@@ -8,7 +8,6 @@ and order are part of every record id (the record hashes the resolved settings):
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -66,12 +65,10 @@ class LightConfig:
     #: Radius of a spherical light, world units (point lights only; 0: a point, no penumbra).
     radius: float | None = None
 
-    def sin_half_angle(self, distance=None):
-        """Sine of the half angle the light subtends from a point ``distance`` from it (point
-        lights; an array gives an array), or from anywhere (directional). 1 (a hemisphere) for
-        a point inside a spherical light."""
-        if self.type == "directional":
-            return math.sin(math.radians(self.angular_diameter_deg or 0.0) / 2.0)
+    def sin_half_angle(self, distance):
+        """Sine of the half angle a point light's sphere subtends from points ``distance`` from
+        its centre (an array gives an array): 1 (a hemisphere) from inside it, 0 for a point.
+        (A directional light's is its ``angular_diameter_deg``, the same from everywhere.)"""
         d = np.asarray(distance, np.float64)
         with np.errstate(divide="ignore", invalid="ignore"):
             s = np.where(d > 0.0, (self.radius or 0.0) / d, 1.0)

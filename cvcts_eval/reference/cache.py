@@ -45,8 +45,10 @@ __all__ = ["TRACER_VERSION", "CACHE_VERSION", "CACHE_SUFFIX", "CACHE_ENTRY_LIMIT
 #: The version of the tracing code (shadow rays, primary rays, Embree's use): bumped whenever a
 #: change there changes results; part of every cache key. Its value keeps the name of the module
 #: the reference grew from (``raytrace.py``), so entries written before the package split are
-#: still found. 2: float64 positions take a float64 rounding term.
-TRACER_VERSION = "raytrace-2"
+#: still found. 2: float64 positions take a float64 rounding term. 3: the soft reference over the
+#: light's own cone (issue 26), a spherical light's rays ending on its surface, the cone's
+#: cosine taken directly (entries of the revisions between kept the same key with other values).
+TRACER_VERSION = "raytrace-3"
 
 #: The cache's storage format: part of every key (an entry of an older format is a miss) and of
 #: every entry's header. 3: one file an entry with its dtype, shape and sha256 (2: bare .npy).

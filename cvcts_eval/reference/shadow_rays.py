@@ -253,39 +253,42 @@ def cone_directions(axis, aperture_deg: float, rays_per_pixel: int, rng) -> np.n
         Unit directions; sample ``i * n_phi + j`` lies in cos-theta cell i, phi cell j.
     """
     axis = np.ascontiguousarray(axis, np.float64).reshape(-1, 3)
-    cos_max = math.cos(math.radians(aperture_deg) / 2.0)
-    return np.stack(list(_cone_samples(axis, cos_max, rays_per_pixel, rng)))
+    return np.stack(list(_cone_samples(axis, _cos_half(aperture_deg), rays_per_pixel, rng)))
+
+
+def _cos_half(aperture_deg: float) -> float:
+    """The cosine of half a cone's full apex angle ``aperture_deg``."""
+    return math.cos(math.radians(aperture_deg) / 2.0)
 
 
 def _light_cones(light, origins: np.ndarray, offsets: np.ndarray, aperture_deg):
-    """The soft rays' cones: (axes (k, 3), cosine of each half angle (k,), ray lengths (k,) or
-    None, usable (k,) bool). With ``aperture_deg`` None, the cone is the light's own: a
-    directional light's disc (``angular_diameter_deg``); a spherical point light's, seen from
-    each origin (half angle asin(radius / distance), origins inside it lit; each ray ends on its
-    surface, :func:`_sphere_lengths`). Otherwise every cone has that full apex angle."""
+    """The soft rays' cones: (axes (k, 3), cosine of each half angle (k,), usable (k,) bool,
+    ``lengths``: each ray's length for a sample's directions (k, 3) -> (k,), or None for
+    unbounded rays). With ``aperture_deg`` None, the cone is the light's own: a directional
+    light's disc (``angular_diameter_deg``); a spherical point light's, seen from each origin
+    (half angle asin(radius / distance), origins inside it lit), each ray ending where it meets
+    the sphere: d cos t - sqrt(r^2 - d^2 sin^2 t) less the offset, t its angle off the axis.
+    Otherwise every cone has that full apex angle (rays as the hard shadows' are)."""
     axis, tmax, usable = _light_rays(light, origins, offsets)
+    fixed = lambda sample: tmax  # noqa: E731 - the hard shadows' lengths, whatever the direction
+    k = len(origins)
     if aperture_deg is not None:
-        return axis, np.full(len(origins), math.cos(math.radians(aperture_deg) / 2.0)), tmax, \
-            usable
+        return axis, np.full(k, _cos_half(aperture_deg)), usable, fixed
     if light.type == "directional":
-        cos_half = math.cos(math.radians(light.angular_diameter_deg or 0.0) / 2.0)
-        return axis, np.full(len(origins), cos_half), tmax, usable
-    radius = float(light.radius or 0.0)
-    distance = row_norms(np.asarray(light.position, np.float64) - origins)
-    sin_half = np.asarray(light.sin_half_angle(distance))
-    usable = usable & (distance > radius + offsets)
-    return axis, np.sqrt(np.maximum(0.0, 1.0 - sin_half * sin_half)), tmax, usable
-
-
-def _sphere_lengths(light, origins, axis, sample, offsets, usable) -> np.ndarray:
-    """Lengths of soft rays from ``origins`` along ``sample`` to the near surface of a
-    spherical point light (``axis`` toward its centre): d cos t - sqrt(r^2 - d^2 sin^2 t), less
-    the offset, where t is each ray's angle off the axis."""
-    r = float(light.radius)
+        return axis, np.full(k, _cos_half(light.angular_diameter_deg or 0.0)), usable, fixed
+    r = float(light.radius or 0.0)
     d = row_norms(np.asarray(light.position, np.float64) - origins)
-    cos_t = np.clip(np.einsum("ij,ij->i", sample, axis), -1.0, 1.0)
-    reach = d * cos_t - np.sqrt(np.maximum(r * r - d * d * (1.0 - cos_t * cos_t), 0.0))
-    return np.where(usable, np.maximum(reach - offsets, 1e-9 * np.maximum(d, 1.0)), 1.0)
+    sin_half = np.asarray(light.sin_half_angle(d))
+    cos_max = np.sqrt(np.maximum(0.0, 1.0 - sin_half * sin_half))
+    if r == 0.0:
+        return axis, cos_max, usable, fixed
+    usable = usable & (d > r + offsets)
+
+    def on_the_sphere(sample: np.ndarray) -> np.ndarray:
+        cos_t = np.clip(np.einsum("ij,ij->i", sample, axis), -1.0, 1.0)
+        reach = d * cos_t - np.sqrt(np.maximum(r * r - d * d * (1.0 - cos_t * cos_t), 0.0))
+        return np.where(usable, np.maximum(reach - offsets, 1e-9 * np.maximum(d, 1.0)), 1.0)
+    return axis, cos_max, usable, on_the_sphere
 
 
 def soft_shadows(scene, position, normal, *, aperture_deg: float | None = None,
@@ -327,24 +330,21 @@ def soft_shadows(scene, position, normal, *, aperture_deg: float | None = None,
         return out
     offsets = shadow_ray_offset(scene, p, offset_scale, eps=position_eps(position))
     origins = p + offsets[:, None] * n
-    axis, cos_max, tmax, usable = _light_cones(scene.config.light, origins, offsets, aperture_deg)
+    axis, cos_max, usable, lengths = _light_cones(scene.config.light, origins, offsets,
+                                                  aperture_deg)
     axis = np.ascontiguousarray(axis)
     count = np.zeros(len(p))
-    if np.all(cos_max[usable] == 1.0):
+
+    def occluded(directions: np.ndarray) -> np.ndarray:
+        tmax = lengths(directions)
+        return embree.occluded(origins[usable], directions[usable],
+                               None if tmax is None else tmax[usable])
+    if usable.any() and np.all(cos_max[usable] == 1.0):
         # no cone: every sample is the axis itself (sin theta is 0 whatever the jitter)
-        if usable.any():
-            count[usable] = rays_per_pixel * embree.occluded(
-                origins[usable], axis[usable], None if tmax is None else tmax[usable])
-    else:
-        rng = np.random.default_rng(seed)
-        sphere = (aperture_deg is None and scene.config.light.type == "point"
-                  and (scene.config.light.radius or 0.0) > 0.0)
-        for sample in _cone_samples(axis, cos_max, rays_per_pixel, rng):
-            if sphere:   # each ray ends where it meets the light's sphere
-                tmax = _sphere_lengths(scene.config.light, origins, axis, sample, offsets, usable)
-            if usable.any():
-                count[usable] += embree.occluded(origins[usable], sample[usable],
-                                                 None if tmax is None else tmax[usable])
+        count[usable] = rays_per_pixel * occluded(axis)
+    elif usable.any():
+        for sample in _cone_samples(axis, cos_max, rays_per_pixel, np.random.default_rng(seed)):
+            count[usable] += occluded(sample)
     out[geometry] = (count / rays_per_pixel).astype(np.float32)
     return out
 

@@ -23,7 +23,8 @@ from PIL import Image
 from .. import files, methods
 from ..errors import CvctsError
 from .grouping import PointLabels
-from .rows import IOU, MEMORY, MEMORY_COST, _fmt, _label, _num, _scene_name, _slug, _unique
+from .rows import (IOU, MEMORY, MEMORY_COST, _fmt, _label, _num, _scene_name, _slug, _unique,
+                   against_the_light)
 from .defaults import _verdict_default
 
 #: The most image bytes the gallery embeds (in all, over every point).
@@ -157,8 +158,7 @@ def _choose(rows: Sequence[Mapping], method: str, labels: PointLabels) -> tuple[
                             shown))
     # and its best soft shadow (against the light's own soft reference only: scores against an
     # older one are not compared), where that is another point with images
-    soft = [r for r in scored if r.get("reference.soft_reference") == "light"
-            and _num(r, "metric.mae_soft") is not None]
+    soft = [r for r in scored if against_the_light(r) and _num(r, "metric.mae_soft") is not None]
     best_soft = min(soft, key=lambda r: _num(r, "metric.mae_soft"), default=None)
     if best_soft is not None and best_soft is not default and best_soft is not shown:
         if best_soft.get("_images") is None:

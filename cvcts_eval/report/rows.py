@@ -15,6 +15,8 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from ..records import SOFT_REFERENCE_LIGHT
+
 TIME_COST = "total_draw_gpu_ms_mean"
 MEMORY_COST = "memory_theoretical_mb"
 GBUFFER = "deferred_rendering_ms"
@@ -56,6 +58,12 @@ def timings_meaningful(row: Mapping) -> bool:
     return bool(value)
 
 
+def against_the_light(row: Mapping) -> bool:
+    """Whether a record's soft scores are against the light's own soft reference (issue 26),
+    not an older one."""
+    return row.get("reference.soft_reference") == SOFT_REFERENCE_LIGHT
+
+
 def soft_reference_of(row: Mapping) -> str | None:
     """Which soft reference a record's soft scores (``metric.mae_soft``) are against, in words:
     the light's own cone (``reference.soft_reference = "light"``: its size from ``light.*``), or
@@ -64,7 +72,7 @@ def soft_reference_of(row: Mapping) -> str | None:
     is the same."""
     if _num(row, "metric.mae_soft") is None:
         return None
-    if row.get("reference.soft_reference") == "light":
+    if against_the_light(row):
         size = _num(row, "light.angular_diameter_deg")
         if size is not None:
             return f"the light's {size:g}° disc"

@@ -11,8 +11,9 @@ import pytest
 from hypothesis import assume, example, given
 from hypothesis import strategies as st
 
-from cvcts_eval.methods.cvcts.cascades import (MIB, build_cascades, cascade_memory_bytes, cascade_sides,
-                                 select_cascade, snap_to_grid, total_memory_bytes, voxel_index_of)
+from cvcts_eval.methods.cvcts.cascades import (MIB, RECEIVER_SLACK_VOXELS, build_cascades,
+                                 cascade_memory_bytes, cascade_sides, select_cascade,
+                                 snap_to_grid, total_memory_bytes, voxel_index_of)
 
 REFERENCE = Path(__file__).resolve().parents[1] / "reference"
 
@@ -113,6 +114,23 @@ def test_selection_is_the_lowest_containing_cascade(cam, size, res, count, rel):
         assert cascades[chosen].contains(point)
     for lower in cascades[: chosen if chosen >= 0 else count]:
         assert not lower.contains(point)
+
+
+@given(points, dyadic_sizes, st.sampled_from([4, 16, 64, 512]), st.sampled_from([0, 1, 2]),
+       st.sampled_from([-1.0, 1.0]), st.floats(0.01, 0.99))
+def test_a_receiver_within_the_slack_of_a_face_is_in_the_box(cam, size, res, axis, side, frac):
+    """A point ``frac`` of the slack outside cascade 0's face selects cascade 0 with
+    :data:`RECEIVER_SLACK_VOXELS` and a coarser one (or none) without; a point past the slack
+    selects cascade 0 with neither."""
+    (c,) = build_cascades(cam, size, 1, res)
+    slack = RECEIVER_SLACK_VOXELS * c.voxel_size
+    point = c.center.copy()
+    point[axis] += side * (c.size / 2 + frac * slack)
+    assume(not c.contains(point))   # rounding of the sum may land it on the face
+    assert select_cascade(point, (c,), RECEIVER_SLACK_VOXELS)[0] == 0
+    assert select_cascade(point, (c,))[0] == -1
+    point[axis] += side * 1.02 * slack
+    assert select_cascade(point, (c,), RECEIVER_SLACK_VOXELS)[0] == -1
 
 
 @given(points, dyadic_sizes, st.sampled_from([4, 16, 64, 512]), counts,

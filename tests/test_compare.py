@@ -146,24 +146,38 @@ def no_precision_refusal(monkeypatch):
     monkeypatch.setattr(scene_module, "check_precision", lambda scene: None)
 
 
-PRECISION_CASES = [("camera.fov_y_deg=1e-9", "camera.fov_y_deg", "25.00%"),
-                   ("camera.near=1e-30", "camera.near", "0.00%"),
-                   ("objects.1.translate=[1e9,0,0]", "objects", None)]
+PRECISION_CASES = [("camera.fov_y_deg=1e-9", "camera.fov_y_deg"),
+                   ("camera.near=1e-30", "camera.near"),
+                   ("objects.1.translate=[1e9,0,0]", "objects")]
 
 
-@pytest.mark.parametrize("setting, key, share", PRECISION_CASES[:2])
-def test_a_gbuffer_embree_does_not_see_fails_with_status_3(ctx, tmp_path, capsys, setting, key,
-                                                           share, no_precision_refusal):
-    """A field of view narrower than float32 can split into pixels, or a near plane the depth
-    buffer cannot resolve: the GPU's G-buffer and Embree's primary rays disagree on most
-    pixels. No figure is reported and nothing is written (the issue's case printed SSIM
-    1.0000, exit 0)."""
-    code, io, out = _compare_box(tmp_path, capsys, setting)
+def test_a_gbuffer_embree_does_not_see_fails_with_status_3(ctx, tmp_path, capsys,
+                                                           no_precision_refusal):
+    """A near plane the depth buffer cannot resolve: the GPU's G-buffer and Embree's primary
+    rays disagree on every pixel (llvmpipe and NVIDIA 580 alike). No figure is reported and
+    nothing is written (the issue's case printed SSIM 1.0000, exit 0)."""
+    code, io, out = _compare_box(tmp_path, capsys, "camera.near=1e-30")
     err = io.err.strip().splitlines()
     assert code == 3 and len(err) == 1 and io.out == ""
     assert err[0].startswith(f"error: {BOX}: reference.gbuffer_check: the GPU's G-buffer and "
-                             f"Embree's primary rays agree on only {share}")
+                             "Embree's primary rays agree on only 0.00%")
     assert not out.exists()
+
+
+def test_a_field_of_view_float32_cannot_split_is_scored_only_where_both_agree(
+        ctx, tmp_path, capsys, no_precision_refusal):
+    """A field of view of 1e-9 degrees is a driver's matter: llvmpipe's G-buffer agrees with
+    Embree on 25% of the pixels (exit 3, nothing written), NVIDIA 580's on all of them (scored).
+    Either way no frame is scored below :data:`GBUFFER_AGREE_MIN`."""
+    from cvcts_eval.compare import GBUFFER_AGREE_MIN
+
+    code, io, out = _compare_box(tmp_path, capsys, "camera.fov_y_deg=1e-9")
+    if code == 3:
+        assert "reference.gbuffer_check" in io.err and not out.exists()
+    else:
+        assert code == 0
+        metrics = json.loads((out / "metrics.json").read_text())
+        assert metrics["reference"]["gbuffer_check"]["agree_fraction"] >= GBUFFER_AGREE_MIN
 
 
 def test_without_the_check_the_same_frame_is_scored_silently(ctx, tmp_path, capsys, monkeypatch,
@@ -172,10 +186,10 @@ def test_without_the_check_the_same_frame_is_scored_silently(ctx, tmp_path, caps
     import cvcts_eval.compare as compare
 
     monkeypatch.setattr(compare, "GBUFFER_AGREE_MIN", 0.0)
-    code, io, out = _compare_box(tmp_path, capsys, "camera.fov_y_deg=1e-9")
+    code, io, out = _compare_box(tmp_path, capsys, "camera.near=1e-30")
     assert code == 0 and io.err == ""
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["reference"]["gbuffer_check"]["agree_fraction"] == 0.25
+    assert metrics["reference"]["gbuffer_check"]["agree_fraction"] == 0.0
 
 
 def test_an_empty_method_buffer_on_geometry_fails(ctx):
@@ -201,9 +215,8 @@ def test_an_empty_method_buffer_on_geometry_fails(ctx):
     assert ResultError("f", "k", "r").exit_status == 3
 
 
-@pytest.mark.parametrize("setting, key, share", PRECISION_CASES)
-def test_numbers_float32_cannot_hold_are_refused_before_any_work(tmp_path, capsys, setting, key,
-                                                                 share):
+@pytest.mark.parametrize("setting, key", PRECISION_CASES)
+def test_numbers_float32_cannot_hold_are_refused_before_any_work(tmp_path, capsys, setting, key):
     """Geometry a billion units out (float32 steps of 32 units at the render origin), a field
     of view of 1e-9 degrees, a near plane of 1e-30: one line naming the key, exit 2, nothing
     run or written (the render would otherwise end at the check above, or worse)."""

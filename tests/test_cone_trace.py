@@ -330,6 +330,41 @@ def test_capped_light_offset_keeps_contact_shadows(ctx):
     assert uncapped > 0.5 * n
 
 
+def _floor_on_the_box_face(ctx, drop):
+    """The ground ``drop`` below the finest box's bottom face (camera 4 up, box 8 a side, so the
+    face is y = 0), a wall on it; its shadow's pixels and how many CVCTS drew lit."""
+    sc = scene(camera={"position": [-2.5, 4.0, 0.0], "target": [-0.6, -drop, 0.0],
+                       "fov_y_deg": 50.0},
+               light={"type": "directional", "direction": [0.6, 0.8, 0.0]},
+               render={"width": 96, "height": 96},
+               objects=[{"primitive": "plane", "size": [40.0, 40.0], "translate": [0.0, -drop, 0.0]},
+                        {"primitive": "box", "extents": [0.5, 1.0, 6.0],
+                         "translate": [0.0, 0.5 - drop, 0.0]}],
+               cvcts={"cascade_count": 1, "cascade_size": 8.0, "cascade_resolution": 64})
+    out, cascades = render(ctx, sc)
+    assert cascades[0].center[1] - cascades[0].size / 2 == 0.0
+    pos, shadow = out["position"].astype(np.float64), out["shadow"]
+    behind = (np.abs(pos[..., 1] + drop) < 1e-3) & (pos[..., 0] < -0.4) & (pos[..., 0] > -0.6)
+    return int(behind.sum()), int(np.count_nonzero(behind & (shadow < 0.5)))
+
+
+def test_a_floor_on_the_finest_boxs_face_is_traced(ctx):
+    """A receiver rounding puts just outside its box still traces from it: the floor lies 1/64
+    voxel under the finest box's bottom face (NVIDIA's rounding put one exactly on it one ulp
+    under), and the wall's shadow on it is drawn."""
+    n, lit = _floor_on_the_box_face(ctx, 0.125 / 64)
+    assert n > 100 and lit == 0
+
+
+def test_without_the_receiver_slack_the_floor_finds_no_cascade(ctx, monkeypatch):
+    """The twin: with no slack the same floor is outside every cascade, and drawn lit."""
+    import cvcts_eval.methods.cvcts.passes.cone_trace as cone_trace
+
+    monkeypatch.setattr(cone_trace, "RECEIVER_SLACK_VOXELS", 0.0)
+    n, lit = _floor_on_the_box_face(ctx, 0.125 / 64)
+    assert n > 100 and lit == n
+
+
 def _penumbra_pixels(out):
     """Ground pixels partly shadowed (0.05 < shadow < 0.95)."""
     pos, shadow = out["position"].astype(np.float64), out["shadow"]

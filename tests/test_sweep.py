@@ -731,16 +731,22 @@ def test_dask_executor_on_a_local_cluster(tmp_path, scene, fake, monkeypatch):
 
 @pytest.mark.slow
 @pytest.mark.gl
-def test_dask_workers_render_real_points_with_their_own_gl_context(tmp_path):
-    """No fake: two worker processes, each making its own GL context on first use, render and
-    score real points; the driver writes the records, each once, equal to a local run's ids."""
+def test_dask_workers_render_real_points_with_their_own_gl_context(tmp_path, gl_ctx):
+    """No fake: worker processes, each making its own GL context on first use, render and score
+    real points; the driver writes the records, each once, equal to a local run's ids. Two
+    workers on a software renderer; on a GPU one (two on one GPU are refused: their timings
+    would share it: ``test_two_workers_on_one_gpu_are_refused_and_software_renderers_may_share``
+    in test_gpu_cluster.py)."""
+    from cvcts_eval.gl.context import is_software_renderer
+
     distributed = pytest.importorskip("distributed", reason="install cvcts_eval[distributed]")
+    workers = 2 if is_software_renderer(gl_ctx.info["GL_RENDERER"]) else 1
     grid = tmp_path / "g.toml"
     grid.write_text('name = "tiny"\nprotocol = "quick"\n[cvcts]\ncascade_resolution = [16, 32]\n'
                     '[csm]\nresolution = [512]\n[fixed]\n"render.width" = 32\n'
                     '"render.height" = 32\n')
     out, local = tmp_path / "out", tmp_path / "local"
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+    with distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
         summary = sweep.run_sweep([DRAGON], grid, out, executor="dask", soft_rays=0,
                                   scheduler=cluster.scheduler_address, images="none")
@@ -964,16 +970,17 @@ def test_records_written_before_presets_are_read_with_todays_columns(tmp_path):
 @pytest.mark.parametrize("refuse_at_load", [True, False])
 def test_a_point_float32_cannot_hold_is_a_failed_row(tmp_path, scene, ctx, monkeypatch,
                                                      refuse_at_load):
-    """A field of view of 1e-9 degrees in a real sweep: refused (at load, naming the key), or,
-    with that refusal off, failed after its frame by the G-buffer check (status 3's error); the
-    sweep records it as failed and goes on, and the ordinary point is scored."""
+    """A near plane of 1e-30 in a real sweep: refused (at load, naming the key), or, with that
+    refusal off, failed after its frame by the G-buffer check (status 3's error; the depth
+    buffer resolves nothing on llvmpipe and NVIDIA alike); the sweep records it as failed and
+    goes on, and the ordinary point is scored."""
     if not refuse_at_load:
         monkeypatch.setattr(scene_module, "check_precision", lambda s: None)
     path = grid_file(tmp_path, """\
         name = "g"
         protocol = "quick"
         [cvcts]
-        "camera.fov_y_deg" = [50.0, 1e-9]
+        "camera.near" = [0.1, 1e-30]
         """)
     summary = sweep.run_sweep([scene], path, tmp_path / "out", soft_rays=0, voxel_truth=False,
                               images="none")
@@ -982,4 +989,4 @@ def test_a_point_float32_cannot_hold_is_a_failed_row(tmp_path, scene, ctx, monke
     (failed,) = [r for r in rows if r["status"] == "failed"]
     (ok,) = [r for r in rows if r["status"] == "ok"]
     assert ok["metric.iou"] is not None
-    assert ("camera.fov_y_deg" if refuse_at_load else "reference.gbuffer_check") in failed["error"]
+    assert ("camera.near" if refuse_at_load else "reference.gbuffer_check") in failed["error"]

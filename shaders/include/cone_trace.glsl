@@ -172,14 +172,24 @@ uniform int cone_lod;            // 1: read no cascade whose voxel the step woul
 uniform int skip_unlit;          // 1: no cone where the surface faces away from the light
 uniform float cascade_blend;     // blend band at each cascade box's boundary, fraction of its side
 
-// The lowest cascade whose box contains p (closed box), or -1.
-int select_cascade(vec3 p) {
+// The lowest cascade whose box, grown by slack voxels on every side, contains p (closed box),
+// or -1.
+int select_cascade_within(vec3 p, float slack) {
+    float s = slack / float(cascade_resolution);
     for (int i = 0; i < cascade_count; ++i) {
         vec3 t = (p - cascade_min[i]) / cascade_size[i];
-        if (all(greaterThanEqual(t, vec3(0.0))) && all(lessThanEqual(t, vec3(1.0)))) return i;
+        if (all(greaterThanEqual(t, vec3(-s))) && all(lessThanEqual(t, vec3(1.0 + s)))) return i;
     }
     return -1;
 }
+
+// A sample's cascade: the closed box itself.
+int select_cascade(vec3 p) { return select_cascade_within(p, 0.0); }
+
+// A receiver's cascade: float32 rounding of the G-buffer's position must not drop a receiver
+// lying on a box's face out of it (RECEIVER_SLACK_VOXELS in cascades.py says what it did).
+uniform float receiver_slack;    // voxels
+int select_receiver(vec3 p) { return select_cascade_within(p, receiver_slack); }
 
 // Non-uniform sampler indexing is not allowed in GLSL 4.5: branch on the index instead.
 // brick: the last brick read (-1: none) and its mark, carried along one cone (consecutive
@@ -439,7 +449,7 @@ ConeResult shadow_at(vec3 position, vec3 normal) {
         WORK_INC(w_unlit, 1);
         return ConeResult(1.0, vec4(0.0), 0.0, -1);
     }
-    int level = select_cascade(position);
+    int level = select_receiver(position);
     ConeResult r = TRACE(position, normal, level);
     if (cascade_blend > 0.0 && level >= 0 && level < cascade_count - 1) {
         vec3 t = (position - cascade_min[level]) / cascade_size[level];

@@ -26,12 +26,22 @@ __all__ = [
     "snap_to_grid",
     "build_cascades",
     "select_cascade",
+    "RECEIVER_SLACK_VOXELS",
     "cascade_memory_bytes",
     "total_memory_bytes",
     "MIB",
 ]
 
 MIB = 1 << 20
+
+#: A receiver (a G-buffer point) this many voxels of a cascade outside its box still counts as in
+#: it, for the cascade it traces from (``shadow_at`` in ``shaders/include/cone_trace.glsl``). The
+#: G-buffer's float32 positions carry rounding: a floor lying exactly on the bottom face of the
+#: finest box came back one ulp below it on NVIDIA 580 (-1.5000001 for -1.5, the local float32
+#: coordinate), so 2,816 of 16,384 pixels of a test frame found no cascade and were drawn lit.
+#: The slack is far above that rounding (an ulp of a local coordinate, which the origin keeps
+#: within a few cascade sides) and far below the offsets a ray starts with (a voxel and more).
+RECEIVER_SLACK_VOXELS = 1.0 / 16.0
 
 
 @dataclass(frozen=True)
@@ -152,12 +162,15 @@ def build_cascades(camera_position, cascade_size: float, count: int, resolution:
     return tuple(cascades)
 
 
-def select_cascade(points, cascades) -> np.ndarray:
-    """(n,) int: the lowest cascade whose closed box contains each point, -1 where none does."""
+def select_cascade(points, cascades, slack_voxels: float = 0.0) -> np.ndarray:
+    """(n,) int: the lowest cascade whose closed box, grown by ``slack_voxels`` of its own voxels
+    on every side, contains each point, -1 where none does. A receiver's cascade (the shader's
+    ``select_receiver``) takes :data:`RECEIVER_SLACK_VOXELS`; a sample along a ray takes none."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     out = np.full(len(p), -1, dtype=np.int64)
     for cascade in reversed(cascades):  # lowest wins: assign from the top down
-        out[cascade.contains(p)] = cascade.index
+        half = cascade.size / 2.0 + slack_voxels * cascade.voxel_size
+        out[np.all(np.abs(p - cascade.center) <= half, axis=-1)] = cascade.index
     return out
 
 

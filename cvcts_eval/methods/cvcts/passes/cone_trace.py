@@ -18,6 +18,7 @@ import numpy as np
 from ....gl.context import check_error, park
 from ....gl.gbuffer import BACKGROUND, GBUFFER_UNITS
 from ....gl.program import load_compute, load_program, set_uniforms
+from ..cascades import RECEIVER_SLACK_VOXELS
 from ..settings import cone_aperture_of
 from ..voxel_format import MAX_CASCADE_COUNT
 from .brick_table import BRICK_BINDING
@@ -127,6 +128,7 @@ class ConeTracePass:
                      accumulate_opacity=int(settings.accumulation == "opacity"),
                      cone_lod=int(settings.cone_lod == "footprint"),
                      cascade_resolution=settings.resolution,
+                     receiver_slack=RECEIVER_SLACK_VOXELS,
                      occlusion_gain=settings.occlusion_gain, background=BACKGROUND,
                      skip_unlit=int(settings.skip_unlit), cascade_blend=settings.cascade_blend,
                      brick_side=0, **GBUFFER_UNITS,

@@ -337,7 +337,8 @@ def _floor_on_the_box_face(ctx, drop):
                        "fov_y_deg": 50.0},
                light={"type": "directional", "direction": [0.6, 0.8, 0.0]},
                render={"width": 96, "height": 96},
-               objects=[{"primitive": "plane", "size": [40.0, 40.0], "translate": [0.0, -drop, 0.0]},
+               objects=[{"primitive": "plane", "size": [40.0, 40.0],
+                         "translate": [0.0, -drop, 0.0]},
                         {"primitive": "box", "extents": [0.5, 1.0, 6.0],
                          "translate": [0.0, 0.5 - drop, 0.0]}],
                cvcts={"cascade_count": 1, "cascade_size": 8.0, "cascade_resolution": 64})

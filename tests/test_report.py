@@ -527,6 +527,25 @@ def test_default_point_rules():
     assert "no CSM point is a default point" in text and "held against CSM's default" in text
 
 
+def test_the_scenes_own_record_is_cvctss_default_whatever_its_cascade_size(monkeypatch):
+    """A scene of cascade_size 16 (box_plane, sphere_plane, fence_posts) run at its own settings,
+    beside a grid's point at the library's settings and cascade_size 32: the scene's record is
+    CVCTS's default (the fewest overrides); the twin, with cascade_size in DEFAULT_POINT, takes
+    the grid's point, which is not the scene's defaults."""
+    settings = today_defaults("cvcts")
+    own = record("cvcts", {**settings, "cascade_size": 16.0}, scene="box_plane", point="")
+    grid = record("cvcts", {**settings, "cascade_size": 32.0}, scene="box_plane",
+                  point='cvcts.voxel_format="bricks" cvcts.cascade_resolution=2048')
+    rows = [grid, own]
+    point, _ = report.default_point(rows, "cvcts")
+    assert point is own
+    with_size = {**methods.default_point("cvcts"), "cvcts.cascade_size": 32.0}
+    monkeypatch.setattr(methods, "default_point",
+                        lambda m: with_size if m == "cvcts" else {})
+    point, _ = report.default_point(rows, "cvcts")
+    assert point is grid
+
+
 def test_scaling_sentences_fit_the_slopes_of_the_data():
     findings = report.compute_findings(gpu_rows())
     scaling = [f for f in findings if f["kind"] == "scaling"]

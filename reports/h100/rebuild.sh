@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# Rebuild reports/h100/report from the committed records (here, no GPU needed), from the project
-# root: reports/h100/rebuild.sh
+# Rebuild a GPU run's report from its committed records (here, no GPU needed), from the project
+# root: reports/h100/rebuild.sh [FOLDER]   (default reports/h100; reports/h100_2026-12-13_5b674f4
+# for the earlier run)
 # The gallery's images are git-ignored under sweeps/*/images/: a record whose folder is missing
 # gets it back from the report's own copy (report/gallery/<record id>/) first, so a rebuild keeps
 # the gallery; a record with neither is reported by the report as a missing image folder.
 set -euo pipefail
-here=reports/h100
+here=${1:-reports/h100}
 python3 - "$here" <<'PY'
 import json, shutil, sys
 from pathlib import Path

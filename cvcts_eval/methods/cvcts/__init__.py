@@ -17,10 +17,13 @@ __all__ = ["NAME", "LABEL", "SECTION", "parse_settings", "applies", "PRESETS",
 
 NAME = "cvcts"
 LABEL = "CVCTS"
-#: What makes a point the default one in the report's findings.
-DEFAULT_POINT = {k: getattr(DEFAULTS, k) for k in ("cascade_count", "cascade_size",
-                                                   "cascade_resolution", "voxel_format",
-                                                   "cone_aperture_deg", "tracer",
+#: What makes a point the default one in the report's findings. Not ``cascade_size``: a scene
+#: sets its cascades' extent as it sets CSM's ``max_distance`` (box_plane, sphere_plane and
+#: fence_posts: 16), so the scene's own record is its defaults, not a grid's point at the library's
+#: 32 (on fence_posts IoU 0.612 at 32 against the scene's 0.441 at 16: the H100 run of
+#: 2026-12-22 named the wrong one).
+DEFAULT_POINT = {k: getattr(DEFAULTS, k) for k in ("cascade_count", "cascade_resolution",
+                                                   "voxel_format", "cone_aperture_deg", "tracer",
                                                    "voxelization")}
 #: Its passes' work counters (``[render] count_work``: :mod:`cvcts_eval.gl.work`), per cascade
 #: where ``[8]``: the voxelizer's triangles read, voxel stores and bricks inserted, the words

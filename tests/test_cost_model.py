@@ -55,6 +55,27 @@ def test_pass_variants_are_fitted_apart_and_records_are_recounted_as_they_ran():
     assert not any(o.startswith("cvcts.max_distance") for o in overrides)   # the scene's auto
 
 
+def test_the_bricks_cone_is_fitted_on_its_samples_and_its_caches_are_a_variant():
+    """The sparse bricks' cone does no texture fetch: its time is fitted against its samples
+    (the DDA's against its cells, the bricks' voxelizer against triangles and stores), and the
+    tracer without its read caches is a variant of its own. The twin: the r8 cone keeps its
+    fetches, and a model of the bricks cone predicts nothing for counts without samples."""
+    bricks = {"cvcts.cone_trace_shader": "compute", "cvcts.voxel_format": "bricks",
+              "cvcts.tracer": "cone", "cvcts.read_caches": True}
+    var = model.variant("cone_tracing_ms", bricks)
+    assert model.features_of("cone_tracing_ms", var) == ("cvcts.cone.samples",)
+    cone = ("cone_tracing_ms",)
+    assert model.features_of(*cone, ("compute", "bricks", "dda")) == ("cvcts.cone.cells",)
+    assert model.features_of(*cone, ("compute", "r8", "cone")) == ("cvcts.cone.fetches",)
+    assert model.features_of("voxelization_ms", ("raster", "bricks", "compute")) == (
+        "cvcts.voxelize.triangles", "cvcts.voxelize.stores")
+    assert model.variant("cone_tracing_ms", {**bricks, "cvcts.read_caches": False}) != var
+    models = {("cone_tracing_ms", var): {"coefficients": [0.5, 3e-8], "loo_rms_ms": 0.2}}
+    got = model.predict(models, "cone_tracing_ms", {"cvcts.cone.samples": 4e8}, bricks)
+    assert got[0] == pytest.approx(12.5)
+    assert model.predict(models, "cone_tracing_ms", {"cvcts.cone.fetches": 4e8}, bricks) is None
+
+
 def _model_file(tmp_path):
     path = tmp_path / "model.json"
     path.write_text(json.dumps({"card": "NVIDIA H100", "records_revision": "abc1234", "models": [

@@ -20,7 +20,8 @@ import numpy as np
 from ..errors import CvctsError
 from ..files import read_bytes
 
-__all__ = ["FEATURES", "variant", "fit", "CostModel", "load_cost_model", "predict"]
+__all__ = ["FEATURES", "variant", "features_of", "fit", "CostModel", "load_cost_model",
+           "predict"]
 
 #: pass figure -> the counts its time is fitted against (a constant besides).
 FEATURES = {
@@ -34,17 +35,36 @@ FEATURES = {
 
 def variant(figure: str, settings: Mapping) -> tuple:
     """What kind of work a pass does (from ``section.key`` settings): a time is fitted and
-    predicted within one variant only."""
+    predicted within one variant only. The sparse bricks' tracer without its read caches is a
+    variant of its own (other instructions a sample: on the H100 12.08 ms against 13.16 with
+    them, the same samples)."""
     get = settings.get
     if figure == "voxelization_ms":
         return (get("cvcts.voxelization"), get("cvcts.voxel_format"), get("cvcts.clear"))
     if figure == "cone_tracing_ms":
-        return (get("cvcts.cone_trace_shader"), get("cvcts.voxel_format"), get("cvcts.tracer"))
+        out = (get("cvcts.cone_trace_shader"), get("cvcts.voxel_format"), get("cvcts.tracer"))
+        if get("cvcts.voxel_format") == "bricks" and get("cvcts.read_caches") is False:
+            out += ("no read caches",)
+        return out
     if figure == "deferred_rendering_ms":
         return (get("render.gbuffer"),)
     if figure == "shadow_map_ms":
         return (get("csm.depth_pass"),)
     return (get("csm.filter"),)
+
+
+def features_of(figure: str, var: Sequence) -> tuple[str, ...]:
+    """The counts pass ``figure``'s time is fitted against in variant ``var``: :data:`FEATURES`,
+    but for the variants whose work is another count. The cone through one-bit or sparse-brick
+    voxels does no texture fetch: its time follows its samples (the H100 run of 2026-12-22: an
+    instruction-bound 32 G samples/s, `reports/perf_log.md`), the DDA's its cells; the bricks'
+    voxelizer stores bits by atomics, so its stores join its triangles."""
+    var = tuple(var)
+    if figure == "cone_tracing_ms" and len(var) > 2 and var[1] in ("r1", "bricks"):
+        return ("cvcts.cone.cells",) if var[2] == "dda" else ("cvcts.cone.samples",)
+    if figure == "voxelization_ms" and len(var) > 1 and var[1] == "bricks":
+        return ("cvcts.voxelize.triangles", "cvcts.voxelize.stores")
+    return FEATURES[figure]
 
 
 def fit(x, y) -> dict:
@@ -95,7 +115,7 @@ def load_cost_model(path) -> CostModel:
         ok = (isinstance(m, dict) and m.get("figure") in FEATURES
               and isinstance(m.get("variant"), list)
               and isinstance(m.get("coefficients"), list)
-              and len(m["coefficients"]) == len(FEATURES[m["figure"]]) + 1
+              and len(m["coefficients"]) == len(features_of(m["figure"], m["variant"])) + 1
               and all(isinstance(c, (int, float)) for c in m["coefficients"])
               and isinstance(m.get("loo_rms_ms"), (int, float)))
         if not ok:
@@ -110,11 +130,12 @@ def predict(models: Mapping, figure: str, work: Mapping, settings: Mapping
     """The predicted time (ms) of pass ``figure`` for ``work`` (counts by name) at
     ``settings``, and the model; None where its variant was never fitted or a count is
     missing."""
-    model = models.get((figure, variant(figure, settings)))
-    if model is None or not all(f in work for f in FEATURES[figure]):
+    var = variant(figure, settings)
+    model, features = models.get((figure, var)), features_of(figure, var)
+    if model is None or not all(f in work for f in features):
         return None
     c = model["coefficients"]
-    return c[0] + sum(ci * work[f] for ci, f in zip(c[1:], FEATURES[figure])), model
+    return c[0] + sum(ci * work[f] for ci, f in zip(c[1:], features)), model
 
 
 def figures_of(method: str) -> list[str]:

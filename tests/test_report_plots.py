@@ -46,6 +46,21 @@ def test_pass_bars_draw_the_named_points_and_the_front_within_the_cap():
     assert not any(r is slow for r in pass_bar_rows(rows, {}))
 
 
+def test_each_name_is_given_once_and_a_grids_default_gives_way_to_the_defaults():
+    """Grids of one scene name the same points alike (cvcts-vs-csm and soft both have
+    ``cvcts_thesis`` and ``csm_default``): each name labels one row, the first; a grid's
+    ``default`` point is not named beside the method's defaults, which are named once."""
+    csm_default = record("csm", today_defaults("csm"), point_name="csm_default", minute=1)
+    again = record("csm", today_defaults("csm"), point_name="csm_default", grid="soft",
+                   minute=2)
+    thesis = record("cvcts", {"cascade_resolution": 512}, point_name="cvcts_thesis", minute=3)
+    thesis_again = record("cvcts", {"cascade_resolution": 512}, point_name="cvcts_thesis",
+                          grid="soft", minute=4)
+    names = named_points([csm_default, again, thesis, thesis_again])
+    assert sorted(names.values()) == ["CSM defaults", "CVCTS thesis"]
+    assert names[id(thesis)] == "CVCTS thesis" and id(thesis_again) not in names
+
+
 def test_bar_labels_are_short_and_name_the_named_points():
     rows, slow = _many_points()
     names = named_points(rows)

@@ -28,17 +28,29 @@ SHORT_KEYS = {"cascade_resolution": "res", "cone_aperture_deg": "cone°", "voxel
 def named_points(rows: Sequence[Mapping]) -> dict[int, str]:
     """``{id(row): name}`` of ``rows`` (one scene's): each method's defaults ("CVCTS defaults")
     and every row with a ``point_name`` (after the method's label, without the method's prefix:
-    ``cvcts_thesis`` is "CVCTS thesis"). A row that is both is named as the defaults."""
+    ``cvcts_thesis`` is "CVCTS thesis"). A row that is both is named as the defaults. Each name
+    is given once, to the first row that has it (grids of one scene name the same point
+    alike: the H100 run's four grids drew "CSM default" three times a panel), and a grid's
+    ``default`` point gives way to the method's defaults where those were found."""
     names: dict[int, str] = {}
-    for r in rows:
-        if r.get("point_name"):
-            name = str(r["point_name"]).removeprefix(f"{r.get('method')}_").replace("_", " ")
-            names[id(r)] = f"{_label(r)} {name}"
+    defaults = {}
     for method in dict.fromkeys(r.get("method") for r in rows):
         if method in methods.REGISTRY:
             row, _ = _verdict_default(rows, method)
             if row is not None:
-                names[id(row)] = f"{_label(row)} defaults"
+                defaults[method] = row
+    taken = {f"{_label(row)} defaults" for row in defaults.values()}
+    for r in rows:
+        if not r.get("point_name"):
+            continue
+        name = str(r["point_name"]).removeprefix(f"{r.get('method')}_").replace("_", " ")
+        if r.get("method") in defaults and name.lower() in ("default", "defaults"):
+            continue
+        if f"{_label(r)} {name}" not in taken:
+            names[id(r)] = f"{_label(r)} {name}"
+            taken.add(names[id(r)])
+    for row in defaults.values():
+        names[id(row)] = f"{_label(row)} defaults"
     return names
 
 

@@ -120,8 +120,8 @@ def test_selection_is_the_lowest_containing_cascade(cam, size, res, count, rel):
        st.sampled_from([-1.0, 1.0]), st.floats(0.01, 0.99))
 def test_a_receiver_within_the_slack_of_a_face_is_in_the_box(cam, size, res, axis, side, frac):
     """A point ``frac`` of the slack outside cascade 0's face selects cascade 0 with
-    :data:`RECEIVER_SLACK_VOXELS` and a coarser one (or none) without; a point past the slack
-    selects cascade 0 with neither."""
+    :data:`RECEIVER_SLACK_VOXELS` and none without (a lone cascade); a point past the slack
+    selects none even with it."""
     (c,) = build_cascades(cam, size, 1, res)
     slack = RECEIVER_SLACK_VOXELS * c.voxel_size
     point = c.center.copy()

@@ -74,6 +74,23 @@ def test_the_bricks_cone_is_fitted_on_its_samples_and_its_caches_are_a_variant()
     got = model.predict(models, "cone_tracing_ms", {"cvcts.cone.samples": 4e8}, bricks)
     assert got[0] == pytest.approx(12.5)
     assert model.predict(models, "cone_tracing_ms", {"cvcts.cone.fetches": 4e8}, bricks) is None
+    assert model.features_of(*cone, ("compute", "r1", "cone")) == ("cvcts.cone.samples",)
+
+
+def test_a_model_fitted_on_other_counts_is_refused(tmp_path):
+    """A model file whose bricks voxelizer was fitted on the clear's words (as every voxelizer
+    was before the bricks had counts of their own) is one error naming the key; the same model
+    with today's counts loads."""
+    entry = {"figure": "voxelization_ms", "variant": ["raster", "bricks", "compute"],
+             "coefficients": [0.1, 1e-6, 1e-9], "loo_rms_ms": 0.2}
+    path = tmp_path / "m.json"
+    path.write_text(json.dumps({"models": [
+        {**entry, "features": ["cvcts.voxelize.triangles", "cvcts.clear.words"]}]}))
+    with pytest.raises(CvctsError, match=r"models\[0\]\.features: fitted on"):
+        model.load_cost_model(path)
+    path.write_text(json.dumps({"models": [
+        {**entry, "features": ["cvcts.voxelize.triangles", "cvcts.voxelize.stores"]}]}))
+    assert len(model.load_cost_model(path).models) == 1
 
 
 def _model_file(tmp_path):

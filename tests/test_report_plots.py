@@ -59,6 +59,12 @@ def test_each_name_is_given_once_and_a_grids_default_gives_way_to_the_defaults()
     names = named_points([csm_default, again, thesis, thesis_again])
     assert sorted(names.values()) == ["CSM defaults", "CVCTS thesis"]
     assert names[id(thesis)] == "CVCTS thesis" and id(thesis_again) not in names
+    # one name, other settings: both keep it, each after its grid
+    preset = record("cvcts", {"cascade_resolution": 512, "cone_trace_shader": "fragment"},
+                    point_name="cvcts_thesis", grid="soft", minute=5)
+    names = named_points([thesis, preset])
+    assert names[id(thesis)] == "CVCTS thesis (cvcts-vs-csm)"
+    assert names[id(preset)] == "CVCTS thesis (soft)"
 
 
 def test_bar_labels_are_short_and_name_the_named_points():

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from cvcts_eval.compare import compare_scene
 from cvcts_eval.methods.cvcts import THESIS_ALGORITHM as THESIS
-from cvcts_eval.methods.cvcts.cascades import build_cascades
+from cvcts_eval.methods.cvcts.cascades import RECEIVER_SLACK_VOXELS, build_cascades
 from cvcts_eval.reference.voxel_truth import (Occupancy, VoxelOccluder, _select, occupancy_faces,
                                               ray_pieces)
 
@@ -97,16 +97,38 @@ def test_segments_are_occluded_exactly_where_they_cross_an_occupied_voxel(seed):
     assert solid.triangle_count > 0 and solid.occluded(start, d, length).all()
 
 
+
+def test_a_receiver_just_outside_a_face_is_traced_from_that_cascade(monkeypatch):
+    """The voxel truth picks a receiver's cascade as the shader does (RECEIVER_SLACK_VOXELS): a
+    floor point 1/64 voxel under cascade 0's bottom face starts its ray at cascade 0's offsets
+    (a voxel of 0.125 up); the twin, with no slack, at cascade 1's (0.25 up: its receiver fell
+    to the coarser cascade, as the shader's did before)."""
+    import cvcts_eval.reference.voxel_truth as vt
+
+    cascades = build_cascades((0.0, 4.0, 0.0), 8.0, 2, 64)
+    v0 = cascades[0].voxel_size
+    below = cascades[0].box_min[1] - v0 / 64
+    args = (np.array([[0.0, below, 0.0]]), np.array([[0.0, 1.0, 0.0]]),
+            np.array([[0.6, 0.8, 0.0]]), np.array([20.0]), cascades)
+    kw = {"start_bias_voxels": 1.0, "light_bias_voxels": 0.0}
+
+    def lowest_start():
+        return min(float(o[0, 1]) for _, _, o, _ in ray_pieces(*args, **kw)) - below
+
+    assert lowest_start() == pytest.approx(v0)
+    monkeypatch.setattr(vt, "RECEIVER_SLACK_VOXELS", 0.0)
+    assert lowest_start() == pytest.approx(2 * v0)
+
 def _march(x, n, d, limit, cascades, start_bias, light_bias, dt, light_bias_max=64.0):
     """The shader's loop with tiny steps: (cascade, point) of every sample."""
     voxels = [c.voxel_size for c in cascades]
     lows = np.array([c.box_min for c in cascades])
     highs = np.array([c.box_max for c in cascades])
 
-    def select(p):
-        return int(_select(p[None], lows, highs)[0])
+    def select(p, slack=None):
+        return int(_select(p[None], lows, highs, slack)[0])
 
-    level = select(x)
+    level = select(x, RECEIVER_SLACK_VOXELS * np.array(voxels))   # the receiver's, as the shader
     if level < 0:
         return []
     rise = max(float(n @ d), light_bias / light_bias_max, 1e-6)

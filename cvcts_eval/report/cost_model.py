@@ -121,6 +121,11 @@ def load_cost_model(path) -> CostModel:
         if not ok:
             raise CvctsError(path, f"models[{i}]", "expected figure, variant, coefficients (a "
                                                    "constant and one a count) and loo_rms_ms")
+        wanted = list(features_of(m["figure"], m["variant"]))
+        if "features" in m and list(m["features"]) != wanted:
+            raise CvctsError(path, f"models[{i}].features", f"fitted on {m['features']}, but this "
+                             f"version predicts {m['figure']} from {wanted}: refit "
+                             "(reports/work/cost_model.py)")
         models[(m["figure"], tuple(m["variant"]))] = m
     return CostModel(models, str(data.get("card") or ""), str(data.get("records_revision") or ""))
 

@@ -1,7 +1,8 @@
 """How long ``cvcts-eval report`` takes against the number of records (issue 22).
 
-Builds synthetic record files from the 300 committed real records (``reports/h100``,
-``reports/llvmpipe`` and ``reports/accuracy``: 21 sweep folders, three scenes in 16 scene
+Builds synthetic record files from the 300 committed real records
+(``reports/h100_2026-12-13_5b674f4``, ``reports/llvmpipe`` and ``reports/accuracy`` as they were:
+21 sweep folders, three scenes in 16 scene
 contents, two renderers, two methods, 13 grids), replicated as a week of sweeps would have them:
 copy ``k`` of a record gets its own ``record_id``, its own value of one setting of its method's
 own section (``cvcts.step_factor`` or ``csm.split_lambda``, added to its ``point`` as a sweep
@@ -42,7 +43,10 @@ from cvcts_eval.records import cpu_name
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
-SOURCES = ("reports/h100/sweeps", "reports/llvmpipe/sweeps", "reports/accuracy/sweeps")
+#: The record sets it was measured on (the H100 run of 2026-12-13, moved from reports/h100 when
+#: the run of 2026-12-22 took that folder; reports/accuracy has grown since).
+SOURCES = ("reports/h100_2026-12-13_5b674f4/sweeps", "reports/llvmpipe/sweeps",
+           "reports/accuracy/sweeps")
 SIZES = (500, 1000, 2000, 5000, 20000)
 #: The setting of each method's own section that a copy changes (in no committed point).
 KNOBS = {"cvcts": "cvcts.step_factor", "csm": "csm.split_lambda"}

@@ -51,11 +51,12 @@ def test_each_name_is_given_once_and_a_grids_default_gives_way_to_the_defaults()
     ``cvcts_thesis`` and ``csm_default``): each name labels one row, the first; a grid's
     ``default`` point is not named beside the method's defaults, which are named once."""
     csm_default = record("csm", today_defaults("csm"), point_name="csm_default", minute=1)
-    again = record("csm", today_defaults("csm"), point_name="csm_default", grid="soft",
-                   minute=2)
     thesis = record("cvcts", {"cascade_resolution": 512}, point_name="cvcts_thesis", minute=3)
+    # the same points in another grid: the same record ids (a sweep's id holds no grid name)
+    again = record("csm", today_defaults("csm"), point_name="csm_default", grid="soft",
+                   minute=2) | {"record_id": csm_default["record_id"]}
     thesis_again = record("cvcts", {"cascade_resolution": 512}, point_name="cvcts_thesis",
-                          grid="soft", minute=4)
+                          grid="soft", minute=4) | {"record_id": thesis["record_id"]}
     names = named_points([csm_default, again, thesis, thesis_again])
     assert sorted(names.values()) == ["CSM defaults", "CVCTS thesis"]
     assert names[id(thesis)] == "CVCTS thesis" and id(thesis_again) not in names

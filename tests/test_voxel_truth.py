@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from cvcts_eval.compare import compare_scene
 from cvcts_eval.methods.cvcts import THESIS_ALGORITHM as THESIS
-from cvcts_eval.methods.cvcts.cascades import RECEIVER_SLACK_VOXELS, build_cascades
+from cvcts_eval.methods.cvcts.cascades import RECEIVER_SLACK_VOXELS, build_cascades, select_cascade
 from cvcts_eval.reference.voxel_truth import (Occupancy, VoxelOccluder, _select, occupancy_faces,
                                               ray_pieces)
 
@@ -125,10 +125,10 @@ def _march(x, n, d, limit, cascades, start_bias, light_bias, dt, light_bias_max=
     lows = np.array([c.box_min for c in cascades])
     highs = np.array([c.box_max for c in cascades])
 
-    def select(p, slack=None):
-        return int(_select(p[None], lows, highs, slack)[0])
+    def select(p):
+        return int(_select(p[None], lows, highs)[0])
 
-    level = select(x, RECEIVER_SLACK_VOXELS * np.array(voxels))   # the receiver's, as the shader
+    level = int(select_cascade(x, cascades, RECEIVER_SLACK_VOXELS)[0])   # the receiver's
     if level < 0:
         return []
     rise = max(float(n @ d), light_bias / light_bias_max, 1e-6)

@@ -29,7 +29,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from ..methods.cvcts.cascades import RECEIVER_SLACK_VOXELS
+from ..methods.cvcts.cascades import RECEIVER_SLACK_VOXELS, select_cascade
 from .embree import EmbreeScene
 
 __all__ = ["Occupancy", "occupancy_faces", "VoxelOccluder", "voxel_truth_shadows", "ray_pieces",
@@ -214,14 +214,11 @@ def _slab(origin, direction, lo, hi):
     return near, far
 
 
-def _select(points, lows, highs, slack=None) -> np.ndarray:
-    """The finest cascade whose closed box contains each point, -1 for none (as the shader):
-    grown by ``slack`` (world units a cascade) on every side for a receiver (the shader's
-    ``select_receiver``, :data:`~cvcts_eval.methods.cvcts.cascades.RECEIVER_SLACK_VOXELS`)."""
+def _select(points, lows, highs) -> np.ndarray:
+    """The finest cascade whose closed box contains each point, -1 for none (as the shader)."""
     out = np.full(len(points), -1, np.int64)
     for i in range(len(lows) - 1, -1, -1):
-        pad = 0.0 if slack is None else slack[i]
-        inside = np.all((points >= lows[i] - pad) & (points <= highs[i] + pad), axis=1)
+        inside = np.all((points >= lows[i]) & (points <= highs[i]), axis=1)
         out[inside] = i
     return out
 
@@ -287,7 +284,7 @@ def ray_pieces(position, normal, direction, limit, cascades, *, start_bias_voxel
     rise = np.maximum(np.maximum(np.einsum("ij,ij->i", n, d),
                                  light_bias_voxels / light_bias_max_voxels), RISE_MIN)
     ray = np.arange(len(x))
-    level = _select(x, lows, highs, RECEIVER_SLACK_VOXELS * voxels)
+    level = select_cascade(x, cascades, RECEIVER_SLACK_VOXELS)   # the shader's select_receiver
     t = np.zeros(len(x))
     keep = level >= 0
     ray, level, t = ray[keep], level[keep], t[keep]

@@ -115,13 +115,12 @@ def load_cost_model(path) -> CostModel:
         ok = (isinstance(m, dict) and m.get("figure") in FEATURES
               and isinstance(m.get("variant"), list)
               and isinstance(m.get("coefficients"), list)
-              and len(m["coefficients"]) == len(features_of(m["figure"], m["variant"])) + 1
               and all(isinstance(c, (int, float)) for c in m["coefficients"])
               and isinstance(m.get("loo_rms_ms"), (int, float)))
-        if not ok:
+        wanted = list(features_of(m["figure"], m["variant"])) if ok else []
+        if not ok or len(m["coefficients"]) != len(wanted) + 1:
             raise CvctsError(path, f"models[{i}]", "expected figure, variant, coefficients (a "
                                                    "constant and one a count) and loo_rms_ms")
-        wanted = list(features_of(m["figure"], m["variant"]))
         if "features" in m and list(m["features"]) != wanted:
             raise CvctsError(path, f"models[{i}].features", f"fitted on {m['features']}, but this "
                              f"version predicts {m['figure']} from {wanted}: refit "

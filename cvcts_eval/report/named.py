@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 from .. import methods
-from .defaults import _verdict_default
+from .defaults import DEFAULT_PRESETS, _verdict_default
 from .rows import _label, _value_text
 from .settings import _point_overrides, _setting_columns, _varying
 
@@ -29,9 +29,9 @@ def named_points(rows: Sequence[Mapping]) -> dict[int, str]:
     """``{id(row): name}`` of ``rows`` (one scene's): each method's defaults ("CVCTS defaults")
     and every row with a ``point_name`` (after the method's label, without the method's prefix:
     ``cvcts_thesis`` is "CVCTS thesis"). A row that is both is named as the defaults. A point
-    several grids name alike (the same settings) is named once, at its first row (the H100 run's
-    four grids drew "CSM default" three times a panel); rows of one name but other settings
-    each keep it, after their grid ("CVCTS thesis (soft)": the soft grid's thesis is the preset's
+    several grids name alike (one point: one ``record_id``) is named once, at its first row (the
+    H100 run's four grids drew "CSM default" three times a panel); rows of one name but other
+    points each keep it, after their grid ("CVCTS thesis (soft)": the soft grid's thesis is the preset's
     fragment path, cvcts-vs-csm's its storage on the optimized path). A grid's ``default``
     point gives way to the method's defaults where those were found."""
     names: dict[int, str] = {}
@@ -41,14 +41,14 @@ def named_points(rows: Sequence[Mapping]) -> dict[int, str]:
             row, _ = _verdict_default(rows, method)
             if row is not None:
                 defaults[method] = row
-    by_name: dict[str, dict[tuple, Mapping]] = {}
+    by_name: dict[str, dict[object, Mapping]] = {}
     for r in rows:
         if not r.get("point_name"):
             continue
         name = str(r["point_name"]).removeprefix(f"{r.get('method')}_").replace("_", " ")
-        if r.get("method") in defaults and name.lower() in ("default", "defaults"):
+        if r.get("method") in defaults and name.lower() in DEFAULT_PRESETS:
             continue
-        by_name.setdefault(f"{_label(r)} {name}", {}).setdefault(_settings_key(r), r)
+        by_name.setdefault(f"{_label(r)} {name}", {}).setdefault(r.get("record_id") or id(r), r)
     for name, points in by_name.items():
         for r in points.values():
             names[id(r)] = name if len(points) == 1 else f"{name} ({r.get('grid') or '?'})"
@@ -56,13 +56,6 @@ def named_points(rows: Sequence[Mapping]) -> dict[int, str]:
         names[id(row)] = f"{_label(row)} defaults"
     return names
 
-
-def _settings_key(row: Mapping) -> tuple:
-    """What tells two rows' points apart: their method's, the render's and the timing's
-    settings."""
-    own = (str(row.get("method")), "render", "timing")
-    return tuple(sorted((k, repr(v)) for k, v in row.items() if k.split(".", 1)[0] in own
-                        and "." in k))
 
 
 def short_labels(rows: Sequence[Mapping], names: Mapping[int, str], *,

@@ -89,10 +89,12 @@ class Cascade:
     def memory_bytes(self) -> int:
         return cascade_memory_bytes(self.resolution, self.bytes_per_voxel)
 
-    def contains(self, points) -> np.ndarray:
-        """(n,) bool: which points lie in this cascade's closed box."""
+    def contains(self, points, slack_voxels: float = 0.0) -> np.ndarray:
+        """(n,) bool: which points lie in this cascade's closed box, grown by ``slack_voxels`` of
+        its voxels on every side."""
         p = np.asarray(points, dtype=np.float64)
-        return np.all(np.abs(p - self.center) <= self.size / 2.0, axis=-1)
+        half = self.size / 2.0 + slack_voxels * self.voxel_size
+        return np.all(np.abs(p - self.center) <= half, axis=-1)
 
     def summary(self) -> dict:
         return {"index": self.index, "label": self.label, "size": self.size,
@@ -169,8 +171,7 @@ def select_cascade(points, cascades, slack_voxels: float = 0.0) -> np.ndarray:
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     out = np.full(len(p), -1, dtype=np.int64)
     for cascade in reversed(cascades):  # lowest wins: assign from the top down
-        half = cascade.size / 2.0 + slack_voxels * cascade.voxel_size
-        out[np.all(np.abs(p - cascade.center) <= half, axis=-1)] = cascade.index
+        out[cascade.contains(p, slack_voxels)] = cascade.index
     return out
 
 

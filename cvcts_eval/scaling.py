@@ -106,6 +106,11 @@ def _run_problem(run: dict) -> tuple[str, str] | None:
             return key, f"is {_kind(run[key])}: expected a string or null"
     if run.get("interrupted") is not None and not isinstance(run["interrupted"], bool):
         return "interrupted", f"is {_kind(run['interrupted'])}: expected true, false or null"
+    renderers = run.get("renderers")
+    if renderers is not None and not (isinstance(renderers, list)
+                                      and all(isinstance(r, str) for r in renderers)):
+        what = "an array holding a non-string" if isinstance(renderers, list) else _kind(renderers)
+        return "renderers", f"is {what}: expected an array of renderer names"
     devices = run.get("devices")
     if devices is None:
         return None

@@ -31,7 +31,7 @@ def _run(n=1, **extra) -> dict:
     return {"utc_time": "2026-12-13T10:00:00+00:00", "grid": "quick", "executor": "dask",
             "gpus": n, "workers": n, "points": 10, "done": 10, "failed": 0, "skipped": 0,
             "seconds": 3600.0, "first_record_seconds": 40.0, "interrupted": False,
-            "devices": devices, **extra}
+            "renderers": ["NVIDIA H100 80GB HBM3/PCIe/SSE2"], "devices": devices, **extra}
 
 
 def _sweep(tmp_path, name, workers, log: str | None = None, records=None) -> Path:
@@ -110,6 +110,9 @@ BAD_RUNS = {
     "renderer a number": (_run(2, devices=[{"renderer": 7}]), "devices[0].renderer",
                           "is a number"),
     "interrupted a string": (_run(2, interrupted="no"), "interrupted", "is a string"),
+    "renderers a string": (_run(2, renderers="NVIDIA"), "renderers", "is a string"),
+    "renderers holding a number": (_run(2, renderers=[7]), "renderers",
+                                   "is an array holding a non-string"),
     "grid a number": (_run(2, grid=3), "grid", "is a number"),
 }
 
@@ -157,7 +160,7 @@ def test_the_valid_log_passes_and_its_json_is_strict(tmp_path, baseline, capsys)
     """The twin of every refusal above: the same folders with good lines (every optional key
     null where it may be) give the page, and scaling.json parses with no NaN or Infinity."""
     good = _run(2, gpus=None, first_record_seconds=None, points=None, interrupted=None,
-                devices=[{"device_index": None, "renderer": None}, {"device_index": 1}])
+                renderers=None, devices=[{"device_index": None, "renderer": None}, {"device_index": 1}])
     folder = _sweep(tmp_path, "gpus-2", 2, log=_line(good))
     idle = _sweep(tmp_path, "gpus-4", 4, log=json.dumps(_run(4, seconds=0.0, done=0)) + "\n")
     out = tmp_path / "out"

@@ -967,6 +967,35 @@ def test_records_written_before_presets_are_read_with_todays_columns(tmp_path):
     assert new["preset"] == "thesis" and new["point_name"] == ""
 
 
+ONE_POINT = """\
+    name = "g"
+    protocol = "quick"
+    [cvcts]
+    "camera.near" = [0.1]
+    """
+
+
+def test_a_runs_log_line_names_the_renderer_its_records_name(tmp_path, scene, ctx):
+    """A real point's record names the GL renderer (``gl_renderer``); the run's line in
+    sweep_runs.jsonl names the same, so a GPU run's log says which card made it."""
+    out = tmp_path / "out"
+    sweep.run_sweep([scene], grid_file(tmp_path, ONE_POINT), out, soft_rays=0,
+                    voxel_truth=False, images="none")
+    (row,) = lines_of(out / "records.jsonl")
+    assert row["gl_renderer"] == ctx.info["GL_RENDERER"]
+    assert lines_of(out / sweep.RUNS_FILE)[-1]["renderers"] == [row["gl_renderer"]]
+
+
+def test_a_run_whose_records_name_no_renderer_logs_none(tmp_path, scene, fake):
+    """The twin: the log's renderers come from the records, so a run of the fake points (their
+    rows name no renderer) names none."""
+    out = tmp_path / "out"
+    sweep.run_sweep([scene], grid_file(tmp_path, ONE_POINT), out, soft_rays=0,
+                    voxel_truth=False, images="none")
+    assert "gl_renderer" not in lines_of(out / "records.jsonl")[0]
+    assert lines_of(out / sweep.RUNS_FILE)[-1]["renderers"] == []
+
+
 @pytest.mark.parametrize("refuse_at_load", [True, False])
 def test_a_point_float32_cannot_hold_is_a_failed_row(tmp_path, scene, ctx, monkeypatch,
                                                      refuse_at_load):

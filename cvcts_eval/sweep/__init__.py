@@ -45,8 +45,8 @@ Rules a rerun relies on:
   cut off before the next append; ``records.csv`` is rebuilt from the whole ``records.jsonl``
   after every run (one row per record id, see :func:`cvcts_eval.records.latest_rows`).
 - each run that measured something appends one line to ``sweep_runs.jsonl``: its wall time, its
-  points, its time to the first record, the executor and the Dask workers' GL devices (what
-  ``cvcts-eval scaling`` reads).
+  points, its time to the first record, the executor, the GL renderers its records name and the
+  Dask workers' GL devices (what ``cvcts-eval scaling`` reads).
 
 Limits, checked before anything is expanded, read or written (a dry run included):
 

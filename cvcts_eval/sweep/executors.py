@@ -48,6 +48,8 @@ def record_point(point: PlannedPoint, row: Mapping[str, Any] | None, exc: BaseEx
                                 record_id=point.record_id, extras=record_extras(grid, point))
         summary.failures.append((point.label, error))
     append_record(records_path, row)
+    if row.get("gl_renderer"):
+        summary.renderers.add(str(row["gl_renderer"]))
     if summary.first_record_seconds is None:
         summary.first_record_seconds = time.monotonic() - summary.started
     if row.get("status") == "failed":

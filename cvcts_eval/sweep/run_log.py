@@ -43,6 +43,8 @@ class SweepSummary:
     first_record_seconds: float | None = None
     #: the Dask workers' devices (:func:`cvcts_eval.sweep.cluster.worker_device` reports), if any
     devices: list[dict] = field(default_factory=list)
+    #: the GL renderers the records written in this invocation name (``gl_renderer``)
+    renderers: set[str] = field(default_factory=set)
 
     def line(self) -> str:
         if self.dry_run:
@@ -74,6 +76,7 @@ def log_run(out: Path, summary: SweepSummary, *, executor: str, gpus: int | None
             "done": summary.done, "failed": summary.failed, "skipped": summary.skipped,
             "seconds": summary.seconds, "first_record_seconds": summary.first_record_seconds,
             "interrupted": summary.interrupted,
+            "renderers": sorted(summary.renderers),
             "devices": [{k: d.get(k) for k in DEVICE_KEYS} for d in summary.devices]}
     data = (json.dumps(line, separators=(",", ":")) + "\n").encode("utf-8")
     fd = files.open_append(out / RUNS_FILE, what=f"sweep's {OWN_FILES[RUNS_FILE]}")

@@ -49,6 +49,7 @@ flat out int g_axis;
 flat out vec3 g_tri0;
 flat out vec3 g_tri1;
 flat out vec3 g_tri2;
+flat out vec3 g_normal;     // grid space, as wound ([cvcts] surface = "planes" sums them)
 
 // Swizzle so the dominant axis becomes the third (depth) coordinate.
 vec3 to_uvw(vec3 p, int axis) {
@@ -93,6 +94,7 @@ void main() {
         g_uvw = p[i];
         g_axis = axis;
         g_tri0 = p[0]; g_tri1 = p[1]; g_tri2 = p[2];
+        g_normal = cross(b - a, c - a);   // before the dilation's reordering
         // z = 0: never clip in depth; the fragment stage bounds the depth range itself.
         gl_Position = vec4(q[i] / R * 2.0 - 1.0, 0.0, 1.0);
         EmitVertex();
@@ -115,6 +117,7 @@ flat in int g_axis;
 flat in vec3 g_tri0;
 flat in vec3 g_tri1;
 flat in vec3 g_tri2;
+flat in vec3 g_normal;
 
 #include "voxel_overlap.glsl"
 #include "voxel_column.glsl"
@@ -135,6 +138,9 @@ void mark(ivec3 uvw) {
 void main() {
     int R = resolution;
     ivec2 pixel = ivec2(floor(gl_FragCoord.xy));
+#ifdef BRICK_SURFACE
+    g_store_normal = normalize(g_normal);
+#endif
 #if CONSERVATIVE
     // the dilated triangle over-covers: the column test drops pixels outside its bounding box
     voxelize_column(g_tri0, g_tri1, g_tri2, pixel, R);

@@ -16,6 +16,11 @@
 //
 // store_value is 1 to voxelize and 0 to clear exactly what the same plan wrote (the "written"
 // clear).
+//
+// With SURFACE_PASS ([cvcts] surface = "planes", after the voxelization and the finishing pass
+// of shaders/brick_surface_comp.glsl): the same walk stores no voxel; each voxel it visits
+// widens the surface bounds of its brick, when the brick is in the table, by the triangle's part
+// inside the voxel (include/brick_surface.glsl). Its visits are counted in voxelize.surface.
 #ifdef COMPUTE_SHADER
 #ifndef KERNEL
 #define KERNEL 0
@@ -31,6 +36,9 @@ layout(local_size_x = 64) in;
 #include "tile_queue.glsl"
 
 #include "voxel_store.glsl"
+#ifdef BRICK_SURFACE
+#include "brick_surface.glsl"
+#endif
 VOXEL_IMAGE(0, cascade0);
 VOXEL_IMAGE(1, cascade1);
 VOXEL_IMAGE(2, cascade2);
@@ -53,12 +61,26 @@ uniform uint triangle_count;
 
 int g_axis;
 int g_cascade;
+vec3 g_p0, g_p1, g_p2;   // the triangle in grid space (setup)
 #include "work.glsl"
 WORK_VAR(w_stores);   // voxel stores of this invocation's triangle (or tile), one cascade
+
+#ifdef SURFACE_PASS
+uint g_slot_key = 0u;    // the last brick looked up (0: none) and its slot
+int g_slot = -1;
+#endif
 
 void mark(ivec3 uvw) {
     ivec3 v = from_uvw(uvw, g_axis);
     WORK_INC(w_stores, 1);
+#ifdef SURFACE_PASS
+    uint key = brick_key(v >> 3) | (uint(g_cascade) << 28);
+    if (key != g_slot_key) {
+        g_slot_key = key;
+        g_slot = brick_find(g_cascade, v >> 3);
+    }
+    if (g_slot >= 0) surface_bound(g_cascade, g_slot, v, g_p0, g_p1, g_p2);
+#else
     if (store_value > 0.0) mark_bricks(v, g_cascade, resolution);
 #ifdef VOXEL_BRICKS
     STORE_VOXEL(cascade0, g_cascade, v, store_value);   // one buffer for all cascades
@@ -76,6 +98,7 @@ void mark(ivec3 uvw) {
         default: STORE_VOXEL(cascade7, 7, v, store_value); break;
     }
 #endif
+#endif   // SURFACE_PASS
 }
 
 #include "grid_snap.glsl"
@@ -95,6 +118,10 @@ bool setup(uint triangle, int c, out vec3 a, out vec3 b, out vec3 d, out ivec2 l
     if (any(greaterThan(bmin, vec3(R))) || any(lessThan(bmax, vec3(0.0)))) return false;
     vec3 n = abs(cross(p1 - p0, p2 - p0));
     if (n.x + n.y + n.z == 0.0) return false;
+    g_p0 = p0; g_p1 = p1; g_p2 = p2;
+#if defined(BRICK_SURFACE) && !defined(SURFACE_PASS)
+    g_store_normal = normalize(cross(p1 - p0, p2 - p0));   // as wound: outward on a closed mesh
+#endif
     g_axis = dominant_axis(p0, p1, p2);
     a = to_uvw(p0, g_axis); b = to_uvw(p1, g_axis); d = to_uvw(p2, g_axis);
     vec2 uv_min = min(a.xy, min(b.xy, d.xy)), uv_max = max(a.xy, max(b.xy, d.xy));
@@ -107,8 +134,12 @@ bool setup(uint triangle, int c, out vec3 a, out vec3 b, out vec3 d, out ivec2 l
 // The stores of this invocation to its cascade's counter: voxelize.stores, or clear.words for
 // the "written" clear's stores of 0.
 void voxel_work_flush() {
+#ifdef SURFACE_PASS
+    WORK_ADD(WORK_CVCTS_VOXELIZE_SURFACE + g_cascade, w_stores);
+#else
     if (store_value > 0.0) WORK_ADD(WORK_CVCTS_VOXELIZE_STORES + g_cascade, w_stores);
     else WORK_ADD(WORK_CVCTS_CLEAR_WORDS, w_stores);
+#endif
     WORK_RESET(w_stores);
 }
 

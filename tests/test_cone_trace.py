@@ -91,13 +91,14 @@ def test_footprint_check_fails_for_a_tilted_light():
     assert inside > 200 and (dark, lit) == (0, 0)
 
 
-@pytest.mark.parametrize("voxel_format,tracer", [("r8", "cone"), ("r1", "cone"),
-                                                 ("bricks", "cone"), ("bricks", "dda")])
-def test_compute_and_fragment_versions_agree(ctx, voxel_format, tracer):
+@pytest.mark.parametrize("voxel_format,tracer,surface", [
+    ("r8", "cone", "none"), ("r1", "cone", "none"), ("bricks", "cone", "none"),
+    ("bricks", "dda", "none"), ("bricks", "dda", "planes")])
+def test_compute_and_fragment_versions_agree(ctx, voxel_format, tracer, surface):
     a, _ = render(ctx, floating_box(cone_trace_shader="compute", voxel_format=voxel_format,
-                                    tracer=tracer))
+                                    tracer=tracer, surface=surface))
     b, _ = render(ctx, floating_box(cone_trace_shader="fragment", voxel_format=voxel_format,
-                                    tracer=tracer))
+                                    tracer=tracer, surface=surface))
     geometry = ~np.isnan(a["shadow"])
     np.testing.assert_array_equal(geometry, ~np.isnan(b["shadow"]))
     np.testing.assert_allclose(a["shadow"][geometry], b["shadow"][geometry], atol=1e-5)

@@ -9,6 +9,7 @@
 #   pytest           pytest -m "gl or gpu" (at most 330 s)
 #   vs:SCENE         the cvcts-vs-csm grid on scenes/SCENE.toml
 #   moon:SCENE       the moonshot grid on scenes/SCENE.toml
+#   surface:SCENE    the surface grid (issue 26 part 3a: the bricks' surface bounds) on it
 #   core | perf      reports/h100/perf_core.toml | the perf grid, on dragon_plane
 # Sweeps skip the voxel truth (CPU work that would spend the lease). A table of every sweep's
 # records prints last.
@@ -40,6 +41,7 @@ for step in "$@"; do
        grep -E "^(FAILED|ERROR)" $W/pytest.txt | head -40; tail -n 3 $W/pytest.txt ;;
     vs:*) s=${step#vs:}; sw "$s-cvcts-vs-csm" "scenes/$s.toml" cvcts-vs-csm ;;
     moon:*) s=${step#moon:}; sw "$s-moonshot" "scenes/$s.toml" moonshot ;;
+    surface:*) s=${step#surface:}; sw "$s-surface" "scenes/$s.toml" surface ;;
     core) sw dragon_plane-perf-core scenes/dragon_plane.toml reports/h100/perf_core.toml ;;
     perf) sw dragon_plane-perf scenes/dragon_plane.toml perf ;;
     *) echo "unknown step $step" ;;

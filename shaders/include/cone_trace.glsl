@@ -66,6 +66,9 @@ uniform int cascade_resolution;  // voxels a side
 #define VOXEL_BRICKS_READ
 #define BRICK_KEY_READ WORK_INC(w_words, 1)
 #include "voxel_bricks.glsl"
+#ifdef BRICK_SURFACE
+#include "brick_surface.glsl"
+#endif
 // Caches of what one ray has read (the table does not change during the pass), so that reads
 // follow what the ray crosses, not how often it samples: the last 4 bricks looked up (a key of
 // cascade and brick -> slot: a trilinear footprint that straddles a brick face alternates
@@ -347,7 +350,9 @@ ConeResult trace_shadow_cone(vec3 position, vec3 normal, int level) {
 // rule), occlusion 1 at the first occupied voxel, else 0. An empty 8^3 brick (no slot in the
 // brick table, or 0 in the coarse level of a dense format) is crossed as one cell. This is what
 // the voxel truth traces with Embree (cvcts_eval/voxel_truth.py), so the tracing error is the
-// float32 rounding at cell faces only. samples counts the cells visited.
+// float32 rounding at cell faces only. samples counts the cells visited. With BRICK_SURFACE
+// ([cvcts] surface = "planes") an occupied voxel blocks only where the ray's segment in it meets
+// the bounds of its brick's surface (surface_blocks).
 #define DDA_MAX_CELLS 65536
 #define DDA_NUDGE 0.01           // a cell is identified this many voxels past its entry
 
@@ -375,6 +380,51 @@ float dda_box_entry(int i, vec3 origin, vec3 dir, float t) {
     }
     return (near <= far && near > t) ? near : 1e30;
 }
+
+#ifdef BRICK_SURFACE
+// [cvcts] surface = "planes" (include/brick_surface.glsl): whether the ray origin + dir t, t in
+// [t0, t1] (its segment in voxel v of cascade c, an occupied voxel), meets the box and the slab
+// that bound its brick's surface (each grown by SURFACE_EPS voxels for float32 rounding): the
+// segment is clipped to each pair of bounds in turn (Liang and Barsky), and blocks if any is left.
+// A brick no bound reached (none should be) blocks as its whole voxel.
+void surface_clip(float x0, float dx, float lo, float hi, inout float u0, inout float u1) {
+    if (dx == 0.0) {
+        if (x0 < lo || x0 > hi) u1 = -1.0;
+        return;
+    }
+    float a = (lo - x0) / dx, b = (hi - x0) / dx;
+    u0 = max(u0, min(a, b));
+    u1 = min(u1, max(a, b));
+}
+
+bool surface_blocks(int c, ivec3 v, vec3 origin, vec3 dir, float t0, float t1) {
+    int slot = cached_brick_slot(c, v);
+    uint at = brick_surface_word(c, slot, 0u);
+    uint w_slab = vb[at + 1u], w_lo = vb[at + 2u], w_hi = vb[at + 3u];
+    WORK_INC(w_words, 4);
+    ivec2 slab = surface_slab(w_slab);
+    uvec3 qlo = surface_box(w_lo), qhi = surface_box(w_hi);
+    if (slab.x > slab.y || any(greaterThan(qlo, qhi))) return true;
+    vec3 corner = vec3((v >> 3) << 3);
+    float voxel = cascade_voxel[c];
+    vec3 g0 = (origin + dir * t0 - cascade_min[c]) / voxel - corner;   // brick-local voxels
+    vec3 g1 = (origin + dir * t1 - cascade_min[c]) / voxel - corner;
+    vec3 d = g1 - g0;
+    vec3 vlo = vec3(v) - corner;
+    vec3 lo = max(vec3(qlo) * BOX_UNIT, vlo) - SURFACE_EPS;
+    vec3 hi = min(vec3(qhi) * BOX_UNIT, vlo + 1.0) + SURFACE_EPS;
+    float u0 = 0.0, u1 = 1.0;
+    for (int a = 0; a < 3; ++a) surface_clip(g0[a], d[a], lo[a], hi[a], u0, u1);
+    vec3 n = surface_normal(vb[at]);
+    WORK_INC(w_words, 1);
+    surface_clip(dot(n, g0 - 4.0), dot(n, d), float(slab.x) * SLAB_UNIT - SURFACE_EPS,
+                 float(slab.y) * SLAB_UNIT + SURFACE_EPS, u0, u1);
+    return u0 <= u1;
+}
+#define DDA_BLOCKS(c, v, origin, dir, t0, t1) surface_blocks(c, v, origin, dir, t0, t1)
+#else
+#define DDA_BLOCKS(c, v, origin, dir, t0, t1) true
+#endif
 
 ConeResult trace_shadow_voxels(vec3 position, vec3 normal, int level) {
     ConeResult r = ConeResult(0.0, vec4(0.0), 0.0, -1);
@@ -404,12 +454,10 @@ ConeResult trace_shadow_voxels(vec3 position, vec3 normal, int level) {
         r.samples.w += 1.0;
         WORK_INC(w_cells, 1);
         int cell = 1;
-        if (dda_brick_empty(c, v)) {
+        bool empty = dda_brick_empty(c, v);
+        if (empty) {
             cell = BRICK;
             v = (v / BRICK) * BRICK;
-        } else if (voxel_value(c, v) > 0.5) {
-            r.occlusion = 1.0;
-            break;
         }
         // leave the cell by its nearest far face, or enter a finer cascade's box first
         vec3 lo = cascade_min[c] + vec3(v) * voxel;
@@ -419,6 +467,10 @@ ConeResult trace_shadow_voxels(vec3 position, vec3 normal, int level) {
             else if (dir[a] < 0.0) exit_t = min(exit_t, (lo[a] - origin[a]) / dir[a]);
         }
         for (int k = 0; k < c; ++k) exit_t = min(exit_t, dda_box_entry(k, origin, dir, t));
+        if (!empty && voxel_value(c, v) > 0.5 && DDA_BLOCKS(c, v, origin, dir, t, exit_t)) {
+            r.occlusion = 1.0;
+            break;
+        }
         t = max(exit_t, t + DDA_NUDGE * voxel);
     }
     r.distance = min(t, limit);

@@ -12,6 +12,9 @@
 // cascade the super-brick bits: one bit a super-brick of 8^3 bricks, set when a brick
 // inside it is inserted, so a reader knows empty air without probing the table.
 // Readers (the cone tracer, with VOXEL_BRICKS_READ) stop at the key or at an empty slot.
+// With BRICK_SURFACE ([cvcts] surface = "planes") a region also holds, after the bits,
+//   surfaces[brick_capacity][4]   the bounds of the surface in each brick (brick_surface.glsl)
+// and a store of a 1 adds its triangle's normal (g_store_normal, set by the voxelizer) to them.
 #define BRICK_PROBES 128
 #ifndef BRICK_KEY_READ
 #define BRICK_KEY_READ   // a reader may count each key it reads (the cone tracer's work counter)
@@ -19,7 +22,13 @@
 #include "work.glsl"
 #define BRICK_INSERTED(c) WORK_ADD(WORK_CVCTS_VOXELIZE_BRICKS + (c), 1u)   // a new brick's slot
 #define BRICK_WORDS 16u
-#define BRICK_SLOT_UINTS 17u
+#ifdef BRICK_SURFACE
+#define BRICK_SURFACE_UINTS 4u
+#define SURFACE_NORMAL_SCALE 256.0   // a unit normal's fixed-point sum, per voxel store
+#else
+#define BRICK_SURFACE_UINTS 0u
+#endif
+#define BRICK_SLOT_UINTS (17u + BRICK_SURFACE_UINTS)
 #ifdef VOXEL_BRICKS_READ
 layout(std430, binding = 4) readonly buffer VoxelBricks { uint vb[]; };
 #else
@@ -99,7 +108,16 @@ uint brick_word(int c, int slot, uint word) {
     return brick_region(c) + brick_capacity + uint(slot) * BRICK_WORDS + word;
 }
 
+// Word k of the surface bounds of a slot (BRICK_SURFACE only).
+uint brick_surface_word(int c, int slot, uint k) {
+    return brick_region(c) + brick_capacity * (1u + BRICK_WORDS) + uint(slot) * BRICK_SURFACE_UINTS
+           + k;
+}
+
 #ifndef VOXEL_BRICKS_READ
+#ifdef BRICK_SURFACE
+vec3 g_store_normal = vec3(0.0);   // the storing triangle's unit normal, grid space
+#endif
 // brick_probe with insert, counting a store that found no slot in its cascade's overflow counter.
 int brick_insert(int c, ivec3 b) {
     int slot = brick_probe(c, b, true);
@@ -115,5 +133,14 @@ void brick_store(int c, ivec3 v, float s) {
     uvec2 at = brick_bit(v);
     uint w = brick_word(c, slot, at.x);
     if (s > 0.0) atomicOr(vb[w], 1u << at.y); else atomicAnd(vb[w], ~(1u << at.y));
+#ifdef BRICK_SURFACE
+    if (s > 0.0) {   // the normals' fixed-point sums (brick_surface.glsl: word 0 at the end)
+        ivec3 q = ivec3(round(g_store_normal * SURFACE_NORMAL_SCALE));
+        uint n = brick_surface_word(c, slot, 0u);
+        atomicAdd(vb[n], uint(q.x));
+        atomicAdd(vb[n + 1u], uint(q.y));
+        atomicAdd(vb[n + 2u], uint(q.z));
+    }
+#endif
 }
 #endif

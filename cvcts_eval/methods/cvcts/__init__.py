@@ -29,12 +29,14 @@ DEFAULT_POINT = {k: getattr(DEFAULTS, k) for k in ("cascade_count", "cascade_res
 #: where ``[8]``: the voxelizer's triangles read, voxel stores and bricks inserted, the words
 #: (or texels) the clear writes; the cone tracer's pixels with geometry, rays traced, pixels it
 #: skipped facing away, samples, filtered samples, texture fetches, storage words read, brick
-#: lookups, samples the coarse level answered empty, and DDA cells.
+#: lookups, samples the coarse level answered empty, and DDA cells; and per cascade the voxels
+#: the surface bounds' walk visits (``surface = "planes"``).
 WORK_COUNTERS = ("cvcts.voxelize.triangles[8]", "cvcts.voxelize.stores[8]",
                  "cvcts.voxelize.bricks[8]", "cvcts.clear.words",
                  "cvcts.cone.pixels", "cvcts.cone.traced", "cvcts.cone.unlit",
                  "cvcts.cone.samples", "cvcts.cone.filtered", "cvcts.cone.fetches",
-                 "cvcts.cone.words", "cvcts.cone.probes", "cvcts.cone.empty", "cvcts.cone.cells")
+                 "cvcts.cone.words", "cvcts.cone.probes", "cvcts.cone.empty", "cvcts.cone.cells",
+                 "cvcts.voxelize.surface[8]")
 #: The means of its counts in the record (``work.<name>``): (numerators summed, denominator).
 #: ``cone.reads_per_traced``: the memory reads of a traced ray (texture fetches and storage
 #: words), the figure the thesis preset's hardware trilinear fetches are compared by.

@@ -23,7 +23,7 @@ from .voxel_format import (BRICK_CAPACITY_RANGE, BRICK_VOXELS, BRICKS_MAX_RESOLU
 __all__ = ["SECTION", "CI_SETTINGS", "ADDED_SETTINGS", "CvctsConfig", "parse_settings", "check_against_gl",
            "PRESETS", "THESIS_ALGORITHM", "DEFAULTS", "VOXELIZATION_VARIANTS", "CLEAR_MODES",
            "CONE_LODS", "TRACERS", "CONE_TRACE_SHADERS", "CONE_SAMPLES_MAX", "CONE_FROM_LIGHT",
-           "cone_aperture_of", "ACCUMULATIONS"]
+           "cone_aperture_of", "ACCUMULATIONS", "SURFACES"]
 
 #: The scene file's section of these settings.
 SECTION = "cvcts"
@@ -31,6 +31,8 @@ SECTION = "cvcts"
 #: choice), conservative coverage by geometry-shader triangle dilation, and NVIDIA's hardware
 #: conservative rasterization (GL_NV_conservative_raster) where the driver has it.
 VOXELIZATION_VARIANTS = ("raster", "msaa", "conservative", "conservative_nv", "compute")
+#: ... those that mark every voxel a triangle touches (``surface = "planes"`` needs one).
+CONSERVATIVE_VOXELIZATIONS = ("conservative", "conservative_nv", "compute")
 #: ``[cvcts] clear``: image stores over the whole volume, stores of 0 where the last frame stored
 #: 1, stores of 0 over the bricks the last frame marked (the coarse level of ``empty_skip``), or
 #: glClearTexImage (the thesis's).
@@ -41,6 +43,8 @@ CONE_LODS = ("position", "footprint")
 ACCUMULATIONS = ("gain", "opacity")
 #: ``[cvcts] tracer``: how a shadow ray reads the voxels (see CvctsConfig).
 TRACERS = ("cone", "dda")
+#: ``[cvcts] surface``: what a brick knows of the surface inside it (see CvctsConfig).
+SURFACES = ("none", "planes")
 #: ``[cvcts] cone_trace_shader``: the cone-tracing pass as a compute or a fragment shader.
 CONE_TRACE_SHADERS = ("compute", "fragment")
 #: The most cone samples a pixel the settings may allow (``cascade_count x cascade_resolution
@@ -160,10 +164,22 @@ class CvctsConfig:
     #: voxel, 1)``, so an occluder seen by several overlapping samples occludes once, and a fully
     #: occupied footprint occludes fully; ``occlusion_gain`` does not apply).
     accumulation: str = "gain"
+    #: What each sparse brick knows of the surface inside it (issue 26, part 3a): "none" (its
+    #: voxels' bits only) or "planes" (16 bytes more a slot: a normal, the mean of its triangles',
+    #: a slab along it and a box, bounds of its triangles' surface in it, rounded outward;
+    #: ``shaders/include/brick_surface.glsl``). With "planes" the DDA blocks a ray at an
+    #: occupied voxel only where its segment in the voxel meets both bounds, which cuts the
+    #: voxels' growth past the surface at silhouettes. Needs ``voxel_format = "bricks"`` and
+    #: ``tracer = "dda"`` (a cone's point samples cannot test a bound of no thickness) and a
+    #: conservative ``voxelization`` (the bounds cut the voxels to the surface, so every voxel
+    #: the surface touches must be there); costs a second walk of the triangles in the
+    #: voxelization pass.
+    surface: str = "none"
 
     @property
     def bytes_per_voxel(self) -> Fraction:
-        return bytes_per_voxel(self.voxel_format, self.cascade_resolution, self.brick_capacity)
+        return bytes_per_voxel(self.voxel_format, self.cascade_resolution, self.brick_capacity,
+                               self.surface == "planes")
 
     @property
     def resolved_brick_capacity(self) -> int | None:
@@ -205,7 +221,7 @@ ADDED_SETTINGS = {"tracer": "cone", "cascade_blend": 0.0,
                   "read_caches": True,
                   # every record before issue 26 filtered samples at any height
                   "nearest_height_voxels": 0.0,
-                  "accumulation": "gain"}
+                  "accumulation": "gain", "surface": "none"}
 
 #: ``[render] preset`` -> the defaults it gives this section ("optimized" = the dataclass's).
 #: "thesis": the thesis's algorithm (R8 voxels with hardware trilinear filtering, MSAA
@@ -234,7 +250,7 @@ def parse_settings(r: SectionReader) -> CvctsConfig:
     """The ``[cvcts]`` section, validated (a preset's defaults come through ``r``)."""
     d = DEFAULTS   # the defaults (a preset's replace them through the reader)
     tracing = _tracing(r, d)
-    storage = _storage(r, d, tracing["cascade_resolution"])
+    storage = _storage(r, d, tracing)
     _check_cost(r, tracing, storage)
     r.finish()
     return CvctsConfig(**tracing, **storage)
@@ -284,8 +300,10 @@ def _tracing(r: SectionReader, d: CvctsConfig) -> dict[str, Any]:
     return out
 
 
-def _storage(r: SectionReader, d: CvctsConfig, resolution: int) -> dict[str, Any]:
-    """How the voxels are stored, cleared and skipped: ``voxel_format`` to ``empty_skip``."""
+def _storage(r: SectionReader, d: CvctsConfig, tracing: Mapping[str, Any]) -> dict[str, Any]:
+    """How the voxels are stored, cleared and skipped: ``voxel_format`` to ``empty_skip``, and
+    what a brick knows of its surface (``surface``)."""
+    resolution, tracer = tracing["cascade_resolution"], tracing["tracer"]
     fmt = r.string("voxel_format", d.voxel_format, choices=tuple(VOXEL_FORMATS) + SPARSE_FORMATS)
     reason = None
     if resolution < VOXEL_FORMAT_MIN_RESOLUTION[fmt]:
@@ -323,6 +341,19 @@ def _storage(r: SectionReader, d: CvctsConfig, resolution: int) -> dict[str, Any
         raise r.fail("clear", reason)
     for skip in ("cull_objects", "skip_unlit", "reuse", "empty_skip", "read_caches"):
         out[skip] = r.boolean(skip, getattr(d, skip))
+    surface = out["surface"] = r.string("surface", d.surface, choices=SURFACES)
+    if surface == "planes" and fmt not in SPARSE_FORMATS:
+        raise r.fail("surface", f"'planes' bounds the surface inside each sparse brick: it needs "
+                                f"voxel_format 'bricks' (this scene's is {fmt!r})")
+    if surface == "planes" and tracer != "dda":
+        raise r.fail("surface", f"'planes' is read by tracer 'dda' only (a cone's point samples "
+                                f"cannot test a bound of no thickness); this scene's tracer is "
+                                f"{tracer!r}")
+    if surface == "planes" and tracing["voxelization"] not in CONSERVATIVE_VOXELIZATIONS:
+        raise r.fail("surface", f"'planes' needs a conservative voxelization (voxelization "
+                                f"'compute', 'conservative' or 'conservative_nv'): "
+                                f"{tracing['voxelization']!r} marks one voxel a column, and the "
+                                f"surface in the voxels it leaves out would let light through")
     return out
 
 
@@ -340,13 +371,14 @@ def _check_cost(r: SectionReader, tracing: Mapping[str, Any], storage: Mapping[s
                                     f"pixel (cascade_count x cascade_resolution / step_factor), "
                                     f"over the budget of {CONE_SAMPLES_MAX:,}")
     total_mb = total_memory_bytes(count, resolution, bytes_per_voxel(
-        fmt, resolution, storage["brick_capacity"])) / 2**20
+        fmt, resolution, storage["brick_capacity"], storage["surface"] == "planes")) / 2**20
     if total_mb > budget:
         reason = (f"{count} cascades of {resolution}^3 {fmt} need {total_mb:g} MB, over "
                   f"{r.key('memory_budget_mb')} = {budget:g}")
         # Name --set when any setting the total depends on came from the command line.
         if any(r.key(k) in r.overridden
-               for k in ("cascade_count", "voxel_format", "brick_capacity", "memory_budget_mb")):
+               for k in ("cascade_count", "voxel_format", "brick_capacity", "memory_budget_mb",
+                         "surface")):
             raise ConfigError("--set", r.key("cascade_resolution"), reason)
         raise r.fail("cascade_resolution", reason)
 

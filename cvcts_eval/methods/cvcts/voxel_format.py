@@ -5,7 +5,9 @@
 with the same weights) or "bricks" (sparse bricks of :data:`BRICK_VOXELS`^3 one-bit voxels,
 only occupied bricks stored, in a hash table of ``brick_capacity`` slots a cascade; the slot is
 the brick's address: a key of 4 bytes and 8^3 bits, :data:`BRICK_SLOT_BYTES` = 68 bytes;
-``shaders/include/voxel_store.glsl``). The settings (:mod:`.settings`), the GL passes and the
+``shaders/include/voxel_store.glsl``); ``[cvcts] surface = "planes"`` adds
+:data:`BRICK_SURFACE_BYTES` a slot, the bounds of the surface in the brick
+(``shaders/include/brick_surface.glsl``). The settings (:mod:`.settings`), the GL passes and the
 command-line summary read these constants from here.
 """
 
@@ -14,7 +16,7 @@ from __future__ import annotations
 from fractions import Fraction
 
 __all__ = ["MAX_CASCADE_COUNT", "BRICK_VOXELS", "BRICK_KEY_BYTES", "BRICK_SLOT_BYTES",
-           "BRICK_SLOT_UINTS", "VOXEL_FORMATS", "SPARSE_FORMATS", "VOXEL_FORMAT_MIN_RESOLUTION",
+           "BRICK_SLOT_UINTS", "BRICK_SURFACE_BYTES", "BRICK_SURFACE_UINTS", "slot_uints", "VOXEL_FORMATS", "SPARSE_FORMATS", "VOXEL_FORMAT_MIN_RESOLUTION",
            "BRICKS_MAX_RESOLUTION", "BRICK_CAPACITY_RANGE", "auto_brick_capacity",
            "bytes_per_voxel"]
 
@@ -28,6 +30,15 @@ BRICK_KEY_BYTES = 4
 BRICK_SLOT_BYTES = BRICK_KEY_BYTES + BRICK_VOXELS ** 3 // 8
 #: The same slot in 32-bit words (17).
 BRICK_SLOT_UINTS = BRICK_SLOT_BYTES // 4
+#: Bytes a slot adds with ``surface = "planes"``: the brick's normal, a slab along it and a box,
+#: the bounds of its surface (4 uints; 51 MB of the defaults' tables become 63 MB).
+BRICK_SURFACE_BYTES = 16
+BRICK_SURFACE_UINTS = BRICK_SURFACE_BYTES // 4
+
+
+def slot_uints(surface: bool = False) -> int:
+    """uints of one slot of the brick table, with or without the surface bounds."""
+    return BRICK_SLOT_UINTS + (BRICK_SURFACE_UINTS if surface else 0)
 #: Bytes per voxel of each dense 3D texture format.
 VOXEL_FORMATS = {"r8": Fraction(1), "r1": Fraction(1, 8)}
 #: The sparse formats: their bytes a voxel are those of the table over the cascade,
@@ -49,12 +60,12 @@ def auto_brick_capacity(resolution: int) -> int:
     return 1 << (need - 1).bit_length()
 
 
-def bytes_per_voxel(voxel_format: str, resolution: int, brick_capacity: int | None = None
-                    ) -> Fraction:
+def bytes_per_voxel(voxel_format: str, resolution: int, brick_capacity: int | None = None,
+                    surface: bool = False) -> Fraction:
     """Theoretical bytes a voxel of a cascade in ``voxel_format`` (a fraction; for "bricks" the
-    whole table's bytes over the cascade's voxels)."""
+    whole table's bytes over the cascade's voxels, with ``surface`` its slots' surface bounds)."""
     if voxel_format in SPARSE_FORMATS:
         if brick_capacity is None:
             brick_capacity = auto_brick_capacity(resolution)
-        return Fraction(int(brick_capacity) * BRICK_SLOT_BYTES, int(resolution) ** 3)
+        return Fraction(int(brick_capacity) * 4 * slot_uints(surface), int(resolution) ** 3)
     return VOXEL_FORMATS[voxel_format]

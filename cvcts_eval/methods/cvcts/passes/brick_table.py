@@ -12,7 +12,7 @@ from ....errors import GLResourceError
 from ....gl.context import check_error
 from ....gl.program import load_compute, set_uniforms
 from ....gl.work import active as active_work
-from ..voxel_format import BRICK_SLOT_UINTS, BRICK_VOXELS
+from ..voxel_format import BRICK_SLOT_UINTS, BRICK_SURFACE_UINTS, BRICK_VOXELS, slot_uints
 
 __all__ = ["BrickTable", "BRICK_BINDING", "BRICK_TABLE_BINDING", "SUPER_BRICKS", "super_words"]
 
@@ -45,14 +45,18 @@ class BrickTable:
     one storage buffer, per cascade ``capacity`` slots of a key and 8^3 bits, then one overflow
     counter a cascade, then per cascade the super-brick bits (:func:`super_words`). Cleared per
     cascade by compute stores over its region and its super-brick bits (never the counters: an
-    overflow in any frame stays counted until :meth:`check` reads it)."""
+    overflow in any frame stays counted until :meth:`check` reads it). With ``surface`` (``[cvcts]
+    surface = "planes"``) each region also holds 4 uints a slot of surface bounds after the bits
+    (``shaders/include/brick_surface.glsl``; :meth:`surfaces` reads them back)."""
 
-    def __init__(self, ctx, cascades: int, capacity: int, resolution: int):
+    def __init__(self, ctx, cascades: int, capacity: int, resolution: int,
+                 surface: bool = False):
         if capacity is None or capacity < 1 or capacity & (capacity - 1):
             raise ValueError(f"brick capacity must be a power of two, got {capacity!r}")
         self.ctx, self.cascades, self.capacity = ctx, int(cascades), int(capacity)
         self.work = active_work()   # the frame's work counters, or None
-        self.region = self.capacity * BRICK_SLOT_UINTS          # uints a cascade
+        self.surface = bool(surface)
+        self.region = self.capacity * slot_uints(self.surface)   # uints a cascade
         self.resolution = int(resolution)
         self.super_side = super_side(self.resolution)
         self.super_words = super_words(self.resolution)
@@ -134,7 +138,8 @@ class BrickTable:
             return np.zeros((0, 3), np.int64)
         k = keys[slots].astype(np.int64) - 1
         brick = np.stack([k & 511, (k >> 9) & 511, (k >> 18) & 511], axis=1)
-        words = raw[self.capacity:].reshape(self.capacity, BRICK_SLOT_UINTS - 1)[slots]
+        words = raw[self.capacity:self.capacity * BRICK_SLOT_UINTS].reshape(
+            self.capacity, BRICK_SLOT_UINTS - 1)[slots]
         # bit i = x + 8 y + 64 z of a brick is bit i % 32 of word i // 32 (little-endian uints)
         bits = np.unpackbits(np.ascontiguousarray(words).view(np.uint8), axis=1,
                              bitorder="little").astype(bool)          # (n, 512)
@@ -143,6 +148,58 @@ class BrickTable:
         idx = brick[which] * BRICK_VOXELS + local
         return idx[np.lexsort((idx[:, 2], idx[:, 1], idx[:, 0]))]
 
+    def surfaces(self, index: int) -> dict[str, np.ndarray]:
+        """The surface bounds of cascade ``index``'s bricks (``surface`` only), one row a brick
+        in the table: ``brick`` (n, 3) brick coordinates, ``normal`` (n, 3) unit normals (as
+        the shaders decode them), ``slab`` (n, 2) low and high bound of ``normal . (p - the
+        brick's centre)`` and ``box_min``, ``box_max`` (n, 3) the box, all in voxels (the box
+        from the brick's low corner); an empty bound has low above high."""
+        if not self.surface:
+            raise ValueError("this brick table holds no surface bounds (surface = 'none')")
+        raw = self._read(index * self.region, self.region)
+        keys = raw[:self.capacity]
+        slots = np.flatnonzero(keys)
+        k = keys[slots].astype(np.int64) - 1
+        brick = np.stack([k & 511, (k >> 9) & 511, (k >> 18) & 511], axis=1)
+        words = raw[self.capacity * BRICK_SLOT_UINTS:].reshape(
+            self.capacity, BRICK_SURFACE_UINTS)[slots]
+        return {"brick": brick, "normal": decode_normal(words[:, 0]),
+                **decode_bounds(words[:, 1], words[:, 2], words[:, 3])}
+
     def release(self) -> None:
         self.buffer.release()
         self.clear_program.release()
+
+
+#: The shaders' units of the surface bounds (``include/brick_surface.glsl``): voxels a step of
+#: the slab's int16 and of the box's 10-bit fields.
+SLAB_UNIT = 8.0 / 32767.0
+BOX_UNIT = 8.0 / 1023.0
+
+
+def decode_normal(words: np.ndarray) -> np.ndarray:
+    """(n, 3) unit normals of octahedral snorm16 x 2 words (``surface_normal`` in GLSL)."""
+    w = np.asarray(words, np.uint32)
+    e = np.stack([(w & 0xFFFF).astype(np.uint16).view(np.int16),
+                  (w >> 16).astype(np.uint16).view(np.int16)], axis=1).astype(np.float64)
+    e = np.clip(e / 32767.0, -1.0, 1.0)
+    n = np.concatenate([e, 1.0 - np.abs(e).sum(axis=1, keepdims=True)], axis=1)
+    t = np.maximum(-n[:, 2:], 0.0)
+    n[:, :2] += np.where(n[:, :2] >= 0.0, -t, t)
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+def decode_bounds(slab: np.ndarray, low: np.ndarray, high: np.ndarray) -> dict[str, np.ndarray]:
+    """The slab (n, 2) and box (n, 3) bounds in voxels of their packed words."""
+    slab = np.asarray(slab, np.uint32)
+    s = np.stack([(slab & 0xFFFF).astype(np.uint16).view(np.int16),
+                  (slab >> 16).astype(np.uint16).view(np.int16)], axis=1)
+    return {"slab": s.astype(np.float64) * SLAB_UNIT,
+            "box_min": _fields(low).astype(np.float64) * BOX_UNIT,
+            "box_max": _fields(high).astype(np.float64) * BOX_UNIT}
+
+
+def _fields(words: np.ndarray) -> np.ndarray:
+    """(n, 3) the 10-bit fields x, y, z of packed box words."""
+    w = np.asarray(words, np.uint32)
+    return np.stack([(w >> shift) & 1023 for shift in (0, 10, 20)], axis=1)

@@ -70,6 +70,8 @@ class ConeTraceSettings:
     nearest_height_voxels: float = 0.0
     #: "gain" (Villegas's) or "opacity" (step-corrected opacity).
     accumulation: str = "gain"
+    #: ``surface = "planes"``: the DDA reads the bricks' surface bounds.
+    surface: bool = False
 
     @classmethod
     def from_config(cls, cv, width: int, height: int) -> ConeTraceSettings:
@@ -85,7 +87,7 @@ class ConeTraceSettings:
                    resolution=cv.cascade_resolution, voxel_format=cv.voxel_format,
                    tracer=cv.tracer, cascade_blend=cv.cascade_blend,
                    read_caches=cv.read_caches, nearest_height_voxels=cv.nearest_height_voxels,
-                   accumulation=cv.accumulation)
+                   accumulation=cv.accumulation, surface=cv.surface == "planes")
 
 
 class ConeTracePass:
@@ -107,6 +109,8 @@ class ConeTracePass:
             settings.voxel_format, {})
         if settings.tracer == "dda":
             defines = {**defines, "TRACER_DDA": 1}
+        if settings.surface and settings.voxel_format == "bricks":
+            defines = {**defines, "BRICK_SURFACE": 1}
         if not settings.read_caches:
             defines = {**defines, "NO_READ_CACHES": 1}
         if settings.shader == "compute":

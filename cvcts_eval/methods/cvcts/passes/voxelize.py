@@ -73,6 +73,9 @@ class VoxelizeSettings:
     brick_dilate: bool
     #: Slots of each cascade's brick table (``voxel_format = "bricks"`` only; a power of two).
     brick_capacity: int | None
+    #: ``surface = "planes"``: bound the surface inside each brick (a second walk of the
+    #: triangles after the voxelization, ``SURFACE_PASS`` in ``shaders/voxelize_comp.glsl``).
+    surface: bool = False
 
     @classmethod
     def from_config(cls, cv, brick_dilate: bool = True) -> VoxelizeSettings:
@@ -81,7 +84,8 @@ class VoxelizeSettings:
                    variant=cv.voxelization, msaa_samples=cv.msaa_samples,
                    voxel_format=cv.voxel_format, cull_objects=cv.cull_objects, clear=cv.clear,
                    reuse=cv.reuse, cascade_size=cv.cascade_size, bricks=cv.empty_skip,
-                   brick_dilate=brick_dilate, brick_capacity=cv.resolved_brick_capacity)
+                   brick_dilate=brick_dilate, brick_capacity=cv.resolved_brick_capacity,
+                   surface=cv.surface == "planes")
 
 
 
@@ -124,6 +128,13 @@ class VoxelizePass:
         self.image_format = _GL_R32UI if self.r1 else _GL_R8
         self.format_defines = ({"VOXEL_R1": 1} if self.r1 else
                                {"VOXEL_BRICKS": 1} if self.sparse else {})
+        #: the surface bounds' passes (``surface = "planes"``): the finishing kernel and the
+        #: bounding walk's two kernels
+        self.surface = settings.surface and self.sparse
+        self.finish_surface = None
+        self.surface_kernels = ()
+        if self.surface:
+            self.format_defines = {**self.format_defines, "BRICK_SURFACE": 1}
         self._allocate_voxels()
         self._allocate_bricks()
         self._allocate_voxelizer()
@@ -146,7 +157,8 @@ class VoxelizePass:
         ctx, settings = self.ctx, self.settings
         r = settings.resolution
         if self.sparse:
-            self.table = BrickTable(ctx, settings.cascade_count, settings.brick_capacity, r)
+            self.table = BrickTable(ctx, settings.cascade_count, settings.brick_capacity, r,
+                                    surface=self.surface)
         width = r // VOXELS_PER_TEXEL.get(settings.voxel_format, 1)
         for _ in range(0 if self.sparse else settings.cascade_count):
             if self.r1:   # bits, 32 voxels along x a texel; the cone tracer filters them itself
@@ -185,19 +197,26 @@ class VoxelizePass:
         r = settings.resolution
         defines = {"BRICK_DILATE": int(settings.brick_dilate), "GRID_SNAP": GRID_SNAP,
                    **self.format_defines}
+        if self.compute or self.surface:
+            voxels = [settings.cascade_size * 2.0 ** i / r for i in range(settings.cascade_count)]
+            self.capacity = tile_capacity(buffers.triangle_extent, r, voxels)
+            self.queue = TileQueue(ctx, self.capacity, "voxelization")
+        if self.surface:
+            kernels = self.surface_kernels = []
+            for k in (0, 1):
+                kernels.append(load_compute(ctx, "voxelize_comp.glsl",
+                                            {"KERNEL": k, "SURFACE_PASS": 1, **defines}))
+            self.surface_kernels = tuple(kernels)
+            self.finish_surface = load_compute(ctx, "brick_surface_comp.glsl",
+                                               {"BRICK_SURFACE": 1})
+            set_uniforms(self.finish_surface, **self.table_uniforms())
+            self._kernel_uniforms(self.surface_kernels)
         if self.compute:
             kernels = self.kernels = []   # appended one by one: a failed compile releases the rest
             for k in (0, 1):
                 kernels.append(load_compute(ctx, "voxelize_comp.glsl", {"KERNEL": k, **defines}))
             self.kernels = tuple(kernels)
-            voxels = [settings.cascade_size * 2.0 ** i / r for i in range(settings.cascade_count)]
-            self.capacity = tile_capacity(buffers.triangle_extent, r, voxels)
-            self.queue = TileQueue(ctx, self.capacity, "voxelization")
-            for k in self.kernels:
-                set_uniforms(k, resolution=r, queue_capacity=self.capacity,
-                             brick_side=self.brick_side,
-                             **{f"cascade{i}": i for i in range(MAX_CASCADE_COUNT)},
-                             **self.table_uniforms())
+            self._kernel_uniforms(self.kernels)
         else:
             variant_id = VOXELIZATION_VARIANTS.index(settings.variant)
             self.program = load_program(ctx, "voxelize.glsl", {"VARIANT": variant_id, **defines})
@@ -207,6 +226,13 @@ class VoxelizePass:
             check_error(ctx, "voxelization framebuffer")
             self.program["resolution"].value = r
             set_uniforms(self.program, voxels=0, brick_side=self.brick_side,
+                         **self.table_uniforms())
+
+    def _kernel_uniforms(self, kernels) -> None:
+        r = self.settings.resolution
+        for k in kernels:
+            set_uniforms(k, resolution=r, queue_capacity=self.capacity, brick_side=self.brick_side,
+                         **{f"cascade{i}": i for i in range(MAX_CASCADE_COUNT)},
                          **self.table_uniforms())
 
     def table_uniforms(self) -> dict:
@@ -262,6 +288,8 @@ class VoxelizePass:
             self.clear(stale)
         self._clear_bricks(stale)
         self._voxelize([(i, plan[i]) for i in stale], 1.0)
+        if self.surface:
+            self._bound_surfaces([(i, plan[i]) for i in stale])
         # the image stores (and brick marks) are visible to the cone tracer and to read-backs
         self.ctx.memory_barrier(moderngl.TEXTURE_FETCH_BARRIER_BIT
                                 | moderngl.TEXTURE_UPDATE_BARRIER_BIT
@@ -299,14 +327,28 @@ class VoxelizePass:
             if nv:
                 set_capability(GL_CONSERVATIVE_RASTERIZATION_NV, False)
 
-    def _voxelize_compute(self, work, value: float) -> None:
-        triangles, tiles = self.kernels
+    def _bound_surfaces(self, work) -> None:
+        """``surface = "planes"``: turn each stored brick's normal sums into its normal and empty
+        bounds (``shaders/brick_surface_comp.glsl``), then walk the triangles again to widen the
+        bounds (``SURFACE_PASS``)."""
+        ctx, p = self.ctx, self.finish_surface
+        ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
+        self.table.bind()
+        groups = (self.table.capacity + 255) // 256
+        for index, _ in work:
+            set_uniforms(p, cascade=index)
+            p.run(min(groups, 65535), (groups + 65534) // 65535)
+        ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
+        self._voxelize_compute(work, 1.0, self.surface_kernels)
+
+    def _voxelize_compute(self, work, value: float, kernels=None) -> None:
+        triangles, tiles = kernels = kernels or self.kernels
         self.queue.begin(self.buffers)
         offsets = np.zeros((MAX_CASCADE_COUNT, 3), np.float32)   # the shader's arrays
         scales = np.ones(MAX_CASCADE_COUNT, np.float32)
         for index, (offset, scale, _) in work:
             offsets[index], scales[index] = offset, scale
-        for k in self.kernels:
+        for k in kernels:
             set_uniforms(k, grid_offset=offsets.tobytes(), grid_scale=scales.tobytes(),
                          store_value=value)
         for index in range(self.settings.cascade_count):
@@ -375,7 +417,7 @@ class VoxelizePass:
     def check(self) -> None:
         """Raise if a frame queued more tiles than the compute voxelizer's queue holds (its
         voxels would be missing). Reads 8 bytes back: call it outside the timed passes."""
-        if self.compute:
+        if self.queue is not None:
             self.queue.check("voxelization", "the compute voxelizer", "voxels")
         if self.sparse:
             self.table.check()
@@ -434,6 +476,6 @@ class VoxelizePass:
         park(self.ctx)   # never leave a framebuffer bound that is about to be deleted
         for obj in (self.vao, self.fbo, self.program, self.clear_program, self.queue, self.table,
                     self.bricks, self.clear_bricks, self.clear_dirty, *self.kernels,
-                    *self.textures):
+                    self.finish_surface, *self.surface_kernels, *self.textures):
             if obj is not None:
                 obj.release()

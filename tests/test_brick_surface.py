@@ -214,3 +214,41 @@ def test_planes_add_sixteen_bytes_a_slot_to_the_memory():
     # the defaults' 3 x 2048^3 tables with the bounds stay under CSM's 4 x 2048^2 x 4 bytes
     assert total_memory_bytes(3, 2048, cv.bytes_per_voxel) < 4 * 2048 ** 2 * 4
     assert math.isclose(total_memory_bytes(3, 2048, cv.bytes_per_voxel) / 2 ** 20, 63.0)
+
+
+# -- the start offset that follows the receiver's brick ----------------------------------------
+
+def ball_acne(ctx, surface_start, start_bias=0.5):
+    """Shadowed pixels on the lit side of a ball (convex: none is shadowed) and that side's
+    pixels, at 64^3 over 8 units (a brick is an eighth of the ball's circumference)."""
+    light = np.array([0.6, 0.8, 0.0])
+    sc = scene(camera={"position": [3.0, 2.0, 3.0], "target": [0.0, 1.0, 0.0], "fov_y_deg": 40.0},
+               light={"type": "directional", "direction": light.tolist()},
+               render={"width": 128, "height": 128},
+               objects=[{"primitive": "plane", "size": [20.0, 20.0]},
+                        {"primitive": "sphere", "radius": 1.0, "subdivisions": 4,
+                         "translate": [0.0, 1.5, 0.0]}],
+               cvcts={"cascade_count": 1, "cascade_size": 8.0, "cascade_resolution": 64,
+                      "voxelization": "compute", "tracer": "dda", "surface": "planes",
+                      "start_bias_voxels": start_bias, "surface_start": surface_start})
+    out, _ = render_once(sc, ctx)
+    on_ball = np.linalg.norm(out["position"] - [0.0, 1.5, 0.0], axis=-1) < 1.01
+    lit_side = on_ball & (out["normal"] @ light > 0.0)
+    return int((out["shadow"][lit_side] > 0.5).sum()), int(lit_side.sum())
+
+
+@pytest.mark.parametrize("surface_start", [False, True])
+def test_a_curved_receiver_starts_clear_of_its_own_bricks_slab(ctx, surface_start):
+    """With half a voxel of normal offset a ray from the ball's terminator starts inside its own
+    brick's slab (the ball curves by more than that across a brick) and shadows itself; with
+    ``surface_start`` its offset is that slab's thickness and the lit side is lit (the twin: off,
+    the acne is there)."""
+    acne, pixels = ball_acne(ctx, surface_start)
+    assert pixels > 3000
+    assert (acne == 0) if surface_start else (acne > 10)
+
+
+def test_surface_start_applies_to_planes_only():
+    with pytest.raises(ConfigError, match="surface 'planes' only") as err:
+        config(cvcts={"voxelization": "compute", "tracer": "dda", "surface_start": True})
+    assert "cvcts.surface_start" in str(err.value)

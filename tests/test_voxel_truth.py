@@ -268,3 +268,14 @@ def test_sparse_indices_give_the_dense_grids_boxes():
     assert a.any() and not a.all()
     with pytest.raises(ValueError, match="outside the 12"):
         Occupancy(idx + 12, 12)
+
+
+def test_voxels_cut_to_their_surface_have_no_voxel_truth(ctx):
+    """``surface = "planes"`` shadows with voxels cut to the bounds of their bricks' surface: the
+    voxel truth (their whole cubes) is not what it traces, so none is scored (the twin above, the
+    DDA on whole voxels, is scored and agrees with its truth)."""
+    c = compare_scene(_box_over_plane(64, tracer="dda", voxelization="compute",
+                                      surface="planes"), soft_rays=0, methods=["cvcts"])
+    assert "tracing_iou" not in c.metrics["cvcts"]
+    assert "shadow_voxel_truth" not in c.runs["cvcts"].buffers
+    assert c.metrics["cvcts"]["iou"] > 0.5   # measured 0.558 (whole voxels 0.548)

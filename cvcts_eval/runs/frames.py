@@ -136,7 +136,9 @@ def run_methods(scene, names: Sequence[str], *, progress: bool = False,
             timings["rejected_results"] = sum(f[k] is None for frames in repeats for f in frames
                                               for k in raw)
             occupancy = None
-            if voxels and hasattr(method, "occupied") and method.cascades:
+            # (a method whose shadows are of more than its voxels' cubes has no voxel truth)
+            if (voxels and hasattr(method, "occupied") and method.cascades
+                    and getattr(method, "voxel_truth_applies", True)):
                 occupancy = (list(method.cascades),
                              [method.occupied(c.index) for c in method.cascades])
             runs[name] = MethodRun(name, buffers, timings, method.memory(),

@@ -85,6 +85,13 @@ class CvctsMethod:
             bricks = (v.bricks, v.brick_side) if cv.empty_skip and v.bricks is not None else None
             self.cone_trace.run(gbuffer, v.textures, self._plan[2], bricks, table=v.table)
 
+    @property
+    def voxel_truth_applies(self) -> bool:
+        """Whether the voxel truth (Embree through the occupied voxels' cubes) is what this
+        method's shadows are made of: not with ``surface = "planes"``, whose voxels are cut to
+        the bounds of their bricks' surface (the cubes would split its error wrongly)."""
+        return self.scene.config.cvcts.surface != "planes"
+
     def voxels(self, index: int) -> np.ndarray:
         """(R, R, R) bool occupancy of cascade ``index`` after the last frame, [x, y, z]."""
         return self.voxelize.read(index)

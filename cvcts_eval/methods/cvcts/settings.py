@@ -175,6 +175,10 @@ class CvctsConfig:
     #: the surface touches must be there); costs a second walk of the triangles in the
     #: voxelization pass.
     surface: str = "none"
+    #: With ``surface = "planes"``: a ray's normal offset is ``start_bias_voxels`` or, where
+    #: the slab of its receiver's own brick is thicker (a curved surface), that thickness (at
+    #: most 2 voxels), so it starts clear of its own surface's bounds.
+    surface_start: bool = False
 
     @property
     def bytes_per_voxel(self) -> Fraction:
@@ -221,7 +225,8 @@ ADDED_SETTINGS = {"tracer": "cone", "cascade_blend": 0.0,
                   "read_caches": True,
                   # every record before issue 26 filtered samples at any height
                   "nearest_height_voxels": 0.0,
-                  "accumulation": "gain", "surface": "none"}
+                  "accumulation": "gain", "surface": "none",
+                  "surface_start": False}
 
 #: ``[render] preset`` -> the defaults it gives this section ("optimized" = the dataclass's).
 #: "thesis": the thesis's algorithm (R8 voxels with hardware trilinear filtering, MSAA
@@ -349,6 +354,10 @@ def _storage(r: SectionReader, d: CvctsConfig, tracing: Mapping[str, Any]) -> di
         raise r.fail("surface", f"'planes' is read by tracer 'dda' only (a cone's point samples "
                                 f"cannot test a bound of no thickness); this scene's tracer is "
                                 f"{tracer!r}")
+    out["surface_start"] = r.boolean("surface_start", d.surface_start)
+    if out["surface_start"] and surface != "planes":
+        raise r.fail("surface_start", "applies to surface 'planes' only (the offset follows the "
+                                      "receiver brick's slab)")
     if surface == "planes" and tracing["voxelization"] not in CONSERVATIVE_VOXELIZATIONS:
         raise r.fail("surface", f"'planes' needs a conservative voxelization (voxelization "
                                 f"'compute', 'conservative' or 'conservative_nv'): "

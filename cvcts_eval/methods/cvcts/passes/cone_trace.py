@@ -70,8 +70,10 @@ class ConeTraceSettings:
     nearest_height_voxels: float = 0.0
     #: "gain" (Villegas's) or "opacity" (step-corrected opacity).
     accumulation: str = "gain"
-    #: ``surface = "planes"``: the DDA reads the bricks' surface bounds.
+    #: ``surface = "planes"``: the DDA reads the bricks' surface bounds ...
     surface: bool = False
+    #: ... and (``surface_start``) offsets a ray by its receiver brick's slab where thicker.
+    surface_start: bool = False
 
     @classmethod
     def from_config(cls, cv, width: int, height: int) -> ConeTraceSettings:
@@ -87,7 +89,8 @@ class ConeTraceSettings:
                    resolution=cv.cascade_resolution, voxel_format=cv.voxel_format,
                    tracer=cv.tracer, cascade_blend=cv.cascade_blend,
                    read_caches=cv.read_caches, nearest_height_voxels=cv.nearest_height_voxels,
-                   accumulation=cv.accumulation, surface=cv.surface == "planes")
+                   accumulation=cv.accumulation, surface=cv.surface == "planes",
+                   surface_start=cv.surface == "planes" and cv.surface_start)
 
 
 class ConeTracePass:
@@ -135,7 +138,7 @@ class ConeTracePass:
                      receiver_slack=RECEIVER_SLACK_VOXELS,
                      occlusion_gain=settings.occlusion_gain, background=BACKGROUND,
                      skip_unlit=int(settings.skip_unlit), cascade_blend=settings.cascade_blend,
-                     brick_side=0, **GBUFFER_UNITS,
+                     brick_side=0, surface_start=int(settings.surface_start), **GBUFFER_UNITS,
                      **{f"cascade{i}": _CASCADE_UNIT0 + i for i in range(MAX_CASCADE_COUNT)})
 
     def prepare(self, cascades, origin, light) -> dict:

@@ -423,13 +423,15 @@ bool surface_blocks(int c, ivec3 v, vec3 origin, vec3 dir, float t0, float t1) {
 }
 #define DDA_BLOCKS(c, v, origin, dir, t0, t1) surface_blocks(c, v, origin, dir, t0, t1)
 
-// The normal offset of a receiver's ray in cascade c (voxels): start_bias, or, where the slab of
-// the receiver's own brick is thicker (a curved surface), that thickness, at most
-// SURFACE_START_MAX: the ray starts clear of its own surface's bounds.
+#endif
+#ifdef SURFACE_START
+// [cvcts] surface_start: the normal offset of a receiver's ray (voxels) is start_bias, or, where
+// the slab of the receiver's own brick (in its own cascade c) is thicker (a curved surface), that
+// thickness, at most SURFACE_START_MAX: the ray starts clear of its own surface's bounds. A ray
+// that reaches a coarser cascade keeps the number, in that cascade's voxels. (A define, not a
+// uniform: compiled in and off, it cost the H100's DDA a millisecond in 3.2.)
 #define SURFACE_START_MAX 1.0
-uniform int surface_start;       // 1: the offset follows the receiver brick's slab
 float start_offset(vec3 position, int c) {
-    if (surface_start == 0) return start_bias;
     int R = cascade_resolution;
     ivec3 v = clamp(ivec3(floor((position - cascade_min[c]) / cascade_voxel[c])), ivec3(0),
                     ivec3(R - 1));
@@ -441,8 +443,10 @@ float start_offset(vec3 position, int c) {
     return max(start_bias, min(thick, SURFACE_START_MAX));
 }
 #else
+#define start_offset(position, c) start_bias
+#endif
+#ifndef BRICK_SURFACE
 #define DDA_BLOCKS(c, v, origin, dir, t0, t1) true
-float start_offset(vec3 position, int c) { return start_bias; }
 #endif
 
 ConeResult trace_shadow_voxels(vec3 position, vec3 normal, int level) {
@@ -455,15 +459,12 @@ ConeResult trace_shadow_voxels(vec3 position, vec3 normal, int level) {
     float rise = max(max(dot(normal, dir), light_bias / light_bias_max), 1e-6);
     int R = cascade_resolution;
     float t = 0.0;
-    int offset_level = level;
+    // the normal offset in voxels (of the coarsest cascade reached, as the cone's), set by the
+    // receiver's own cascade
     float offset = start_offset(position, level);
     for (int n = 0; n < DDA_MAX_CELLS; ++n) {
         // the line of the coarsest cascade reached, as the cone's
         t = max(t, light_bias * cascade_voxel[level] / rise);
-        if (level != offset_level) {
-            offset_level = level;
-            offset = start_offset(position, level);
-        }
         vec3 origin = position + normal * (offset * cascade_voxel[level]);
         vec3 p = origin + dir * (t + DDA_NUDGE * cascade_voxel[level]);
         int c = select_cascade(p);

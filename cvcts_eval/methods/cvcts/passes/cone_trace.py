@@ -114,6 +114,8 @@ class ConeTracePass:
             defines = {**defines, "TRACER_DDA": 1}
         if settings.surface and settings.voxel_format == "bricks":
             defines = {**defines, "BRICK_SURFACE": 1}
+            if settings.surface_start:
+                defines = {**defines, "SURFACE_START": 1}
         if not settings.read_caches:
             defines = {**defines, "NO_READ_CACHES": 1}
         if settings.shader == "compute":
@@ -138,7 +140,7 @@ class ConeTracePass:
                      receiver_slack=RECEIVER_SLACK_VOXELS,
                      occlusion_gain=settings.occlusion_gain, background=BACKGROUND,
                      skip_unlit=int(settings.skip_unlit), cascade_blend=settings.cascade_blend,
-                     brick_side=0, surface_start=int(settings.surface_start), **GBUFFER_UNITS,
+                     brick_side=0, **GBUFFER_UNITS,
                      **{f"cascade{i}": _CASCADE_UNIT0 + i for i in range(MAX_CASCADE_COUNT)})
 
     def prepare(self, cascades, origin, light) -> dict:

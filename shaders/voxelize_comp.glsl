@@ -66,22 +66,8 @@ vec3 g_p0, g_p1, g_p2;   // the triangle in grid space (setup)
 WORK_VAR(w_stores);   // voxel stores of this invocation's triangle (or tile), one cascade
 
 #ifdef SURFACE_PASS
-// The brick this invocation is bounding (its key, 0: none; its slot, -1: not in the table; its
-// cascade and decoded normal) and the bounds gathered for it since the last widening: consecutive
-// voxels of a column or a triangle mostly share a brick, so its words take one merge a run of
-// them, not one a voxel.
-uint g_slot_key = 0u;
+uint g_slot_key = 0u;    // the last brick looked up (0: none) and its slot
 int g_slot = -1;
-int g_slot_cascade = 0;
-vec3 g_slot_normal = vec3(0.0, 0.0, 1.0);
-bool g_gathered = false;
-uvec3 g_qlo, g_qhi;
-ivec2 g_q;
-
-void surface_flush() {
-    if (g_gathered) surface_widen(g_slot_cascade, g_slot, g_qlo, g_qhi, g_q);
-    g_gathered = false;
-}
 #endif
 
 void mark(ivec3 uvw) {
@@ -90,23 +76,10 @@ void mark(ivec3 uvw) {
 #ifdef SURFACE_PASS
     uint key = brick_key(v >> 3) | (uint(g_cascade) << 28);
     if (key != g_slot_key) {
-        surface_flush();
         g_slot_key = key;
         g_slot = brick_find(g_cascade, v >> 3);
-        g_slot_cascade = g_cascade;
-        if (g_slot >= 0) g_slot_normal = surface_normal(vb[brick_surface_word(g_cascade, g_slot, 0u)]);
     }
-    if (g_slot < 0) return;
-    uvec3 qlo, qhi;
-    ivec2 q;
-    surface_part(g_slot_normal, v, g_p0, g_p1, g_p2, qlo, qhi, q);
-    if (g_gathered) {
-        g_qlo = min(g_qlo, qlo); g_qhi = max(g_qhi, qhi);
-        g_q = ivec2(min(g_q.x, q.x), max(g_q.y, q.y));
-    } else {
-        g_qlo = qlo; g_qhi = qhi; g_q = q;
-        g_gathered = true;
-    }
+    if (g_slot >= 0) surface_bound(g_cascade, g_slot, v, g_p0, g_p1, g_p2);
 #else
     if (store_value > 0.0) mark_bricks(v, g_cascade, resolution);
 #ifdef VOXEL_BRICKS
@@ -162,7 +135,6 @@ bool setup(uint triangle, int c, out vec3 a, out vec3 b, out vec3 d, out ivec2 l
 // the "written" clear's stores of 0.
 void voxel_work_flush() {
 #ifdef SURFACE_PASS
-    surface_flush();   // this triangle's (or tile's) last brick
     WORK_ADD(WORK_CVCTS_VOXELIZE_SURFACE + g_cascade, w_stores);
 #else
     if (store_value > 0.0) WORK_ADD(WORK_CVCTS_VOXELIZE_STORES + g_cascade, w_stores);

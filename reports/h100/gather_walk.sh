@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One device call: pytest -m "gl or gpu" at this revision (PYTEST_S=0: none), then the bricks' surface bounds'
-# voxelization timed (thesis protocol, bench) on dragon_plane and box_plane with this revision's
+# voxelization timed (thesis protocol, bench) on dragon_plane and box_plane with 55450a6's
 # walk (4eee1e4: a run of one brick's voxels gathered in registers) and with 46d562b's (one
 # merge per voxel), on the same machine. Run from the project's root on the GPU machine after
 #   source .gl/env.sh && export PYTHONPATH=/tmp/site:$PWD CVCTS_GIT_REVISION=<rev>

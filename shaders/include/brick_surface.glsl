@@ -78,20 +78,23 @@ void surface_merge(uint at, uint mine, int kind) {
     }
 }
 
-// The bounds of the part of the triangle p0 p1 p2 (grid space) inside voxel v, in its brick's
-// units (rounded outward): its box is the triangle's box cut to the voxel (qlo, qhi); along the
-// brick's normal n, the tightest of three bounds that each hold it (the voxel's, the triangle's
+// Widen the bounds of slot ``slot`` of cascade c by the part of the triangle p0 p1 p2 (grid
+// space) inside voxel v: its box is the triangle's box cut to the voxel; along the brick's
+// normal n, the tightest of three bounds that each hold it (the voxel's, the triangle's
 // vertices', and, on the triangle's plane, the voxel's again along n's part across the plane).
-void surface_part(vec3 n, ivec3 v, vec3 p0, vec3 p1, vec3 p2, out uvec3 qlo, out uvec3 qhi,
-                  out ivec2 q) {
+void surface_bound(int c, int slot, ivec3 v, vec3 p0, vec3 p1, vec3 p2) {
+    uint at = brick_surface_word(c, slot, 0u);
     vec3 corner = vec3((v >> 3) << 3);
     vec3 a = p0 - corner, b = p1 - corner, d = p2 - corner;   // brick-local voxels
     vec3 vlo = vec3(v) - corner, vhi = vlo + 1.0;
     vec3 lo = max(min(a, min(b, d)), vlo) - SURFACE_PAD;
     vec3 hi = min(max(a, max(b, d)), vhi) + SURFACE_PAD;
-    qlo = uvec3(clamp(floor(lo / BOX_UNIT), 0.0, 1023.0));
-    qhi = uvec3(clamp(ceil(hi / BOX_UNIT), 0.0, 1023.0));
+    uvec3 qlo = uvec3(clamp(floor(lo / BOX_UNIT), 0.0, 1023.0));
+    uvec3 qhi = uvec3(clamp(ceil(hi / BOX_UNIT), 0.0, 1023.0));
+    surface_merge(at + 2u, surface_box_word(qlo), 1);
+    surface_merge(at + 3u, surface_box_word(qhi), 2);
 
+    vec3 n = surface_normal(vb[at]);
     vec3 centre = vlo + 0.5 - 4.0;                            // the voxel's, from the brick's
     float reach = 0.5 * (abs(n.x) + abs(n.y) + abs(n.z));
     float s_lo = dot(n, centre) - reach, s_hi = dot(n, centre) + reach;
@@ -110,15 +113,8 @@ void surface_part(vec3 n, ivec3 v, vec3 p0, vec3 p1, vec3 p2, out uvec3 qlo, out
         s_hi = min(s_hi, plane + dot(t, centre) + t_reach);
     }
     if (s_lo > s_hi) s_lo = s_hi = 0.5 * (s_lo + s_hi);       // float rounding of a touch
-    q = ivec2(clamp(floor((s_lo - SURFACE_PAD) / SLAB_UNIT), -32767.0, 32767.0),
-              clamp(ceil((s_hi + SURFACE_PAD) / SLAB_UNIT), -32767.0, 32767.0));
-}
-
-// Widen the bounds of slot ``slot`` of cascade c to hold qlo, qhi and q.
-void surface_widen(int c, int slot, uvec3 qlo, uvec3 qhi, ivec2 q) {
-    uint at = brick_surface_word(c, slot, 0u);
+    ivec2 q = ivec2(clamp(floor((s_lo - SURFACE_PAD) / SLAB_UNIT), -32767.0, 32767.0),
+                    clamp(ceil((s_hi + SURFACE_PAD) / SLAB_UNIT), -32767.0, 32767.0));
     surface_merge(at + 1u, surface_slab_word(q), 0);
-    surface_merge(at + 2u, surface_box_word(qlo), 1);
-    surface_merge(at + 3u, surface_box_word(qhi), 2);
 }
 #endif

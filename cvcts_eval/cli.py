@@ -18,7 +18,7 @@ from .config import check_soft_rays
 from .config.limits import add_reference_options
 from .errors import CvctsError, one_line
 from .methods import SUBJECT, method_label, method_names, method_section
-from .methods.cvcts.voxel_format import BRICK_SLOT_BYTES, SPARSE_FORMATS
+from .methods.cvcts.voxel_format import SPARSE_FORMATS, slot_uints
 from .report.command import add_report_parser
 from .sweep.command import add_sweep_parser
 
@@ -188,8 +188,10 @@ def _cmd_scene_check(args) -> int:
               f"[{centre}]{'':4} {c['memory_bytes'] / (1 << 20):g} MB")
     cv = summary[method_section(SUBJECT)]
     if cv["voxel_format"] in SPARSE_FORMATS:
-        store = (f"sparse bricks, {summary['brick_capacity']:,} slots of {BRICK_SLOT_BYTES} bytes "
-                 "a cascade")
+        planes = cv.get("surface") == "planes"
+        slot = 4 * slot_uints(planes)
+        store = (f"sparse bricks, {summary['brick_capacity']:,} slots of {slot} bytes a cascade"
+                 + (", the surface bounds' 16 included" if planes else ""))
     else:
         store = f"{cv['voxel_format']}, resolution^3 voxels a cascade, as the thesis counts"
     print(f"memory     {summary['memory_bytes_total'] / (1 << 20):g} MB in total (theoretical: "

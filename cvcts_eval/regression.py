@@ -127,7 +127,9 @@ def write_golden(scene_path, figures: dict, root=None) -> Path:
 WORK_SCENE = "dragon_plane.toml"
 WORK_OVERRIDES = ("render.width=64", "render.height=64", "render.count_work=true",
                   "timing.frames=1", "timing.warmup=0", "timing.repeats=1")
-WORK_POINTS = {"defaults": (), "thesis": ("render.preset=thesis",)}
+#: The defaults (CVCTS's DDA with the surface bounds since issue 26), CVCTS's cone at its own
+#: defaults, and the thesis preset.
+WORK_POINTS = {"defaults": (), "cone": ("cvcts.tracer=cone",), "thesis": ("render.preset=thesis",)}
 #: Counts differ across renderers only by float rounding at cell faces: 2% (and 2 counts).
 WORK_TOLERANCE = 0.02
 

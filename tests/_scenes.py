@@ -20,7 +20,9 @@ BASE = {
     "light": {"type": "directional", "direction": [0.0, 1.0, 0.0]},
     "render": {"width": 64, "height": 64},
     "objects": [{"primitive": "plane", "size": [20.0, 20.0]}],
-    "cvcts": {"cascade_count": 1, "cascade_size": 8.0, "cascade_resolution": 64},
+    # the cone, the mechanism most unit tests check (the defaults' tracer is the DDA since
+    # issue 26: a test of the DDA asks for it, and gets its defaults, the surface bounds)
+    "cvcts": {"cascade_count": 1, "cascade_size": 8.0, "cascade_resolution": 64, "tracer": "cone"},
     "timing": {"frames": 1, "warmup": 0, "repeats": 1},
 }
 

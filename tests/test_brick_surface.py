@@ -121,7 +121,7 @@ def test_no_surface_bounds_cost_nothing(ctx):
                                                     "target": [0, 0, 0]},
                         render={"count_work": True, "width": 16, "height": 16},
                         cvcts={"cascade_count": 1, "cascade_size": 4.0, "cascade_resolution": 32,
-                               "voxelization": "compute", "tracer": "dda"})
+                               "voxelization": "compute", "tracer": "dda", "surface": "none"})
     r = CvctsRenderer(sc, ctx)
     try:
         r.frame()
@@ -218,7 +218,7 @@ def test_planes_add_sixteen_bytes_a_slot_to_the_memory():
 
 # -- the start offset that follows the receiver's brick ----------------------------------------
 
-def ball_acne(ctx, surface_start, start_bias=0.5):
+def ball_acne(ctx, surface_start, start_bias=0.5, slope=0.0):
     """Shadowed pixels on the lit side of a ball (convex: none is shadowed) and that side's
     pixels, at 64^3 over 8 units (a brick is an eighth of the ball's circumference)."""
     light = np.array([0.6, 0.8, 0.0])
@@ -230,25 +230,29 @@ def ball_acne(ctx, surface_start, start_bias=0.5):
                          "translate": [0.0, 1.5, 0.0]}],
                cvcts={"cascade_count": 1, "cascade_size": 8.0, "cascade_resolution": 64,
                       "voxelization": "compute", "tracer": "dda", "surface": "planes",
-                      "start_bias_voxels": start_bias, "surface_start": surface_start})
+                      "start_bias_voxels": start_bias, "surface_start": surface_start,
+                      "start_slope_voxels": slope})
     out, _ = render_once(sc, ctx)
     on_ball = np.linalg.norm(out["position"] - [0.0, 1.5, 0.0], axis=-1) < 1.01
     lit_side = on_ball & (out["normal"] @ light > 0.0)
     return int((out["shadow"][lit_side] > 0.5).sum()), int(lit_side.sum())
 
 
-@pytest.mark.parametrize("surface_start", [False, True])
-def test_a_curved_receiver_starts_clear_of_its_own_bricks_slab(ctx, surface_start):
+@pytest.mark.parametrize("surface_start, slope", [(False, 0.0), (True, 0.0), (False, 0.5)])
+def test_a_curved_receiver_starts_clear_of_its_own_bricks_slab(ctx, surface_start, slope):
     """With half a voxel of normal offset a ray from the ball's terminator starts inside its own
     brick's slab (the ball curves by more than that across a brick) and shadows itself; with
-    ``surface_start`` its offset is that slab's thickness and the lit side is lit (the twin: off,
-    the acne is there)."""
-    acne, pixels = ball_acne(ctx, surface_start)
+    ``surface_start`` its offset is that slab's thickness, and with the defaults' slope
+    (``start_slope_voxels`` 0.5: half a voxel more times 1 - N.L, most near the terminator) the
+    rays that rise slowly start higher: either way the lit side is lit (the twin: neither, the
+    acne is there)."""
+    acne, pixels = ball_acne(ctx, surface_start, slope=slope)
     assert pixels > 3000
-    assert (acne == 0) if surface_start else (acne > 10)
+    assert (acne == 0) if (surface_start or slope) else (acne > 10)
 
 
 def test_surface_start_applies_to_planes_only():
     with pytest.raises(ConfigError, match="surface 'planes' only") as err:
-        config(cvcts={"voxelization": "compute", "tracer": "dda", "surface_start": True})
+        config(cvcts={"voxelization": "compute", "tracer": "dda", "surface": "none",
+                      "surface_start": True})
     assert "cvcts.surface_start" in str(err.value)

@@ -113,10 +113,11 @@ def test_default_scene_cascades(default_json):
     assert [c["size"] for c in cascades] == [32.0, 64.0, 128.0]
     assert [c["resolution"] for c in cascades] == [2048] * 3
     assert [c["voxel_size"] for c in cascades] == [0.015625, 0.03125, 0.0625]
-    # sparse bricks: 4 x (2048 / 8)^2 = 2^18 slots of 68 bytes a cascade ("auto")
+    # sparse bricks: 4 x (2048 / 8)^2 = 2^18 slots of 68 bytes a cascade ("auto") and 16 of
+    # the surface bounds (surface = "planes")
     assert default_json["brick_capacity"] == 2**18
-    assert [c["memory_bytes"] for c in cascades] == [2**18 * 68] * 3 == [17 * MIB] * 3
-    assert default_json["memory_bytes_total"] == 51 * MIB
+    assert [c["memory_bytes"] for c in cascades] == [2**18 * 84] * 3 == [21 * MIB] * 3
+    assert default_json["memory_bytes_total"] == 63 * MIB
     camera = default_json["camera"]["position"]
     for c in cascades:  # centred on the camera, snapped to within half a voxel
         assert all(abs(a - b) <= c["voxel_size"] / 2 for a, b in zip(c["center"], camera))
@@ -127,8 +128,13 @@ def test_default_scene_text():
     assert (status, err) == (0, "")
     assert "dragon_plane" in out
     assert "77,330 triangles" in out
-    assert "51 MB in total (theoretical: sparse bricks, 262,144 slots of 68 bytes" in out
-    assert out.count("17 MB") == 3
+    assert ("63 MB in total (theoretical: sparse bricks, 262,144 slots of 84 bytes a cascade, "
+            "the surface bounds' 16 included)") in out
+    assert out.count("21 MB") == 3
+    # the cone's defaults: no surface bounds
+    status, out, err = _run_main(["scene", "check", str(SCENE), "--set", "cvcts.tracer=cone"])
+    assert (status, err) == (0, "")
+    assert "51 MB in total (theoretical: sparse bricks, 262,144 slots of 68 bytes a cascade)" in out
 
 
 def test_resolution_256_is_48_mb():
@@ -175,7 +181,7 @@ def test_console_script_scene_check():
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == ""
     s = json.loads(proc.stdout)
-    assert s["triangles"] == 77_330 and s["memory_bytes_total"] == 51 * MIB
+    assert s["triangles"] == 77_330 and s["memory_bytes_total"] == 63 * MIB
 
 
 def test_console_script_bad_file(tmp_path):

@@ -21,6 +21,8 @@ def test_compare_writes_every_output(ctx, tmp_path):
     out = tmp_path / "out"
     args = ["compare", str(ROOT / "scenes" / "dragon_plane.toml"), "--out", str(out), "--quiet",
             "--soft-rays", "2"] + [a for s in BASE + ["cvcts.cascade_resolution=64",
+                                                      # the cone: its voxels have a voxel truth
+                                                      "cvcts.tracer=cone",
                                                       "csm.resolution=512"] for a in ("--set", s)]
     assert main(args) == 0
     names = {p.name for p in out.iterdir()}

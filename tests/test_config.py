@@ -365,7 +365,8 @@ FILE_CASES = [
      "expected a number, got the string 'far'"),
     ("memory-over-budget-in-file",
      [("cvcts.cascade_resolution", DELETE), ("cvcts.memory_budget_mb", 50.0)],
-     "cvcts.cascade_resolution", "3 cascades of 2048^3 bricks need 51 MB, over cvcts.memory_budget_mb = 50"),
+     "cvcts.cascade_resolution", "3 cascades of 2048^3 bricks with surface 'planes' need 63 MB, over "
+     "cvcts.memory_budget_mb = 50"),
     # camera
     ("far-equals-near", [("camera.near", 1.0), ("camera.far", 1.0)], "camera.far",
      "must be greater than near (1), got 1"),
@@ -607,7 +608,8 @@ SET_CASES = [
      "cvcts.cascade_resolution", "need 384 MB, over cvcts.memory_budget_mb = 100"),
     ("memory-budget-only-overridden", ["--set", "cvcts.memory_budget_mb=0.1"],
      "cvcts.cascade_resolution",
-     "3 cascades of 64^3 bricks need 0.199219 MB, over cvcts.memory_budget_mb = 0.1"),
+     "3 cascades of 64^3 bricks with surface 'planes' need 0.246094 MB, over "
+     "cvcts.memory_budget_mb = 0.1"),
 ]
 
 
@@ -625,6 +627,12 @@ def test_memory_budget_at_the_default_resolution(tmp_path, capsys):
     50 MB budget set; under the thesis preset, its 3 x 512^3 R8."""
     path = write_scene(tmp_path, with_changes(("cvcts.cascade_resolution", DELETE)))
     status, _, err = run_check([path, "--set", "cvcts.memory_budget_mb=50"], capsys)
+    assert_one_error(status, err, "--set", "cvcts.cascade_resolution",
+                     "3 cascades of 2048^3 bricks with surface 'planes' need 63 MB, over "
+                     "cvcts.memory_budget_mb = 50")
+    # the cone's defaults hold no surface bounds: 51 MB
+    status, _, err = run_check([path, "--set", "cvcts.memory_budget_mb=50",
+                                "--set", "cvcts.tracer=cone"], capsys)
     assert_one_error(status, err, "--set", "cvcts.cascade_resolution",
                      "3 cascades of 2048^3 bricks need 51 MB, over cvcts.memory_budget_mb = 50")
     status, _, err = run_check([path, "--set", "cvcts.memory_budget_mb=100",
@@ -691,7 +699,8 @@ def test_overrides_recorded_and_applied(tmp_path, capsys):
     assert summary["overrides"] == sets
     assert summary["cvcts"]["cascade_resolution"] == 128
     assert [c["resolution"] for c in summary["cascades"]] == [128] * 3
-    assert summary["memory_bytes_total"] == 3 * 1024 * 68   # bricks: 1,024 slots ("auto")
+    # bricks: 1,024 slots ("auto") of 68 bytes and 16 of the surface bounds
+    assert summary["memory_bytes_total"] == 3 * 1024 * 84
 
 
 def test_later_set_wins(tmp_path):
@@ -974,3 +983,33 @@ def test_a_file_that_is_not_a_ply_is_refused_from_its_first_bytes(tmp_path, caps
     status, _, err = run_check([path], capsys)
     assert_one_error(status, err, (tmp_path / name).resolve(), "objects[0].mesh",
                      "not a PLY file (no 'ply' magic)")
+
+
+def test_the_settings_that_follow_the_tracer(tmp_path):
+    """An empty [cvcts] gives the DDA on conservative voxels cut to their bricks' surface bounds,
+    its ray lifted by 0.5 voxel and 0.5 more times 1 - N.L (issue 26); the cone gets what it was
+    measured best with (raster voxels, 1 voxel, no slope), and a DDA whose voxels cannot hold
+    the bounds no bounds. A value the file or a preset names always wins."""
+    path = write_scene(tmp_path)
+
+    def cv(*sets):
+        c = load_scene_config(path, list(sets)).cvcts
+        return (c.tracer, c.voxelization, c.surface, c.surface_start, c.start_bias_voxels,
+                c.start_slope_voxels)
+
+    assert cv() == ("dda", "compute", "planes", False, 0.5, 0.5)
+    assert cv("cvcts.tracer=\"cone\"") == ("cone", "raster", "none", False, 1.0, 0.0)
+    assert cv("cvcts.voxelization=\"raster\"") == ("dda", "raster", "none", False, 0.5, 0.5)
+    assert cv("cvcts.voxelization=\"conservative\"") == ("dda", "conservative", "planes", False,
+                                                           0.5, 0.5)
+    assert cv("cvcts.surface_start=true", "cvcts.start_slope_voxels=0") == (
+        "dda", "compute", "planes", True, 0.5, 0.0)
+    assert cv("cvcts.surface=\"none\"") == ("dda", "compute", "none", False, 0.5, 0.5)
+    assert cv("cvcts.tracer=\"cone\"", "cvcts.voxelization=\"compute\"",
+              "cvcts.start_slope_voxels=0.25") == ("cone", "compute", "none", False, 1.0, 0.25)
+    assert cv("render.preset=\"thesis\"") == ("cone", "msaa", "none", False, 2.0, 0.0)
+    assert cv("cvcts.voxel_format=\"r1\"", "cvcts.cascade_resolution=512") == (
+        "dda", "compute", "none", False, 0.5, 0.5)
+    # an explicit surface the tracer cannot read is refused, not repaired
+    with pytest.raises(ConfigError, match="'planes' is read by tracer 'dda' only"):
+        load_scene_config(path, ["cvcts.tracer=\"cone\"", "cvcts.surface=\"planes\""])

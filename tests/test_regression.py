@@ -74,8 +74,8 @@ def test_the_check_fails_when_an_error_grows():
 
 @pytest.mark.slow
 def test_work_does_not_grow_past_its_golden(ctx, regenerate_references):
-    """The default scene's work counts at both methods' defaults and the thesis preset: a change
-    that makes a pass do more work fails here, on any renderer (issue 25)."""
+    """The default scene's work counts at both methods' defaults, CVCTS's cone and the thesis
+    preset: a change that makes a pass do more work fails here, on any renderer (issue 25)."""
     figures = work_figures(ROOT / "scenes" / WORK_SCENE)
     if regenerate_references:
         write_work_golden(figures)
@@ -84,7 +84,9 @@ def test_work_does_not_grow_past_its_golden(ctx, regenerate_references):
     assert golden_file.is_file(), (f"golden file {golden_file} is missing: run pytest "
                                    "tests/test_regression.py --regenerate-references")
     golden = json.loads(golden_file.read_text())
-    assert golden["points"]["defaults"]["cvcts"]["cvcts.cone.samples"] > 0
+    assert golden["points"]["defaults"]["cvcts"]["cvcts.cone.cells"] > 0       # the DDA
+    assert golden["points"]["defaults"]["cvcts"]["cvcts.voxelize.surface"] > 0
+    assert golden["points"]["cone"]["cvcts"]["cvcts.cone.samples"] > 0
     problems = check_work(figures, golden)
     assert not problems, "work grew: " + "; ".join(problems)
 

@@ -45,10 +45,11 @@ def test_render_writes_the_whole_contract(ctx, tmp_path, capsys):
     for key in FIGURES:
         assert key in record
     assert record["settings"]["cvcts"]["cascade_resolution"] == 64
-    # the default format, sparse bricks: 1,024 slots of 68 bytes a cascade at 64^3 ("auto")
-    assert record["memory"]["total_bytes_theoretical"] == 3 * 1024 * 68
+    # the default format, sparse bricks: 1,024 slots of 68 bytes a cascade at 64^3 ("auto"),
+    # and 16 of the surface bounds (surface = "planes", the defaults)
+    assert record["memory"]["total_bytes_theoretical"] == 3 * 1024 * 84
     # + an overflow counter and a word of super-brick bits a cascade
-    assert record["memory"]["brick_table_bytes"] == 3 * 1024 * 68 + 3 * 4 + 3 * 4
+    assert record["memory"]["brick_table_bytes"] == 3 * 1024 * 84 + 3 * 4 + 3 * 4
     assert record["timing"]["protocol"] == {"frames": 2, "warmup": 1, "repeats": 1,
                                           "motion": "dynamic"}
     assert len(record["timing"]["frames"][0]) == 2

@@ -119,12 +119,16 @@ def test_a_scaled_scene_scores_as_at_scale_one(ctx):
 
 
 def test_twin_without_vertex_snapping_a_small_scene_voxelizes_otherwise(ctx, monkeypatch):
-    """The twin: with the voxelizer's grid snap off, the box's faces, which lie on voxel planes,
-    fall on either side by float32 rounding at scale 1e-3 (measured: IoU 0.727 against 0.772)."""
-    monkeypatch.setattr(voxelize, "GRID_SNAP", 0)
-    rows = _rows("scale", scales=(1e-3, 1.0))
-    small, one = _of(rows, "cvcts", scale=1e-3), _of(rows, "cvcts", scale=1.0)
-    assert abs(small["mismatch"] - one["mismatch"]) > 5e-4
+    """The raster voxelizer (the cone's), where the snap matters: with it the scene at 1e-3
+    scores as at 1; the twin, the grid snap off, lets the box's faces, which lie on voxel
+    planes, fall on either side by float32 rounding at 1e-3 (measured: IoU 0.727 against
+    0.772). (The defaults' compute voxelizer scores alike with or without it.)"""
+    size = (*stress.QUICK, "cvcts.voxelization=raster")
+    for snap, differs in ((voxelize.GRID_SNAP, False), (0, True)):
+        monkeypatch.setattr(voxelize, "GRID_SNAP", snap)
+        rows = stress.run_case("scale", size, scales=(1e-3, 1.0))
+        small, one = _of(rows, "cvcts", scale=1e-3), _of(rows, "cvcts", scale=1.0)
+        assert (abs(small["mismatch"] - one["mismatch"]) > 5e-4) is differs, snap
 
 
 # -- far from the origin ---------------------------------------------------------------------
@@ -155,37 +159,46 @@ def test_no_acne_on_a_bare_plane_at_5_degrees_and_above(ctx):
 
 
 @pytest.mark.parametrize("method,off", [
-    ("cvcts", ["cvcts.start_bias_voxels=0"]),
+    ("cvcts", ["cvcts.start_bias_voxels=0", "cvcts.start_slope_voxels=0",
+               "cvcts.light_bias_voxels=0"]),
     ("csm", ["csm.depth_bias_texels=0", "csm.slope_bias_texels=0", "csm.normal_offset_texels=0"]),
 ])
 def test_twin_without_its_bias_each_method_shadows_the_bare_plane(ctx, method, off):
-    """The twin: CVCTS without its start offset shadows the whole plane at 5 degrees (measured
-    100%); CSM without its biases about half of it."""
+    """The twin: CVCTS (the DDA) without any offset of its ray's start, along the normal (nor
+    its slope) and along the light, shadows the whole plane at 5 degrees (measured 100%; the
+    light's alone keeps it lit); CSM without its biases about half of it."""
     (row,) = [r for r in _acne((5.0,), *off) if r["method"] == method]
     assert row["false_shadow"] > 0.3
 
 
-def test_under_a_grazing_sun_cvcts_acne_goes_with_a_larger_start_and_the_shadow_stays(ctx):
-    """At 2 degrees CVCTS's defaults leave the bare plane lit and keep the standing box's shadow
-    (issue 26: samples under 1.5 voxels above the tangent plane read unfiltered); the twin,
-    nearest_height_voxels = 0, shadows the whole plane (its 1-voxel start lies in reach of the
-    trilinear read of the plane's own voxels for tens of voxels). The older remedies, a 2-voxel
-    start along the normal or the exact voxel traversal, leave it lit too and keep the box's
-    shadow, while a long skip along the light (light_bias_max_voxels = 32) leaves the plane lit
-    by stepping over the box too (measured 89% of its shadow lit)."""
+def test_under_a_grazing_sun_cvcts_leaves_the_plane_lit_and_keeps_the_shadow(ctx):
+    """At 2 degrees CVCTS's defaults (the DDA on voxels cut to their bricks' surface bounds)
+    leave the bare plane lit and keep the standing box's shadow, with little false shadow
+    (measured 2.2% of the view); the twin, no offset of the ray's start, shadows the whole
+    plane. Without the slope of the normal offset (half a voxel only) the plane stays lit but
+    the ground beside the box's foot is shadowed (measured 20%: a ray from the ground that
+    starts inside the ground's voxels is stopped where the wall's bricks hold the ground too,
+    their bounds holding both). The cone at its defaults leaves the
+    plane lit (issue 26: samples under 1.5 voxels above the tangent plane read unfiltered) and
+    its twin, nearest_height_voxels = 0, shadows it whole; a long skip along the light
+    (light_bias_max_voxels = 32) leaves the plane lit by stepping over the box too (measured
+    89% of its shadow lit)."""
     rows = stress.run_case("elevation", stress.QUICK, elevations=(2.0,), grazing=(2.0,))
     row = {(r["scene"], r["method"], r["setting"]): r for r in rows}
-    assert row["plane", "cvcts", "defaults"]["false_shadow"] == 0
-    box = row["standing_box", "cvcts", "defaults"]
-    assert box["reference_pixels"] > 300 and box["false_lit_of_shadow"] < 0.02
-    assert row["plane", "cvcts", "nearest_height_voxels=0"]["false_shadow"] > 0.9
     assert row["plane", "csm", "defaults"]["false_shadow"] == 0
-    for fix in ("start_bias_voxels=2", "tracer=dda"):
+    for fix in ("defaults", "tracer=cone"):
         assert row["plane", "cvcts", fix]["false_shadow"] == 0
         box = row["standing_box", "cvcts", fix]
         assert box["reference_pixels"] > 300 and box["false_lit_of_shadow"] < 0.02
-    assert row["plane", "cvcts", "light_bias_max_voxels=32"]["false_shadow"] == 0
-    assert row["standing_box", "cvcts", "light_bias_max_voxels=32"]["false_lit_of_shadow"] > 0.5
+        assert box["false_shadow"] < 0.04, fix
+    for twin in ("start_bias_voxels=0 start_slope_voxels=0 light_bias_voxels=0",
+                 "tracer=cone nearest_height_voxels=0"):
+        assert row["plane", "cvcts", twin]["false_shadow"] > 0.9, twin
+    assert row["plane", "cvcts", "start_slope_voxels=0"]["false_shadow"] == 0
+    assert row["standing_box", "cvcts", "start_slope_voxels=0"]["false_shadow"] > 0.1
+    skip = "tracer=cone light_bias_max_voxels=32"
+    assert row["plane", "cvcts", skip]["false_shadow"] == 0
+    assert row["standing_box", "cvcts", skip]["false_lit_of_shadow"] > 0.5
 
 
 def test_sun_vectors_are_unit_and_at_their_elevation():
@@ -200,19 +213,27 @@ def test_sun_vectors_are_unit_and_at_their_elevation():
 def test_conservative_voxels_hold_a_tilted_tenth_of_a_voxel_wall_and_plain_raster_leaks(ctx):
     """A wall a tenth of a finest voxel thick, tilted in every axis (35/45/35 degrees), centred in
     a voxel, in the finest and the coarsest cascade: the conservative and compute voxelizers let
-    no light through it away from its shadow's edges; plain rasterization (the twin:
-    conservative coverage off) leaks (measured 2.6% and 7.6% of the shadow's interior on
-    llvmpipe). Square to the light, the same wall does not leak even rasterized: its faces
+    no light through it away from its shadow's edges, traced by the defaults' DDA (compute on
+    bricks with their surface bounds) and by the cone; plain rasterization (the twin:
+    conservative coverage off) leaks, through the cone 2.6% and 7.6% of the shadow's interior
+    (measured on llvmpipe; through the DDA, which reads every voxel the ray crosses, a pixel or
+    two: 0.2%). Square to the light, the same wall does not leak even rasterized: its faces
     project whole onto their dominant axis."""
-    rows = _rows("thin-wall", thicknesses=(0.1,), orientations=((35.0, 45.0, 35.0), (0.0, 0.0, 0.0)),
-                 cascades=(0, 2), phases=(0.5,),
-                 variants=(("conservative", "r8"), ("compute", "bricks"), ("raster", "r8")))
+    kw = dict(thicknesses=(0.1,), orientations=((35.0, 45.0, 35.0), (0.0, 0.0, 0.0)),
+              cascades=(0, 2), phases=(0.5,))
+    rows = _rows("thin-wall", variants=(("conservative", "r8"), ("compute", "bricks")), **kw)
+    # the quick size's wall pixels (thin_wall._size_settings), through the cone
+    cone = stress.run_case("thin-wall", (*stress.QUICK, "render.width=144", "render.height=144",
+                                         "cvcts.tracer=cone"),
+                           variants=(("compute", "bricks"), ("raster", "r8")), **kw)
     leak = {(r["variant"], r["orientation"], r["cascade"]): r["leak"] for r in rows}
-    assert all(r["leak_pixels"] > 300 and r["in_cascade"] == 1.0 for r in rows)
+    by_cone = {(r["variant"], r["orientation"], r["cascade"]): r["leak"] for r in cone}
+    assert all(r["leak_pixels"] > 300 and r["in_cascade"] == 1.0 for r in rows + cone)
     for k in (0, 2):
         assert leak["conservative", "35/45/35", k] == 0 and leak["compute", "35/45/35", k] == 0
-        assert leak["raster", "35/45/35", k] > 0.01
-        assert leak["raster", "0/0/0", k] == 0
+        assert by_cone["compute", "35/45/35", k] == 0
+        assert by_cone["raster", "35/45/35", k] > 0.01
+        assert by_cone["raster", "0/0/0", k] == 0
 
 
 def test_the_wall_is_measured_in_the_cascade_it_names(ctx):
@@ -299,13 +320,20 @@ def test_stress_command_refuses_bad_arguments_in_one_line(tmp_path, capsys, argv
 
 def test_sub_voxel_moves_of_the_cascades_flicker_nowhere_and_without_snapping_they_do(ctx):
     """The view fixed, the cascades' anchor moved by 0.1 finest voxel four times: with snapping
-    no pixel changes; the twin, snapping off, changes some (measured 0.02% to 0.4% a frame)."""
+    no pixel changes, at the defaults and with the cone; the twin, snapping off, changes some of
+    the cone's (measured 0.02% to 0.4% a frame). (The defaults' DDA on voxels cut to their
+    surface bounds measured no change unsnapped either, on this path: the bounds, not the
+    grid's phase, place the shadow's edge.)"""
     rows = _rows("camera-path", segments=(stress.PATH[0],))
-    on = [r["flicker"] for r in rows if r["mode"] == "cascades" and r["snap"]]
-    off = [r["flicker"] for r in rows if r["mode"] == "cascades" and not r["snap"]]
-    assert len(on) == len(off) == 4
-    assert on == [0.0] * 4
-    assert max(off) > 0
+    cone = stress.run_case("camera-path", (*stress.QUICK, "cvcts.tracer=cone"),
+                           segments=(stress.PATH[0],))
+    for rows, twin in ((rows, False), (cone, True)):
+        on = [r["flicker"] for r in rows if r["mode"] == "cascades" and r["snap"]]
+        off = [r["flicker"] for r in rows if r["mode"] == "cascades" and not r["snap"]]
+        assert len(on) == len(off) == 4
+        assert on == [0.0] * 4
+        if twin:
+            assert max(off) > 0
     view = [r for r in rows if r["mode"] == "view"]
     assert {r["method"] for r in view} == {"cvcts", "csm"}
     assert all(r["flicker"] is not None and r["flicker"] < 0.05 for r in view)

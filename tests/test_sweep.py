@@ -785,10 +785,10 @@ def test_dask_missing_is_one_line(tmp_path, scene, fake, monkeypatch):
 
 SHIPPED_POINTS = {"thesis-count": 3, "thesis-defaults": 1, "thesis-size": 5,
                   "thesis-resolution": 4, "thesis-vertices": 9, "thesis-texture-size": 4,
-                  "cvcts-vs-csm": 46, "quick": 9, "accuracy": 8, "start-rule": 15,
+                  "cvcts-vs-csm": 47, "quick": 9, "accuracy": 8, "start-rule": 15,
                   "sun-elevation": 10, "perf": 40,
-                  "defaults-vs-thesis": 3, "compact": 6, "cone-lod": 5, "moonshot": 5,
-                  "soft": 4}
+                  "defaults-vs-thesis": 4, "compact": 6, "cone-lod": 5, "moonshot": 5,
+                  "soft": 5, "surface": 9}
 
 
 def _memory_mb(cfg, method) -> float:
@@ -813,10 +813,10 @@ def test_shipped_grid_expands_on_the_default_scene(name, fake):
         for method in ("cvcts", "csm"):
             memory = [_memory_mb(c, method) for p, c in configs if p.method == method]
             assert min(memory) <= 4 and 200 <= max(memory) <= 400
-        assert sorted(p.preset for p in points if p.preset) == ["csm_default", "csm_poisson",
-                                                              "cvcts_default", "cvcts_thesis"]
+        assert sorted(p.preset for p in points if p.preset) == [
+            "csm_default", "csm_poisson", "cvcts_cone", "cvcts_default", "cvcts_thesis"]
         variants = {c.cvcts.voxelization for p, c in configs if p.method == "cvcts"}
-        assert variants == {"raster", "msaa", "conservative"}
+        assert variants == {"raster", "msaa", "conservative", "compute"}
     if name in ("cvcts-vs-csm", "defaults-vs-thesis", "perf"):
         # the defaults are one of the points, and the grid's named default is that point
         from cvcts_eval.methods.cvcts.settings import CvctsConfig
@@ -855,7 +855,7 @@ def _check_the_quick_grid(configs) -> None:
     assert thesis.render.preset == "thesis"
     assert all(getattr(thesis.cvcts, k) == v for k, v in {**THESIS_ALGORITHM,
                                                           **PRESETS["thesis"]}.items())
-    for method, top in (("cvcts", 51), ("csm", 64)):
+    for method, top in (("cvcts", 63), ("csm", 64)):
         memory = sorted(_memory_mb(c, method) for p, c in configs
                         if p.method == method and p.preset != "cvcts_thesis")
         assert memory[0] <= 1.0 and memory[-1] == top and len(memory) == 4, memory

@@ -238,7 +238,8 @@ def test_the_dda_tracer_is_the_voxel_truth(ctx, voxel_format, light):
     truth's (Embree through the same voxels) but for float32 rounding at cell faces (measured
     here: no pixel differs), for every format, through both cascades, and under a point light."""
     extra = {} if light == "sun" else {"light": {"type": "point", "position": [2.0, 7.0, 1.0]}}
-    sc = _box_over_plane(64, tracer="dda", voxel_format=voxel_format, **extra)
+    # the voxels as they are: no surface bounds (the voxel truth does not apply to them)
+    sc = _box_over_plane(64, tracer="dda", voxel_format=voxel_format, surface="none", **extra)
     m, truth = _split(sc)
     assert truth.sum() > 300
     assert m["tracing_mismatch"] <= 5e-4 and m["tracing_iou"] >= 0.995

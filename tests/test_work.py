@@ -299,7 +299,7 @@ def test_the_record_carries_the_counts_and_their_means_only_when_counting(ctx):
     from cvcts_eval.points import prepare_point, run_point
 
     base = ("render.width=48", "render.height=48", "cvcts.cascade_resolution=64",
-            "timing.frames=1", "timing.warmup=0", "timing.repeats=1")
+            "cvcts.tracer=cone", "timing.frames=1", "timing.warmup=0", "timing.repeats=1")
     dragon = ROOT / "scenes" / "dragon_plane.toml"
     row = run_point(prepare_point(dragon, "cvcts", base + ("render.count_work=true",),
                                   soft_rays=0), soft_rays=0)

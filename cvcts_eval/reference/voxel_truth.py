@@ -249,10 +249,12 @@ def _stretch_pieces(ray, level, origin, direction, t, end, lows, highs) -> list:
 
 
 def ray_pieces(position, normal, direction, limit, cascades, *, start_bias_voxels: float,
-               light_bias_voxels: float, light_bias_max_voxels: float = 64.0):
+               light_bias_voxels: float, light_bias_max_voxels: float = 64.0,
+               start_slope_voxels: float = 0.0):
     """The stretches of each shadow ray the cone tracer samples, and the cascade of each.
 
-    Follows ``trace_shadow_cone``: the ray of level L starts at ``x + n * start_bias * v_L`` and
+    Follows ``trace_shadow_cone``: the ray of level L starts at ``x + n * lift * v_L``, ``lift``
+    ``start_bias + start_slope * (1 - clamp(N.L, 0, 1))`` (``slope_offset``), and
     its march at ``max(t, light_bias * v_L / max(N.L, light_bias / light_bias_max))``; L is the
     coarsest cascade the ray has entered, raised whenever the ray leaves L's box (the offsets then
     grow and the ray moves to the new level's line); each point is read from the finest cascade
@@ -281,8 +283,9 @@ def ray_pieces(position, normal, direction, limit, cascades, *, start_bias_voxel
     lows = np.array([c.box_min for c in cascades])
     highs = np.array([c.box_max for c in cascades])
     voxels = np.array([c.voxel_size for c in cascades])
-    rise = np.maximum(np.maximum(np.einsum("ij,ij->i", n, d),
-                                 light_bias_voxels / light_bias_max_voxels), RISE_MIN)
+    n_dot_l = np.einsum("ij,ij->i", n, d)
+    rise = np.maximum(np.maximum(n_dot_l, light_bias_voxels / light_bias_max_voxels), RISE_MIN)
+    lift = start_bias_voxels + start_slope_voxels * (1.0 - np.clip(n_dot_l, 0.0, 1.0))
     ray = np.arange(len(x))
     level = select_cascade(x, cascades, RECEIVER_SLACK_VOXELS)   # the shader's select_receiver
     t = np.zeros(len(x))
@@ -295,7 +298,7 @@ def ray_pieces(position, normal, direction, limit, cascades, *, start_bias_voxel
         # move to the line of the current level and raise it while the start lies outside it
         for _ in range(len(cascades)):
             t = np.maximum(t, light_bias_voxels * voxels[level] / rise[ray])
-            origin = x[ray] + n[ray] * (start_bias_voxels * voxels[level])[:, None]
+            origin = x[ray] + n[ray] * (lift[ray] * voxels[level])[:, None]
             c = _select(origin + d[ray] * t[:, None], lows, highs)
             up = c > level
             if not up.any():
@@ -358,6 +361,7 @@ def voxel_truth_shadows(scene, position, normal, to_light, cascades, occupancies
     if light.type == "point":
         limit = np.minimum(limit, np.linalg.norm(np.asarray(light.position) - x, axis=1))
     pieces = ray_pieces(x, n, d, limit, cascades, start_bias_voxels=cv.start_bias_voxels,
+                        start_slope_voxels=cv.start_slope_voxels,
                         light_bias_voxels=cv.light_bias_voxels,
                         light_bias_max_voxels=cv.light_bias_max_voxels)
     origin = scene.render_origin if origin is None else origin

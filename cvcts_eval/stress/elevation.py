@@ -29,8 +29,9 @@ def sun(elevation_deg: float, azimuth_deg: float = 0.0) -> list[float]:
 
 def grazing_remedies() -> tuple[tuple[str, str, tuple[str, ...]], ...]:
     """``(method, label, overrides)`` of each remedy a method's module names in
-    ``GRAZING_REMEDIES`` (``key=value`` in its section; the label is that text)."""
-    return tuple((m, text, (setting(m, *text.split("=", 1)),))
+    ``GRAZING_REMEDIES`` (``key=value`` in its section, several separated by spaces; the label
+    is that text)."""
+    return tuple((m, text, tuple(setting(m, *kv.split("=", 1)) for kv in text.split()))
                  for m in methods_with("GRAZING_REMEDIES")
                  for text in method_module(m).GRAZING_REMEDIES)
 

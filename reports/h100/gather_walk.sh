@@ -4,7 +4,11 @@
 # walk (4eee1e4: a run of one brick's voxels gathered in registers) and with 46d562b's (one
 # merge per voxel), on the same machine. Run from the project's root on the GPU machine after
 #   source .gl/env.sh && export PYTHONPATH=/tmp/site:$PWD CVCTS_GIT_REVISION=<rev>
-# with reports/h100/old_walk_46d562b/ holding 46d562b's two shader files.
+# with reports/h100/old_walk_46d562b/ holding 46d562b's two shader files, written before the
+# call from a checkout of 55450a6 (the copy on the GPU machine has no .git):
+#   mkdir -p reports/h100/old_walk_46d562b && for f in voxelize_comp.glsl include/brick_surface.glsl;
+#   do git show 46d562b:shaders/$f > reports/h100/old_walk_46d562b/$(basename $f); done
+# (Since 80580d5 the shaders are 46d562b's again: the gather bought nothing.)
 set -uo pipefail
 W=$OUT; export CVCTS_CACHE_DIR=/tmp/cvcts-cache
 nvidia-smi --query-gpu=name,driver_version,clocks.sm --format=csv | tee $W/nvidia_smi.csv

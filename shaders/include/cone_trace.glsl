@@ -165,6 +165,7 @@ uniform float light_radius;      // > 0: a point light's sphere sets each cone (
 uniform float max_distance;
 uniform float step_factor;
 uniform float start_bias;        // normal offset, in voxels of the coarsest cascade sampled
+uniform float start_slope;       // ... and this many more times 1 - N.L (start_slope_voxels)
 uniform float light_bias;        // start along the ray, in voxels of height above the tangent plane
 uniform float light_bias_max;    // ... but at most this many voxels along the ray
 uniform float nearest_voxels;    // samples closer than this (voxels, along the ray) are unfiltered
@@ -267,6 +268,15 @@ struct ConeResult {
     int first_cascade;    // the cascade of the first sample, -1 if none
 };
 
+// [cvcts] start_slope_voxels: the normal offset grows by start_slope x (1 - N.L) voxels, from
+// nothing where the light is overhead to start_slope where it grazes the surface (a
+// slope-scaled bias, as shadow maps scale theirs): a ray that rises slowly (a low sun, a curved
+// receiver near its terminator) starts clear of its own surface's voxels, which it would
+// otherwise cross for 1 / tan(elevation) voxels.
+float slope_offset(vec3 normal, vec3 dir) {
+    return start_slope * (1.0 - clamp(dot(normal, dir), 0.0, 1.0));
+}
+
 // level: the cascade whose voxels the offsets start from (the receiver's own, or a coarser one
 // when blending toward it).
 ConeResult trace_shadow_cone(vec3 position, vec3 normal, int level) {
@@ -290,6 +300,7 @@ ConeResult trace_shadow_cone(vec3 position, vec3 normal, int level) {
     // real occluders next to a surface the light grazes).
     // (Never 0: with no light offset, 0 / rise must stay 0 where the light is behind.)
     float rise = max(max(dot(normal, dir), light_bias / light_bias_max), 1e-6);
+    float lift = start_bias + slope_offset(normal, dir);
     float dist = 0.0;
     int brick = -1;
     uint marked = 0u;
@@ -300,12 +311,12 @@ ConeResult trace_shadow_cone(vec3 position, vec3 normal, int level) {
         // over the light's slope); the light offset moves the start along the ray, which stays
         // the true shadow ray, so the shadow does not move.
         dist = max(dist, light_bias * cascade_voxel[level] / rise);
-        vec3 p = position + normal * (start_bias * cascade_voxel[level]) + dir * dist;
+        vec3 p = position + normal * (lift * cascade_voxel[level]) + dir * dist;
         int c = select_cascade(p);
         while (c > level) {
             level = c;
             dist = max(dist, light_bias * cascade_voxel[level] / rise);
-            p = position + normal * (start_bias * cascade_voxel[level]) + dir * dist;
+            p = position + normal * (lift * cascade_voxel[level]) + dir * dist;
             c = select_cascade(p);
         }
         if (c < 0 || dist > limit) break;
@@ -461,7 +472,7 @@ ConeResult trace_shadow_voxels(vec3 position, vec3 normal, int level) {
     float t = 0.0;
     // the normal offset in voxels (of the coarsest cascade reached, as the cone's), set by the
     // receiver's own cascade
-    float offset = start_offset(position, level);
+    float offset = start_offset(position, level) + slope_offset(normal, dir);
     for (int n = 0; n < DDA_MAX_CELLS; ++n) {
         // the line of the coarsest cascade reached, as the cone's
         t = max(t, light_bias * cascade_voxel[level] / rise);

@@ -24,7 +24,8 @@ LABEL = "CVCTS"
 #: 2026-12-22 named the wrong one).
 DEFAULT_POINT = {k: getattr(DEFAULTS, k) for k in ("cascade_count", "cascade_resolution",
                                                    "voxel_format", "cone_aperture_deg", "tracer",
-                                                   "voxelization")}
+                                                   "voxelization", "surface",
+                                                   "start_bias_voxels", "start_slope_voxels")}
 #: Its passes' work counters (``[render] count_work``: :mod:`cvcts_eval.gl.work`), per cascade
 #: where ``[8]``: the voxelizer's triangles read, voxel stores and bricks inserted, the words
 #: (or texels) the clear writes; the cone tracer's pixels with geometry, rays traced, pixels it
@@ -50,11 +51,16 @@ SCALING = ("cascade_resolution", 3, "cascade_resolution³ (voxels per cascade)")
 # -- what the numerical stress suite (cvcts_eval.stress) varies in this method ------------------
 #: Its settings at the suite's small size (llvmpipe's: a frame in about a second).
 STRESS_SMALL = {"cascade_resolution": 128}
-#: Settings (``key=value``) the elevation case measures beside the defaults under a sun below 5
-#: degrees: the remedies for the acne the defaults had there before ``nearest_height_voxels``
-#: (issue 26), and that rule turned off (its twin: the acne back).
-GRAZING_REMEDIES = ("start_bias_voxels=2", "light_bias_max_voxels=32", "tracer=dda",
-                    "nearest_height_voxels=0")
+#: Settings (``key=value``, several separated by spaces) the elevation case measures beside the
+#: defaults (the DDA) under a sun below 5 degrees: the DDA without any offset of the ray's start
+#: (its twin: acne), without the slope of its normal offset (half a voxel only: false shadow
+#: beside the standing box's foot); the cone at its defaults (``nearest_height_voxels``, issue
+#: 26), without that rule (its twin: the acne the cone had), and with a long skip along the
+#: light (the light offset as a remedy: it steps over the standing box too).
+GRAZING_REMEDIES = ("start_bias_voxels=0 start_slope_voxels=0 light_bias_voxels=0",
+                    "start_slope_voxels=0",
+                    "tracer=cone", "tracer=cone nearest_height_voxels=0",
+                    "tracer=cone light_bias_max_voxels=32")
 #: Its blend across cascade boundaries, the values the seams case measures, and the unit of the
 #: distance to a boundary (voxels of the finer cascade's box).
 SEAM_BLEND = ("cascade_blend", (0.0, 0.05, 0.1), "voxels")

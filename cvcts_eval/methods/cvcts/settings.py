@@ -8,7 +8,7 @@ the resolved settings): never reorder them.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from fractions import Fraction
 from typing import Any
 
@@ -23,7 +23,7 @@ from .voxel_format import (BRICK_CAPACITY_RANGE, BRICK_VOXELS, BRICKS_MAX_RESOLU
 __all__ = ["SECTION", "CI_SETTINGS", "ADDED_SETTINGS", "CvctsConfig", "parse_settings", "check_against_gl",
            "PRESETS", "THESIS_ALGORITHM", "DEFAULTS", "VOXELIZATION_VARIANTS", "CLEAR_MODES",
            "CONE_LODS", "TRACERS", "CONE_TRACE_SHADERS", "CONE_SAMPLES_MAX", "CONE_FROM_LIGHT",
-           "cone_aperture_of", "ACCUMULATIONS", "SURFACES"]
+           "cone_aperture_of", "ACCUMULATIONS", "SURFACES", "TRACER_DEFAULTS"]
 
 #: The scene file's section of these settings.
 SECTION = "cvcts"
@@ -80,7 +80,9 @@ class CvctsConfig:
     step_factor: float = 0.5
     #: Offset of the ray origin along the surface normal, in voxels of the coarsest cascade the
     #: ray has sampled (the thesis's start rule). It lifts the ray, so it moves the shadow.
-    start_bias_voxels: float = 1.0
+    #: Unset, it follows the tracer (:data:`TRACER_DEFAULTS`): 0.5 for the DDA (with
+    #: ``start_slope_voxels`` 0.5), 1 for the cone.
+    start_bias_voxels: float = 0.5
     #: The march starts where the ray has risen this many voxels (of the coarsest cascade it has
     #: sampled) above the receiver's tangent plane: an offset along the light direction, of
     #: ``light_bias_voxels / N.L`` voxels, that keeps the ray on the true shadow ray and so does
@@ -103,11 +105,12 @@ class CvctsConfig:
     #: occluder is not stepped over; the default: at 3 x 2048^3 it keeps IoU 0.960 where
     #: "position" falls to 0.893, reports/accuracy/).
     cone_lod: str = "footprint"
-    #: "cone" (the cone's march above: soft shadows) or "dda" (hard shadows by exact traversal
-    #: of the voxels: the same ray and start rule, every cell crossed read unfiltered from the
-    #: finest cascade containing it, as the voxel truth; the cone's aperture, step, gain,
-    #: nearest_voxels and cone_lod do not apply).
-    tracer: str = "cone"
+    #: "dda" (hard shadows by exact traversal of the voxels: the same ray and start rule, every
+    #: cell crossed read unfiltered from the finest cascade containing it, as the voxel truth;
+    #: the cone's aperture, step, gain, nearest_voxels and cone_lod do not apply; the default
+    #: since issue 26) or "cone" (the cone's march above: soft shadows, the thesis's). The
+    #: settings whose best value depends on it default by it (:data:`TRACER_DEFAULTS`).
+    tracer: str = "dda"
     #: Blending between cascades (the thesis's future work): a receiver within this fraction of
     #: its cascade's side from the cascade box's boundary takes the mix of its own cascade's
     #: shadow and the next coarser one's, weighted by its depth into the band (all coarser at
@@ -115,7 +118,9 @@ class CvctsConfig:
     #: seam. Those receivers trace twice. 0 (the default) blends nothing.
     cascade_blend: float = 0.0
     #: "raster", "msaa" (the thesis's choice), "conservative", "conservative_nv" or "compute".
-    voxelization: str = "raster"
+    #: Unset, it follows the tracer (:data:`TRACER_DEFAULTS`): "compute" for the DDA (its
+    #: surface bounds need every voxel a triangle touches), "raster" for the cone.
+    voxelization: str = "compute"
     #: Samples per pixel of the "msaa" variant.
     msaa_samples: int = 4
     #: How the cascades store their voxels: "r8" (a 3D texture of bytes, the thesis's), "r1"
@@ -173,12 +178,29 @@ class CvctsConfig:
     #: ``tracer = "dda"`` (a cone's point samples cannot test a bound of no thickness) and a
     #: conservative ``voxelization`` (the bounds cut the voxels to the surface, so every voxel
     #: the surface touches must be there); costs a second walk of the triangles in the
-    #: voxelization pass.
-    surface: str = "none"
+    #: voxelization pass. Unset, it is "planes" where those hold (the defaults), else "none".
+    surface: str = "planes"
     #: With ``surface = "planes"``: a ray's normal offset is ``start_bias_voxels`` or, where
     #: the slab of its receiver's own brick is thicker (a curved surface), that thickness (at
-    #: most 2 voxels), so it starts clear of its own surface's bounds.
+    #: most 1 voxel), so it starts clear of its own surface's bounds. With half a voxel it
+    #: lifts the box's and the sphere's IoU (H100, 720x720: 0.9925 -> 0.9965, 0.9842 -> 0.9921)
+    #: but under a sun 5 degrees high or less a ray from the ground beside a wall's foot starts
+    #: inside the ground's voxels and is stopped where the wall's brick holds the ground too
+    #: (its bounds hold both): the stress suite's standing box at 2 degrees, false shadow 11%
+    #: of the view against 2.2% with 1 voxel. Off by default: ``start_slope_voxels`` lifts the
+    #: same rays (those that rise slowly) without that cost.
     surface_start: bool = False
+    #: The normal offset grows by this many voxels times ``1 - N.L``: nothing where the light is
+    #: overhead, all of it where it grazes (a slope-scaled bias, as shadow maps scale theirs), so
+    #: a ray that rises slowly (a low sun, a curved receiver near its terminator) starts clear of
+    #: its own surface's voxels while a flat receiver under a high sun keeps a small offset (a
+    #: small shift of its shadow). Unset, it follows the tracer: 0.5 for the DDA, 0 for the cone.
+    #: With the DDA's defaults (``start_bias_voxels`` 0.5) on llvmpipe at 720x720: IoU 0.9746 /
+    #: 0.9959 / 0.9896 / 0.9769 on dragon / box / sphere / fence against 0.9739 / 0.9925 /
+    #: 0.9842 / 0.9637 with the offset of 1 voxel and no slope, and under a sun 2 degrees high the
+    #: standing box's false shadow of 1 voxel's offset (2.2%) where half a voxel with no slope
+    #: had 20% (reports/accuracy/README.md).
+    start_slope_voxels: float = 0.5
 
     @property
     def bytes_per_voxel(self) -> Fraction:
@@ -212,8 +234,21 @@ def cone_aperture_of(cv, light) -> float | None:
     return float(light.angular_diameter_deg or 0.0) if light.type == "directional" else None
 
 
-#: The settings a section with no keys resolves to.
+#: The settings a section with no keys resolves to: the DDA on conservative voxels cut to their
+#: bricks' surface bounds, the ray lifted by half a voxel and half a voxel more times 1 - N.L
+#: (issue 26: IoU 0.9746 / 0.9959 / 0.9896 / 0.9769 on dragon / box / sphere / fence at
+#: 720x720 on llvmpipe, against CSM's defaults' 0.9673 / 0.9895 / 0.9878 / 0.9709;
+#: reports/accuracy/README.md, and the time on the H100 in reports/h100/README.md).
 DEFAULTS = CvctsConfig()
+#: What the settings that depend on the tracer resolve to when a section leaves them unset, by
+#: tracer (a preset's value, or the section's, wins); ``surface`` is "planes" only where it
+#: applies (the DDA on bricks of a conservative voxelization), else "none". "cone": the cone's
+#: own best (raster voxels: the defaults until issue 26, what every record without a ``tracer``
+#: measured).
+TRACER_DEFAULTS = {"dda": {"voxelization": "compute", "start_bias_voxels": 0.5,
+                           "start_slope_voxels": 0.5},
+                   "cone": {"voxelization": "raster", "start_bias_voxels": 1.0,
+                            "start_slope_voxels": 0.0}}
 #: The regression suite's CI-sized setting of this section (llvmpipe on 2 cores).
 CI_SETTINGS = {"cascade_resolution": 128}
 #: Keys added after records were first written, at the value that does what records without
@@ -226,7 +261,7 @@ ADDED_SETTINGS = {"tracer": "cone", "cascade_blend": 0.0,
                   # every record before issue 26 filtered samples at any height
                   "nearest_height_voxels": 0.0,
                   "accumulation": "gain", "surface": "none",
-                  "surface_start": False}
+                  "surface_start": False, "start_slope_voxels": 0.0}
 
 #: ``[render] preset`` -> the defaults it gives this section ("optimized" = the dataclass's).
 #: "thesis": the thesis's algorithm (R8 voxels with hardware trilinear filtering, MSAA
@@ -235,7 +270,8 @@ ADDED_SETTINGS = {"tracer": "cone", "cascade_blend": 0.0,
 #: main setting (3 x 512^3, Table 4.2) on its passes on the raster pipeline
 #: (cone tracing in the light pass's fragment shader), no work skipped, and the compute clear
 #: (see :mod:`cvcts_eval.methods.presets`).
-THESIS_ALGORITHM = {"voxel_format": "r8", "voxelization": "msaa", "cone_aperture_deg": 3.0,
+THESIS_ALGORITHM = {"tracer": "cone", "voxel_format": "r8", "voxelization": "msaa",
+                    "cone_aperture_deg": 3.0,
                     "occlusion_gain": 1.0,
                     "start_bias_voxels": 2.0, "light_bias_voxels": 0.0, "nearest_voxels": 0.0,
                     "nearest_height_voxels": 0.0,
@@ -253,7 +289,10 @@ PRESETS = {
 
 def parse_settings(r: SectionReader) -> CvctsConfig:
     """The ``[cvcts]`` section, validated (a preset's defaults come through ``r``)."""
-    d = DEFAULTS   # the defaults (a preset's replace them through the reader)
+    # the defaults (a preset's replace them through the reader), those that follow the tracer
+    # by the tracer (read first for them)
+    tracer = r.string("tracer", DEFAULTS.tracer, choices=TRACERS)
+    d = replace(DEFAULTS, tracer=tracer, **TRACER_DEFAULTS[tracer])
     tracing = _tracing(r, d)
     storage = _storage(r, d, tracing)
     _check_cost(r, tracing, storage)
@@ -285,6 +324,8 @@ def _tracing(r: SectionReader, d: CvctsConfig) -> dict[str, Any]:
                                   maximum=4.0)
     out["start_bias_voxels"] = r.number("start_bias_voxels", d.start_bias_voxels, minimum=0.0,
                                         maximum=64.0)
+    out["start_slope_voxels"] = r.number("start_slope_voxels", d.start_slope_voxels,
+                                         minimum=0.0, maximum=64.0)
     out["light_bias_voxels"] = r.number("light_bias_voxels", d.light_bias_voxels, minimum=0.0,
                                         maximum=64.0)
     out["light_bias_max_voxels"] = r.number("light_bias_max_voxels", d.light_bias_max_voxels,
@@ -298,7 +339,7 @@ def _tracing(r: SectionReader, d: CvctsConfig) -> dict[str, Any]:
                                      maximum=128.0)
     out["cone_lod"] = r.string("cone_lod", d.cone_lod, choices=CONE_LODS)
     out["cascade_blend"] = r.number("cascade_blend", d.cascade_blend, minimum=0.0, maximum=0.25)
-    out["tracer"] = r.string("tracer", d.tracer, choices=TRACERS)
+    out["tracer"] = d.tracer
     out["voxelization"] = r.string("voxelization", d.voxelization, choices=VOXELIZATION_VARIANTS)
     out["msaa_samples"] = r.integer("msaa_samples", d.msaa_samples, minimum=2, maximum=32,
                                     power_of_two=True)
@@ -346,7 +387,10 @@ def _storage(r: SectionReader, d: CvctsConfig, tracing: Mapping[str, Any]) -> di
         raise r.fail("clear", reason)
     for skip in ("cull_objects", "skip_unlit", "reuse", "empty_skip", "read_caches"):
         out[skip] = r.boolean(skip, getattr(d, skip))
-    surface = out["surface"] = r.string("surface", d.surface, choices=SURFACES)
+    surface_applies = (tracer == "dda" and fmt in SPARSE_FORMATS
+                       and tracing["voxelization"] in CONSERVATIVE_VOXELIZATIONS)
+    surface = out["surface"] = r.string("surface", d.surface if surface_applies else "none",
+                                        choices=SURFACES)
     if surface == "planes" and fmt not in SPARSE_FORMATS:
         raise r.fail("surface", f"'planes' bounds the surface inside each sparse brick: it needs "
                                 f"voxel_format 'bricks' (this scene's is {fmt!r})")
@@ -382,7 +426,8 @@ def _check_cost(r: SectionReader, tracing: Mapping[str, Any], storage: Mapping[s
     total_mb = total_memory_bytes(count, resolution, bytes_per_voxel(
         fmt, resolution, storage["brick_capacity"], storage["surface"] == "planes")) / 2**20
     if total_mb > budget:
-        reason = (f"{count} cascades of {resolution}^3 {fmt} need {total_mb:g} MB, over "
+        bounds = " with surface 'planes'" if storage["surface"] == "planes" else ""
+        reason = (f"{count} cascades of {resolution}^3 {fmt}{bounds} need {total_mb:g} MB, over "
                   f"{r.key('memory_budget_mb')} = {budget:g}")
         # Name --set when any setting the total depends on came from the command line.
         if any(r.key(k) in r.overridden

@@ -42,6 +42,7 @@ class ConeTraceSettings:
     max_distance: float
     step_factor: float
     start_bias_voxels: float
+    start_slope_voxels: float
     occlusion_gain: float
     #: ``cone_trace_shader``: "compute" or "fragment".
     shader: str
@@ -81,7 +82,8 @@ class ConeTraceSettings:
         ``width`` x ``height``."""
         return cls(width=width, height=height, cone_aperture_deg=cv.cone_aperture_deg,
                    max_distance=cv.resolved_max_distance(), step_factor=cv.step_factor,
-                   start_bias_voxels=cv.start_bias_voxels, occlusion_gain=cv.occlusion_gain,
+                   start_bias_voxels=cv.start_bias_voxels,
+                   start_slope_voxels=cv.start_slope_voxels, occlusion_gain=cv.occlusion_gain,
                    shader=cv.cone_trace_shader, skip_unlit=cv.skip_unlit,
                    light_bias_voxels=cv.light_bias_voxels,
                    light_bias_max_voxels=cv.light_bias_max_voxels,
@@ -130,6 +132,7 @@ class ConeTracePass:
         set_uniforms(self.program,
                      max_distance=settings.max_distance, step_factor=settings.step_factor,
                      start_bias=settings.start_bias_voxels,
+                     start_slope=settings.start_slope_voxels,
                      light_bias=settings.light_bias_voxels,
                      light_bias_max=settings.light_bias_max_voxels,
                      nearest_voxels=settings.nearest_voxels,

@@ -55,11 +55,12 @@ CONE_SAMPLES_MAX = 1 << 20
 @dataclass(frozen=True)
 class CvctsConfig:
     """CVCTS settings. The cascades' count and size are the thesis's main setting (Table 4.2: 3 of
-    side 32); their storage (sparse bricks at 2048^3, 51 MB), the cone and the tracer's
-    settings are the most accurate point measured within the thesis's memory (384 MB) and
-    under CSM's default (64 MB): IoU 0.969 on the default scene against CSM's 0.968
-    (``reports/accuracy/``). ``[render] preset = "thesis"`` gives the thesis's own, 3 x 512^3
-    R8 (methods/cvcts.py ``PRESETS``)."""
+    side 32); their storage (sparse bricks at 2048^3 with their surface bounds, 63 MB) and the
+    tracer (the DDA, from 0.5 + 0.5 (1 - N.L) voxels) are the most accurate hard-shadow point
+    measured under CSM's default memory (64 MB), above CSM's defaults on the four shipped scenes
+    (issue 26, :data:`DEFAULTS`). ``tracer = "cone"`` brings the cone's own defaults
+    (:data:`TRACER_DEFAULTS`); ``[render] preset = "thesis"`` gives the thesis's own, the cone on
+    3 x 512^3 R8 (``PRESETS``)."""
 
     cascade_count: int = 3
     #: Side of Cascade_1 in world units; Cascade_i has side cascade_size * 2^(i-1).

@@ -26,7 +26,8 @@ from .errors import CvctsError
 from .files import claim_output, write_folder
 from .gl.context import get_context, gl_info
 from .images import write_png
-from .methods import SUBJECT, applies, default_point, method_label, scaling
+from .methods import (SUBJECT, applies, default_point, method_label, scaling, software_frame_s,
+                      voxel_truth_applies)
 from .records import json_default, write_csv
 from .reference.cache import cache_dir
 from .runs.frames import MethodRun, run_methods
@@ -36,13 +37,12 @@ __all__ = ["render_to_folder", "scene_inputs", "json_writer", "records_writers",
            "method_writers", "gbuffer_writers", "software_estimate", "SOFTWARE_FRAME_S",
            "ESTIMATE_FROM_S"]
 
-#: Seconds a frame of the subject method (CVCTS) at its defaults takes on a software renderer, as
-#: ``a + b x pixels``: measured on Mesa llvmpipe (LLVM 15, 2 cores) on the default scene (77k
-#: triangles, 3 x 2048^3 sparse bricks, a 0.5 degree cone): 35 to 44 s at 720x720, 12 to 15 s at
-#: 360x360, 2.4 s at 128x128 (the cone tracing of every pixel dominates; other methods' frames
-#: are about a hundred times cheaper and not counted). A rough figure: it moves with the load on
-#: the cores and the scene.
-SOFTWARE_FRAME_S = (1.0, 72e-6)
+#: Seconds a frame of the subject method takes on a software renderer, as ``a + b x pixels``,
+#: where its module gives none (``software_frame_s``: CVCTS's by tracer, in
+#: :mod:`cvcts_eval.methods.cvcts`; other methods' frames are about a hundred times cheaper and
+#: not counted): the cone's on Mesa llvmpipe (LLVM 15, 2 cores) on the default scene. A rough
+#: figure: it moves with the load on the cores and the scene.
+SOFTWARE_FRAME_S = (3.0, 95e-6)
 #: Fewer voxels a side cost less: at 360x360, 256 took 0.4 of 2048's time, 1024 0.8 (the time
 #: is scaled by ``1 + 0.2 x log2(resolution / default)``, within 0.3 to 1.5).
 SOFTWARE_HALVING = 0.2
@@ -93,9 +93,10 @@ def gbuffer_writers(gbuffer: dict) -> dict:
 
 def software_estimate(scene, methods=(SUBJECT,), *, voxel_truth: bool = False) -> str | None:
     """One line that says about how long the frames of ``methods`` on ``scene`` will take on a
-    software renderer (:data:`SOFTWARE_FRAME_S`), or None when that is under
-    :data:`ESTIMATE_FROM_S` or the GL renderer is a GPU (no context: None). ``voxel_truth``: and
-    the voxel truth ``compare`` traces after the frames (:data:`SOFTWARE_VOXEL_TRUTH_S`)."""
+    software renderer (the subject's ``software_frame_s`` of its settings, else
+    :data:`SOFTWARE_FRAME_S`), or None when that is under :data:`ESTIMATE_FROM_S` or the GL
+    renderer is a GPU (no context: None). ``voxel_truth``: and the voxel truth ``compare`` traces
+    after the frames where it applies to the settings (:data:`SOFTWARE_VOXEL_TRUTH_S`)."""
     if SUBJECT not in methods:
         return None
     try:
@@ -107,6 +108,7 @@ def software_estimate(scene, methods=(SUBJECT,), *, voxel_truth: bool = False) -
     render, timing = scene.config.render, scene.config.timing
     pixels = render.width * render.height
     frames = timing.repeats * (timing.warmup + timing.frames)
+    voxel_truth = voxel_truth and voxel_truth_applies(SUBJECT, scene.config)
     factor, extra_s = 1.0, SOFTWARE_VOXEL_TRUTH_S if voxel_truth else 0.0
     found = scaling(SUBJECT)
     if found is not None:
@@ -116,7 +118,7 @@ def software_estimate(scene, methods=(SUBJECT,), *, voxel_truth: bool = False) -
         if isinstance(value, (int, float)) and isinstance(default, (int, float)) and value > 0:
             factor = min(1.5, max(0.3, 1.0 + SOFTWARE_HALVING * math.log2(value / default)))
             extra_s *= (value / default) ** 2
-    a, b = SOFTWARE_FRAME_S
+    a, b = software_frame_s(SUBJECT, scene.config) or SOFTWARE_FRAME_S
     frame_s = (a + b * pixels) * factor
     total = frames * frame_s + extra_s
     if total < ESTIMATE_FROM_S:

@@ -16,6 +16,7 @@ from cvcts_eval.cli import main
 from cvcts_eval.config import load_scene_config
 from cvcts_eval.errors import GLUnavailableError
 from cvcts_eval.methods import BASELINE, SUBJECT, method_names
+from cvcts_eval.methods.cvcts import SOFTWARE_FRAME_S
 
 from _scenes import ROOT
 
@@ -50,27 +51,43 @@ def test_a_default_frame_on_llvmpipe_is_announced(renderer):
     line = render.software_estimate(scene())
     assert line.startswith("estimate: 6 frames of 720x720 with CVCTS on a software renderer")
     assert "llvmpipe" in line and "rough" in line
-    a, b = render.SOFTWARE_FRAME_S
-    assert _seconds(line) == round(a + b * 720 * 720)
+    # the defaults' DDA: its voxelization of 3 x 2048^3 dominates (llvmpipe measured 20.6 s)
+    a, b = SOFTWARE_FRAME_S["dda"]
+    assert _seconds(line) == round(a + b * 720 * 720) == 20
+    cone = render.software_estimate(scene("cvcts.tracer=cone"))
+    a, b = SOFTWARE_FRAME_S["cone"]
+    assert _seconds(cone) == round(a + b * 720 * 720) == 52
     assert re.search(r"\d+\.\d minutes in all", line)
     assert "voxel truth" not in line
 
 
 def test_the_estimate_follows_pixels_frames_and_voxels(renderer):
     renderer("llvmpipe")
+    cone = ("cvcts.tracer=cone",)   # the cone's frame is its tracing of every pixel
+    full = _seconds(render.software_estimate(scene(*cone)))
+    half = _seconds(render.software_estimate(scene(*cone, "render.width=360", "render.height=360")))
+    coarse = _seconds(render.software_estimate(scene(*cone, "cvcts.cascade_resolution=256")))
+    assert full > 2.5 * half and coarse < 0.5 * full
+    # the DDA's is its voxelization: fewer pixels save less than fewer voxels
     full = _seconds(render.software_estimate(scene()))
     half = _seconds(render.software_estimate(scene("render.width=360", "render.height=360")))
     coarse = _seconds(render.software_estimate(scene("cvcts.cascade_resolution=256")))
-    assert full > 2.5 * half and coarse < 0.5 * full
+    assert half < full < 1.6 * half and coarse < 0.5 * full
     one = render.software_estimate(scene("timing.frames=1", "timing.warmup=0"))
     assert one.startswith("estimate: 1 frame of 720x720")
-    truth = render.software_estimate(scene(), method_names(), voxel_truth=True)
+    truth = render.software_estimate(scene(*cone), method_names(), voxel_truth=True)
     assert f"about {render.SOFTWARE_VOXEL_TRUTH_S:.0f} s of voxel truth" in truth
+    # the twin: the defaults' voxels cut to their surface bounds have no voxel truth to trace
+    assert "voxel truth" not in render.software_estimate(scene(), method_names(), voxel_truth=True)
 
 
 def test_no_estimate_for_short_work_a_gpu_no_context_or_no_cvcts(renderer):
     renderer("llvmpipe")
-    assert render.software_estimate(scene("render.width=64", "render.height=64")) is None
+    small = ("render.width=64", "render.height=64", "timing.frames=1", "timing.warmup=0")
+    assert render.software_estimate(scene(*small, "cvcts.tracer=cone")) is None
+    # one frame: the defaults' voxelization of 3 x 2048^3 takes 12 s at any size, of 128^3 a third
+    assert render.software_estimate(scene(*small)) is not None
+    assert render.software_estimate(scene(*small, "cvcts.cascade_resolution=128")) is None
     assert render.software_estimate(scene(), (BASELINE,)) is None
     renderer("NVIDIA H100 80GB HBM3/PCIe/SSE2")
     assert render.software_estimate(scene()) is None

@@ -13,8 +13,8 @@ from __future__ import annotations
 from .protocol import ShadowMethod
 from .registry import (BASELINE, REGISTRY, SUBJECT, applies, default_point, method_class,
                        method_label, method_module, method_names, method_section, path_settings,
-                       preset_keys, scaling)
+                       preset_keys, scaling, software_frame_s, voxel_truth_applies)
 
 __all__ = ["REGISTRY", "SUBJECT", "BASELINE", "ShadowMethod", "method_names", "method_module",
            "method_class", "method_section", "method_label", "applies", "default_point", "scaling",
-           "preset_keys", "path_settings"]
+           "preset_keys", "path_settings", "software_frame_s", "voxel_truth_applies"]

@@ -20,6 +20,9 @@ A method module defines:
 - optionally ``DEFAULT_POINT`` (the settings, by key, that make a point "the default" in the
   report's findings) and ``SCALING`` (``(key, power, description)``: the setting whose size a
   pass's time is fitted against, e.g. cascade_resolution to the 3rd power).
+- optionally ``software_frame_s(settings) -> (a, b)``: seconds a frame at ``settings`` takes
+  on a software renderer, ``a + b x pixels`` (the estimate ``render`` and ``compare`` print),
+  and ``voxel_truth_applies(settings) -> bool`` (whether ``compare`` traces a voxel truth);
 - optionally ``PRESETS``: ``{preset name: {key: default}}``, the defaults each ``[render] preset``
   (:data:`cvcts_eval.methods.presets.PRESETS`) gives the section; keys the scene gives win. The
   report's speed-up table pairs records that differ only in these keys (and then ``DEFAULTS``,
@@ -37,7 +40,7 @@ from .presets import render_path
 
 __all__ = ["REGISTRY", "SUBJECT", "BASELINE", "method_names", "method_module", "method_class",
            "method_section", "method_label", "applies", "default_point", "scaling", "preset_keys",
-           "path_settings"]
+           "path_settings", "software_frame_s", "voxel_truth_applies"]
 
 #: name -> module. One line per method; the order is the order of tables and plots.
 REGISTRY: dict[str, str] = {
@@ -81,6 +84,22 @@ def default_point(name: str) -> dict:
     """``{"<section>.<key>": value}`` of method ``name``'s default point ({} if it has none)."""
     module = method_module(name)
     return {f"{module.SECTION}.{k}": v for k, v in getattr(module, "DEFAULT_POINT", {}).items()}
+
+
+def software_frame_s(name: str, config) -> tuple[float, float] | None:
+    """Method ``name``'s ``software_frame_s`` of its settings in ``config`` (a SceneConfig), or
+    None when the module has none (see the module notes)."""
+    module = method_module(name)
+    found = getattr(module, "software_frame_s", None)
+    return None if found is None else found(config.methods[module.SECTION])
+
+
+def voxel_truth_applies(name: str, config) -> bool:
+    """Whether ``compare`` traces method ``name``'s voxel truth at its settings in ``config``
+    (the module's ``voxel_truth_applies``; True when it has none)."""
+    module = method_module(name)
+    found = getattr(module, "voxel_truth_applies", None)
+    return True if found is None else bool(found(config.methods[module.SECTION]))
 
 
 def scaling(name: str) -> tuple[str, int, str] | None:

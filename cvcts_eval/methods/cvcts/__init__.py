@@ -48,6 +48,27 @@ WORK_RATIOS = {"cvcts.cone.samples_per_traced": (("cvcts.cone.samples",), "cvcts
 #: Voxelization writes resolution^3 texels a cascade: its time is fitted against that.
 SCALING = ("cascade_resolution", 3, "cascade_resolution³ (voxels per cascade)")
 
+#: Seconds a frame at 3 x 2048^3 of the default scene takes on a software renderer, as ``a + b x
+#: pixels``, by tracer: one frame of dragon_plane on Mesa llvmpipe (LLVM 15, 2 cores), the
+#: command's whole run: the DDA (the defaults) 12.9 / 13.2 / 20.6 s at 128 / 360 / 720 pixels a
+#: side (the compute voxelization and the surface bounds' walk of 2048^3 dominate), the cone
+#: 4.8 / 20.2 / 54.7 s (its tracing of every pixel dominates; 35 to 44 s at 720 on another
+#: day). Rough figures: they move with the load on the cores and the scene.
+SOFTWARE_FRAME_S = {"dda": (12.0, 16e-6), "cone": (3.0, 95e-6)}
+
+
+def software_frame_s(settings) -> tuple[float, float]:
+    """``(a, b)`` of :data:`SOFTWARE_FRAME_S` for ``settings`` (a :class:`CvctsConfig`)."""
+    return SOFTWARE_FRAME_S[settings.tracer]
+
+
+def voxel_truth_applies(settings) -> bool:
+    """Whether the voxel truth (Embree through the occupied voxels' cubes) is what shadows at
+    ``settings`` are made of: not with ``surface = "planes"``, whose voxels are cut to the
+    bounds of their bricks' surface (the cubes would split its error wrongly)."""
+    return settings.surface != "planes"
+
+
 # -- what the numerical stress suite (cvcts_eval.stress) varies in this method ------------------
 #: Its settings at the suite's small size (llvmpipe's: a frame in about a second).
 STRESS_SMALL = {"cascade_resolution": 128}

@@ -87,10 +87,10 @@ class CvctsMethod:
 
     @property
     def voxel_truth_applies(self) -> bool:
-        """Whether the voxel truth (Embree through the occupied voxels' cubes) is what this
-        method's shadows are made of: not with ``surface = "planes"``, whose voxels are cut to
-        the bounds of their bricks' surface (the cubes would split its error wrongly)."""
-        return self.scene.config.cvcts.surface != "planes"
+        """Whether the voxel truth is what this method's shadows are made of
+        (:func:`cvcts_eval.methods.cvcts.voxel_truth_applies`)."""
+        from . import voxel_truth_applies
+        return voxel_truth_applies(self.scene.config.cvcts)
 
     def voxels(self, index: int) -> np.ndarray:
         """(R, R, R) bool occupancy of cascade ``index`` after the last frame, [x, y, z]."""

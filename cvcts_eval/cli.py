@@ -18,7 +18,7 @@ from .config import check_soft_rays
 from .config.limits import add_reference_options
 from .errors import CvctsError, one_line
 from .methods import SUBJECT, method_label, method_names, method_section
-from .methods.cvcts.voxel_format import SPARSE_FORMATS, slot_uints
+from .methods.cvcts.voxel_format import SPARSE_FORMATS, slot_bytes
 from .report.command import add_report_parser
 from .sweep.command import add_sweep_parser
 
@@ -189,8 +189,8 @@ def _cmd_scene_check(args) -> int:
     cv = summary[method_section(SUBJECT)]
     if cv["voxel_format"] in SPARSE_FORMATS:
         planes = cv.get("surface") == "planes"
-        slot = 4 * slot_uints(planes)
-        store = (f"sparse bricks, {summary['brick_capacity']:,} slots of {slot} bytes a cascade"
+        store = (f"sparse bricks, {summary['brick_capacity']:,} slots of {slot_bytes(planes)} "
+                 "bytes a cascade"
                  + (", the surface bounds' 16 included" if planes else ""))
     else:
         store = f"{cv['voxel_format']}, resolution^3 voxels a cascade, as the thesis counts"

@@ -34,15 +34,9 @@ from .runs.frames import MethodRun, run_methods
 from .runs.record import run_record, timings_document
 
 __all__ = ["render_to_folder", "scene_inputs", "json_writer", "records_writers",
-           "method_writers", "gbuffer_writers", "software_estimate", "SOFTWARE_FRAME_S",
+           "method_writers", "gbuffer_writers", "software_estimate",
            "ESTIMATE_FROM_S"]
 
-#: Seconds a frame of the subject method takes on a software renderer, as ``a + b x pixels``,
-#: where its module gives none (``software_frame_s``: CVCTS's by tracer, in
-#: :mod:`cvcts_eval.methods.cvcts`; other methods' frames are about a hundred times cheaper and
-#: not counted): the cone's on Mesa llvmpipe (LLVM 15, 2 cores) on the default scene. A rough
-#: figure: it moves with the load on the cores and the scene.
-SOFTWARE_FRAME_S = (3.0, 95e-6)
 #: Fewer voxels a side cost less: at 360x360, 256 took 0.4 of 2048's time, 1024 0.8 (the time
 #: is scaled by ``1 + 0.2 x log2(resolution / default)``, within 0.3 to 1.5).
 SOFTWARE_HALVING = 0.2
@@ -93,10 +87,12 @@ def gbuffer_writers(gbuffer: dict) -> dict:
 
 def software_estimate(scene, methods=(SUBJECT,), *, voxel_truth: bool = False) -> str | None:
     """One line that says about how long the frames of ``methods`` on ``scene`` will take on a
-    software renderer (the subject's ``software_frame_s`` of its settings, else
-    :data:`SOFTWARE_FRAME_S`), or None when that is under :data:`ESTIMATE_FROM_S` or the GL
-    renderer is a GPU (no context: None). ``voxel_truth``: and the voxel truth ``compare`` traces
-    after the frames where it applies to the settings (:data:`SOFTWARE_VOXEL_TRUTH_S`)."""
+    software renderer (the subject's ``software_frame_s`` of its settings, ``a + b x pixels``:
+    CVCTS's by tracer in :mod:`cvcts_eval.methods.cvcts`; other methods' frames are about a
+    hundred times cheaper and not counted), or None when that is under :data:`ESTIMATE_FROM_S`,
+    the subject gives no such figure or the GL renderer is a GPU (no context: None).
+    ``voxel_truth``: and the voxel truth ``compare`` traces after the frames where it applies to
+    the settings (:data:`SOFTWARE_VOXEL_TRUTH_S`)."""
     if SUBJECT not in methods:
         return None
     try:
@@ -118,7 +114,10 @@ def software_estimate(scene, methods=(SUBJECT,), *, voxel_truth: bool = False) -
         if isinstance(value, (int, float)) and isinstance(default, (int, float)) and value > 0:
             factor = min(1.5, max(0.3, 1.0 + SOFTWARE_HALVING * math.log2(value / default)))
             extra_s *= (value / default) ** 2
-    a, b = software_frame_s(SUBJECT, scene.config) or SOFTWARE_FRAME_S
+    model = software_frame_s(SUBJECT, scene.config)
+    if model is None:
+        return None
+    a, b = model
     frame_s = (a + b * pixels) * factor
     total = frames * frame_s + extra_s
     if total < ESTIMATE_FROM_S:

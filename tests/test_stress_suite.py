@@ -222,9 +222,7 @@ def test_conservative_voxels_hold_a_tilted_tenth_of_a_voxel_wall_and_plain_raste
     kw = dict(thicknesses=(0.1,), orientations=((35.0, 45.0, 35.0), (0.0, 0.0, 0.0)),
               cascades=(0, 2), phases=(0.5,))
     rows = _rows("thin-wall", variants=(("conservative", "r8"), ("compute", "bricks")), **kw)
-    # the quick size's wall pixels (thin_wall._size_settings), through the cone
-    cone = stress.run_case("thin-wall", (*stress.QUICK, "render.width=144", "render.height=144",
-                                         "cvcts.tracer=cone"),
+    cone = stress.run_case("thin-wall", (*stress.QUICK, "cvcts.tracer=cone"),
                            variants=(("compute", "bricks"), ("raster", "r8")), **kw)
     leak = {(r["variant"], r["orientation"], r["cascade"]): r["leak"] for r in rows}
     by_cone = {(r["variant"], r["orientation"], r["cascade"]): r["leak"] for r in cone}

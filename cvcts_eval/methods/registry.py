@@ -22,7 +22,8 @@ A method module defines:
   pass's time is fitted against, e.g. cascade_resolution to the 3rd power).
 - optionally ``software_frame_s(settings) -> (a, b)``: seconds a frame at ``settings`` takes
   on a software renderer, ``a + b x pixels`` (the estimate ``render`` and ``compare`` print),
-  and ``voxel_truth_applies(settings) -> bool`` (whether ``compare`` traces a voxel truth);
+  and ``voxel_truth_applies(settings) -> bool`` (whether ``compare`` and sweeps read its
+  voxels back for a voxel truth, :mod:`cvcts_eval.runs.frames`);
 - optionally ``PRESETS``: ``{preset name: {key: default}}``, the defaults each ``[render] preset``
   (:data:`cvcts_eval.methods.presets.PRESETS`) gives the section; keys the scene gives win. The
   report's speed-up table pairs records that differ only in these keys (and then ``DEFAULTS``,

@@ -57,7 +57,6 @@ def named_points(rows: Sequence[Mapping]) -> dict[int, str]:
     return names
 
 
-
 def short_labels(rows: Sequence[Mapping], names: Mapping[int, str], *,
                  limit: int = 40) -> list[str]:
     """One short label per row: its name (:func:`named_points`) or the settings that vary among

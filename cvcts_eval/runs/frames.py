@@ -17,7 +17,7 @@ from tqdm import tqdm
 
 from ..config import as_dict
 from ..gl.frame import FrameRenderer
-from ..methods import method_module
+from ..methods import method_module, voxel_truth_applies
 
 __all__ = ["run_protocol", "collect_frames", "summarize_frames", "run_methods", "MethodRun",
            "FrameResult", "FIGURES", "work_columns"]
@@ -138,7 +138,7 @@ def run_methods(scene, names: Sequence[str], *, progress: bool = False,
             occupancy = None
             # (a method whose shadows are of more than its voxels' cubes has no voxel truth)
             if (voxels and hasattr(method, "occupied") and method.cascades
-                    and getattr(method, "voxel_truth_applies", True)):
+                    and voxel_truth_applies(name, scene.config)):
                 occupancy = (list(method.cascades),
                              [method.occupied(c.index) for c in method.cascades])
             runs[name] = MethodRun(name, buffers, timings, method.memory(),

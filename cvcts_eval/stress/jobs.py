@@ -25,6 +25,7 @@ from ..scene import load_scene
 
 __all__ = ["BOX", "PLANE", "WALL", "SEAMS", "STANDING", "QUICK", "FULL", "ONE_FRAME", "SCORES",
            "num", "vec", "and_list", "setting", "settings_of", "methods_with", "finest_voxel",
+           "is_quick",
            "Job", "Case", "score", "refused", "masks", "mask_scores"]
 
 _SCENES = scene_dir()   # the checkout's scenes/, or the wheel's copy
@@ -78,6 +79,12 @@ QUICK = ("render.width=96", "render.height=96",
            for k, v in method_module(m).STRESS_SMALL.items()))
 #: The scenes' own size and the methods' defaults.
 FULL: tuple[str, ...] = ()
+
+
+def is_quick(size: Sequence[str]) -> bool:
+    """Whether ``size`` is :data:`QUICK`, with or without overrides after it (a case that renders
+    more pixels at the small size keeps doing so when a caller adds settings)."""
+    return tuple(size[:len(QUICK)]) == QUICK
 #: One frame a render, no warm-up: the suite scores, it does not time.
 ONE_FRAME = ("timing.frames=1", "timing.warmup=0", "timing.repeats=1")
 SCORES = ("iou", "mismatch", "false_lit", "false_shadow", "false_lit_of_shadow",

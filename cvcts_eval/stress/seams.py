@@ -15,7 +15,7 @@ import numpy as np
 from ..compare import compare_scene
 from ..methods import SUBJECT, method_label, method_module
 from ..scene import load_scene
-from .jobs import (ONE_FRAME, QUICK, SEAMS, Case, and_list, masks, methods_with, setting,
+from .jobs import (ONE_FRAME, SEAMS, Case, and_list, is_quick, masks, methods_with, setting,
                    settings_of)
 
 __all__ = ["SEAM_BINS", "seam_distance", "depth_seam_distance", "seam_blends", "SeamJob",
@@ -123,7 +123,7 @@ class SeamJob:
 
 def _jobs(size: Sequence[str], blends: Mapping[str, Sequence[float]] | None = None) -> list:
     # the small size has too few pixels a bin at 96 x 96: 256 x 256 (still about a second)
-    more = ("render.width=256", "render.height=256") if tuple(size) == QUICK else ()
+    more = ("render.width=256", "render.height=256") if is_quick(size) else ()
     blends = seam_blends() if blends is None else blends
     return [SeamJob((*size, *more, *ONE_FRAME), b, method=m)
             for m, values in blends.items() for b in values]

@@ -21,7 +21,7 @@ from ..gl.frame import FrameRenderer
 from ..methods import SUBJECT, method_module
 from ..metrics import away_from_edges
 from ..scene import load_scene, rotation_matrix_deg
-from .jobs import (FULL, ONE_FRAME, QUICK, SCORES, WALL, Case, Job, finest_voxel, mask_scores,
+from .jobs import (FULL, ONE_FRAME, SCORES, WALL, Case, Job, finest_voxel, is_quick, mask_scores,
                    masks, methods_with, refused, setting, settings_of, vec)
 
 __all__ = ["WALL_THICKNESS", "WALL_ORIENTATIONS", "WALL_CASCADES", "WALL_PHASES",
@@ -202,7 +202,7 @@ def _size_settings(size: Sequence[str], method: str) -> tuple[str, ...]:
     """More pixels inside the wall's shadow than at 96 x 96; at the full size the method's
     ``WALL_FULL`` (one resolution for every variant, the largest whose cascades fit the default
     memory budget)."""
-    if tuple(size) == QUICK:
+    if is_quick(size):
         return ("render.width=144", "render.height=144")
     if tuple(size) == FULL:
         return tuple(setting(method, k, str(v))

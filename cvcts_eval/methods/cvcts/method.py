@@ -85,13 +85,6 @@ class CvctsMethod:
             bricks = (v.bricks, v.brick_side) if cv.empty_skip and v.bricks is not None else None
             self.cone_trace.run(gbuffer, v.textures, self._plan[2], bricks, table=v.table)
 
-    @property
-    def voxel_truth_applies(self) -> bool:
-        """Whether the voxel truth is what this method's shadows are made of
-        (:func:`cvcts_eval.methods.cvcts.voxel_truth_applies`)."""
-        from . import voxel_truth_applies
-        return voxel_truth_applies(self.scene.config.cvcts)
-
     def voxels(self, index: int) -> np.ndarray:
         """(R, R, R) bool occupancy of cascade ``index`` after the last frame, [x, y, z]."""
         return self.voxelize.read(index)

@@ -388,27 +388,32 @@ def _storage(r: SectionReader, d: CvctsConfig, tracing: Mapping[str, Any]) -> di
         raise r.fail("clear", reason)
     for skip in ("cull_objects", "skip_unlit", "reuse", "empty_skip", "read_caches"):
         out[skip] = r.boolean(skip, getattr(d, skip))
-    surface_applies = (tracer == "dda" and fmt in SPARSE_FORMATS
-                       and tracing["voxelization"] in CONSERVATIVE_VOXELIZATIONS)
-    surface = out["surface"] = r.string("surface", d.surface if surface_applies else "none",
+    # "planes" is the default where it applies, and refused, with why, where it does not
+    why_not = _planes_refusal(fmt, tracer, tracing["voxelization"])
+    surface = out["surface"] = r.string("surface", "none" if why_not else d.surface,
                                         choices=SURFACES)
-    if surface == "planes" and fmt not in SPARSE_FORMATS:
-        raise r.fail("surface", f"'planes' bounds the surface inside each sparse brick: it needs "
-                                f"voxel_format 'bricks' (this scene's is {fmt!r})")
-    if surface == "planes" and tracer != "dda":
-        raise r.fail("surface", f"'planes' is read by tracer 'dda' only (a cone's point samples "
-                                f"cannot test a bound of no thickness); this scene's tracer is "
-                                f"{tracer!r}")
+    if surface == "planes" and why_not:
+        raise r.fail("surface", why_not)
     out["surface_start"] = r.boolean("surface_start", d.surface_start)
     if out["surface_start"] and surface != "planes":
         raise r.fail("surface_start", "applies to surface 'planes' only (the offset follows the "
                                       "receiver brick's slab)")
-    if surface == "planes" and tracing["voxelization"] not in CONSERVATIVE_VOXELIZATIONS:
-        raise r.fail("surface", f"'planes' needs a conservative voxelization (voxelization "
-                                f"'compute', 'conservative' or 'conservative_nv'): "
-                                f"{tracing['voxelization']!r} marks one voxel a column, and the "
-                                f"surface in the voxels it leaves out would let light through")
     return out
+
+
+def _planes_refusal(fmt: str, tracer: str, voxelization: str) -> str | None:
+    """Why ``surface = "planes"`` cannot apply to these settings (None: it can)."""
+    if fmt not in SPARSE_FORMATS:
+        return (f"'planes' bounds the surface inside each sparse brick: it needs voxel_format "
+                f"'bricks' (this scene's is {fmt!r})")
+    if tracer != "dda":
+        return (f"'planes' is read by tracer 'dda' only (a cone's point samples cannot test a "
+                f"bound of no thickness); this scene's tracer is {tracer!r}")
+    if voxelization not in CONSERVATIVE_VOXELIZATIONS:
+        return (f"'planes' needs a conservative voxelization (voxelization 'compute', "
+                f"'conservative' or 'conservative_nv'): {voxelization!r} marks one voxel a "
+                f"column, and the surface in the voxels it leaves out would let light through")
+    return None
 
 
 def _check_cost(r: SectionReader, tracing: Mapping[str, Any], storage: Mapping[str, Any]) -> None:

@@ -16,7 +16,8 @@ from __future__ import annotations
 from fractions import Fraction
 
 __all__ = ["MAX_CASCADE_COUNT", "BRICK_VOXELS", "BRICK_KEY_BYTES", "BRICK_SLOT_BYTES",
-           "BRICK_SLOT_UINTS", "BRICK_SURFACE_BYTES", "BRICK_SURFACE_UINTS", "slot_uints", "VOXEL_FORMATS", "SPARSE_FORMATS", "VOXEL_FORMAT_MIN_RESOLUTION",
+           "BRICK_SLOT_UINTS", "BRICK_SURFACE_BYTES", "BRICK_SURFACE_UINTS", "slot_uints",
+           "slot_bytes", "VOXEL_FORMATS", "SPARSE_FORMATS", "VOXEL_FORMAT_MIN_RESOLUTION",
            "BRICKS_MAX_RESOLUTION", "BRICK_CAPACITY_RANGE", "auto_brick_capacity",
            "bytes_per_voxel"]
 
@@ -39,6 +40,11 @@ BRICK_SURFACE_UINTS = BRICK_SURFACE_BYTES // 4
 def slot_uints(surface: bool = False) -> int:
     """uints of one slot of the brick table, with or without the surface bounds."""
     return BRICK_SLOT_UINTS + (BRICK_SURFACE_UINTS if surface else 0)
+
+
+def slot_bytes(surface: bool = False) -> int:
+    """Bytes of one slot of the brick table (68, or 84 with the surface bounds)."""
+    return 4 * slot_uints(surface)
 #: Bytes per voxel of each dense 3D texture format.
 VOXEL_FORMATS = {"r8": Fraction(1), "r1": Fraction(1, 8)}
 #: The sparse formats: their bytes a voxel are those of the table over the cascade,
@@ -67,5 +73,5 @@ def bytes_per_voxel(voxel_format: str, resolution: int, brick_capacity: int | No
     if voxel_format in SPARSE_FORMATS:
         if brick_capacity is None:
             brick_capacity = auto_brick_capacity(resolution)
-        return Fraction(int(brick_capacity) * 4 * slot_uints(surface), int(resolution) ** 3)
+        return Fraction(int(brick_capacity) * slot_bytes(surface), int(resolution) ** 3)
     return VOXEL_FORMATS[voxel_format]

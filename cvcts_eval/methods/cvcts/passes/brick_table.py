@@ -132,12 +132,9 @@ class BrickTable:
     def occupied(self, index: int) -> np.ndarray:
         """(N, 3) int64 occupied voxel indices ``[x, y, z]`` of cascade ``index``, sorted."""
         raw = self._read(index * self.region, self.region)
-        keys = raw[:self.capacity]
-        slots = np.flatnonzero(keys)
+        slots, brick = self._bricks(raw)
         if not len(slots):
             return np.zeros((0, 3), np.int64)
-        k = keys[slots].astype(np.int64) - 1
-        brick = np.stack([k & 511, (k >> 9) & 511, (k >> 18) & 511], axis=1)
         words = raw[self.capacity:self.capacity * BRICK_SLOT_UINTS].reshape(
             self.capacity, BRICK_SLOT_UINTS - 1)[slots]
         # bit i = x + 8 y + 64 z of a brick is bit i % 32 of word i // 32 (little-endian uints)
@@ -148,6 +145,14 @@ class BrickTable:
         idx = brick[which] * BRICK_VOXELS + local
         return idx[np.lexsort((idx[:, 2], idx[:, 1], idx[:, 0]))]
 
+    def _bricks(self, raw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The occupied slots of one cascade's region ``raw`` and their (n, 3) brick
+        coordinates (a key is 1 + x + 512 y + 512^2 z: ``brick_key`` in voxel_bricks.glsl)."""
+        keys = raw[:self.capacity]
+        slots = np.flatnonzero(keys)
+        k = keys[slots].astype(np.int64) - 1
+        return slots, np.stack([k & 511, (k >> 9) & 511, (k >> 18) & 511], axis=1)
+
     def surfaces(self, index: int) -> dict[str, np.ndarray]:
         """The surface bounds of cascade ``index``'s bricks (``surface`` only), one row a brick
         in the table: ``brick`` (n, 3) brick coordinates, ``normal`` (n, 3) unit normals (as
@@ -157,10 +162,7 @@ class BrickTable:
         if not self.surface:
             raise ValueError("this brick table holds no surface bounds (surface = 'none')")
         raw = self._read(index * self.region, self.region)
-        keys = raw[:self.capacity]
-        slots = np.flatnonzero(keys)
-        k = keys[slots].astype(np.int64) - 1
-        brick = np.stack([k & 511, (k >> 9) & 511, (k >> 18) & 511], axis=1)
+        slots, brick = self._bricks(raw)
         words = raw[self.capacity * BRICK_SLOT_UINTS:].reshape(
             self.capacity, BRICK_SURFACE_UINTS)[slots]
         return {"brick": brick, "normal": decode_normal(words[:, 0]),
@@ -179,10 +181,7 @@ BOX_UNIT = 8.0 / 1023.0
 
 def decode_normal(words: np.ndarray) -> np.ndarray:
     """(n, 3) unit normals of octahedral snorm16 x 2 words (``surface_normal`` in GLSL)."""
-    w = np.asarray(words, np.uint32)
-    e = np.stack([(w & 0xFFFF).astype(np.uint16).view(np.int16),
-                  (w >> 16).astype(np.uint16).view(np.int16)], axis=1).astype(np.float64)
-    e = np.clip(e / 32767.0, -1.0, 1.0)
+    e = np.clip(_int16_pairs(words).astype(np.float64) / 32767.0, -1.0, 1.0)
     n = np.concatenate([e, 1.0 - np.abs(e).sum(axis=1, keepdims=True)], axis=1)
     t = np.maximum(-n[:, 2:], 0.0)
     n[:, :2] += np.where(n[:, :2] >= 0.0, -t, t)
@@ -191,12 +190,16 @@ def decode_normal(words: np.ndarray) -> np.ndarray:
 
 def decode_bounds(slab: np.ndarray, low: np.ndarray, high: np.ndarray) -> dict[str, np.ndarray]:
     """The slab (n, 2) and box (n, 3) bounds in voxels of their packed words."""
-    slab = np.asarray(slab, np.uint32)
-    s = np.stack([(slab & 0xFFFF).astype(np.uint16).view(np.int16),
-                  (slab >> 16).astype(np.uint16).view(np.int16)], axis=1)
-    return {"slab": s.astype(np.float64) * SLAB_UNIT,
+    return {"slab": _int16_pairs(slab).astype(np.float64) * SLAB_UNIT,
             "box_min": _fields(low).astype(np.float64) * BOX_UNIT,
             "box_max": _fields(high).astype(np.float64) * BOX_UNIT}
+
+
+def _int16_pairs(words: np.ndarray) -> np.ndarray:
+    """(n, 2) the signed low and high 16 bits of uint words (GLSL's snorm16 x 2, int16 x 2)."""
+    w = np.asarray(words, np.uint32)
+    return np.stack([(w & 0xFFFF).astype(np.uint16).view(np.int16),
+                     (w >> 16).astype(np.uint16).view(np.int16)], axis=1)
 
 
 def _fields(words: np.ndarray) -> np.ndarray:
